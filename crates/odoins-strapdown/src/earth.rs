@@ -1,0 +1,100 @@
+//! WGS-84 Earth model: radii of curvature, Earth and transport rates, normal gravity.
+//!
+//! Constants: NIMA TR8350.2 (WGS-84, 3rd ed., 2000), Tables 3.1 and 3.4.
+
+use odoins_attitude::Vec3;
+use odoins_attitude::frame::N;
+use serde::{Deserialize, Serialize};
+
+/// Semi-major axis a (m).
+pub const WGS84_A_M: f64 = 6_378_137.0;
+/// Flattening f.
+pub const WGS84_F: f64 = 1.0 / 298.257_223_563;
+/// First eccentricity squared e² = f (2 − f).
+pub const WGS84_E2: f64 = WGS84_F * (2.0 - WGS84_F);
+/// Earth rotation rate ω_ie (rad/s).
+pub const WGS84_OMEGA_IE_RADPS: f64 = 7.292_115e-5;
+/// Geocentric gravitational constant GM (m³/s²).
+pub const WGS84_GM_M3PS2: f64 = 3.986_004_418e14;
+/// Normal gravity at the equator γ_e (m/s²).
+pub const WGS84_GAMMA_E_MPS2: f64 = 9.780_325_335_9;
+/// Somigliana's constant k = (b γ_p − a γ_e) / (a γ_e).
+pub const WGS84_SOMIGLIANA_K: f64 = 0.001_931_852_652_41;
+
+/// Geodetic position: latitude, longitude (rad) and ellipsoidal height (m).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Geodetic {
+    /// Geodetic latitude L (rad), north positive.
+    pub lat_rad: f64,
+    /// Longitude λ (rad), east positive.
+    pub lon_rad: f64,
+    /// Height above the WGS-84 ellipsoid h (m).
+    pub height_m: f64,
+}
+
+impl Geodetic {
+    /// From degrees and metres (the edge where people type positions).
+    pub fn from_degrees(lat_deg: f64, lon_deg: f64, height_m: f64) -> Self {
+        Self {
+            lat_rad: lat_deg.to_radians(),
+            lon_rad: lon_deg.to_radians(),
+            height_m,
+        }
+    }
+}
+
+/// Meridian radius of curvature R_M = a (1 − e²) / (1 − e² sin² L)^{3/2} (m).
+pub fn meridian_radius_m(lat_rad: f64) -> f64 {
+    let s2 = lat_rad.sin().powi(2);
+    WGS84_A_M * (1.0 - WGS84_E2) / (1.0 - WGS84_E2 * s2).powf(1.5)
+}
+
+/// Prime-vertical (transverse) radius of curvature R_N = a / (1 − e² sin² L)^{1/2} (m).
+pub fn transverse_radius_m(lat_rad: f64) -> f64 {
+    let s2 = lat_rad.sin().powi(2);
+    WGS84_A_M / (1.0 - WGS84_E2 * s2).sqrt()
+}
+
+/// Earth rate in the ENU frame, ω_ie^n = [0, ω cos L, ω sin L] (rad/s).
+pub fn earth_rate_n(lat_rad: f64) -> Vec3<N> {
+    let (s, c) = lat_rad.sin_cos();
+    Vec3::new(0.0, WGS84_OMEGA_IE_RADPS * c, WGS84_OMEGA_IE_RADPS * s)
+}
+
+/// Transport rate ω_en^n = [−v_N/(R_M+h), v_E/(R_N+h), v_E tan L/(R_N+h)] (rad/s).
+///
+/// **Erratum (eq. 1).** The paper prints `[−v_N^N  v_E^E  v_E^E tan L]ᵀ/(R+h)`:
+/// the doubled super/subscripts are typesetting debris, and a single radius R
+/// is used where the meridian (R_M) and prime-vertical (R_N) radii differ by up
+/// to 0.7 %. The form here follows from dL/dt = v_N/(R_M+h) and
+/// dλ/dt = v_E/((R_N+h) cos L); a test checks it against finite differences
+/// of the ENU axes along a moving position.
+pub fn transport_rate_n(pos: &Geodetic, v_n: &Vec3<N>) -> Vec3<N> {
+    let rm = meridian_radius_m(pos.lat_rad) + pos.height_m;
+    let rn = transverse_radius_m(pos.lat_rad) + pos.height_m;
+    Vec3::new(
+        -v_n.y() / rm,
+        v_n.x() / rn,
+        v_n.x() * pos.lat_rad.tan() / rn,
+    )
+}
+
+/// Normal gravity magnitude (m/s²) at a geodetic position: Somigliana's formula
+/// on the ellipsoid with the standard second-order height correction
+/// (TR8350.2 eq. 4-3): γ_h = γ [1 − 2/a (1 + f + m − 2 f sin² L) h + 3 h²/a²].
+pub fn normal_gravity_mps2(pos: &Geodetic) -> f64 {
+    let s2 = pos.lat_rad.sin().powi(2);
+    let gamma = WGS84_GAMMA_E_MPS2 * (1.0 + WGS84_SOMIGLIANA_K * s2) / (1.0 - WGS84_E2 * s2).sqrt();
+    let b = WGS84_A_M * (1.0 - WGS84_F);
+    let m = WGS84_OMEGA_IE_RADPS.powi(2) * WGS84_A_M.powi(2) * b / WGS84_GM_M3PS2;
+    let h = pos.height_m;
+    gamma
+        * (1.0 - 2.0 / WGS84_A_M * (1.0 + WGS84_F + m - 2.0 * WGS84_F * s2) * h
+            + 3.0 * h * h / (WGS84_A_M * WGS84_A_M))
+}
+
+/// Gravity vector in ENU, g^n = [0, 0, −γ_h] (the normal-gravity plumb line;
+/// the ~1e-5 rad deflection of normal gravity with height is neglected).
+pub fn gravity_n(pos: &Geodetic) -> Vec3<N> {
+    Vec3::new(0.0, 0.0, -normal_gravity_mps2(pos))
+}
