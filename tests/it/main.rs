@@ -1,1 +1,8 @@
-//! Integration tests.
+//! Workspace integration tests: one binary, one module per concern.
+
+mod cli;
+mod filter;
+mod observe;
+mod odometer;
+mod sim;
+mod strapdown;

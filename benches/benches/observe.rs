@@ -1,0 +1,6 @@
+//! Benchmarks: observe.
+
+use criterion::Criterion;
+
+/// Adds this module's benchmarks.
+pub fn register(_c: &mut Criterion) {}
