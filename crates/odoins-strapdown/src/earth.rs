@@ -98,3 +98,45 @@ pub fn normal_gravity_mps2(pos: &Geodetic) -> f64 {
 pub fn gravity_n(pos: &Geodetic) -> Vec3<N> {
     Vec3::new(0.0, 0.0, -normal_gravity_mps2(pos))
 }
+
+/// Derivatives of the radii of curvature with latitude, `(dR_M/dL, dR_N/dL)` (m/rad):
+/// `dR_M/dL = 3 a (1 − e²) e² sin L cos L / (1 − e² sin² L)^{5/2}`,
+/// `dR_N/dL = a e² sin L cos L / (1 − e² sin² L)^{3/2}`.
+pub fn radii_lat_derivatives_m_per_rad(lat_rad: f64) -> (f64, f64) {
+    let (s, c) = lat_rad.sin_cos();
+    let w = 1.0 - WGS84_E2 * s * s;
+    let drm = 3.0 * WGS84_A_M * (1.0 - WGS84_E2) * WGS84_E2 * s * c / w.powf(2.5);
+    let drn = WGS84_A_M * WGS84_E2 * s * c / w.powf(1.5);
+    (drm, drn)
+}
+
+/// Partial derivatives of [`normal_gravity_mps2`]: `(∂γ/∂L (m/s² per rad), ∂γ/∂h (1/s²))`.
+/// Needed by the error-state model's gravity coupling `∂g^n/∂(L, h)`.
+pub fn normal_gravity_partials(pos: &Geodetic) -> (f64, f64) {
+    let (s, c) = pos.lat_rad.sin_cos();
+    let s2 = s * s;
+    let ds2 = 2.0 * s * c;
+    let w = 1.0 - WGS84_E2 * s2;
+    let gamma0 = WGS84_GAMMA_E_MPS2 * (1.0 + WGS84_SOMIGLIANA_K * s2) / w.sqrt();
+    let dgamma0 = WGS84_GAMMA_E_MPS2
+        * (WGS84_SOMIGLIANA_K * ds2 / w.sqrt()
+            + (1.0 + WGS84_SOMIGLIANA_K * s2) * 0.5 * WGS84_E2 * ds2 / w.powf(1.5));
+    let b = WGS84_A_M * (1.0 - WGS84_F);
+    let m = WGS84_OMEGA_IE_RADPS.powi(2) * WGS84_A_M.powi(2) * b / WGS84_GM_M3PS2;
+    let h = pos.height_m;
+    let c1 = 2.0 / WGS84_A_M * (1.0 + WGS84_F + m - 2.0 * WGS84_F * s2);
+    let dc1 = 2.0 / WGS84_A_M * (-2.0 * WGS84_F * ds2);
+    let a2 = WGS84_A_M * WGS84_A_M;
+    let factor = 1.0 - c1 * h + 3.0 * h * h / a2;
+    let d_lat = dgamma0 * factor + gamma0 * (-dc1 * h);
+    let d_h = gamma0 * (-c1 + 6.0 * h / a2);
+    (d_lat, d_h)
+}
+
+/// Rates of the geodetic coordinates for a velocity over the Earth:
+/// `[dL/dt, dλ/dt, dh/dt] = [v_N/(R_M+h), v_E/((R_N+h) cos L), v_U]`.
+pub fn position_rates(pos: &Geodetic, v_n: &Vec3<N>) -> [f64; 3] {
+    let rm = meridian_radius_m(pos.lat_rad) + pos.height_m;
+    let rn = transverse_radius_m(pos.lat_rad) + pos.height_m;
+    [v_n.y() / rm, v_n.x() / (rn * pos.lat_rad.cos()), v_n.z()]
+}
