@@ -1,4 +1,6 @@
 //! # odoins
 //!
-//! The integration crate of the odoins workspace (pipeline, file I/O, CLI).
-//! It is a skeleton until the pipeline issue lands.
+//! The integration crate of the odoins workspace: file formats ([`io`]), the
+//! pipeline, the report and the `odoins` command-line tool.
+
+pub mod io;
