@@ -1,0 +1,652 @@
+//! The whole in-motion alignment: pre-calibration, (optional) coarse alignment,
+//! then the EKF fine alignment over the drive, with histories.
+//!
+//! ## Measurement (eq. 34), averaged over the update interval
+//! Every `update_every_samples` IMU samples the filter compares the mean
+//! odometer speed over the interval (distance / time) with the mean of the
+//! predicted output `ŷ = (1/k̂) C_b^m(α̂) (C̃_n^b ṽ^n + ω̃_nb^b × l̂^b)` over the same
+//! interval. The body velocity `C̃_n^b ṽ^n` is averaged with the trapezoid rule
+//! over the sample epochs, so it matches the odometer's interval mean to
+//! `O(T² v̈)` (averaging end-of-interval values instead would lag by half a
+//! sample: ½ · 0.01 s · 1 m/s² = 5 mm/s, more than the odometer noise of the mean).
+//! The measurement is the 3-vector `[0, ȳ, 0]`: the odometer (forward) and the
+//! two non-holonomic pseudo-measurements (lateral and vertical speed of Q zero).
+//! `H` comes from [`odoins_odometer::OdometerModel::jacobians`] for the
+//! calibration and lever-arm columns and from the interval means of
+//! `C_n^b` and `C_n^b [v^n×]` for the attitude and velocity columns.
+//!
+//! ## Noise (derived from the sensor parameters)
+//! - Process: `Q_φ = ARW²`, `Q_v = VRW²` (isotropic), bias random walks as configured.
+//! - Odometer: white per sample with σ_y, so the mean over `N` samples has
+//!   variance `σ_y²/N`; NHC: `σ_nhc²` per update (a property of the vehicle,
+//!   not averaged away).
+//! - Gate: NIS against the χ²(3) quantile given in the configuration
+//!   (16.27 = 99.9 %): an update whose innovation is inconsistent with its own
+//!   covariance (wheel slip, skid) is skipped, not absorbed.
+
+use nalgebra::{Matrix3, Vector3};
+use odoins_attitude::frame::{B, N};
+use odoins_attitude::{Dcm, MountingAngles, NavAttitude, Vec3, skew};
+use odoins_odometer::OdometerModel;
+use odoins_strapdown::earth::{
+    earth_rate_n, meridian_radius_m, transport_rate_n, transverse_radius_m,
+};
+use odoins_strapdown::{
+    Geodetic, ImuIncrement, MechanizationConfig, NavState, SampleInterval, Strapdown,
+};
+use serde::{Deserialize, Serialize};
+
+use crate::coarse::{CoarseAlignment, CoarseConfig, coarse_align};
+use crate::ekf::{
+    Covariance, ErrorStateKf, LinearisationPoint, MeasurementMatrix, NX, ProcessNoise, StateVector,
+    idx, transport_rate_jacobian,
+};
+use crate::error::FilterError;
+use crate::precal::{PreCalibration, precalibrate, validate_inputs};
+
+/// Sensor noise and bias priors (the sensor's data sheet or the scenario's
+/// assumption). Units are in the names.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorNoise {
+    /// Gyro angle random walk (rad/√s).
+    pub gyro_arw_rad_per_sqrt_s: f64,
+    /// Accelerometer velocity random walk (m/s/√s).
+    pub accel_vrw_mps_per_sqrt_s: f64,
+    /// Odometer speed white noise per IMU sample, 1σ (m/s).
+    pub odo_speed_sigma_mps: f64,
+    /// Non-holonomic-constraint violation, 1σ per update (m/s).
+    pub nhc_sigma_mps: f64,
+    /// Gyro bias prior, 1σ per axis (rad/s).
+    pub gyro_bias_sigma_radps: f64,
+    /// Accelerometer bias prior, 1σ per axis (m/s²).
+    pub accel_bias_sigma_mps2: f64,
+    /// Gyro bias random walk (rad/s/√s); 0 for a constant bias (eq. 8).
+    pub gyro_bias_rw_radps_per_sqrt_s: f64,
+    /// Accelerometer bias random walk (m/s²/√s); 0 for a constant bias (eq. 8).
+    pub accel_bias_rw_mps2_per_sqrt_s: f64,
+}
+
+/// How the EKF gets its initial attitude.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StartMode {
+    /// Self-contained: inertial-frame coarse alignment over the first
+    /// `coarse_end_index` samples (`None`: all) gives the initial attitude.
+    SelfContained {
+        /// Use data up to this increment index (exclusive).
+        coarse_end_index: Option<usize>,
+        /// Prior 1σ of the coarse level attitude (rad).
+        sigma_level_rad: f64,
+        /// Prior 1σ of the coarse heading (rad).
+        sigma_heading_rad: f64,
+    },
+    /// Given initial attitude (the paper's experiment passes the truth perturbed by [1 1 10]°).
+    GivenAttitude {
+        /// Initial `C_b^n`.
+        c_b_n: Dcm<B, N>,
+        /// Prior 1σ of the level attitude (rad).
+        sigma_level_rad: f64,
+        /// Prior 1σ of the heading (rad).
+        sigma_heading_rad: f64,
+    },
+}
+
+/// Priors of the odometer parameters (centred on the pre-calibration for `k`, `αx`, `αz`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OdometerPrior {
+    /// Lever arm prior (m), body frame.
+    pub lever_arm_b_m: [f64; 3],
+    /// Lever arm prior 1σ per axis (m).
+    pub lever_arm_sigma_m: f64,
+    /// 1σ of the pre-calibrated `k` (its formal σ is optimistic; give a margin).
+    pub k_sigma: f64,
+    /// 1σ of the pre-calibrated `αx`, `αz` (rad).
+    pub alpha_sigma_rad: f64,
+    /// `αy` (unobservable; taken as known, rad).
+    pub alpha_y_rad: f64,
+    /// 1σ of the initial velocity (m/s).
+    pub velocity_sigma_mps: f64,
+}
+
+/// Configuration of [`align`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AlignConfig {
+    /// Known location at the start (latitude and height matter).
+    pub location: Geodetic,
+    /// Sensor noise parameters.
+    pub noise: SensorNoise,
+    /// Odometer priors.
+    pub odometer: OdometerPrior,
+    /// Start mode.
+    pub start: StartMode,
+    /// Covariance propagation and measurement update every this many samples.
+    pub update_every_samples: usize,
+    /// History row every this many samples.
+    pub history_every_samples: usize,
+    /// NIS gate (χ²(3) quantile).
+    pub nis_gate: f64,
+}
+
+/// χ²(3) 99.9 % quantile: the default NIS gate.
+pub const CHI2_3_999: f64 = 16.266;
+
+impl AlignConfig {
+    /// A configuration with the algorithm's own choices — 10 Hz updates,
+    /// 1 Hz histories, 99.9 % NIS gate — and the given sensor data, priors and start.
+    pub fn new(
+        location: Geodetic,
+        noise: SensorNoise,
+        odometer: OdometerPrior,
+        start: StartMode,
+    ) -> Self {
+        Self {
+            location,
+            noise,
+            odometer,
+            start,
+            update_every_samples: 10,
+            history_every_samples: 100,
+            nis_gate: CHI2_3_999,
+        }
+    }
+}
+
+/// One row of the estimate history (for the paper's Figs. 5–10).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HistoryRow {
+    /// Time (s).
+    pub t_s: f64,
+    /// Attitude of the IMU body.
+    pub attitude: NavAttitude,
+    /// Velocity ENU (m/s).
+    pub v_n_mps: [f64; 3],
+    /// Gyro bias (rad/s).
+    pub gyro_bias_b_radps: [f64; 3],
+    /// Accelerometer bias (m/s²).
+    pub accel_bias_b_mps2: [f64; 3],
+    /// Lever arm (m).
+    pub lever_arm_b_m: [f64; 3],
+    /// Scale factor.
+    pub k: f64,
+    /// αx (rad).
+    pub alpha_x_rad: f64,
+    /// αz (rad).
+    pub alpha_z_rad: f64,
+    /// 1σ of every error state, in the order of [`idx::NAMES`].
+    pub sigma: [f64; NX],
+}
+
+/// Final estimates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Estimate {
+    /// Navigation state (attitude `C_b^n`, velocity, position).
+    pub nav: NavState,
+    /// Attitude as angles.
+    pub attitude: NavAttitude,
+    /// Gyro bias (rad/s).
+    pub gyro_bias_b: Vec3<B>,
+    /// Accelerometer bias (m/s²).
+    pub accel_bias_b: Vec3<B>,
+    /// Odometer model: `k`, mounting (αy as configured), lever arm.
+    pub odometer: OdometerModel,
+}
+
+/// Update statistics.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct UpdateStats {
+    /// Updates applied.
+    pub accepted: usize,
+    /// Updates rejected by the NIS gate.
+    pub rejected: usize,
+    /// Mean NIS of the accepted updates (≈ 3 when consistent).
+    pub mean_nis: f64,
+}
+
+/// The result of [`align`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct AlignResult {
+    /// Analytic pre-calibration.
+    pub precal: PreCalibration,
+    /// Coarse alignment (self-contained mode only).
+    pub coarse: Option<CoarseAlignment>,
+    /// Final estimates.
+    pub estimate: Estimate,
+    /// Final error covariance (layout [`idx`]).
+    pub covariance: Covariance,
+    /// History (1 Hz by default), starting at t = 0.
+    pub history: Vec<HistoryRow>,
+    /// Update statistics.
+    pub stats: UpdateStats,
+}
+
+impl AlignResult {
+    /// Final 1σ of every error state.
+    pub fn sigma(&self) -> [f64; NX] {
+        core::array::from_fn(|i| self.covariance[(i, i)].max(0.0).sqrt())
+    }
+}
+
+/// Running means over one update interval.
+#[derive(Debug, Clone, Copy)]
+struct IntervalMeans {
+    n: usize,
+    v_b: Vector3<f64>,
+    c_n_b: Matrix3<f64>,
+    c_n_b_vx: Matrix3<f64>,
+    omega_nb_b: Vector3<f64>,
+    f_n: Vector3<f64>,
+    y: f64,
+}
+
+impl IntervalMeans {
+    fn zero() -> Self {
+        Self {
+            n: 0,
+            v_b: Vector3::zeros(),
+            c_n_b: Matrix3::zeros(),
+            c_n_b_vx: Matrix3::zeros(),
+            omega_nb_b: Vector3::zeros(),
+            f_n: Vector3::zeros(),
+            y: 0.0,
+        }
+    }
+}
+
+/// Epoch quantities of the body velocity used by the trapezoid means.
+#[derive(Debug, Clone, Copy)]
+struct EpochTerms {
+    v_b: Vector3<f64>,
+    c_n_b: Matrix3<f64>,
+    c_n_b_vx: Matrix3<f64>,
+}
+
+fn epoch_terms(s: &NavState) -> EpochTerms {
+    let c_n_b = s.c_b_n.as_matrix().transpose();
+    let v = *s.v_n.as_vector();
+    EpochTerms {
+        v_b: c_n_b * v,
+        c_n_b,
+        c_n_b_vx: c_n_b * skew(&v),
+    }
+}
+
+/// The filter's non-error (total) estimates besides the navigation state.
+#[derive(Debug, Clone, Copy)]
+struct Params {
+    b_g: Vector3<f64>,
+    b_a: Vector3<f64>,
+    l_b: Vector3<f64>,
+    k: f64,
+    alpha_x: f64,
+    alpha_z: f64,
+    alpha_y: f64,
+}
+
+impl Params {
+    fn odometer(&self) -> OdometerModel {
+        OdometerModel {
+            k: self.k,
+            mounting: MountingAngles::new(self.alpha_x, self.alpha_y, self.alpha_z),
+            lever_arm_b: Vec3::from_vector(self.l_b),
+        }
+    }
+}
+
+fn history_row(t_s: f64, s: &NavState, p: &Params, kf: &ErrorStateKf) -> HistoryRow {
+    HistoryRow {
+        t_s,
+        attitude: NavAttitude::from_dcm(&s.c_b_n),
+        v_n_mps: s.v_n.to_array(),
+        gyro_bias_b_radps: p.b_g.into(),
+        accel_bias_b_mps2: p.b_a.into(),
+        lever_arm_b_m: p.l_b.into(),
+        k: p.k,
+        alpha_x_rad: p.alpha_x,
+        alpha_z_rad: p.alpha_z,
+        sigma: kf.sigma(),
+    }
+}
+
+fn positive(field: &'static str, value: f64) -> Result<(), FilterError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(FilterError::InvalidConfig { field, value })
+    }
+}
+
+fn non_negative(field: &'static str, value: f64) -> Result<(), FilterError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(FilterError::InvalidConfig { field, value })
+    }
+}
+
+fn validate(cfg: &AlignConfig) -> Result<(), FilterError> {
+    let n = &cfg.noise;
+    non_negative("gyro_arw_rad_per_sqrt_s", n.gyro_arw_rad_per_sqrt_s)?;
+    non_negative("accel_vrw_mps_per_sqrt_s", n.accel_vrw_mps_per_sqrt_s)?;
+    positive("odo_speed_sigma_mps", n.odo_speed_sigma_mps)?;
+    positive("nhc_sigma_mps", n.nhc_sigma_mps)?;
+    positive("gyro_bias_sigma_radps", n.gyro_bias_sigma_radps)?;
+    positive("accel_bias_sigma_mps2", n.accel_bias_sigma_mps2)?;
+    non_negative(
+        "gyro_bias_rw_radps_per_sqrt_s",
+        n.gyro_bias_rw_radps_per_sqrt_s,
+    )?;
+    non_negative(
+        "accel_bias_rw_mps2_per_sqrt_s",
+        n.accel_bias_rw_mps2_per_sqrt_s,
+    )?;
+    let o = &cfg.odometer;
+    positive("lever_arm_sigma_m", o.lever_arm_sigma_m)?;
+    positive("k_sigma", o.k_sigma)?;
+    positive("alpha_sigma_rad", o.alpha_sigma_rad)?;
+    positive("velocity_sigma_mps", o.velocity_sigma_mps)?;
+    positive("nis_gate", cfg.nis_gate)?;
+    if cfg.update_every_samples == 0 {
+        return Err(FilterError::InvalidConfig {
+            field: "update_every_samples",
+            value: 0.0,
+        });
+    }
+    if cfg.history_every_samples == 0 {
+        return Err(FilterError::InvalidConfig {
+            field: "history_every_samples",
+            value: 0.0,
+        });
+    }
+    Ok(())
+}
+
+/// Initial state and covariance of the fine alignment.
+#[derive(Debug, Clone, Copy)]
+pub struct FineStart {
+    /// Initial navigation state.
+    pub nav: NavState,
+    /// Pre-calibrated (or otherwise known) odometer model: `k`, mounting, lever-arm prior.
+    pub odometer: OdometerModel,
+    /// Initial level and heading 1σ (rad).
+    pub sigma_level_rad: f64,
+    /// Initial heading 1σ (rad).
+    pub sigma_heading_rad: f64,
+}
+
+/// Output of [`fine_align`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct FineResult {
+    /// Final estimates.
+    pub estimate: Estimate,
+    /// Final covariance.
+    pub covariance: Covariance,
+    /// History.
+    pub history: Vec<HistoryRow>,
+    /// Statistics.
+    pub stats: UpdateStats,
+}
+
+/// The EKF fine alignment alone, from a given start (usable on its own: e.g. with
+/// a known calibration, or to re-run with other settings).
+pub fn fine_align(
+    imu: &[ImuIncrement],
+    odo_speed_mps: &[f64],
+    dt: SampleInterval,
+    cfg: &AlignConfig,
+    start: &FineStart,
+) -> Result<FineResult, FilterError> {
+    validate_inputs(imu, odo_speed_mps)?;
+    validate(cfg)?;
+    let h = dt.seconds();
+    let nz = &cfg.noise;
+    let o = &cfg.odometer;
+
+    let mut p0 = Covariance::zeros();
+    let sl2 = start.sigma_level_rad.powi(2);
+    p0[(0, 0)] = sl2;
+    p0[(1, 1)] = sl2;
+    p0[(2, 2)] = start.sigma_heading_rad.powi(2);
+    for i in idx::VEL {
+        p0[(i, i)] = o.velocity_sigma_mps.powi(2);
+    }
+    for i in idx::BG {
+        p0[(i, i)] = nz.gyro_bias_sigma_radps.powi(2);
+    }
+    for i in idx::BA {
+        p0[(i, i)] = nz.accel_bias_sigma_mps2.powi(2);
+    }
+    for i in idx::LEVER {
+        p0[(i, i)] = o.lever_arm_sigma_m.powi(2);
+    }
+    p0[(idx::K, idx::K)] = o.k_sigma.powi(2);
+    p0[(idx::AX, idx::AX)] = o.alpha_sigma_rad.powi(2);
+    p0[(idx::AZ, idx::AZ)] = o.alpha_sigma_rad.powi(2);
+    let mut kf = ErrorStateKf::new(
+        p0,
+        ProcessNoise {
+            att: nz.gyro_arw_rad_per_sqrt_s.powi(2),
+            vel: nz.accel_vrw_mps_per_sqrt_s.powi(2),
+            gyro_bias: nz.gyro_bias_rw_radps_per_sqrt_s.powi(2),
+            accel_bias: nz.accel_bias_rw_mps2_per_sqrt_s.powi(2),
+        },
+    );
+
+    let mut p = Params {
+        b_g: Vector3::zeros(),
+        b_a: Vector3::zeros(),
+        l_b: *start.odometer.lever_arm_b.as_vector(),
+        k: start.odometer.k,
+        alpha_x: start.odometer.mounting.alpha_x_rad,
+        alpha_z: start.odometer.mounting.alpha_z_rad,
+        alpha_y: start.odometer.mounting.alpha_y_rad,
+    };
+    let mut nav = Strapdown::new(start.nav, dt, MechanizationConfig::full());
+    let n_hist = imu.len() / cfg.history_every_samples + 2;
+    let mut history = Vec::with_capacity(n_hist);
+    history.push(history_row(0.0, nav.state(), &p, &kf));
+
+    let mut acc = IntervalMeans::zero();
+    let mut prev = epoch_terms(nav.state());
+    let mut stats = UpdateStats::default();
+    let mut nis_sum = 0.0;
+    for (i, (inc, &y)) in imu.iter().zip(odo_speed_mps).enumerate() {
+        let corrected = ImuIncrement {
+            dtheta_b: Vec3::from_vector(inc.dtheta_b.as_vector() - p.b_g * h),
+            dv_b: Vec3::from_vector(inc.dv_b.as_vector() - p.b_a * h),
+        };
+        nav.step(&corrected);
+        let cur = epoch_terms(nav.state());
+        acc.n += 1;
+        acc.v_b += 0.5 * (prev.v_b + cur.v_b);
+        acc.c_n_b += 0.5 * (prev.c_n_b + cur.c_n_b);
+        acc.c_n_b_vx += 0.5 * (prev.c_n_b_vx + cur.c_n_b_vx);
+        acc.omega_nb_b += nav.omega_nb_b().as_vector();
+        acc.f_n += nav.state().c_b_n.as_matrix() * nav.f_b().as_vector();
+        acc.y += y;
+        prev = cur;
+
+        if acc.n == cfg.update_every_samples {
+            let inv_n = 1.0 / acc.n as f64;
+            let s = *nav.state();
+            let t_int = acc.n as f64 * h;
+            // Covariance propagation over the interval.
+            let rm_h = meridian_radius_m(s.pos.lat_rad) + s.pos.height_m;
+            let rn_h = transverse_radius_m(s.pos.lat_rad) + s.pos.height_m;
+            let lin = LinearisationPoint {
+                c_b_n: *s.c_b_n.as_matrix(),
+                f_n: acc.f_n * inv_n,
+                v_n: *s.v_n.as_vector(),
+                omega_ie_n: *earth_rate_n(s.pos.lat_rad).as_vector(),
+                omega_en_n: *transport_rate_n(&s.pos, &s.v_n).as_vector(),
+                j_en: transport_rate_jacobian(s.pos.lat_rad, rm_h, rn_h),
+            };
+            kf.predict(&lin, t_int);
+
+            // Measurement: predicted mean output vs [0, ȳ, 0].
+            let odo = p.odometer();
+            let v_b_mean = acc.v_b * inv_n;
+            let omega_mean = Vec3::<B>::from_vector(acc.omega_nb_b * inv_n);
+            let v_n_equiv: Vec3<N> = s.c_b_n * Vec3::<B>::from_vector(v_b_mean);
+            let y_hat = odo.predict_y_m(&s.c_b_n, &v_n_equiv, &omega_mean);
+            let jac = odo.jacobians(&s.c_b_n, &v_n_equiv, &omega_mean);
+            let c_b_m = *odo.mounting.c_b_m().as_matrix();
+            let inv_k = 1.0 / p.k;
+            let mut hm = MeasurementMatrix::zeros();
+            hm.fixed_view_mut::<3, 3>(0, idx::ATT.start)
+                .copy_from(&(-inv_k * c_b_m * acc.c_n_b_vx * inv_n));
+            hm.fixed_view_mut::<3, 3>(0, idx::VEL.start)
+                .copy_from(&(inv_k * c_b_m * acc.c_n_b * inv_n));
+            hm.fixed_view_mut::<3, 3>(0, idx::BG.start)
+                .copy_from(&jac.d_gyro_bias());
+            hm.fixed_view_mut::<3, 3>(0, idx::LEVER.start)
+                .copy_from(&jac.d_lever_arm_b);
+            hm.fixed_view_mut::<3, 1>(0, idx::K).copy_from(&jac.d_k);
+            hm.fixed_view_mut::<3, 1>(0, idx::AX)
+                .copy_from(&jac.d_alpha_x);
+            hm.fixed_view_mut::<3, 1>(0, idx::AZ)
+                .copy_from(&jac.d_alpha_z);
+            let z = y_hat.as_vector() - Vector3::new(0.0, acc.y * inv_n, 0.0);
+            let r = Vector3::new(
+                nz.nhc_sigma_mps.powi(2),
+                nz.odo_speed_sigma_mps.powi(2) * inv_n,
+                nz.nhc_sigma_mps.powi(2),
+            );
+            let (dx, outcome) = kf.update(&z, &hm, &r, cfg.nis_gate);
+            if outcome.accepted {
+                stats.accepted += 1;
+                nis_sum += outcome.nis;
+                apply_feedback(&mut nav, &mut p, &dx);
+                prev = epoch_terms(nav.state());
+            } else {
+                stats.rejected += 1;
+            }
+            if let Some((state, value)) = kf.first_non_positive() {
+                return Err(FilterError::NotPositiveDefinite {
+                    sample: i,
+                    state,
+                    value,
+                });
+            }
+            acc = IntervalMeans::zero();
+        }
+        if (i + 1) % cfg.history_every_samples == 0 {
+            history.push(history_row(
+                dt.time_of((i + 1) as u64),
+                nav.state(),
+                &p,
+                &kf,
+            ));
+        }
+    }
+    stats.mean_nis = if stats.accepted > 0 {
+        nis_sum / stats.accepted as f64
+    } else {
+        0.0
+    };
+    let s = *nav.state();
+    Ok(FineResult {
+        estimate: Estimate {
+            nav: s,
+            attitude: NavAttitude::from_dcm(&s.c_b_n),
+            gyro_bias_b: Vec3::from_vector(p.b_g),
+            accel_bias_b: Vec3::from_vector(p.b_a),
+            odometer: p.odometer(),
+        },
+        covariance: kf.p,
+        history,
+        stats,
+    })
+}
+
+/// Closed-loop feedback: every estimate minus its estimated error.
+fn apply_feedback(nav: &mut Strapdown, p: &mut Params, dx: &StateVector) {
+    let phi = Vec3::<N>::new(dx[0], dx[1], dx[2]);
+    let dv = Vector3::new(dx[3], dx[4], dx[5]);
+    {
+        let s = nav.state_mut();
+        s.c_b_n = s.c_b_n.corrected_by_phi(&phi);
+        s.v_n = Vec3::from_vector(s.v_n.as_vector() - dv);
+    }
+    if dv.norm() > 0.05 {
+        nav.reset_velocity_history();
+    }
+    p.b_g -= dx.fixed_rows::<3>(idx::BG.start);
+    p.b_a -= dx.fixed_rows::<3>(idx::BA.start);
+    p.l_b -= dx.fixed_rows::<3>(idx::LEVER.start);
+    p.k -= dx[idx::K];
+    p.alpha_x -= dx[idx::AX];
+    p.alpha_z -= dx[idx::AZ];
+}
+
+/// The whole alignment: pre-calibration over the TYPE1 `windows`
+/// (`[start, end)` increment indices, e.g. from `odoins-observe`), coarse
+/// alignment (self-contained mode), then the EKF over all data.
+pub fn align(
+    imu: &[ImuIncrement],
+    odo_speed_mps: &[f64],
+    dt: SampleInterval,
+    cfg: &AlignConfig,
+    windows: &[(usize, usize)],
+) -> Result<AlignResult, FilterError> {
+    validate_inputs(imu, odo_speed_mps)?;
+    validate(cfg)?;
+    if imu.len() < cfg.update_every_samples {
+        return Err(FilterError::TooFewSamples {
+            needed: cfg.update_every_samples,
+            got: imu.len(),
+        });
+    }
+    let precal = precalibrate(imu, odo_speed_mps, dt, windows)?;
+    let mounting = MountingAngles::new(
+        precal.mounting.alpha_x_rad,
+        cfg.odometer.alpha_y_rad,
+        precal.mounting.alpha_z_rad,
+    );
+    let u_b = mounting.forward_axis_b();
+    let (c_b_n0, coarse, sigma_level_rad, sigma_heading_rad) = match cfg.start {
+        StartMode::SelfContained {
+            coarse_end_index,
+            sigma_level_rad,
+            sigma_heading_rad,
+        } => {
+            let cc = CoarseConfig {
+                location: cfg.location,
+                end_index: coarse_end_index,
+                epoch_every_samples: (1.0 / dt.seconds()).round().max(1.0) as usize,
+                min_epoch_time_s: 10.0,
+            };
+            let c = coarse_align(imu, odo_speed_mps, dt, precal.k, &u_b, &cc)?;
+            (c.c_b_n0, Some(c), sigma_level_rad, sigma_heading_rad)
+        }
+        StartMode::GivenAttitude {
+            c_b_n,
+            sigma_level_rad,
+            sigma_heading_rad,
+        } => (c_b_n, None, sigma_level_rad, sigma_heading_rad),
+    };
+    let v_b0 = u_b * (precal.k * odo_speed_mps[0]);
+    let start = FineStart {
+        nav: NavState {
+            c_b_n: c_b_n0,
+            v_n: c_b_n0 * v_b0,
+            pos: cfg.location,
+        },
+        odometer: OdometerModel {
+            k: precal.k,
+            mounting,
+            lever_arm_b: Vec3::from_array(cfg.odometer.lever_arm_b_m),
+        },
+        sigma_level_rad,
+        sigma_heading_rad,
+    };
+    let fine = fine_align(imu, odo_speed_mps, dt, cfg, &start)?;
+    Ok(AlignResult {
+        precal,
+        coarse,
+        estimate: fine.estimate,
+        covariance: fine.covariance,
+        history: fine.history,
+        stats: fine.stats,
+    })
+}

@@ -1,0 +1,262 @@
+//! The error-state EKF of the fine alignment (the paper's eqs. 8–11 and 34):
+//! state layout, continuous-time error dynamics, discrete prediction and the
+//! Joseph-form update with innovation gating.
+//!
+//! ## Error state (18)
+//! Every error is *estimate − truth* ([`idx`]):
+//! `φ` (attitude, n-frame, `C̃_b^n = (I − [φ×]) C_b^n`), `δv^n`, `δb_g`, `δb_a`,
+//! `δl^b`, `δk`, `δαx`, `δαz`. Position is not a state: the location is known
+//! (configuration) and a few metres of position error change gravity and Earth
+//! rate by ~1e-6 relative, far below the sensor errors. `αy` is not a state: it
+//! rotates the odometer frame about its own forward axis, so for a vehicle that
+//! obeys the non-holonomic constraint (`y ∥ e₂`) `∂y/∂αy = −[e₂×] y = 0`
+//! (Theorem 1, item 3) — it would only add a direction with no information.
+//!
+//! ## Error dynamics (from eqs. 1–2, 8–9)
+//! With the gyro reading `ω_ib^b + b_g`, the accelerometer `f^b + b_a` and
+//! the mechanization using the estimates `b̂ = b + δb`:
+//!
+//! `φ̇ = −ω_in^n × φ + C_b^n δb_g + J_en δv^n`,
+//! `δv̇^n = f^n × φ − (2ω_ie^n + ω_en^n) × δv^n + [v^n×] J_en δv^n − C_b^n δb_a`,
+//! and the biases and odometer parameters constant (eqs. 8–9; small random
+//! walks may be configured), where `J_en = ∂ω_en^n/∂v^n`
+//! (`ω_en^n = [−v_N/(R_M+h), v_E/(R_N+h), v_E tan L/(R_N+h)]`). The sign of
+//! `C_b^n δb_g` follows from `C̃ = exp(−[δb_g t×])` for a body at rest in a
+//! non-rotating frame, i.e. `φ = δb_g t`. Each block is checked against finite
+//! differences of the true dynamics in the tests.
+//!
+//! ## Discretisation
+//! `Φ = I + F T + (F T)²/2` over the covariance step `T`, with `F` evaluated at
+//! the interval's mean specific force; `Q_d = Q T` with the continuous white
+//! noise densities (ARW² for `φ`, VRW² for `δv`, both isotropic so the
+//! rotation `C_b^n` of their input matrix drops out).
+//!
+//! ## Update
+//! Joseph form written out, `P⁺ = P − KHP − (KHP)ᵀ + K S Kᵀ`, which equals
+//! `(I − KH) P (I − KH)ᵀ + K R Kᵀ` identically for any gain `K` and costs
+//! `O(n² m)` instead of `O(n³)`; then symmetrised.
+
+use core::ops::Range;
+
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use odoins_attitude::skew;
+
+/// Named index ranges of the error state.
+pub mod idx {
+    use core::ops::Range;
+    /// Attitude error φ (n-frame, rad).
+    pub const ATT: Range<usize> = 0..3;
+    /// Velocity error δv^n (m/s).
+    pub const VEL: Range<usize> = 3..6;
+    /// Gyro bias error δb_g (rad/s, body).
+    pub const BG: Range<usize> = 6..9;
+    /// Accelerometer bias error δb_a (m/s², body).
+    pub const BA: Range<usize> = 9..12;
+    /// Lever-arm error δl^b (m).
+    pub const LEVER: Range<usize> = 12..15;
+    /// Scale-factor error δk.
+    pub const K: usize = 15;
+    /// Mounting angle error δαx (rad).
+    pub const AX: usize = 16;
+    /// Mounting angle error δαz (rad).
+    pub const AZ: usize = 17;
+    /// State dimension.
+    pub const N: usize = 18;
+    /// Short names of the states, for histories and plots.
+    pub const NAMES: [&str; N] = [
+        "phi_e", "phi_n", "phi_u", "dv_e", "dv_n", "dv_u", "bg_x", "bg_y", "bg_z", "ba_x", "ba_y",
+        "ba_z", "l_x", "l_y", "l_z", "k", "alpha_x", "alpha_z",
+    ];
+}
+
+/// Error-state dimension.
+pub const NX: usize = idx::N;
+/// Measurement dimension (NHC lateral, odometer forward, NHC vertical).
+pub const NZ: usize = 3;
+/// Error-state vector.
+pub type StateVector = SVector<f64, NX>;
+/// Error-state covariance.
+pub type Covariance = SMatrix<f64, NX, NX>;
+/// Measurement matrix.
+pub type MeasurementMatrix = SMatrix<f64, NZ, NX>;
+
+fn set3(m: &mut Covariance, r: Range<usize>, c: Range<usize>, b: &Matrix3<f64>) {
+    m.view_mut((r.start, c.start), (3, 3)).copy_from(b);
+}
+
+/// The point the error dynamics are linearised about.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinearisationPoint {
+    /// `C_b^n` (raw matrix).
+    pub c_b_n: Matrix3<f64>,
+    /// Specific force resolved in n, `f^n = C_b^n f^b` (m/s²).
+    pub f_n: Vector3<f64>,
+    /// Velocity `v^n` (m/s).
+    pub v_n: Vector3<f64>,
+    /// Earth rate `ω_ie^n` (rad/s).
+    pub omega_ie_n: Vector3<f64>,
+    /// Transport rate `ω_en^n` (rad/s).
+    pub omega_en_n: Vector3<f64>,
+    /// `J_en = ∂ω_en^n/∂v^n` (1/m).
+    pub j_en: Matrix3<f64>,
+}
+
+/// `J_en = ∂ω_en^n/∂v^n` at latitude `lat_rad` with radii `r_m + h`, `r_n + h`.
+pub fn transport_rate_jacobian(lat_rad: f64, rm_h: f64, rn_h: f64) -> Matrix3<f64> {
+    Matrix3::new(
+        0.0,
+        -1.0 / rm_h,
+        0.0,
+        1.0 / rn_h,
+        0.0,
+        0.0,
+        lat_rad.tan() / rn_h,
+        0.0,
+        0.0,
+    )
+}
+
+/// Continuous-time error dynamics matrix `F` (see the module doc).
+pub fn f_matrix(p: &LinearisationPoint) -> Covariance {
+    let mut f = Covariance::zeros();
+    let omega_in = p.omega_ie_n + p.omega_en_n;
+    set3(&mut f, idx::ATT, idx::ATT, &(-skew(&omega_in)));
+    set3(&mut f, idx::ATT, idx::VEL, &p.j_en);
+    set3(&mut f, idx::ATT, idx::BG, &p.c_b_n);
+    set3(&mut f, idx::VEL, idx::ATT, &skew(&p.f_n));
+    set3(
+        &mut f,
+        idx::VEL,
+        idx::VEL,
+        &(-skew(&(2.0 * p.omega_ie_n + p.omega_en_n)) + skew(&p.v_n) * p.j_en),
+    );
+    set3(&mut f, idx::VEL, idx::BA, &(-p.c_b_n));
+    f
+}
+
+/// Continuous white-noise densities of the error dynamics (diagonal `Q`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProcessNoise {
+    /// Attitude, ARW² (rad²/s).
+    pub att: f64,
+    /// Velocity, VRW² ((m/s)²/s).
+    pub vel: f64,
+    /// Gyro-bias random walk ((rad/s)²/s).
+    pub gyro_bias: f64,
+    /// Accelerometer-bias random walk ((m/s²)²/s).
+    pub accel_bias: f64,
+}
+
+/// Outcome of one measurement update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UpdateOutcome {
+    /// Normalised innovation squared `νᵀ S⁻¹ ν`.
+    pub nis: f64,
+    /// Whether the update was applied (false: rejected by the gate).
+    pub accepted: bool,
+}
+
+/// The error-state Kalman filter: covariance and the error-state estimate of
+/// the current step (reset to zero after each feedback).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ErrorStateKf {
+    /// Error covariance.
+    pub p: Covariance,
+    /// Continuous process noise.
+    pub q: ProcessNoise,
+}
+
+impl ErrorStateKf {
+    /// From an initial covariance and the process noise.
+    pub fn new(p0: Covariance, q: ProcessNoise) -> Self {
+        Self { p: p0, q }
+    }
+
+    /// Propagates the covariance over `t_s` with the dynamics at `lin`.
+    pub fn predict(&mut self, lin: &LinearisationPoint, t_s: f64) {
+        let ft = f_matrix(lin) * t_s;
+        let mut phi = ft * ft * 0.5 + ft;
+        for i in 0..NX {
+            phi[(i, i)] += 1.0;
+        }
+        let mut p = phi * self.p * phi.transpose();
+        for i in idx::ATT {
+            p[(i, i)] += self.q.att * t_s;
+        }
+        for i in idx::VEL {
+            p[(i, i)] += self.q.vel * t_s;
+        }
+        for i in idx::BG {
+            p[(i, i)] += self.q.gyro_bias * t_s;
+        }
+        for i in idx::BA {
+            p[(i, i)] += self.q.accel_bias * t_s;
+        }
+        self.p = (p + p.transpose()) * 0.5;
+    }
+
+    /// Measurement update with `z = H δx + noise` (`z` = prediction − measurement,
+    /// see [`crate::align`]), `R` diagonal with variances `r_diag`.
+    /// Rejected (no change) when the NIS exceeds `gate`. Returns the error-state
+    /// estimate (zero when rejected).
+    pub fn update(
+        &mut self,
+        z: &Vector3<f64>,
+        h: &MeasurementMatrix,
+        r_diag: &Vector3<f64>,
+        gate: f64,
+    ) -> (StateVector, UpdateOutcome) {
+        let ph_t: SMatrix<f64, NX, NZ> = self.p * h.transpose();
+        let mut s = h * ph_t;
+        for i in 0..NZ {
+            s[(i, i)] += r_diag[i];
+        }
+        let s = (s + s.transpose()) * 0.5;
+        let Some(chol) = s.cholesky() else {
+            return (
+                StateVector::zeros(),
+                UpdateOutcome {
+                    nis: f64::INFINITY,
+                    accepted: false,
+                },
+            );
+        };
+        let s_inv_z = chol.solve(z);
+        let nis = z.dot(&s_inv_z);
+        if !(nis <= gate) {
+            return (
+                StateVector::zeros(),
+                UpdateOutcome {
+                    nis,
+                    accepted: false,
+                },
+            );
+        }
+        // K = P Hᵀ S⁻¹, via the Cholesky factor: Kᵀ = S⁻¹ H P.
+        let k_t = chol.solve(&ph_t.transpose());
+        let k = k_t.transpose();
+        let dx = k * z;
+        let khp = k * ph_t.transpose();
+        let p = self.p - khp - khp.transpose() + k * s * k_t;
+        self.p = (p + p.transpose()) * 0.5;
+        (
+            dx,
+            UpdateOutcome {
+                nis,
+                accepted: true,
+            },
+        )
+    }
+
+    /// 1σ of every state.
+    pub fn sigma(&self) -> [f64; NX] {
+        core::array::from_fn(|i| self.p[(i, i)].max(0.0).sqrt())
+    }
+
+    /// The index of the first non-positive (or NaN) diagonal element, if any.
+    pub fn first_non_positive(&self) -> Option<(usize, f64)> {
+        (0..NX)
+            .map(|i| (i, self.p[(i, i)]))
+            .find(|(_, v)| !(*v > 0.0))
+    }
+}

@@ -1,0 +1,82 @@
+//! The crate's error type.
+
+use odoins_attitude::AttitudeError;
+
+/// Everything that can go wrong in calibration and alignment.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum FilterError {
+    /// The IMU and odometer series must have one odometer speed per IMU increment.
+    #[error("{imu} IMU increments but {odo} odometer speeds (must be equal)")]
+    LengthMismatch {
+        /// Number of IMU increments.
+        imu: usize,
+        /// Number of odometer speeds.
+        odo: usize,
+    },
+    /// Too few samples for the requested operation.
+    #[error("need at least {needed} samples, got {got}")]
+    TooFewSamples {
+        /// Minimum needed.
+        needed: usize,
+        /// Supplied.
+        got: usize,
+    },
+    /// An input sample is NaN or infinite.
+    #[error("non-finite input at sample {index}")]
+    NonFiniteInput {
+        /// Sample index.
+        index: usize,
+    },
+    /// A calibration window does not lie inside the data.
+    #[error("calibration window {window} = [{start}, {end}) invalid for {len} samples")]
+    WindowOutOfRange {
+        /// Window number.
+        window: usize,
+        /// Start index (inclusive).
+        start: usize,
+        /// End index (exclusive).
+        end: usize,
+        /// Data length.
+        len: usize,
+    },
+    /// No usable constant-attitude (TYPE1) window was supplied.
+    #[error("no usable TYPE1 window (need ≥ {min_len} samples with varying acceleration)")]
+    NoCalibrationWindows {
+        /// Minimum window length in samples.
+        min_len: usize,
+    },
+    /// The windows carry no excitation: the odometer distance is (nearly) a
+    /// quadratic of time, so `k C_m^b e₂` is confounded with gravity (eq. 21 needs ḟ ≠ 0).
+    #[error("pre-calibration degenerate: detrended distance energy {energy_m2:e} m²")]
+    DegenerateCalibration {
+        /// Σ of the squared detrended distance over all windows (m²).
+        energy_m2: f64,
+    },
+    /// Coarse alignment could not solve Wahba's problem.
+    #[error("coarse alignment failed at {epochs} epochs: {source}")]
+    CoarseAlignment {
+        /// Number of vector pairs tried.
+        epochs: usize,
+        /// The attitude solver's error.
+        source: AttitudeError,
+    },
+    /// A configuration value is out of range.
+    #[error("invalid configuration: {field} = {value}")]
+    InvalidConfig {
+        /// Field name.
+        field: &'static str,
+        /// Rejected value.
+        value: f64,
+    },
+    /// The covariance lost positive definiteness (a diagonal element ≤ 0 or NaN).
+    #[error("covariance not positive definite at sample {sample}, state {state}: {value:e}")]
+    NotPositiveDefinite {
+        /// Sample index.
+        sample: usize,
+        /// State index.
+        state: usize,
+        /// Offending diagonal value.
+        value: f64,
+    },
+}
