@@ -1,4 +1,113 @@
 //! # odoins-sim
 //!
-//! Part of the odoins workspace. This crate is an empty skeleton: its content
-//! lands with its own issue, and until then it offers nothing.
+//! Land-vehicle drive simulator for odometer-aided SINS alignment (Gao et al.
+//! 2018): a truth trajectory, exact IMU increments with seeded sensor errors,
+//! and odometer readings, from a [`Scenario`] that loads from TOML. The
+//! default, [`Scenario::paper_table1`], is the paper's 600 s simulation with
+//! its Table 1 errors.
+//!
+//! The simulator depends only on `odoins-attitude`: it has its own WGS-84
+//! Earth model ([`earth`]) and never runs a mechanization, so tests that
+//! compare `odoins-strapdown` against it are a real differential check.
+//!
+//! ## Kinematics
+//!
+//! - The drive is a list of [`Segment`]s. Each moves some of four channels —
+//!   the forward speed `s` of the front-axle centre **Q** and the heading,
+//!   pitch and roll of the vehicle frame **a** (right-forward-up) over local
+//!   ENU — to a target with a rate ∝ sin²(πτ/T); attitude and velocity are C²
+//!   (angular acceleration and acceleration continuous).
+//! - Q moves along a's forward axis: `v_Q^n = s C_a^n e₂`. The odometer
+//!   frame m is parallel to a (the paper's assumption), so Q has no lateral or
+//!   vertical velocity in m, which is what eqs. (4)–(6) state.
+//! - The IMU body frame b is a rotated by the mounting angles (eq. 3):
+//!   `C_b^n = C_a^n C_b^a`, `C_b^a = C_b^m` from
+//!   [`MountingAngles::c_b_m`](odoins_attitude::MountingAngles::c_b_m). The IMU
+//!   sits at **P** with `r_Q = r_P + C_b^n l^b`, and its velocity is
+//!   `v_P^n = v_Q^n − C_b^n (ω_nb^b × l^b)`, eq. (4)'s lever-arm term read
+//!   backwards. Rigorously the lever arm turns at `ω_eb = ω_en + ω_nb`; the
+//!   omitted `ω_en × l` is ≤ 1e-5 m/s here (10 m/s over a 6.4e6 m radius,
+//!   5 m arm), three orders below the odometer noise. It is left out on
+//!   purpose so that the truth satisfies the paper's model (eqs. 4–6)
+//!   exactly; the position truth follows P.
+//! - **A real front-steered car** is not like this: when steering, the front
+//!   wheels point away from the body's forward axis, so the front-axle centre
+//!   slides sideways in the body frame. The non-holonomic constraint holds
+//!   at the rear axle. The paper's front-axle Q with zero lateral velocity is
+//!   an idealisation (a vehicle whose body turns with its front wheels), and
+//!   this simulator reproduces that idealisation; with real data, put Q at
+//!   the rear axle or expect lateral residuals of `s·tan(steer)` in turns.
+//!
+//! ## Truth and exact increments
+//!
+//! `ω_ib^b = ω_nb^b + C_n^b (ω_ie^n + ω_en^n)` and
+//! `f^b = C_n^b (v̇^n + (2ω_ie^n + ω_en^n) × v^n − g^n)` (eqs. 1–2 with true
+//! values) are evaluated analytically from the drive's derivatives, with
+//! Earth rate, transport rate, Coriolis and WGS-84 normal gravity at the
+//! current position, and integrated over each sample interval with 5-point
+//! Gauss–Legendre quadrature (split at segment boundaries, where the third
+//! derivatives jump). Attitude and velocity truth are analytic; position is
+//! integrated by RK4 on the sample grid (Hermite-interpolated at the
+//! quadrature nodes).
+//!
+//! ## Sensor errors (seeded, ChaCha12, one stream per sensor)
+//!
+//! - Gyro: `Δθ̃ = (I + S_g) Δθ + (b_g + b_gm) dt + N_arw √dt w`, then optional
+//!   pulse quantisation with carried remainder; `S_g` = scale factors and
+//!   misalignments; `b_gm` an optional first-order Gauss–Markov bias.
+//! - Accelerometer: the same with bias, VRW and optional Gauss–Markov,
+//!   scale/misalignment and quantisation.
+//! - Odometer (eq. 4): `speed = s(t − τ)/k + σ w`, distance increments
+//!   `(D(t_k − τ) − D(t_{k−1} − τ))/k + σ dt w'`, optionally quantised to whole
+//!   pulses with the remainder carried.
+//!
+//! ## Example
+//!
+//! ```
+//! use odoins_sim::{Scenario, Segment, simulate};
+//!
+//! let mut sc = Scenario::paper_table1().noise_free();
+//! sc.segments = vec![Segment::speed_to(2.0, 5.0), Segment::turn(2.0, 30.0)];
+//! let out = simulate(&sc, 7).unwrap();
+//! assert_eq!(out.imu.len(), 400);
+//! assert_eq!(out.truth.len(), 401);
+//! // Eq. (4): the odometer reads (1/k) × the speed of Q.
+//! assert!((out.odo.last().unwrap().speed_mps - 5.0 / 1.002).abs() < 1e-12);
+//! let back = Scenario::from_toml_str(&sc.to_toml_string()).unwrap();
+//! assert_eq!(back, sc);
+//! ```
+
+pub mod earth;
+pub mod error;
+pub mod output;
+pub mod scenario;
+mod simulate;
+mod trajectory;
+
+pub use earth::Position;
+pub use error::SimError;
+pub use output::{
+    ImuSample, ManoeuvreKind, ManoeuvreSpan, OdoSample, SimOutput, TruthParams, TruthSample,
+};
+pub use scenario::{
+    AlignmentConfig, AlignmentMode, ImuErrors, InitialState, Location, OdometerConfig, Scenario,
+    Segment,
+};
+pub use simulate::simulate;
+
+#[cfg(test)]
+mod test_support {
+    use nalgebra::Matrix3;
+
+    use crate::Scenario;
+
+    pub fn c_b_a(sc: &Scenario) -> Matrix3<f64> {
+        let [x, y, z] = sc.odometer.mounting_arcmin;
+        *odoins_attitude::MountingAngles::from_arcmin(x, y, z)
+            .c_b_m()
+            .as_matrix()
+    }
+}
+
+#[cfg(test)]
+mod tests;
