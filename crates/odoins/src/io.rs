@@ -8,9 +8,9 @@
 //!   Instead of increments a file may hold rates `gyro_{x,y,z}_radps, acc_{x,y,z}_mps2`
 //!   (instantaneous samples at `t_k`). Columns are found by name, in any order;
 //!   extra columns are ignored. Axes are declared with [`ImuAxes`] (default rfu).
-//! - `odo.csv`: `t_s,speed_mps,dist_m`: speed at `t_k` (for simulated files: the mean over
-//!   `(t_{k−1}, t_k]`) and cumulative distance. A file may give only `speed_mps`, only
-//!   cumulative `dist_m`, or only distance increments `ddist_m` over `(t_{k−1}, t_k]`.
+//! - `odo.csv`: `t_s,speed_mps,dist_m`: speed reading at `t_k` and the distance travelled
+//!   over `(t_{k−1}, t_k]`. A file may give only `speed_mps` (used when present), only
+//!   the increments `dist_m`, or only a cumulative distance `cum_dist_m`.
 //!
 //! # Time-base rule
 //!
@@ -619,19 +619,19 @@ pub fn read_imu(
 }
 
 /// Reads an odometer log: `speed` column (name from [`Columns::speed`]) if present,
-/// else cumulative `dist_m`, else increments `ddist_m`.
+/// else distance increments `dist_m`, else cumulative distance `cum_dist_m`.
 pub fn read_odo(reader: impl Read, path: &str, columns: &Columns) -> Result<OdoLog, IoError> {
     let table = read_table(reader, path)?;
     let expected = format!(
-        "`{}` and one of `{}`, `dist_m`, `ddist_m`",
+        "`{}` and one of `{}`, `dist_m`, `cum_dist_m`",
         columns.time, columns.speed
     );
     let (kind, name) = if table.has(&columns.speed) {
         (OdoKind::Speed, columns.speed.as_str())
     } else if table.has("dist_m") {
-        (OdoKind::Distance, "dist_m")
-    } else if table.has("ddist_m") {
-        (OdoKind::DistanceIncrement, "ddist_m")
+        (OdoKind::DistanceIncrement, "dist_m")
+    } else if table.has("cum_dist_m") {
+        (OdoKind::Distance, "cum_dist_m")
     } else {
         (OdoKind::Speed, columns.speed.as_str())
     };
@@ -825,7 +825,7 @@ pub fn synchronise(imu: &ImuLog, odo: &OdoLog) -> Result<Drive, IoError> {
     let (imu_knots, cum_g, cum_a) = cumulative_imu(imu, dt);
     let imu_start = imu_knots[0];
     let imu_end = *imu_knots.last().expect("at least two rows");
-    let (odo_knots, cum_d) = cumulative_odo(odo);
+    let (odo_knots, cum_d) = cumulative_odo(odo, nominal_interval(&odo.t_s));
     let odo_start = odo_knots[0];
     let odo_end = *odo_knots.last().expect("at least two rows");
     let start = imu_start.max(odo_start);
@@ -982,19 +982,21 @@ fn cumulative_imu(imu: &ImuLog, dt: f64) -> (Vec<f64>, Cum3, Cum3) {
     (knots, g, a)
 }
 
-fn cumulative_odo(odo: &OdoLog) -> (Vec<f64>, Vec<f64>) {
+fn cumulative_odo(odo: &OdoLog, nominal: f64) -> (Vec<f64>, Vec<f64>) {
     let n = odo.t_s.len();
     match odo.kind {
         OdoKind::Distance => (odo.t_s.clone(), odo.value.clone()),
         OdoKind::DistanceIncrement => {
-            // Row k covers (t_{k-1}, t_k]: the first row only tells where the log starts.
-            let mut d = Vec::with_capacity(n);
+            // Row k covers (t_{k-1}, t_k]; the first row's interval is one nominal interval.
+            let mut knots = Vec::with_capacity(n + 1);
+            let mut d = Vec::with_capacity(n + 1);
+            knots.push(odo.t_s[0] - nominal);
             d.push(0.0);
-            for k in 1..n {
-                let p = d[k - 1];
-                d.push(p + odo.value[k]);
+            for k in 0..n {
+                knots.push(odo.t_s[k]);
+                d.push(d[k] + odo.value[k]);
             }
-            (odo.t_s.clone(), d)
+            (knots, d)
         }
         OdoKind::Speed => {
             let mut d = Vec::with_capacity(n);

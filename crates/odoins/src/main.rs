@@ -1,6 +1,12 @@
-//! The `odoins` command-line tool.
+//! The `odoins` command-line tool; everything lives in [`odoins::cli`].
 
-fn main() {
-    eprintln!("odoins: not built yet (the pipeline lands with its own issue)");
-    std::process::exit(1);
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    let code = odoins::cli::run(
+        std::env::args_os(),
+        &mut std::io::stdout(),
+        &mut std::io::stderr(),
+    );
+    ExitCode::from(code)
 }

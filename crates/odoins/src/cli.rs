@@ -1,0 +1,473 @@
+//! The `odoins` command line, as a library function so that it can be tested in-process:
+//! [`run`] takes the arguments and two output streams and returns the exit code
+//! (0 success, 1 the pipeline failed on valid input, 2 bad input or usage).
+
+use std::ffi::OsString;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use clap::{Args, Parser, Subcommand};
+use rayon::prelude::*;
+
+use odoins_sim::{Scenario, SimError};
+
+use crate::io::{self, Columns, ImuAxes, IoError, SensorsFile, TruthRow};
+use crate::montecarlo;
+use crate::pipeline::{self, PipelineError, Settings, Start};
+use crate::table;
+
+/// Exit code: success.
+pub const EXIT_OK: u8 = 0;
+/// Exit code: the pipeline failed on valid input (e.g. a drive without a TYPE1 window).
+pub const EXIT_FAILED: u8 = 1;
+/// Exit code: bad input files, configuration or usage.
+pub const EXIT_BAD_INPUT: u8 = 2;
+
+/// A failure of a command.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum CliError {
+    /// Bad input files.
+    #[error(transparent)]
+    Input(#[from] IoError),
+    /// A bad scenario file.
+    #[error("{path}: {source}")]
+    Scenario {
+        /// The file (or `<embedded default>`).
+        path: String,
+        /// What is wrong.
+        source: SimError,
+    },
+    /// The pipeline failed.
+    #[error(transparent)]
+    Pipeline(#[from] PipelineError),
+    /// The thread pool could not be built.
+    #[error("thread pool: {0}")]
+    ThreadPool(#[from] rayon::ThreadPoolBuildError),
+}
+
+impl CliError {
+    /// The exit code for this failure.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Self::Input(_) | Self::Scenario { .. } => EXIT_BAD_INPUT,
+            Self::Pipeline(PipelineError::Sim(_) | PipelineError::NeedsTruth) => EXIT_BAD_INPUT,
+            Self::Pipeline(_) | Self::ThreadPool(_) => EXIT_FAILED,
+        }
+    }
+}
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "odoins",
+    version,
+    about = "Odometer-aided strapdown INS in-motion alignment (Gao et al. 2018)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Simulate a scenario and run the whole pipeline; prints estimates beside the truth.
+    Run(RunArgs),
+    /// Simulate a scenario and write imu.csv, odo.csv, truth.csv, truth.json,
+    /// scenario.toml and sensors.toml.
+    Simulate(SimulateArgs),
+    /// Run the pipeline on recorded data (reads no truth).
+    Align(AlignArgs),
+    /// Segments, observability metrics and per-state verdicts of recorded data.
+    Observe(ObserveArgs),
+    /// Scenario files.
+    Scenario(ScenarioArgs),
+    /// Seeded runs in parallel: RMS error and mean NEES per state against the filter's σ.
+    Montecarlo(MonteCarloArgs),
+}
+
+#[derive(Args, Debug)]
+struct RunArgs {
+    /// Scenario TOML (default: the embedded paper_table1, self-contained).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Write the JSON report here.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// Noise seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// No table on stdout.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Args, Debug)]
+struct SimulateArgs {
+    /// Scenario TOML (default: the embedded paper_table1).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Noise seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Output directory (created if missing).
+    #[arg(long)]
+    out: PathBuf,
+    /// No summary on stdout.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Args, Debug)]
+struct InputArgs {
+    /// IMU CSV: `t_s` and increments `dtheta_{x,y,z}_rad, dv_{x,y,z}_mps` or rates
+    /// `gyro_{x,y,z}_radps, acc_{x,y,z}_mps2`.
+    #[arg(long)]
+    imu: PathBuf,
+    /// Odometer CSV: `t_s` and `speed_mps` (or `dist_m` increments, or `cum_dist_m`).
+    #[arg(long)]
+    odo: PathBuf,
+    /// Where the IMU's x, y, z axes point: three letters of r/l, f/b, u/d (e.g. frd).
+    #[arg(long, default_value = "rfu")]
+    imu_axes: String,
+    /// Name of the time column in both files.
+    #[arg(long, default_value = "t_s")]
+    time_column: String,
+    /// Name of the odometer speed column.
+    #[arg(long, default_value = "speed_mps")]
+    odo_speed_column: String,
+    /// Sensors TOML: `[location]` lat_deg, lon_deg, height_m; `[noise]` (see README).
+    #[arg(long)]
+    sensors: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
+struct AlignArgs {
+    #[command(flatten)]
+    input: InputArgs,
+    /// Write the JSON report here.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// No table on stdout.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Args, Debug)]
+struct ObserveArgs {
+    #[command(flatten)]
+    input: InputArgs,
+    /// Write the JSON analysis here.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// Print JSON instead of the table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args, Debug)]
+struct ScenarioArgs {
+    /// Print the default scenario TOML (the paper's Table 1 drive).
+    #[arg(long)]
+    print_default: bool,
+}
+
+#[derive(Args, Debug)]
+struct MonteCarloArgs {
+    /// Number of runs (seeds first_seed .. first_seed + runs).
+    #[arg(long, default_value_t = 100)]
+    runs: u64,
+    /// Scenario TOML (default: the embedded paper_table1).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// First seed.
+    #[arg(long, default_value_t = 1)]
+    first_seed: u64,
+    /// Write the JSON summary here.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// No progress bar and no table.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// Runs the command line `args` (including the program name), writing to `out` and `err`.
+pub fn run<I, T>(args: I, out: &mut dyn Write, err: &mut dyn Write) -> u8
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let cli = match Cli::try_parse_from(args) {
+        Ok(c) => c,
+        Err(e) => {
+            let text = e.render().to_string();
+            return if e.use_stderr() {
+                let _ = write!(err, "{text}");
+                EXIT_BAD_INPUT
+            } else {
+                let _ = write!(out, "{text}");
+                EXIT_OK
+            };
+        }
+    };
+    match dispatch(cli.command, out, err) {
+        Ok(()) => EXIT_OK,
+        Err(e) => {
+            let _ = writeln!(err, "odoins: error: {e}");
+            e.exit_code()
+        }
+    }
+}
+
+fn dispatch(cmd: Command, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
+    match cmd {
+        Command::Run(a) => cmd_run(a, out),
+        Command::Simulate(a) => cmd_simulate(a, out),
+        Command::Align(a) => cmd_align(a, out),
+        Command::Observe(a) => cmd_observe(a, out),
+        Command::Scenario(a) => {
+            if a.print_default {
+                let _ = write!(out, "{}", Scenario::PAPER_TABLE1_TOML);
+            } else {
+                let _ = writeln!(err, "odoins scenario: nothing to do (try --print-default)");
+            }
+            Ok(())
+        }
+        Command::Montecarlo(a) => cmd_montecarlo(a, out),
+    }
+}
+
+/// Loads a scenario file, or the embedded default.
+pub fn load_scenario(path: Option<&Path>) -> Result<Scenario, CliError> {
+    match path {
+        None => Ok(Scenario::paper_table1()),
+        Some(p) => {
+            let name = p.display().to_string();
+            let text = std::fs::read_to_string(p).map_err(|source| IoError::File {
+                path: name.clone(),
+                source,
+            })?;
+            Scenario::from_toml_str(&text)
+                .map_err(|source| CliError::Scenario { path: name, source })
+        }
+    }
+}
+
+fn cmd_run(a: RunArgs, out: &mut dyn Write) -> Result<(), CliError> {
+    let sc = load_scenario(a.config.as_deref())?;
+    let (outcome, _) = pipeline::run_scenario(&sc, a.seed)?;
+    if let Some(p) = &a.report {
+        io::write_atomic(p, outcome.report.to_json().as_bytes())?;
+    }
+    if !a.quiet {
+        let _ = write!(out, "{}", table::render(&outcome.report));
+    }
+    Ok(())
+}
+
+fn cmd_simulate(a: SimulateArgs, out: &mut dyn Write) -> Result<(), CliError> {
+    let sc = load_scenario(a.config.as_deref())?;
+    let sim = odoins_sim::simulate(&sc, a.seed).map_err(PipelineError::from)?;
+    write_simulation(&a.out, &sc, &sim)?;
+    if !a.quiet {
+        let _ = writeln!(
+            out,
+            "wrote {} IMU and odometer samples ({} Hz, seed {}) to {}",
+            sim.imu.len(),
+            sim.rate_hz,
+            a.seed,
+            a.out.display()
+        );
+    }
+    Ok(())
+}
+
+/// Writes a simulation's files into `dir` (each atomically).
+pub fn write_simulation(
+    dir: &Path,
+    sc: &Scenario,
+    sim: &odoins_sim::SimOutput,
+) -> Result<(), IoError> {
+    let name = |f: &str| dir.join(f);
+    std::fs::create_dir_all(dir).map_err(|source| IoError::File {
+        path: dir.display().to_string(),
+        source,
+    })?;
+    let drive = pipeline::drive_from_sim(sim);
+    let mut buf = Vec::with_capacity(sim.imu.len() * 140);
+    io::write_imu(
+        &mut buf,
+        "imu.csv",
+        sim.imu.iter().map(|s| s.t_s),
+        &drive.imu,
+    )?;
+    io::write_atomic(&name("imu.csv"), &buf)?;
+    buf.clear();
+    io::write_odo(
+        &mut buf,
+        "odo.csv",
+        sim.odo.iter().map(|o| (o.t_s, o.speed_mps, o.dist_m)),
+    )?;
+    io::write_atomic(&name("odo.csv"), &buf)?;
+    buf.clear();
+    io::write_truth(
+        &mut buf,
+        "truth.csv",
+        sim.truth.iter().map(|t| TruthRow {
+            t_s: t.t_s,
+            lat_deg: t.pos.lat_rad.to_degrees(),
+            lon_deg: t.pos.lon_rad.to_degrees(),
+            height_m: t.pos.height_m,
+            v_enu_mps: t.v_n.to_array(),
+            pitch_deg: t.attitude.pitch_rad.to_degrees(),
+            roll_deg: t.attitude.roll_rad.to_degrees(),
+            heading_deg: t.attitude.heading_deg_0_360(),
+        }),
+    )?;
+    io::write_atomic(&name("truth.csv"), &buf)?;
+    let truth = serde_json::to_string_pretty(&sim.truth_params).expect("plain data serialises");
+    io::write_atomic(&name("truth.json"), truth.as_bytes())?;
+    io::write_atomic(&name("scenario.toml"), sc.to_toml_string().as_bytes())?;
+    let sensors =
+        toml::to_string(&pipeline::sensors_for_scenario(sc)).expect("plain data serialises");
+    let header = "# Data sheet of the simulated sensors (odoins simulate): pass to `odoins align --sensors`.\n";
+    io::write_atomic(
+        &name("sensors.toml"),
+        format!("{header}{sensors}").as_bytes(),
+    )?;
+    Ok(())
+}
+
+/// Reads and synchronises the input files of `align`/`observe`.
+fn read_inputs(a: &InputArgs) -> Result<(io::Drive, Settings, String), CliError> {
+    let axes = ImuAxes::parse(&a.imu_axes)?;
+    let cols = Columns {
+        time: a.time_column.clone(),
+        speed: a.odo_speed_column.clone(),
+    };
+    let (imu_name, odo_name) = (a.imu.display().to_string(), a.odo.display().to_string());
+    let imu = io::read_imu(io::open(&a.imu)?, &imu_name, &cols, axes)?;
+    let odo = io::read_odo(io::open(&a.odo)?, &odo_name, &cols)?;
+    let drive = io::synchronise(&imu, &odo)?;
+    let sensors = match &a.sensors {
+        None => SensorsFile::default(),
+        Some(p) => {
+            let name = p.display().to_string();
+            let text = std::fs::read_to_string(p).map_err(|source| IoError::File {
+                path: name.clone(),
+                source,
+            })?;
+            io::parse_sensors(&text, &name)?
+        }
+    };
+    Ok((
+        drive,
+        Settings::from_sensors(&sensors),
+        format!("{imu_name} + {odo_name}"),
+    ))
+}
+
+fn cmd_align(a: AlignArgs, out: &mut dyn Write) -> Result<(), CliError> {
+    let t0 = std::time::Instant::now();
+    let (drive, settings, source) = read_inputs(&a.input)?;
+    let read_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let mut outcome = pipeline::process(&drive, &settings, Start::SelfContained, "align", &source)?;
+    outcome.report.timings.read_ms = read_ms;
+    outcome.report.timings.total_ms += read_ms;
+    if let Some(p) = &a.report {
+        io::write_atomic(p, outcome.report.to_json().as_bytes())?;
+    }
+    if !a.quiet {
+        let _ = write!(out, "{}", table::render(&outcome.report));
+    }
+    Ok(())
+}
+
+fn cmd_observe(a: ObserveArgs, out: &mut dyn Write) -> Result<(), CliError> {
+    let (drive, settings, source) = read_inputs(&a.input)?;
+    let obs = pipeline::observe(&drive, &settings)?;
+    let json = serde_json::to_string_pretty(&obs.analysis).expect("plain data serialises");
+    if let Some(p) = &a.report {
+        io::write_atomic(p, json.as_bytes())?;
+    }
+    if a.json {
+        let _ = writeln!(out, "{json}");
+    } else {
+        let _ = writeln!(
+            out,
+            "odoins observe: {source}: {} samples at {} Hz",
+            drive.imu.len(),
+            drive.rate_hz
+        );
+        let _ = writeln!(out, "segments:");
+        for s in &obs.segments {
+            let _ = writeln!(
+                out,
+                "  {:6}  {:9.2} s .. {:9.2} s",
+                s.kind, s.start_s, s.end_s
+            );
+        }
+        let _ = writeln!(out, "observability:");
+        for (state, v) in &obs.observability {
+            let _ = writeln!(out, "  {state:12} {:18} {}", v.verdict, v.reason);
+        }
+        let _ = writeln!(out, "indistinguishable [k, αz, αx] (Theorem 1):");
+        for t in &obs.indistinguishable_set {
+            let _ = writeln!(
+                out,
+                "  k = {:.6}, αz = {:.2}′, αx = {:.2}′",
+                t.k, t.alpha_z_arcmin, t.alpha_x_arcmin
+            );
+        }
+    }
+    Ok(())
+}
+
+fn cmd_montecarlo(a: MonteCarloArgs, out: &mut dyn Write) -> Result<(), CliError> {
+    let sc = load_scenario(a.config.as_deref())?;
+    sc.validate().map_err(|source| CliError::Scenario {
+        path: a.config.as_ref().map_or_else(
+            || "<embedded default>".to_owned(),
+            |p| p.display().to_string(),
+        ),
+        source,
+    })?;
+    let mut builder = rayon::ThreadPoolBuilder::new();
+    if let Some(j) = a.jobs {
+        builder = builder.num_threads(j);
+    }
+    let pool = builder.build()?;
+    let bar = if a.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(a.runs)
+    };
+    let t0 = std::time::Instant::now();
+    let seeds: Vec<u64> = (a.first_seed..a.first_seed + a.runs).collect();
+    let results: Vec<Result<crate::report::Report, PipelineError>> = pool.install(|| {
+        seeds
+            .par_iter()
+            .map(|&seed| {
+                let r = pipeline::run_scenario(&sc, seed).map(|(o, _)| o.report);
+                bar.inc(1);
+                r
+            })
+            .collect()
+    });
+    bar.finish_and_clear();
+    let mut reports = Vec::with_capacity(results.len());
+    for r in results {
+        reports.push(r?);
+    }
+    let summary = montecarlo::summarise(&reports, t0.elapsed().as_secs_f64());
+    if let Some(p) = &a.report {
+        let json = serde_json::to_string_pretty(&summary).expect("plain data serialises");
+        io::write_atomic(p, json.as_bytes())?;
+    }
+    if !a.quiet {
+        let _ = write!(out, "{}", montecarlo::render(&summary));
+    }
+    Ok(())
+}

@@ -1,0 +1,296 @@
+//! The JSON report of `odoins run` / `odoins align` (schema `odoins-report/1`, documented
+//! in the README's "CLI and report" section).
+//!
+//! Angles at this edge: attitude in degrees (heading clockwise from north in [0, 360),
+//! pitch nose-up, roll right-side-down, of the IMU body frame), mounting angles in
+//! arcminutes; biases in deg/h and µg; lever arm in metres.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+/// Schema identifier written into every report.
+pub const SCHEMA: &str = "odoins-report/1";
+
+/// Why `αy` is not reported (eq. 7: the odometer forward axis does not depend on it).
+pub const ALPHA_Y_REASON: &str = "unobservable: the odometer measures only along its forward axis, \
+     C_m^b e2 = [-cos ax sin az, cos ax cos az, sin ax] does not depend on alpha_y (eq. 7)";
+
+/// A body-frame vector with optional 1σ.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Axes3 {
+    /// x (right).
+    pub x: f64,
+    /// y (forward).
+    pub y: f64,
+    /// z (up).
+    pub z: f64,
+    /// 1σ of x.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub sigma_x: Option<f64>,
+    /// 1σ of y.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub sigma_y: Option<f64>,
+    /// 1σ of z.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub sigma_z: Option<f64>,
+}
+
+impl Axes3 {
+    /// Without σ.
+    pub fn new(v: [f64; 3]) -> Self {
+        Self {
+            x: v[0],
+            y: v[1],
+            z: v[2],
+            sigma_x: None,
+            sigma_y: None,
+            sigma_z: None,
+        }
+    }
+    /// With σ.
+    pub fn with_sigma(v: [f64; 3], s: [f64; 3]) -> Self {
+        Self {
+            sigma_x: Some(s[0]),
+            sigma_y: Some(s[1]),
+            sigma_z: Some(s[2]),
+            ..Self::new(v)
+        }
+    }
+    /// As an array.
+    pub fn to_array(&self) -> [f64; 3] {
+        [self.x, self.y, self.z]
+    }
+    fn minus(&self, t: &Self) -> Self {
+        Self::new([self.x - t.x, self.y - t.y, self.z - t.z])
+    }
+}
+
+/// Mounting angles (arcmin).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Mounting {
+    /// αx (arcmin).
+    pub alpha_x: f64,
+    /// αz (arcmin).
+    pub alpha_z: f64,
+    /// αy: always null.
+    pub alpha_y: Option<f64>,
+    /// Why αy is null.
+    pub alpha_y_reason: String,
+    /// 1σ of αx (arcmin).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub sigma_alpha_x: Option<f64>,
+    /// 1σ of αz (arcmin).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub sigma_alpha_z: Option<f64>,
+}
+
+/// Attitude of the IMU body frame (deg).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Attitude {
+    /// Pitch, nose-up (deg).
+    pub pitch: f64,
+    /// Roll, right-side-down (deg).
+    pub roll: f64,
+    /// Heading clockwise from north (deg); [0, 360) for estimates and truth,
+    /// (−180, 180] for errors.
+    pub heading: f64,
+    /// 1σ pitch (deg).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub sigma_pitch: Option<f64>,
+    /// 1σ roll (deg).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub sigma_roll: Option<f64>,
+    /// 1σ heading (deg).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub sigma_heading: Option<f64>,
+}
+
+/// The estimated quantities (also the shape of `truth` and `errors`, without σ).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Estimates {
+    /// Odometer scale factor k (eq. 4).
+    pub odometer_scale_k: f64,
+    /// 1σ of k.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub sigma_odometer_scale_k: Option<f64>,
+    /// Mounting angles.
+    pub mounting_arcmin: Mounting,
+    /// Lever arm l^b (m).
+    pub lever_arm_m: Axes3,
+    /// Gyro bias (deg/h).
+    pub gyro_bias_deg_per_h: Axes3,
+    /// Accelerometer bias (µg).
+    pub accel_bias_ug: Axes3,
+    /// Attitude at the end of the drive.
+    pub attitude_deg: Attitude,
+}
+
+impl Estimates {
+    /// `self − truth`, heading wrapped to (−180°, 180°].
+    pub fn minus(&self, truth: &Self) -> Self {
+        let mut dh = (self.attitude_deg.heading - truth.attitude_deg.heading).rem_euclid(360.0);
+        if dh > 180.0 {
+            dh -= 360.0;
+        }
+        Self {
+            odometer_scale_k: self.odometer_scale_k - truth.odometer_scale_k,
+            sigma_odometer_scale_k: None,
+            mounting_arcmin: Mounting {
+                alpha_x: self.mounting_arcmin.alpha_x - truth.mounting_arcmin.alpha_x,
+                alpha_z: self.mounting_arcmin.alpha_z - truth.mounting_arcmin.alpha_z,
+                alpha_y: None,
+                alpha_y_reason: ALPHA_Y_REASON.to_owned(),
+                sigma_alpha_x: None,
+                sigma_alpha_z: None,
+            },
+            lever_arm_m: self.lever_arm_m.minus(&truth.lever_arm_m),
+            gyro_bias_deg_per_h: self.gyro_bias_deg_per_h.minus(&truth.gyro_bias_deg_per_h),
+            accel_bias_ug: self.accel_bias_ug.minus(&truth.accel_bias_ug),
+            attitude_deg: Attitude {
+                pitch: self.attitude_deg.pitch - truth.attitude_deg.pitch,
+                roll: self.attitude_deg.roll - truth.attitude_deg.roll,
+                heading: dh,
+                sigma_pitch: None,
+                sigma_roll: None,
+                sigma_heading: None,
+            },
+        }
+    }
+}
+
+/// The analytic pre-calibration (eqs. 31–33).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PreCal {
+    /// k.
+    pub odometer_scale_k: f64,
+    /// Formal 1σ of k.
+    pub sigma_odometer_scale_k: f64,
+    /// αx (arcmin).
+    pub alpha_x_arcmin: f64,
+    /// Formal 1σ of αx (arcmin).
+    pub sigma_alpha_x_arcmin: f64,
+    /// αz (arcmin).
+    pub alpha_z_arcmin: f64,
+    /// Formal 1σ of αz (arcmin).
+    pub sigma_alpha_z_arcmin: f64,
+    /// TYPE1 windows used.
+    pub windows_used: usize,
+    /// RMS fit residual (m).
+    pub rms_residual_m: f64,
+}
+
+/// One detected segment of the drive.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Segment {
+    /// `TYPE1`, `TYPE2` or `TYPE3` (the paper's Theorem 1), or `none`.
+    #[serde(rename = "type")]
+    pub kind: String,
+    /// Start (s from the start of the drive).
+    pub start_s: f64,
+    /// End (s).
+    pub end_s: f64,
+}
+
+/// A per-state observability verdict.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Verdict {
+    /// E.g. `observable`, `weakly_observable`, `unobservable`.
+    pub verdict: String,
+    /// Why.
+    pub reason: String,
+}
+
+/// One member of the indistinguishable set of `[k αz αx]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Triple {
+    /// Scale factor.
+    pub k: f64,
+    /// αz (arcmin).
+    pub alpha_z_arcmin: f64,
+    /// αx (arcmin).
+    pub alpha_x_arcmin: f64,
+}
+
+/// Wall-clock timings (ms).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Timings {
+    /// Simulation (run only).
+    pub simulate_ms: f64,
+    /// Reading and synchronising the files (align only).
+    pub read_ms: f64,
+    /// Segment detection and observability analysis.
+    pub observe_ms: f64,
+    /// Pre-calibration, coarse alignment and EKF.
+    pub align_ms: f64,
+    /// Everything.
+    pub total_ms: f64,
+}
+
+/// What the pipeline ran on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct InputInfo {
+    /// `simulated (seed N)` or the file names.
+    pub source: String,
+    /// IMU rate (Hz).
+    pub rate_hz: f64,
+    /// IMU samples used.
+    pub samples: usize,
+    /// Duration (s).
+    pub duration_s: f64,
+    /// Whether the IMU was resampled onto a uniform grid.
+    pub imu_resampled: bool,
+    /// Whether the odometer was resampled onto the IMU grid.
+    pub odo_resampled: bool,
+    /// Start mode of the fine alignment.
+    pub start_mode: String,
+}
+
+/// EKF update statistics.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FilterStats {
+    /// Accepted updates.
+    pub accepted_updates: usize,
+    /// Updates rejected by the NIS gate.
+    pub rejected_updates: usize,
+    /// Mean normalised innovation squared of accepted updates (3 if consistent).
+    pub mean_nis: f64,
+}
+
+/// The whole report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    /// [`SCHEMA`].
+    pub schema: String,
+    /// `run` or `align`.
+    pub command: String,
+    /// What was processed.
+    pub input: InputInfo,
+    /// Final estimates with 1σ.
+    pub estimates: Estimates,
+    /// Analytic pre-calibration.
+    pub pre_calibration: PreCal,
+    /// Detected segments.
+    pub segments: Vec<Segment>,
+    /// Verdict per state.
+    pub observability: BTreeMap<String, Verdict>,
+    /// The `[k αz αx]` triples no drive distinguishes (Theorem 1, corrected set).
+    pub indistinguishable_set: Vec<Triple>,
+    /// EKF statistics.
+    pub filter: FilterStats,
+    /// Timings.
+    pub timings: Timings,
+    /// Truth (run only).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub truth: Option<Estimates>,
+    /// Estimate − truth (run only).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub errors: Option<Estimates>,
+}
+
+impl Report {
+    /// Pretty JSON.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("the report holds only serialisable plain data")
+    }
+}
