@@ -33,12 +33,33 @@
 //! ## Simplified model (eqs. 10–11)
 //! [`DynamicsModel::PaperSimplified`] uses `ω_in^n = ω_ie^n` (no transport
 //! rate in the attitude update) and `v̇^n = C_b^n f^b + g^n` (no Coriolis or
-//! transport terms); the position update is unchanged. Predicted effect when
-//! driving east at 20 m/s at 45° N: the dropped Coriolis term
-//! `2 ω_ie sin L v_E ≈ 2.1e-3 m/s²` plus transport `v_E² tan L/(R+h) ≈ 6e-5 m/s²`
-//! make the velocity depart from the full solution by ≈ 2.1e-3 m/s² × t
-//! (measured: not yet),
-//! minutes with odometer updates, not for free navigation.
+//! transport terms); the position update is unchanged.
+//!
+//! Measured effect (`simplified_model_error_is_measured` in
+//! `tests/it/strapdown.rs`): driving east at 20 m/s at 45° N with exact
+//! increments, after 60 s the full model is within 6e-11 m/s and 2e-7 m of the
+//! truth, while the simplified model is off by δv = [0.055, 0.128, −0.128] m/s
+//! (E, N, U) and δp = [1.1, 3.8, −3.8] m. North and up are the dropped Coriolis
+//! and transport terms `(2ω_ie + ω_en) × v` (predicted N 0.1275 m/s); east is
+//! the tilt left by the missing `ω_en` in the attitude update,
+//! `g ω_en,N t²/2` (predicted 0.0553 m/s). The velocity error grows roughly
+//! linearly (plus the quadratic tilt term), so over the paper's 600 s
+//! alignment it would reach metres per second unaided; with odometer updates
+//! it is bounded but enters the filter as unmodelled dynamics.
+//!
+//! ## Verified figures (`cargo test -p odoins-tests -- strapdown:: --nocapture`)
+//! - Stationary, exact increments, 1 h at 100 Hz: position drift ≤ 2.3e-4 m,
+//!   attitude drift ≤ 2.8e-6″, `‖CCᵀ − I‖` ≈ 1e-16.
+//! - Savage coning (α = 0.02 rad, 2 Hz, 100 Hz): drift without the coning term
+//!   6.607e-6 rad/s (theory `Ωα²(ΩT)²/12` = 6.615e-6); with it 2.084e-8 rad/s
+//!   (theory `Ωα²(ΩT)⁴/60` = 2.089e-8).
+//! - Planar sculling (θ0 = 0.01 rad, A = 1 m/s², 2 Hz, 200 Hz, 20 s): velocity
+//!   error 6.6e-5 m/s without the sculling term, 6.7e-8 m/s with it (×990).
+//! - Schuler: period 84.28 min = `2π√((R_M+h)/g)` at the equator to < 0.01 %.
+//!
+//! Not modelled: the second-order velocity rotation term `−(1/12) ω×(ω×f) T²`
+//! (≈ 3e-7 m/s² for 0.13 rad/s rocking across 1 g at 200 Hz), as in the usual
+//! two-sample algorithms.
 
 use nalgebra::Matrix3;
 use odoins_attitude::frame::{B, N};
