@@ -28,9 +28,6 @@ use nalgebra::{Matrix3, Vector3};
 use odoins_attitude::frame::{B, N};
 use odoins_attitude::{Dcm, MountingAngles, NavAttitude, Vec3, skew};
 use odoins_odometer::OdometerModel;
-use odoins_strapdown::earth::{
-    earth_rate_n, meridian_radius_m, transport_rate_n, transverse_radius_m,
-};
 use odoins_strapdown::{
     Geodetic, ImuIncrement, MechanizationConfig, NavState, SampleInterval, Strapdown,
 };
@@ -39,7 +36,7 @@ use serde::{Deserialize, Serialize};
 use crate::coarse::{CoarseAlignment, CoarseConfig, coarse_align};
 use crate::ekf::{
     Covariance, ErrorStateKf, LinearisationPoint, MeasurementMatrix, NX, ProcessNoise, StateVector,
-    idx, transport_rate_jacobian,
+    idx,
 };
 use crate::error::FilterError;
 use crate::precal::{PreCalibration, precalibrate, validate_inputs};
@@ -471,15 +468,9 @@ pub fn fine_align(
             let s = *nav.state();
             let t_int = acc.n as f64 * h;
             // Covariance propagation over the interval.
-            let rm_h = meridian_radius_m(s.pos.lat_rad) + s.pos.height_m;
-            let rn_h = transverse_radius_m(s.pos.lat_rad) + s.pos.height_m;
             let lin = LinearisationPoint {
-                c_b_n: *s.c_b_n.as_matrix(),
-                f_n: acc.f_n * inv_n,
-                v_n: *s.v_n.as_vector(),
-                omega_ie_n: *earth_rate_n(s.pos.lat_rad).as_vector(),
-                omega_en_n: *transport_rate_n(&s.pos, &s.v_n).as_vector(),
-                j_en: transport_rate_jacobian(s.pos.lat_rad, rm_h, rn_h),
+                nav: s,
+                f_b: s.c_b_n.transpose() * Vec3::<N>::from_vector(acc.f_n * inv_n),
             };
             kf.predict(&lin, t_int);
 

@@ -23,7 +23,9 @@
 //! (Lemma 1; `g` in the inertial frame traces a cone, so any two epochs are
 //! non-collinear). The small Coriolis term `ω_ie × ∫ C v` (≈ 7e-4 m/s² at 10 m/s)
 //! needs the attitude itself: it is added in a second pass with the first-pass
-//! solution.
+//! solution, which also dead-reckons the position so that `C_{n(t)}^{n(0)}`
+//! includes the transport rate (see [`coarse_align`]'s passes); a third pass
+//! repeats that with the second solution.
 //!
 //! ## Accuracy
 //! The level axes are limited by the accelerometer bias, `≈ b_a / g` (0.34′ for
@@ -34,7 +36,7 @@
 use nalgebra::{Matrix3, Vector3};
 use odoins_attitude::frame::{B, B0, N, N0};
 use odoins_attitude::{Dcm, NavAttitude, Vec3, VectorPair, rotation_vector_to_matrix, wahba};
-use odoins_strapdown::earth::{earth_rate_n, gravity_n};
+use odoins_strapdown::earth::{earth_rate_n, gravity_n, position_rates, transport_rate_n};
 use odoins_strapdown::{Geodetic, ImuIncrement, SampleInterval};
 use serde::{Deserialize, Serialize};
 
@@ -71,10 +73,138 @@ pub struct CoarseConfig {
     pub min_epoch_time_s: f64,
 }
 
-/// `exp([ω_ie^n ×] t)` applied in closed form: `C_{n(t)}^{n(0)}`.
-fn c_n_n0(omega_ie_n: &Vector3<f64>, t: f64) -> Matrix3<f64> {
-    rotation_vector_to_matrix(&(omega_ie_n * t))
+fn epoch_ok(imu: &[ImuIncrement], i: usize, h: f64, cfg: &CoarseConfig) -> bool {
+    let t = (i + 1) as f64 * h;
+    let rate = imu[i].dtheta_b.norm() / h;
+    let next_rate = imu.get(i + 1).map_or(0.0, |m| m.dtheta_b.norm() / h);
+    (i + 1) % cfg.epoch_every_samples == 0
+        && t >= cfg.min_epoch_time_s
+        && rate < MAX_EPOCH_RATE_RADPS
+        && next_rate < MAX_EPOCH_RATE_RADPS
 }
+
+fn count_epochs(imu: &[ImuIncrement], h: f64, end: usize, cfg: &CoarseConfig) -> usize {
+    (0..end).filter(|&i| epoch_ok(imu, i, h, cfg)).count()
+}
+
+/// One pass over the data and one Wahba solution. Without a prior attitude
+/// the n frame is taken as fixed on the Earth (`ω_in = ω_ie`, no Coriolis
+/// term); with one (`c_n0_b0` = the previous pass's `C_{n(0)}^{b(0)}`) the
+/// trajectory is dead-reckoned from the odometer, `v^n = C_b^n v^b`, so that
+/// `C_{n(t)}^{n(0)}` includes the transport rate and gravity and Earth rate follow
+/// the position. That matters for heading: over the 600 s drive the plumb line
+/// turns by ~1.5e-4 rad with the position while Earth rotation turns it by
+/// only ~0.03 rad, so ignoring it costs ~5e-3 rad (~17′) of heading.
+#[allow(clippy::too_many_arguments)]
+fn solve_pass(
+    imu: &[ImuIncrement],
+    odo_speed_mps: &[f64],
+    h: f64,
+    end: usize,
+    k: f64,
+    u: &Vector3<f64>,
+    cfg: &CoarseConfig,
+    c_n0_b0: Option<&Matrix3<f64>>,
+) -> Result<Matrix3<f64>, FilterError> {
+    let mut pairs: Vec<VectorPair<N0, B0>> = Vec::with_capacity(end / cfg.epoch_every_samples + 1);
+    // A(t) = ∫ C_b^{b0} dτ: how a constant accelerometer bias enters V.
+    let mut a_int: Vec<Matrix3<f64>> = Vec::with_capacity(end / cfg.epoch_every_samples + 1);
+    let mut a_acc = Matrix3::<f64>::zeros();
+    let mut c_b_b0 = Matrix3::<f64>::identity();
+    let mut c_n_n0 = Matrix3::<f64>::identity();
+    let mut pos = cfg.location;
+    let mut int_f = Vector3::zeros();
+    // ∫ C_n^{n0} (ω_ie^n × v^n − g^n) dτ, the right-hand side in n(0).
+    let mut int_rhs = Vector3::zeros();
+    let v_b_0 = u * (k * odo_speed_mps[0]);
+    let mut prev_dtheta = Vector3::zeros();
+    let c_b0_n0 = c_n0_b0.map(|c| c.transpose());
+    for i in 0..end {
+        let dth = *imu[i].dtheta_b.as_vector();
+        let dv = *imu[i].dv_b.as_vector();
+        // Rotation (½ Δθ×Δv) compensation of the velocity increment.
+        int_f += c_b_b0 * (dv + 0.5 * dth.cross(&dv));
+        a_acc += c_b_b0 * h;
+        let omega_ie_n = *earth_rate_n(pos.lat_rad).as_vector();
+        let g_n = *gravity_n(&pos).as_vector();
+        // Navigation-frame quantities at the interval start (first order is ample
+        // for rates of 1e-5 rad/s over 10 ms).
+        let (v_n, omega_in_n) = match c_b0_n0 {
+            Some(c_b0_n0) => {
+                let c_b_n = c_n_n0.transpose() * c_b0_n0 * c_b_b0;
+                let v_n = Vec3::<N>::from_vector(c_b_n * (u * (k * odo_speed_mps[i])));
+                let omega_en_n = *transport_rate_n(&pos, &v_n).as_vector();
+                (Some(v_n), omega_ie_n + omega_en_n)
+            }
+            None => (None, omega_ie_n),
+        };
+        let cor_n = v_n.map_or(Vector3::zeros(), |v| omega_ie_n.cross(v.as_vector()));
+        // Mid-interval C_n^{n0} for the integral.
+        let c_mid = c_n_n0 * rotation_vector_to_matrix(&(omega_in_n * (0.5 * h)));
+        int_rhs += c_mid * (cor_n - g_n) * h;
+        c_n_n0 *= rotation_vector_to_matrix(&(omega_in_n * h));
+        if let Some(v) = v_n {
+            let rates = position_rates(&pos, &v);
+            pos.lat_rad += rates[0] * h;
+            pos.lon_rad += rates[1] * h;
+            pos.height_m += rates[2] * h;
+        }
+        let coning = prev_dtheta.cross(&dth) / 12.0;
+        c_b_b0 *= rotation_vector_to_matrix(&(dth + coning));
+        prev_dtheta = dth;
+        if epoch_ok(imu, i, h, cfg) {
+            let t = (i + 1) as f64 * h;
+            // Odometer speed at the epoch: mean of the two adjacent intervals.
+            let y_next = odo_speed_mps
+                .get(i + 1)
+                .copied()
+                .unwrap_or(odo_speed_mps[i]);
+            let y_now = 0.5 * (odo_speed_mps[i] + y_next);
+            let v_t_b0 = c_b_b0 * (u * (k * y_now));
+            pairs.push(VectorPair {
+                from: Vec3::<N0>::from_vector(int_rhs),
+                to: Vec3::<B0>::from_vector(int_f - (v_t_b0 - v_b_0)),
+                // |V| grows ∝ t: equalise the epochs.
+                weight: 1.0 / (t * t),
+            });
+            a_int.push(a_acc);
+        }
+    }
+    // V = C G + A b_a: alternate Wahba for C with linear least squares for b_a.
+    // A horizontal bias grows linearly in V where the Earth-rotation part of G
+    // grows quadratically, so left in it would bias heading by
+    // ≈ 2 b_a / (g ω_ie cos L T) (~20′ for 100 µg over 600 s); fitted, it only
+    // trades against tilt (b_a/g), the classical level-bias ambiguity.
+    let n_pairs = pairs.len();
+    let err = |source| FilterError::CoarseAlignment {
+        epochs: n_pairs,
+        source,
+    };
+    let raw: Vec<Vector3<f64>> = pairs.iter().map(|p| *p.to.as_vector()).collect();
+    let mut c = wahba(&pairs).map_err(err)?.into_matrix();
+    let mut normal = Matrix3::<f64>::zeros();
+    for (p, a) in pairs.iter().zip(&a_int) {
+        normal += p.weight * a.transpose() * a;
+    }
+    let Some(normal_inv) = normal.try_inverse() else {
+        return Ok(c);
+    };
+    for _ in 0..COARSE_BIAS_ITERATIONS {
+        let mut rhs = Vector3::zeros();
+        for ((p, a), v) in pairs.iter().zip(&a_int).zip(&raw) {
+            rhs += p.weight * a.transpose() * (v - c * p.from.as_vector());
+        }
+        let b_a = normal_inv * rhs;
+        for ((p, a), v) in pairs.iter_mut().zip(&a_int).zip(&raw) {
+            p.to = Vec3::from_vector(v - a * b_a);
+        }
+        c = wahba(&pairs).map_err(err)?.into_matrix();
+    }
+    Ok(c)
+}
+
+/// Alternations of the Wahba / accelerometer-bias fit.
+const COARSE_BIAS_ITERATIONS: usize = 20;
 
 /// Coarse alignment from the start of the data.
 ///
@@ -104,94 +234,19 @@ pub fn coarse_align(
         });
     }
     let h = dt.seconds();
-    let omega_ie_n = *earth_rate_n(cfg.location.lat_rad).as_vector();
-    let g_n = *gravity_n(&cfg.location).as_vector();
     let u = *u_b.as_vector();
-
-    // Pass over the data: V, G = ∫ C_n^{n0} g, X = ∫ C_b^{b0} v^b (b0-frame, for Coriolis).
-    struct Epoch {
-        v_b0: Vector3<f64>,
-        g_n0: Vector3<f64>,
-        x_b0: Vector3<f64>,
-        t: f64,
-    }
-    let mut epochs: Vec<Epoch> = Vec::with_capacity(end / cfg.epoch_every_samples + 1);
-    let mut c_b_b0 = Matrix3::<f64>::identity();
-    let mut int_f = Vector3::zeros();
-    let mut int_g = Vector3::zeros();
-    let mut int_x = Vector3::zeros();
-    // v^b(0): mean of the first interval's odometer reading (the initial epoch's best guess).
-    let v_b_0 = u * (k * odo_speed_mps[0]);
-    let mut v_prev_b0 = v_b_0;
-    let mut prev_dtheta = Vector3::zeros();
-    for i in 0..end {
-        let dth = *imu[i].dtheta_b.as_vector();
-        let dv = *imu[i].dv_b.as_vector();
-        // Rotation (½ Δθ×Δv) compensation of the velocity increment, then the
-        // attitude with a two-sample coning term.
-        int_f += c_b_b0 * (dv + 0.5 * dth.cross(&dv));
-        let t_mid = (i as f64 + 0.5) * h;
-        int_g += c_n_n0(&omega_ie_n, t_mid) * g_n * h;
-        let coning = prev_dtheta.cross(&dth) / 12.0;
-        c_b_b0 *= rotation_vector_to_matrix(&(dth + coning));
-        prev_dtheta = dth;
-        let v_now_b0 = c_b_b0 * (u * (k * odo_speed_mps[i]));
-        int_x += 0.5 * (v_prev_b0 + v_now_b0) * h;
-        v_prev_b0 = v_now_b0;
-        let t = (i + 1) as f64 * h;
-        if (i + 1) % cfg.epoch_every_samples == 0 && t >= cfg.min_epoch_time_s {
-            let rate = dth.norm() / h;
-            let next_rate = imu.get(i + 1).map_or(0.0, |m| m.dtheta_b.norm() / h);
-            if rate < MAX_EPOCH_RATE_RADPS && next_rate < MAX_EPOCH_RATE_RADPS {
-                // Odometer speed at the epoch: mean of the two adjacent intervals.
-                let y_now = 0.5
-                    * (odo_speed_mps[i]
-                        + odo_speed_mps
-                            .get(i + 1)
-                            .copied()
-                            .unwrap_or(odo_speed_mps[i]));
-                let v_t_b0 = c_b_b0 * (u * (k * y_now));
-                epochs.push(Epoch {
-                    v_b0: int_f - (v_t_b0 - v_b_0),
-                    g_n0: int_g,
-                    x_b0: int_x,
-                    t,
-                });
-            }
-        }
-    }
-    let solve = |c_prev: Option<&Matrix3<f64>>| -> Result<Matrix3<f64>, FilterError> {
-        let pairs: Vec<VectorPair<N0, B0>> = epochs
-            .iter()
-            .map(|ep| {
-                // Model: V = C_{n0}^{b0} (−G) + (C_{n0}^{b0} ω_ie) × X.
-                let cor = match c_prev {
-                    Some(c) => (c * omega_ie_n).cross(&ep.x_b0),
-                    None => Vector3::zeros(),
-                };
-                VectorPair {
-                    from: Vec3::<N0>::from_vector(-ep.g_n0),
-                    to: Vec3::<B0>::from_vector(ep.v_b0 - cor),
-                    weight: 1.0 / (ep.t * ep.t),
-                }
-            })
-            .collect();
-        wahba(&pairs)
-            .map(|c| c.into_matrix())
-            .map_err(|source| FilterError::CoarseAlignment {
-                epochs: pairs.len(),
-                source,
-            })
+    let c1 = solve_pass(imu, odo_speed_mps, h, end, k, &u, cfg, None)?;
+    let c2 = solve_pass(imu, odo_speed_mps, h, end, k, &u, cfg, Some(&c1))?;
+    let (c3, epochs_used) = {
+        let c = solve_pass(imu, odo_speed_mps, h, end, k, &u, cfg, Some(&c2))?;
+        (c, count_epochs(imu, h, end, cfg))
     };
-    let c1 = solve(None)?;
-    let c2 = solve(Some(&c1))?;
-    let c3 = solve(Some(&c2))?;
     // C_{n(0)}^{b(0)} = C_n^b(0): transpose for C_b^n(0).
     let c_b_n0: Dcm<B, N> = Dcm::from_matrix_orthonormalized(c3.transpose());
     Ok(CoarseAlignment {
         c_b_n0,
         attitude0: NavAttitude::from_dcm(&c_b_n0),
-        epochs_used: epochs.len(),
+        epochs_used,
         duration_s: end as f64 * h,
     })
 }

@@ -22,8 +22,10 @@
 //! walks may be configured), where `J_en = ∂ω_en^n/∂v^n`
 //! (`ω_en^n = [−v_N/(R_M+h), v_E/(R_N+h), v_E tan L/(R_N+h)]`). The sign of
 //! `C_b^n δb_g` follows from `C̃ = exp(−[δb_g t×])` for a body at rest in a
-//! non-rotating frame, i.e. `φ = δb_g t`. Each block is checked against finite
-//! differences of the true dynamics in the tests.
+//! non-rotating frame, i.e. `φ = δb_g t`. The blocks are taken from
+//! `odoins_strapdown::f_matrix`, whose every block is checked against finite
+//! differences of the true dynamics there; this crate's tests check the sign
+//! conversion of the bias columns against a mechanization run.
 //!
 //! ## Discretisation
 //! `Φ = I + F T + (F T)²/2` over the covariance step `T`, with `F` evaluated at
@@ -39,7 +41,9 @@
 use core::ops::Range;
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
-use odoins_attitude::skew;
+use odoins_attitude::Vec3;
+use odoins_attitude::frame::B;
+use odoins_strapdown::{DynamicsModel, NavState};
 
 /// Named index ranges of the error state.
 pub mod idx {
@@ -87,50 +91,31 @@ fn set3(m: &mut Covariance, r: Range<usize>, c: Range<usize>, b: &Matrix3<f64>) 
 /// The point the error dynamics are linearised about.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LinearisationPoint {
-    /// `C_b^n` (raw matrix).
-    pub c_b_n: Matrix3<f64>,
-    /// Specific force resolved in n, `f^n = C_b^n f^b` (m/s²).
-    pub f_n: Vector3<f64>,
-    /// Velocity `v^n` (m/s).
-    pub v_n: Vector3<f64>,
-    /// Earth rate `ω_ie^n` (rad/s).
-    pub omega_ie_n: Vector3<f64>,
-    /// Transport rate `ω_en^n` (rad/s).
-    pub omega_en_n: Vector3<f64>,
-    /// `J_en = ∂ω_en^n/∂v^n` (1/m).
-    pub j_en: Matrix3<f64>,
+    /// Navigation state (attitude, velocity, position).
+    pub nav: NavState,
+    /// Specific force in the body frame, mean over the step (m/s²).
+    pub f_b: Vec3<B>,
 }
 
-/// `J_en = ∂ω_en^n/∂v^n` at latitude `lat_rad` with radii `r_m + h`, `r_n + h`.
-pub fn transport_rate_jacobian(lat_rad: f64, rm_h: f64, rn_h: f64) -> Matrix3<f64> {
-    Matrix3::new(
-        0.0,
-        -1.0 / rm_h,
-        0.0,
-        1.0 / rn_h,
-        0.0,
-        0.0,
-        lat_rad.tan() / rn_h,
-        0.0,
-        0.0,
-    )
-}
-
-/// Continuous-time error dynamics matrix `F` (see the module doc).
+/// Continuous-time error dynamics matrix `F` (see the module doc): the
+/// attitude and velocity blocks of the mechanization's own error model,
+/// [`odoins_strapdown::f_matrix`] (full dynamics), with the bias columns
+/// negated because here the bias states are *estimate − truth* while the
+/// strapdown model's `b` is the residual bias the mechanization does not know.
+/// The position columns are dropped (position is not a state here).
 pub fn f_matrix(p: &LinearisationPoint) -> Covariance {
+    use odoins_strapdown::idx as s;
+    let fs = odoins_strapdown::f_matrix(&p.nav, &p.f_b, DynamicsModel::Full);
+    let block = |r: Range<usize>, c: Range<usize>| -> Matrix3<f64> {
+        fs.fixed_view::<3, 3>(r.start, c.start).into_owned()
+    };
     let mut f = Covariance::zeros();
-    let omega_in = p.omega_ie_n + p.omega_en_n;
-    set3(&mut f, idx::ATT, idx::ATT, &(-skew(&omega_in)));
-    set3(&mut f, idx::ATT, idx::VEL, &p.j_en);
-    set3(&mut f, idx::ATT, idx::BG, &p.c_b_n);
-    set3(&mut f, idx::VEL, idx::ATT, &skew(&p.f_n));
-    set3(
-        &mut f,
-        idx::VEL,
-        idx::VEL,
-        &(-skew(&(2.0 * p.omega_ie_n + p.omega_en_n)) + skew(&p.v_n) * p.j_en),
-    );
-    set3(&mut f, idx::VEL, idx::BA, &(-p.c_b_n));
+    set3(&mut f, idx::ATT, idx::ATT, &block(s::ATT, s::ATT));
+    set3(&mut f, idx::ATT, idx::VEL, &block(s::ATT, s::VEL));
+    set3(&mut f, idx::ATT, idx::BG, &(-block(s::ATT, s::BG)));
+    set3(&mut f, idx::VEL, idx::ATT, &block(s::VEL, s::ATT));
+    set3(&mut f, idx::VEL, idx::VEL, &block(s::VEL, s::VEL));
+    set3(&mut f, idx::VEL, idx::BA, &(-block(s::VEL, s::BA)));
     f
 }
 
