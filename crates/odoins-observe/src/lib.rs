@@ -1,4 +1,62 @@
 //! # odoins-observe
 //!
-//! Part of the odoins workspace. This crate is an empty skeleton: its content
-//! lands with its own issue, and until then it offers nothing.
+//! The paper's Section 3 as a tool: a **global, segment-based observability
+//! analysis** of odometer-aided strapdown INS alignment along a planned or
+//! recorded drive, from sensor data only (IMU increments and odometer speed),
+//! with a classical local cross-check.
+//!
+//! - [`detect`]: TYPE1 (constant attitude, `ḟ^b ≠ 0`), TYPE2 (constant-attitude
+//!   segments, each an `α = k C_m^b ẏ − f^b`), TYPE3 (attitude manoeuvres,
+//!   `ω_nb^b ≠ 0`) segments (Theorem 1), thresholds from the noise levels.
+//! - [`metrics`]: remark 3's linear-independence metrics, singular values by
+//!   faer: `ḟ^b` for `k, αx, αz` (eqs. 22–23), the inertial gravity direction
+//!   for `C_n^b(0)` (eq. 29), angular accelerations for `l^b` (eq. 30), `α`
+//!   for `b_a` (eq. 25), the level-channel projection for `b_g` (eq. 10).
+//! - [`verdict`]: per-state verdicts (observable / up to the indistinguishable
+//!   set / weakly observable / unobservable) with reasons and remedies.
+//! - [`pwcs`]: the stacked piece-wise constant observability matrix of the
+//!   linearised error model (`odoins_strapdown::f_matrix` + the odometer
+//!   Jacobians) and its SVD; disagreements with the global verdict are
+//!   reported, not hidden.
+//!
+//! ```
+//! use odoins_attitude::{MountingAngles, Vec3, frame::B};
+//! use odoins_observe::{ObserveConfig, SensorNoise, StatePrior, analyse, SegmentKind};
+//! use odoins_odometer::OdometerModel;
+//! use odoins_strapdown::{Geodetic, ImuIncrement, SampleInterval, earth::*};
+//!
+//! // 40 s standing still, level, facing north: only constant-attitude data.
+//! let pos = Geodetic::from_degrees(45.75, 126.63, 150.0);
+//! let dt = SampleInterval::from_hz(100.0).expect("positive rate");
+//! let inc = ImuIncrement::from_rates(
+//!     Vec3::<B>::from_vector(earth_rate_n(pos.lat_rad).into_vector()),
+//!     Vec3::<B>::from_vector(-gravity_n(&pos).into_vector()),
+//!     dt,
+//! );
+//! let imu = vec![inc; 4000];
+//! let odo = vec![0.0; 4000];
+//! let nominal = OdometerModel { k: 1.0, mounting: MountingAngles::new(0.0, 0.0, 0.0), lever_arm_b: Vec3::zeros() };
+//! let noise = SensorNoise::from_datasheet(0.001, 10.0, 0.02, 0.01, 0.1);
+//! let cfg = ObserveConfig::new(pos, noise, nominal, StatePrior::paper_table1());
+//! let report = analyse(&imu, &odo, dt, &cfg).expect("valid input");
+//! assert_eq!(report.segments_of(SegmentKind::Type3).count(), 0);
+//! assert!(!report.verdict("l_x").expect("reported").observability.is_observable());
+//! assert!(!report.verdict("k").expect("reported").observability.is_observable());
+//! ```
+
+pub mod analyse;
+pub mod config;
+pub mod detect;
+pub mod error;
+pub mod metrics;
+pub mod pwcs;
+mod signals;
+pub mod verdict;
+
+pub use analyse::{ObservabilityReport, analyse, detect_segments};
+pub use config::{ObserveConfig, SensorNoise, StatePrior};
+pub use detect::{Segment, SegmentKind, Thresholds};
+pub use error::ObserveError;
+pub use metrics::{GroupMetric, StateGroup};
+pub use pwcs::{LocalCheck, STATE_NAMES};
+pub use verdict::{Observability, Verdict};

@@ -1,0 +1,43 @@
+//! Errors of this crate.
+
+/// What can go wrong in an observability analysis.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ObserveError {
+    /// The odometer series must have one mean speed per IMU interval.
+    #[error("{imu} IMU increments but {odo} odometer speeds: need one speed per IMU interval")]
+    LengthMismatch {
+        /// Number of IMU increments.
+        imu: usize,
+        /// Number of odometer speeds.
+        odo: usize,
+    },
+    /// Too few samples for the smoothing window.
+    #[error("{samples} samples is too short: need at least {needed}")]
+    TooShort {
+        /// Samples given.
+        samples: usize,
+        /// Samples needed.
+        needed: usize,
+    },
+    /// A sensor sample is NaN or infinite.
+    #[error("sample {index} has a non-finite value")]
+    NonFinite {
+        /// Index of the offending sample.
+        index: usize,
+    },
+    /// A configuration value is out of range.
+    #[error("configuration field `{field}` = {value} is out of range")]
+    InvalidConfig {
+        /// The field's name.
+        field: &'static str,
+        /// The rejected value.
+        value: f64,
+    },
+    /// A singular value decomposition did not converge.
+    #[error("SVD of the {what} matrix did not converge")]
+    Svd {
+        /// Which matrix.
+        what: &'static str,
+    },
+}
