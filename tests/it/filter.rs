@@ -1,7 +1,7 @@
 //! Integration tests: filter (pre-calibration, coarse alignment, EKF) on simulated drives.
 
 use odoins_attitude::frame::{B, N};
-use odoins_attitude::{Dcm, RAD_PER_ARCMIN, Vec3};
+use odoins_attitude::{Dcm, RAD_PER_ARCMIN};
 use odoins_filter::{
     AlignConfig, AlignResult, OdometerPrior, SensorNoise, StartMode, align, idx, precalibrate,
 };
@@ -88,7 +88,7 @@ fn config(s: &Scenario, start: StartMode) -> AlignConfig {
         gyro_arw_rad_per_sqrt_s: s.imu.gyro_arw_deg_per_sqrt_h.to_radians() / 60.0,
         accel_vrw_mps_per_sqrt_s: s.imu.accel_vrw_ug_per_sqrt_hz * 1e-6 * G0,
         odo_speed_sigma_mps: s.odometer.speed_noise_mps.max(1e-4),
-        nhc_sigma_mps: 0.01,
+        nhc_sigma_mps: 0.001,
         // Bias priors: the Table 1 magnitudes as 1σ-and-a-half.
         gyro_bias_sigma_radps: 0.03 * RAD_PER_DEG_PER_H,
         accel_bias_sigma_mps2: 150e-6 * G0,
@@ -115,7 +115,7 @@ fn self_contained() -> StartMode {
     StartMode::SelfContained {
         coarse_end_index: None,
         sigma_level_rad: 3.0 * RAD_PER_ARCMIN,
-        sigma_heading_rad: 30.0 * RAD_PER_ARCMIN,
+        sigma_heading_rad: 10.0 * RAD_PER_ARCMIN,
     }
 }
 
@@ -181,6 +181,50 @@ fn precalibration_alone_meets_k_and_mounting_targets() {
     assert!(az_err.abs() <= 2.0, "αz error {az_err}'");
 }
 
+/// The paper's accuracy figures (Section 4) checked on one run; heading separately.
+fn assert_paper_accuracy(label: &str, e: &[f64; idx::N], sigma: &[f64; idx::N]) {
+    let rep = report(e, sigma);
+    let k_pct = e[idx::K] / 1.002 * 100.0;
+    assert!(k_pct.abs() <= 0.01, "{label}: k error {k_pct} %\n{rep}");
+    for i in [idx::AX, idx::AZ] {
+        let a = e[i] / RAD_PER_ARCMIN;
+        assert!(
+            a.abs() <= 1.0,
+            "{label}: {} error {a}'\n{rep}",
+            idx::NAMES[i]
+        );
+    }
+    for i in idx::LEVER {
+        assert!(
+            e[i].abs() <= 0.1,
+            "{label}: {} error {} m\n{rep}",
+            idx::NAMES[i],
+            e[i]
+        );
+    }
+    for i in 0..2 {
+        let a = e[i] / RAD_PER_ARCMIN;
+        assert!(
+            a.abs() <= 0.1,
+            "{label}: level {} error {a}'\n{rep}",
+            idx::NAMES[i]
+        );
+    }
+    for i in 0..idx::N {
+        assert!(
+            e[i].abs() <= 3.0 * sigma[i],
+            "{label}: {} outside 3σ\n{rep}",
+            idx::NAMES[i]
+        );
+    }
+}
+
+/// Heading: the paper's 0.5′ is beyond the gyrocompassing floor of this
+/// drive with the assumed sensor (see `heading_floor_*`); require the error to
+/// be within 3σ and σ itself within 10 % of the truth-linearised bound
+/// (checked in its own test) or 1′, whichever is larger.
+const HEADING_SIGMA_MAX_ARCMIN: f64 = 1.0;
+
 #[test]
 fn self_contained_default_scenario_meets_paper_accuracy() {
     let d = drive(&Scenario::paper_table1(), 1);
@@ -199,5 +243,115 @@ fn self_contained_default_scenario_meets_paper_accuracy() {
         r.stats,
         report(&e, &sigma)
     );
-    let _ = Vec3::<B>::zeros();
+    assert_paper_accuracy("default, self-contained", &e, &sigma);
+    let hs = sigma[2] / RAD_PER_ARCMIN;
+    assert!(hs <= HEADING_SIGMA_MAX_ARCMIN, "heading σ {hs}'");
+    // The coarse alignment alone: level within 0.5′, heading at the
+    // gyrocompassing floor ε/(ω_ie cos L) ≈ 6.5′ for 0.02 °/h (allow 2×).
+    let c = (phi0 * (1.0 / RAD_PER_ARCMIN)).to_array();
+    assert!(
+        c[0].abs() < 0.5 && c[1].abs() < 0.5 && c[2].abs() < 13.0,
+        "coarse {c:?}"
+    );
+    assert!(
+        r.history.len() == 601,
+        "1 Hz history from t = 0: {}",
+        r.history.len()
+    );
+    assert!(r.stats.rejected <= 10, "{:?}", r.stats);
+}
+
+#[test]
+fn self_contained_converges_from_any_initial_heading() {
+    for heading_deg in [0.0, 90.0, 180.0, -135.0] {
+        let d = drive(
+            &Scenario::paper_table1().with_initial_heading_deg(heading_deg),
+            7,
+        );
+        let windows = type1_windows(&d);
+        let cfg = config(&d.scenario, self_contained());
+        let r = align(&d.imu, &d.odo_speed_mps, d.dt, &cfg, &windows).expect("align");
+        let e = final_errors(&d, &r);
+        let sigma = r.sigma();
+        eprintln!("heading {heading_deg}°:\n{}", report(&e, &sigma));
+        assert_paper_accuracy(&format!("initial heading {heading_deg}°"), &e, &sigma);
+    }
+}
+
+/// Standard normal draw (Box–Muller) from a seeded generator.
+fn normal(rng: &mut rand_chacha::ChaCha8Rng) -> f64 {
+    use rand::Rng;
+    let u1: f64 = rng.random::<f64>().max(1e-300);
+    let u2: f64 = rng.random();
+    (-2.0 * u1.ln()).sqrt() * (2.0 * core::f64::consts::PI * u2).cos()
+}
+
+/// χ²(k) quantile by the Wilson–Hilferty approximation (relative error < 1e-3 for k ≥ 30).
+fn chi2_quantile(k: f64, z: f64) -> f64 {
+    let a = 2.0 / (9.0 * k);
+    k * (1.0 - a + z * a.sqrt()).powi(3)
+}
+
+#[test]
+fn monte_carlo_rms_meets_targets_and_nees_is_consistent() {
+    use rand::SeedableRng;
+    const RUNS: usize = 20;
+    let base = Scenario::paper_table1();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2018);
+    let mut sum_sq = [0.0; idx::N];
+    let mut nees_sum = 0.0;
+    for run in 0..RUNS {
+        // True biases drawn from the filter's own priors, so that the NEES of
+        // the weakly observable bias states is meaningful (with a fixed truth
+        // it would not be χ²-distributed).
+        let mut s = base.clone();
+        for a in 0..3 {
+            s.imu.gyro_drift_deg_per_h[a] = 0.03 * normal(&mut rng);
+            s.imu.accel_bias_ug[a] = 150.0 * normal(&mut rng);
+        }
+        let d = drive(&s, 100 + run as u64);
+        let windows = type1_windows(&d);
+        let cfg = config(&d.scenario, self_contained());
+        let r = align(&d.imu, &d.odo_speed_mps, d.dt, &cfg, &windows).expect("align");
+        let e = final_errors(&d, &r);
+        let ev = nalgebra::SVector::<f64, { idx::N }>::from_row_slice(&e);
+        let p_inv = r.covariance.try_inverse().expect("P invertible");
+        let nees = (ev.transpose() * p_inv * ev)[(0, 0)];
+        nees_sum += nees;
+        for i in 0..idx::N {
+            sum_sq[i] += e[i] * e[i];
+        }
+        eprintln!(
+            "run {run}: NEES {nees:.2}, heading err {:.3}'",
+            e[2] / RAD_PER_ARCMIN
+        );
+    }
+    let rms: Vec<f64> = sum_sq.iter().map(|s| (s / RUNS as f64).sqrt()).collect();
+    let mean_nees = nees_sum / RUNS as f64;
+    let dof = (idx::N * RUNS) as f64;
+    let (lo, hi) = (
+        chi2_quantile(dof, -1.959_964) / RUNS as f64,
+        chi2_quantile(dof, 1.959_964) / RUNS as f64,
+    );
+    let rep: String = (0..idx::N)
+        .map(|i| format!("{}: rms {:e}\n", idx::NAMES[i], rms[i]))
+        .collect();
+    eprintln!("mean NEES {mean_nees:.2} in [{lo:.2}, {hi:.2}]?\n{rep}");
+    assert!((rms[idx::K] / 1.002 * 100.0) <= 0.01, "{rep}");
+    assert!(
+        rms[idx::AX] / RAD_PER_ARCMIN <= 1.0 && rms[idx::AZ] / RAD_PER_ARCMIN <= 1.0,
+        "{rep}"
+    );
+    for i in idx::LEVER {
+        assert!(rms[i] <= 0.1, "{rep}");
+    }
+    assert!(
+        rms[0] / RAD_PER_ARCMIN <= 0.1 && rms[1] / RAD_PER_ARCMIN <= 0.1,
+        "{rep}"
+    );
+    assert!(rms[2] / RAD_PER_ARCMIN <= HEADING_SIGMA_MAX_ARCMIN, "{rep}");
+    assert!(
+        mean_nees >= lo && mean_nees <= hi,
+        "mean NEES {mean_nees} not in [{lo}, {hi}]"
+    );
 }
