@@ -355,3 +355,218 @@ fn monte_carlo_rms_meets_targets_and_nees_is_consistent() {
         "mean NEES {mean_nees} not in [{lo}, {hi}]"
     );
 }
+
+#[test]
+fn perfect_modelling_recovers_truth_and_covariance_shrinks() {
+    let d = drive(&Scenario::paper_table1().noise_free(), 3);
+    let windows = type1_windows(&d);
+    let mut cfg = config(&d.scenario, self_contained());
+    // The filter is told the truth about the sensors: no noise, no bias.
+    cfg.noise.gyro_arw_rad_per_sqrt_s = 0.0;
+    cfg.noise.accel_vrw_mps_per_sqrt_s = 0.0;
+    cfg.noise.odo_speed_sigma_mps = 1e-4;
+    cfg.noise.nhc_sigma_mps = 1e-4;
+    let r = align(&d.imu, &d.odo_speed_mps, d.dt, &cfg, &windows).expect("align");
+    let e = final_errors(&d, &r);
+    let sigma = r.sigma();
+    eprintln!("perfect modelling:\n{}", report(&e, &sigma));
+    let rep = report(&e, &sigma);
+    // Round-off is not reachable end to end (the mechanization's two-sample
+    // algorithms and the interval means have O(T²) truncation errors of
+    // ~1e-7 relative); these bounds are 2–3 orders below the paper's figures.
+    assert!((e[idx::K] / 1.002).abs() < 1e-6, "{rep}");
+    assert!(
+        e[idx::AX].abs() < 1e-3 * RAD_PER_ARCMIN && e[idx::AZ].abs() < 1e-3 * RAD_PER_ARCMIN,
+        "{rep}"
+    );
+    for i in idx::LEVER {
+        assert!(e[i].abs() < 1e-4, "{rep}");
+    }
+    assert!(
+        e[0].abs() < 1e-3 * RAD_PER_ARCMIN && e[1].abs() < 1e-3 * RAD_PER_ARCMIN,
+        "{rep}"
+    );
+    assert!(e[2].abs() < 0.05 * RAD_PER_ARCMIN, "{rep}");
+    // Constant states (odometer parameters, biases): with Q = 0 their marginal
+    // variance can only fall (prediction leaves it unchanged, updates reduce it).
+    for i in idx::BG.start..idx::N {
+        for w in r.history.windows(2) {
+            assert!(
+                w[1].sigma[i] <= w[0].sigma[i] * (1.0 + 1e-9),
+                "{} σ grew at t = {} s: {} -> {}",
+                idx::NAMES[i],
+                w[1].t_s,
+                w[0].sigma[i],
+                w[1].sigma[i]
+            );
+        }
+    }
+    // Where observable it did fall a lot: by 100× for lever arm, k, αx, αz.
+    let s0 = r.history[0].sigma;
+    for i in idx::LEVER.start..idx::N {
+        assert!(
+            sigma[i] < s0[i] / 100.0,
+            "{}: {} -> {}",
+            idx::NAMES[i],
+            s0[i],
+            sigma[i]
+        );
+    }
+}
+
+/// The heading floor: a filter linearised about the truth (the truth's
+/// attitude, velocity, position, specific force and odometer parameters,
+/// test-side only) with the same priors and noise. Its covariance is what the
+/// information in this drive allows; the EKF's heading σ must be at it, and the
+/// paper's 0.5′ is below it.
+#[test]
+fn heading_floor_from_truth_linearised_filter() {
+    use odoins_filter::{
+        ErrorStateKf, LinearisationPoint, initial_covariance, measurement_matrix,
+        measurement_variances, process_noise,
+    };
+    use odoins_odometer::OdometerModel;
+    use odoins_strapdown::NavState;
+    let d = drive(&Scenario::paper_table1(), 1);
+    let cfg = config(&d.scenario, self_contained());
+    let StartMode::SelfContained {
+        sigma_level_rad,
+        sigma_heading_rad,
+        ..
+    } = cfg.start
+    else {
+        unreachable!("self-contained configuration")
+    };
+    let tp = &d.sim.truth_params;
+    let model = OdometerModel {
+        k: tp.odometer_k,
+        mounting: tp.mounting,
+        lever_arm_b: tp.lever_arm_b_m,
+    };
+    let mut kf = ErrorStateKf::new(
+        initial_covariance(&cfg, sigma_level_rad, sigma_heading_rad),
+        process_noise(&cfg.noise),
+    );
+    let n = cfg.update_every_samples;
+    let h = d.dt.seconds();
+    let nav_of = |j: usize| {
+        let t = &d.sim.truth[j];
+        NavState {
+            c_b_n: t.c_b_n,
+            v_n: t.v_n,
+            pos: Geodetic {
+                lat_rad: t.pos.lat_rad,
+                lon_rad: t.pos.lon_rad,
+                height_m: t.pos.height_m,
+            },
+        }
+    };
+    let mut heading_sigma = Vec::new();
+    for block in 0..d.imu.len() / n {
+        let (a, b) = (block * n, (block + 1) * n);
+        let mut f_b = nalgebra::Vector3::zeros();
+        let (mut c_n_b, mut c_n_b_vx) = (nalgebra::Matrix3::zeros(), nalgebra::Matrix3::zeros());
+        for j in a..b {
+            f_b += d.imu[j].dv_b.as_vector() / (n as f64 * h);
+            for (jj, w) in [(j, 0.5), (j + 1, 0.5)] {
+                let t = &d.sim.truth[jj];
+                let c = t.c_b_n.as_matrix().transpose();
+                c_n_b += w * c / n as f64;
+                c_n_b_vx += w * c * odoins_attitude::skew(t.v_n.as_vector()) / n as f64;
+            }
+        }
+        let f_b = f_b - tp.accel_bias_b_mps2.as_vector();
+        let nav = nav_of(b);
+        kf.predict(
+            &LinearisationPoint {
+                nav,
+                f_b: odoins_attitude::Vec3::from_vector(f_b),
+            },
+            n as f64 * h,
+        );
+        let t = &d.sim.truth[b];
+        let jac = model.jacobians(&t.c_b_n, &t.v_n, &t.omega_nb_b);
+        let hm = measurement_matrix(&model, &jac, &c_n_b, &c_n_b_vx);
+        let _ = kf.update(
+            &nalgebra::Vector3::zeros(),
+            &hm,
+            &measurement_variances(&cfg.noise, n),
+            f64::INFINITY,
+        );
+        heading_sigma.push(kf.sigma()[2]);
+    }
+    let bound = kf.sigma();
+    let windows = type1_windows(&d);
+    let r = align(&d.imu, &d.odo_speed_mps, d.dt, &cfg, &windows).expect("align");
+    let ekf = r.sigma();
+    eprintln!(
+        "heading σ: truth-linearised bound {:.3}', EKF {:.3}'; level bound {:.4}', {:.4}'; \
+         gyro σ bound {:.4} {:.4} {:.4} deg/h",
+        bound[2] / RAD_PER_ARCMIN,
+        ekf[2] / RAD_PER_ARCMIN,
+        bound[0] / RAD_PER_ARCMIN,
+        bound[1] / RAD_PER_ARCMIN,
+        bound[6] / RAD_PER_DEG_PER_H,
+        bound[7] / RAD_PER_DEG_PER_H,
+        bound[8] / RAD_PER_DEG_PER_H,
+    );
+    // The paper's 0.5′ heading is below what this drive and sensor allow.
+    assert!(
+        bound[2] > 0.5 * RAD_PER_ARCMIN,
+        "bound {}",
+        bound[2] / RAD_PER_ARCMIN
+    );
+    // The EKF attains the bound (its linearisation about its own estimate costs < 10 %).
+    assert!(
+        (ekf[2] / bound[2] - 1.0).abs() < 0.1,
+        "EKF {} vs bound {}",
+        ekf[2],
+        bound[2]
+    );
+    assert!(heading_sigma.len() == 6000);
+}
+
+#[test]
+fn given_attitude_start_with_paper_initial_error_converges() {
+    use odoins_attitude::NavAttitude;
+    let s = Scenario::paper_table1();
+    let d = drive(&s, 11);
+    let t0 = d.sim.truth[0].attitude;
+    let [dp, dr, dh] = s.alignment.initial_attitude_error_deg;
+    // The pipeline's job (perturbing the truth); the filter only sees the attitude.
+    let start = NavAttitude::new(
+        t0.pitch_rad + dp.to_radians(),
+        t0.roll_rad + dr.to_radians(),
+        t0.heading_rad + dh.to_radians(),
+    );
+    let cfg = config(
+        &d.scenario,
+        StartMode::GivenAttitude {
+            c_b_n: start.to_dcm(),
+            sigma_level_rad: 1.5f64.to_radians(),
+            sigma_heading_rad: 15f64.to_radians(),
+            heading_hold_s: 10.0,
+        },
+    );
+    let windows = type1_windows(&d);
+    let r = align(&d.imu, &d.odo_speed_mps, d.dt, &cfg, &windows).expect("align");
+    let e = final_errors(&d, &r);
+    let sigma = r.sigma();
+    eprintln!("given attitude [1 1 10]°:\n{}", report(&e, &sigma));
+    for row in r.history.iter().step_by(50) {
+        let j = (row.t_s * 100.0).round() as usize;
+        let phi = Dcm::<B, N>::attitude_error_phi(&row.attitude.to_dcm(), &d.sim.truth[j].c_b_n);
+        eprintln!(
+            "t {:5.0}: phi {:?}' sigma {:.3} {:.3} {:.3}' k {:.6}",
+            row.t_s,
+            (phi * (1.0 / RAD_PER_ARCMIN))
+                .to_array()
+                .map(|x| (x * 1000.0).round() / 1000.0),
+            row.sigma[0] / RAD_PER_ARCMIN,
+            row.sigma[1] / RAD_PER_ARCMIN,
+            row.sigma[2] / RAD_PER_ARCMIN,
+            row.k
+        );
+    }
+    assert_paper_accuracy("given attitude", &e, &sigma);
+}

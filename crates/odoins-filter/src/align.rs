@@ -27,7 +27,7 @@
 use nalgebra::{Matrix3, Vector3};
 use odoins_attitude::frame::{B, N};
 use odoins_attitude::{Dcm, MountingAngles, NavAttitude, Vec3, skew};
-use odoins_odometer::OdometerModel;
+use odoins_odometer::{MeasurementJacobians, OdometerModel};
 use odoins_strapdown::{
     Geodetic, ImuIncrement, MechanizationConfig, NavState, SampleInterval, Strapdown,
 };
@@ -85,6 +85,8 @@ pub enum StartMode {
         sigma_level_rad: f64,
         /// Prior 1σ of the heading (rad).
         sigma_heading_rad: f64,
+        /// Heading held as a consider state for this long (s); see [`FineStart::heading_hold_s`].
+        heading_hold_s: f64,
     },
 }
 
@@ -123,6 +125,9 @@ pub struct AlignConfig {
     pub history_every_samples: usize,
     /// NIS gate (χ²(3) quantile).
     pub nis_gate: f64,
+    /// After this many consecutive rejected updates the next one is accepted
+    /// whatever its NIS (a slip is short; a long run means the filter is off).
+    pub max_consecutive_rejections: usize,
 }
 
 /// χ²(3) 99.9 % quantile: the default NIS gate.
@@ -145,6 +150,7 @@ impl AlignConfig {
             update_every_samples: 10,
             history_every_samples: 100,
             nis_gate: CHI2_3_999,
+            max_consecutive_rejections: 50,
         }
     }
 }
@@ -369,6 +375,13 @@ pub struct FineStart {
     pub sigma_level_rad: f64,
     /// Initial heading 1σ (rad).
     pub sigma_heading_rad: f64,
+    /// For this long (s) the heading is a *consider* state (no corrections):
+    /// with a large initial heading error the first levelling updates are
+    /// nonlinear (the tilt-induced velocity error is rotated by ≈ ψ/2, 5° for
+    /// ψ = 10°) and the linear filter would read the residual as a tilt *rate*,
+    /// i.e. as a heading error of the wrong size. Once level, gyrocompassing
+    /// from 10° is linear to 1 %. 0 = off.
+    pub heading_hold_s: f64,
 }
 
 /// Output of [`fine_align`].
@@ -397,36 +410,10 @@ pub fn fine_align(
     validate(cfg)?;
     let h = dt.seconds();
     let nz = &cfg.noise;
-    let o = &cfg.odometer;
 
-    let mut p0 = Covariance::zeros();
-    let sl2 = start.sigma_level_rad.powi(2);
-    p0[(0, 0)] = sl2;
-    p0[(1, 1)] = sl2;
-    p0[(2, 2)] = start.sigma_heading_rad.powi(2);
-    for i in idx::VEL {
-        p0[(i, i)] = o.velocity_sigma_mps.powi(2);
-    }
-    for i in idx::BG {
-        p0[(i, i)] = nz.gyro_bias_sigma_radps.powi(2);
-    }
-    for i in idx::BA {
-        p0[(i, i)] = nz.accel_bias_sigma_mps2.powi(2);
-    }
-    for i in idx::LEVER {
-        p0[(i, i)] = o.lever_arm_sigma_m.powi(2);
-    }
-    p0[(idx::K, idx::K)] = o.k_sigma.powi(2);
-    p0[(idx::AX, idx::AX)] = o.alpha_sigma_rad.powi(2);
-    p0[(idx::AZ, idx::AZ)] = o.alpha_sigma_rad.powi(2);
     let mut kf = ErrorStateKf::new(
-        p0,
-        ProcessNoise {
-            att: nz.gyro_arw_rad_per_sqrt_s.powi(2),
-            vel: nz.accel_vrw_mps_per_sqrt_s.powi(2),
-            gyro_bias: nz.gyro_bias_rw_radps_per_sqrt_s.powi(2),
-            accel_bias: nz.accel_bias_rw_mps2_per_sqrt_s.powi(2),
-        },
+        initial_covariance(cfg, start.sigma_level_rad, start.sigma_heading_rad),
+        process_noise(&cfg.noise),
     );
 
     let mut p = Params {
@@ -447,6 +434,8 @@ pub fn fine_align(
     let mut prev = epoch_terms(nav.state());
     let mut stats = UpdateStats::default();
     let mut nis_sum = 0.0;
+    let mut consecutive_rejections = 0usize;
+    let heading_hold_samples = (start.heading_hold_s / h).round().max(0.0) as usize;
     for (i, (inc, &y)) in imu.iter().zip(odo_speed_mps).enumerate() {
         let corrected = ImuIncrement {
             dtheta_b: Vec3::from_vector(inc.dtheta_b.as_vector() - p.b_g * h),
@@ -481,36 +470,28 @@ pub fn fine_align(
             let v_n_equiv: Vec3<N> = s.c_b_n * Vec3::<B>::from_vector(v_b_mean);
             let y_hat = odo.predict_y_m(&s.c_b_n, &v_n_equiv, &omega_mean);
             let jac = odo.jacobians(&s.c_b_n, &v_n_equiv, &omega_mean);
-            let c_b_m = *odo.mounting.c_b_m().as_matrix();
-            let inv_k = 1.0 / p.k;
-            let mut hm = MeasurementMatrix::zeros();
-            hm.fixed_view_mut::<3, 3>(0, idx::ATT.start)
-                .copy_from(&(-inv_k * c_b_m * acc.c_n_b_vx * inv_n));
-            hm.fixed_view_mut::<3, 3>(0, idx::VEL.start)
-                .copy_from(&(inv_k * c_b_m * acc.c_n_b * inv_n));
-            hm.fixed_view_mut::<3, 3>(0, idx::BG.start)
-                .copy_from(&jac.d_gyro_bias());
-            hm.fixed_view_mut::<3, 3>(0, idx::LEVER.start)
-                .copy_from(&jac.d_lever_arm_b);
-            hm.fixed_view_mut::<3, 1>(0, idx::K).copy_from(&jac.d_k);
-            hm.fixed_view_mut::<3, 1>(0, idx::AX)
-                .copy_from(&jac.d_alpha_x);
-            hm.fixed_view_mut::<3, 1>(0, idx::AZ)
-                .copy_from(&jac.d_alpha_z);
+            let hm = measurement_matrix(&odo, &jac, &(acc.c_n_b * inv_n), &(acc.c_n_b_vx * inv_n));
             let z = y_hat.as_vector() - Vector3::new(0.0, acc.y * inv_n, 0.0);
-            let r = Vector3::new(
-                nz.nhc_sigma_mps.powi(2),
-                nz.odo_speed_sigma_mps.powi(2) * inv_n,
-                nz.nhc_sigma_mps.powi(2),
-            );
-            let (dx, outcome) = kf.update(&z, &hm, &r, cfg.nis_gate);
+            let r = measurement_variances(nz, acc.n);
+            // After a run of rejections the filter, not the wheel, is the likely
+            // culprit: accept the next update rather than freeze for good.
+            let gate = if consecutive_rejections >= cfg.max_consecutive_rejections {
+                f64::INFINITY
+            } else {
+                cfg.nis_gate
+            };
+            let mut consider = [false; NX];
+            consider[idx::ATT.start + 2] = i < heading_hold_samples;
+            let (dx, outcome) = kf.update_considering(&z, &hm, &r, gate, &consider);
             if outcome.accepted {
+                consecutive_rejections = 0;
                 stats.accepted += 1;
                 nis_sum += outcome.nis;
                 apply_feedback(&mut nav, &mut p, &dx);
                 prev = epoch_terms(nav.state());
             } else {
                 stats.rejected += 1;
+                consecutive_rejections += 1;
             }
             if let Some((state, value)) = kf.first_non_positive() {
                 return Err(FilterError::NotPositiveDefinite {
@@ -548,6 +529,90 @@ pub fn fine_align(
         history,
         stats,
     })
+}
+
+/// The initial error covariance: attitude from the start mode's σ (level on
+/// the East/North axes, heading on Up), velocity, biases and odometer
+/// parameters from the configuration's priors; uncorrelated.
+pub fn initial_covariance(
+    cfg: &AlignConfig,
+    sigma_level_rad: f64,
+    sigma_heading_rad: f64,
+) -> Covariance {
+    let nz = &cfg.noise;
+    let o = &cfg.odometer;
+    let mut p0 = Covariance::zeros();
+    let sl2 = sigma_level_rad.powi(2);
+    p0[(0, 0)] = sl2;
+    p0[(1, 1)] = sl2;
+    p0[(2, 2)] = sigma_heading_rad.powi(2);
+    for i in idx::VEL {
+        p0[(i, i)] = o.velocity_sigma_mps.powi(2);
+    }
+    for i in idx::BG {
+        p0[(i, i)] = nz.gyro_bias_sigma_radps.powi(2);
+    }
+    for i in idx::BA {
+        p0[(i, i)] = nz.accel_bias_sigma_mps2.powi(2);
+    }
+    for i in idx::LEVER {
+        p0[(i, i)] = o.lever_arm_sigma_m.powi(2);
+    }
+    p0[(idx::K, idx::K)] = o.k_sigma.powi(2);
+    p0[(idx::AX, idx::AX)] = o.alpha_sigma_rad.powi(2);
+    p0[(idx::AZ, idx::AZ)] = o.alpha_sigma_rad.powi(2);
+    p0
+}
+
+/// Continuous process noise from the sensor parameters: `ARW²`, `VRW²`, bias random walks².
+pub fn process_noise(n: &SensorNoise) -> ProcessNoise {
+    ProcessNoise {
+        att: n.gyro_arw_rad_per_sqrt_s.powi(2),
+        vel: n.accel_vrw_mps_per_sqrt_s.powi(2),
+        gyro_bias: n.gyro_bias_rw_radps_per_sqrt_s.powi(2),
+        accel_bias: n.accel_bias_rw_mps2_per_sqrt_s.powi(2),
+    }
+}
+
+/// Measurement variances of one update averaging `samples` odometer samples:
+/// `[σ_nhc², σ_y²/samples, σ_nhc²]`.
+pub fn measurement_variances(n: &SensorNoise, samples: usize) -> Vector3<f64> {
+    Vector3::new(
+        n.nhc_sigma_mps.powi(2),
+        n.odo_speed_sigma_mps.powi(2) / samples.max(1) as f64,
+        n.nhc_sigma_mps.powi(2),
+    )
+}
+
+/// `H = ∂ŷ/∂δx` of the interval-mean measurement: attitude and velocity
+/// columns from the interval means of `C_n^b` and `C_n^b [v^n×]` (the
+/// interval-mean forms of `MeasurementJacobians::d_phi_n`, `d_v_n`), the
+/// others from `odoins-odometer`'s Jacobians at the interval-mean motion.
+/// With `δb_g = b̂_g − b_g` the estimated `ω_nb^b` is short by `δb_g`, hence
+/// `∂ŷ/∂δb_g = MeasurementJacobians::d_gyro_bias`.
+pub fn measurement_matrix(
+    odo: &OdometerModel,
+    jac: &MeasurementJacobians,
+    mean_c_n_b: &Matrix3<f64>,
+    mean_c_n_b_vx: &Matrix3<f64>,
+) -> MeasurementMatrix {
+    let c_b_m = *odo.mounting.c_b_m().as_matrix();
+    let inv_k = 1.0 / odo.k;
+    let mut hm = MeasurementMatrix::zeros();
+    hm.fixed_view_mut::<3, 3>(0, idx::ATT.start)
+        .copy_from(&(-inv_k * c_b_m * mean_c_n_b_vx));
+    hm.fixed_view_mut::<3, 3>(0, idx::VEL.start)
+        .copy_from(&(inv_k * c_b_m * mean_c_n_b));
+    hm.fixed_view_mut::<3, 3>(0, idx::BG.start)
+        .copy_from(&jac.d_gyro_bias());
+    hm.fixed_view_mut::<3, 3>(0, idx::LEVER.start)
+        .copy_from(&jac.d_lever_arm_b);
+    hm.fixed_view_mut::<3, 1>(0, idx::K).copy_from(&jac.d_k);
+    hm.fixed_view_mut::<3, 1>(0, idx::AX)
+        .copy_from(&jac.d_alpha_x);
+    hm.fixed_view_mut::<3, 1>(0, idx::AZ)
+        .copy_from(&jac.d_alpha_z);
+    hm
 }
 
 /// Closed-loop feedback: every estimate minus its estimated error.
@@ -595,7 +660,7 @@ pub fn align(
         precal.mounting.alpha_z_rad,
     );
     let u_b = mounting.forward_axis_b();
-    let (c_b_n0, coarse, sigma_level_rad, sigma_heading_rad) = match cfg.start {
+    let (c_b_n0, coarse, sigma_level_rad, sigma_heading_rad, heading_hold_s) = match cfg.start {
         StartMode::SelfContained {
             coarse_end_index,
             sigma_level_rad,
@@ -608,13 +673,20 @@ pub fn align(
                 min_epoch_time_s: 10.0,
             };
             let c = coarse_align(imu, odo_speed_mps, dt, precal.k, &u_b, &cc)?;
-            (c.c_b_n0, Some(c), sigma_level_rad, sigma_heading_rad)
+            (c.c_b_n0, Some(c), sigma_level_rad, sigma_heading_rad, 0.0)
         }
         StartMode::GivenAttitude {
             c_b_n,
             sigma_level_rad,
             sigma_heading_rad,
-        } => (c_b_n, None, sigma_level_rad, sigma_heading_rad),
+            heading_hold_s,
+        } => (
+            c_b_n,
+            None,
+            sigma_level_rad,
+            sigma_heading_rad,
+            heading_hold_s,
+        ),
     };
     let v_b0 = u_b * (precal.k * odo_speed_mps[0]);
     let start = FineStart {
@@ -630,6 +702,7 @@ pub fn align(
         },
         sigma_level_rad,
         sigma_heading_rad,
+        heading_hold_s,
     };
     let fine = fine_align(imu, odo_speed_mps, dt, cfg, &start)?;
     Ok(AlignResult {

@@ -191,6 +191,21 @@ impl ErrorStateKf {
         r_diag: &Vector3<f64>,
         gate: f64,
     ) -> (StateVector, UpdateOutcome) {
+        self.update_considering(z, h, r_diag, gate, &[false; NX])
+    }
+
+    /// As [`ErrorStateKf::update`], but the states flagged in `consider` get
+    /// zero gain (Schmidt–Kalman "consider" states): they are not corrected, but
+    /// their uncertainty still enters `S` and the others' gains, and the
+    /// general Joseph form keeps the covariance exact for this sub-optimal gain.
+    pub fn update_considering(
+        &mut self,
+        z: &Vector3<f64>,
+        h: &MeasurementMatrix,
+        r_diag: &Vector3<f64>,
+        gate: f64,
+        consider: &[bool; NX],
+    ) -> (StateVector, UpdateOutcome) {
         let ph_t: SMatrix<f64, NX, NZ> = self.p * h.transpose();
         let mut s = h * ph_t;
         for i in 0..NZ {
@@ -218,7 +233,12 @@ impl ErrorStateKf {
             );
         }
         // K = P Hᵀ S⁻¹, via the Cholesky factor: Kᵀ = S⁻¹ H P.
-        let k_t = chol.solve(&ph_t.transpose());
+        let mut k_t = chol.solve(&ph_t.transpose());
+        for (i, &c) in consider.iter().enumerate() {
+            if c {
+                k_t.column_mut(i).fill(0.0);
+            }
+        }
         let k = k_t.transpose();
         let dx = k * z;
         let khp = k * ph_t.transpose();

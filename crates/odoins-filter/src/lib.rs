@@ -44,9 +44,10 @@ pub mod precal;
 
 pub use align::{
     AlignConfig, AlignResult, Estimate, FineResult, FineStart, HistoryRow, OdometerPrior,
-    SensorNoise, StartMode, UpdateStats, align, fine_align,
+    SensorNoise, StartMode, UpdateStats, align, fine_align, initial_covariance, measurement_matrix,
+    measurement_variances, process_noise,
 };
 pub use coarse::{CoarseAlignment, CoarseConfig, coarse_align};
-pub use ekf::{ErrorStateKf, idx};
+pub use ekf::{Covariance, ErrorStateKf, LinearisationPoint, MeasurementMatrix, ProcessNoise, idx};
 pub use error::FilterError;
 pub use precal::{PreCalibration, precalibrate};
