@@ -358,3 +358,260 @@ fn bad_scenario_file_exits_2_naming_the_key() {
     assert!(!report.exists());
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// A hand-written checker of the documented report schema (README, "CLI and report").
+fn check_report_schema(v: &serde_json::Value, with_truth: bool) {
+    use serde_json::Value;
+    let obj = |v: &Value, path: &str| -> serde_json::Map<String, Value> {
+        v.as_object()
+            .unwrap_or_else(|| panic!("{path} must be an object: {v}"))
+            .clone()
+    };
+    let num = |o: &serde_json::Map<String, Value>, key: &str, path: &str| {
+        let x = o.get(key).unwrap_or_else(|| panic!("{path}.{key} missing"));
+        assert!(
+            x.as_f64().is_some_and(f64::is_finite),
+            "{path}.{key} must be a finite number: {x}"
+        );
+    };
+    let top = obj(v, "report");
+    assert_eq!(top["schema"], "odoins-report/1");
+    for key in [
+        "command",
+        "input",
+        "estimates",
+        "pre_calibration",
+        "segments",
+        "observability",
+        "indistinguishable_set",
+        "filter",
+        "timings",
+    ] {
+        assert!(top.contains_key(key), "report.{key} missing");
+    }
+    let check_estimates = |e: &Value, path: &str, sigma: bool| {
+        let e = obj(e, path);
+        num(&e, "odometer_scale_k", path);
+        let m = obj(&e["mounting_arcmin"], &format!("{path}.mounting_arcmin"));
+        num(&m, "alpha_x", "mounting_arcmin");
+        num(&m, "alpha_z", "mounting_arcmin");
+        assert!(m["alpha_y"].is_null(), "alpha_y must be null");
+        assert!(
+            m["alpha_y_reason"]
+                .as_str()
+                .is_some_and(|s| s.contains("unobservable"))
+        );
+        for vec in ["lever_arm_m", "gyro_bias_deg_per_h", "accel_bias_ug"] {
+            let o = obj(&e[vec], vec);
+            for axis in ["x", "y", "z"] {
+                num(&o, axis, vec);
+                if sigma {
+                    num(&o, &format!("sigma_{axis}"), vec);
+                } else {
+                    assert!(
+                        !o.contains_key(&format!("sigma_{axis}")),
+                        "{path}.{vec} has no σ"
+                    );
+                }
+            }
+        }
+        let a = obj(&e["attitude_deg"], "attitude_deg");
+        for k in ["pitch", "roll", "heading"] {
+            num(&a, k, "attitude_deg");
+            if sigma {
+                num(&a, &format!("sigma_{k}"), "attitude_deg");
+            }
+        }
+        if sigma {
+            num(&e, "sigma_odometer_scale_k", path);
+            num(&m, "sigma_alpha_x", "mounting_arcmin");
+            num(&m, "sigma_alpha_z", "mounting_arcmin");
+        }
+    };
+    check_estimates(&top["estimates"], "estimates", true);
+    let p = obj(&top["pre_calibration"], "pre_calibration");
+    for k in [
+        "odometer_scale_k",
+        "alpha_x_arcmin",
+        "alpha_z_arcmin",
+        "sigma_odometer_scale_k",
+    ] {
+        num(&p, k, "pre_calibration");
+    }
+    let segs = top["segments"].as_array().expect("segments is an array");
+    assert!(!segs.is_empty());
+    for s in segs {
+        let s = obj(s, "segment");
+        assert!(
+            ["TYPE1", "TYPE2", "TYPE3"].contains(&s["type"].as_str().expect("type is a string"))
+        );
+        num(&s, "start_s", "segment");
+        num(&s, "end_s", "segment");
+        assert!(s["end_s"].as_f64() >= s["start_s"].as_f64());
+    }
+    let obs = obj(&top["observability"], "observability");
+    for state in ["k", "alpha_x", "alpha_z", "l_x", "l_y", "l_z"] {
+        let v = obj(
+            obs.get(state)
+                .unwrap_or_else(|| panic!("observability.{state} missing")),
+            state,
+        );
+        assert!(
+            v["verdict"].is_string() && v["reason"].is_string(),
+            "{state}: {v:?}"
+        );
+    }
+    let set = top["indistinguishable_set"].as_array().expect("array");
+    assert_eq!(set.len(), 4);
+    for t in set {
+        let t = obj(t, "triple");
+        for k in ["k", "alpha_z_arcmin", "alpha_x_arcmin"] {
+            num(&t, k, "indistinguishable_set");
+        }
+    }
+    let t = obj(&top["timings"], "timings");
+    num(&t, "total_ms", "timings");
+    if with_truth {
+        check_estimates(&top["truth"], "truth", false);
+        check_estimates(&top["errors"], "errors", false);
+    } else {
+        assert!(
+            !top.contains_key("truth") && !top.contains_key("errors"),
+            "align reads no truth"
+        );
+    }
+}
+
+#[test]
+fn default_run_prints_the_table_and_a_valid_report() {
+    let dir = scratch("run");
+    let report = dir.join("report.json");
+    let rs = report.display().to_string();
+    let r = odoins(&["run", "--report", &rs]);
+    assert_eq!(r.code, EXIT_OK, "{}", r.err);
+    for needle in [
+        "odometer scale k",
+        "mounting αx",
+        "lever arm z",
+        "heading",
+        "paper",
+        "0.01 %",
+        "0.5′",
+    ] {
+        assert!(r.out.contains(needle), "table lacks {needle:?}:\n{}", r.out);
+    }
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).expect("report written"))
+            .expect("JSON");
+    check_report_schema(&v, true);
+    // The paper's drive calibrates the odometer: the error must be inside the paper's
+    // accuracy (k 0.01 %, mounting 1′) and inside 4σ of the filter's own claim.
+    let e = &v["errors"];
+    let est = &v["estimates"];
+    let dk = e["odometer_scale_k"].as_f64().expect("number");
+    assert!(dk.abs() < 1e-4, "k error {dk}");
+    assert!(dk.abs() < 4.0 * est["sigma_odometer_scale_k"].as_f64().expect("number"));
+    for a in ["alpha_x", "alpha_z"] {
+        let d = e["mounting_arcmin"][a].as_f64().expect("number");
+        assert!(d.abs() < 1.0, "{a} error {d}′");
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn simulate_then_align_equals_run_bit_for_bit() {
+    let dir = scratch("roundtrip");
+    let d = dir.display().to_string();
+    let r = odoins(&["simulate", "--seed", "7", "--out", &d, "--quiet"]);
+    assert_eq!(r.code, EXIT_OK, "{}", r.err);
+    for f in [
+        "imu.csv",
+        "odo.csv",
+        "truth.csv",
+        "truth.json",
+        "scenario.toml",
+        "sensors.toml",
+    ] {
+        assert!(dir.join(f).exists(), "{f} written");
+    }
+    let p = |f: &str| dir.join(f).display().to_string();
+    let (run_json, align_json) = (p("run.json"), p("align.json"));
+    let r = odoins(&[
+        "run",
+        "--seed",
+        "7",
+        "--config",
+        &p("scenario.toml"),
+        "--report",
+        &run_json,
+        "--quiet",
+    ]);
+    assert_eq!(r.code, EXIT_OK, "{}", r.err);
+    let r = odoins(&[
+        "align",
+        "--imu",
+        &p("imu.csv"),
+        "--odo",
+        &p("odo.csv"),
+        "--sensors",
+        &p("sensors.toml"),
+        "--report",
+        &align_json,
+        "--quiet",
+    ]);
+    assert_eq!(r.code, EXIT_OK, "{}", r.err);
+    let read = |f: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(f).expect("report")).expect("JSON")
+    };
+    let (run, align) = (read(&run_json), read(&align_json));
+    check_report_schema(&align, false);
+    // Same estimates, σ, pre-calibration and segments: compared as JSON values, which hold
+    // the shortest round-trip representation of every f64, so equality is bit equality.
+    for key in [
+        "estimates",
+        "pre_calibration",
+        "segments",
+        "observability",
+        "indistinguishable_set",
+        "filter",
+    ] {
+        assert_eq!(
+            run[key], align[key],
+            "{key} differs between run and simulate→align"
+        );
+    }
+    assert_eq!(run["input"]["samples"], align["input"]["samples"]);
+    assert_eq!(align["input"]["imu_resampled"], false);
+    assert_eq!(align["input"]["odo_resampled"], false);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// The files `simulate` writes read back to exactly the drive the simulator produced
+/// (the CSV floats round-trip; the odometer shares the IMU epochs, so nothing is resampled).
+#[test]
+fn simulated_files_read_back_exactly() {
+    use odoins::io::{Columns, ImuAxes, open, parse_sensors, read_imu, read_odo, synchronise};
+    let dir = scratch("readback");
+    let mut sc = odoins_sim::Scenario::paper_table1();
+    sc.segments.truncate(3);
+    let sim = odoins_sim::simulate(&sc, 7).expect("simulate");
+    odoins::cli::write_simulation(&dir, &sc, &sim).expect("write");
+    let a = odoins::pipeline::drive_from_sim(&sim);
+    let cols = Columns::default();
+    let imu = read_imu(
+        open(&dir.join("imu.csv")).expect("open"),
+        "imu",
+        &cols,
+        ImuAxes::RFU,
+    )
+    .expect("imu");
+    let odo = read_odo(open(&dir.join("odo.csv")).expect("open"), "odo", &cols).expect("odo");
+    let b = synchronise(&imu, &odo).expect("synchronise");
+    assert_eq!(a, b, "the drive read from files equals the simulated drive");
+    let text = std::fs::read_to_string(dir.join("sensors.toml")).expect("sensors.toml");
+    assert_eq!(
+        parse_sensors(&text, "sensors.toml").expect("parses"),
+        odoins::pipeline::sensors_for_scenario(&sc)
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -826,7 +826,13 @@ pub fn synchronise(imu: &ImuLog, odo: &OdoLog) -> Result<Drive, IoError> {
     let imu_start = imu_knots[0];
     let imu_end = *imu_knots.last().expect("at least two rows");
     let (odo_knots, cum_d) = cumulative_odo(odo, nominal_interval(&odo.t_s));
-    let odo_start = odo_knots[0];
+    // An odometer sampled at the IMU's own epochs covers the IMU's intervals, the first
+    // one included (its speed at t_k stands for the interval ending at t_k).
+    let same_stamps = uniform
+        && odo.kind == OdoKind::Speed
+        && odo.t_s.len() == n
+        && (0..n).all(|k| (odo.t_s[k] - imu.t_s[k]).abs() <= 1e-6 * dt);
+    let odo_start = if same_stamps { imu_start } else { odo_knots[0] };
     let odo_end = *odo_knots.last().expect("at least two rows");
     let start = imu_start.max(odo_start);
     let end = imu_end.min(odo_end);
@@ -838,7 +844,8 @@ pub fn synchronise(imu: &ImuLog, odo: &OdoLog) -> Result<Drive, IoError> {
         odo_start_s: odo_start,
         odo_end_s: odo_end,
     };
-    if !(end - start >= MIN_OVERLAP_SAMPLES as f64 * dt) {
+    // Timestamps are validated finite, so the span is a number.
+    if end - start < MIN_OVERLAP_SAMPLES as f64 * dt {
         return Err(no_overlap());
     }
 
@@ -905,11 +912,7 @@ pub fn synchronise(imu: &ImuLog, odo: &OdoLog) -> Result<Drive, IoError> {
     }
     let m = imu_inc.len();
     // Odometer on the same rows, unchanged when it shares the IMU timestamps.
-    let synchronous = uniform
-        && odo.kind == OdoKind::Speed
-        && odo.t_s.len() >= first_k + m
-        && odo.t_s.len() == imu.t_s.len()
-        && (0..m).all(|i| (odo.t_s[i + first_k] - imu.t_s[i + first_k]).abs() <= 1e-6 * dt);
+    let synchronous = same_stamps;
     let odo_speed_mps: Vec<f64> = if synchronous {
         odo.value[first_k..first_k + m].to_vec()
     } else {

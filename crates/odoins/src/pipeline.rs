@@ -151,6 +151,13 @@ impl Settings {
                 c_b_n,
                 sigma_level_rad,
                 sigma_heading_rad,
+                // Hold a large heading error as a consider state while the tilt settles
+                // (see `odoins_filter::FineStart::heading_hold_s`); 10 s as in its tests.
+                heading_hold_s: if sigma_heading_rad > 2f64.to_radians() {
+                    10.0
+                } else {
+                    0.0
+                },
             },
         };
         AlignConfig::new(self.location, noise, odometer, start)

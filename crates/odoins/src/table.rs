@@ -29,6 +29,22 @@ struct Row {
     paper: String,
 }
 
+/// Name, accessor, σ and the paper's accuracy of a body-frame vector quantity.
+type VecRow = (
+    &'static str,
+    fn(&Estimates) -> [f64; 3],
+    [Option<f64>; 3],
+    &'static str,
+);
+/// Name, value, σ, accessor and the paper's accuracy of an attitude angle.
+type AttRow = (
+    &'static str,
+    f64,
+    Option<f64>,
+    fn(&Estimates) -> f64,
+    &'static str,
+);
+
 fn g(v: f64) -> String {
     if v == 0.0 {
         "0".to_owned()
@@ -93,7 +109,7 @@ pub fn render(r: &Report) -> String {
         ez.map(g),
         "1′",
     );
-    let vec_rows: [(&str, fn(&Estimates) -> [f64; 3], [Option<f64>; 3], &str); 3] = [
+    let vec_rows: [VecRow; 3] = [
         (
             "lever arm",
             |x| x.lever_arm_m.to_array(),
@@ -143,7 +159,7 @@ pub fn render(r: &Report) -> String {
     }
     let a = &e.attitude_deg;
     let arcmin = |v: Option<f64>| v.map(|d| d * 60.0);
-    let att: [(&str, f64, Option<f64>, fn(&Estimates) -> f64, &str); 3] = [
+    let att: [AttRow; 3] = [
         (
             "pitch (°; σ, error in ′)",
             a.pitch,
