@@ -87,7 +87,7 @@ pub fn analyse(
     let metrics = compute_metrics(imu, &sig, &segments, cfg)?;
     let verdicts = verdicts(&segments, &metrics, cfg);
     let local = local_check(imu, &sig, &segments, cfg)?;
-    let disagreements = compare(&verdicts, &local);
+    let disagreements = compare(&verdicts, &metrics, &local);
     Ok(ObservabilityReport {
         segments,
         thresholds: th,
@@ -177,7 +177,7 @@ fn compute_metrics(
     let mut rows_att = Vec::new();
     let mut rows_ba = Vec::new();
     let mut rows_bg = Vec::new();
-    let (mut var_att, mut var_ba) = (0.0, 0.0);
+    let (mut var_att, mut var_ba, mut var_bg) = (0.0, 0.0, 0.0);
     for (s, c) in steady.iter().zip(&c_b_b0) {
         let Some(alpha) = s.alpha_b_mps2.map(Vector3::from) else {
             continue;
@@ -191,9 +191,21 @@ fn compute_metrics(
         }
         let r = alpha * w;
         rows_ba.push([r.x, r.y, r.z]);
+        // Forces the simplified model (eqs. 10–11) neglects: Coriolis and
+        // transport, ≤ 2.1·ω_ie·|v| for land speeds (1e-3 m/s² at 10 m/s, the
+        // size of a 100 µg bias, so it must count as noise here).
+        let v = sig.y[s.first_sample..s.end_sample]
+            .iter()
+            .map(|y| y.abs())
+            .fold(0.0, f64::max);
+        let unmodelled =
+            2.1 * odoins_strapdown::earth::WGS84_OMEGA_IE_RADPS * v * cfg.nominal.k.abs();
         var_att += (n.accel_vrw_mps_per_sqrt_s / g).powi(2)
-            + s.duration_s() * (n.gyro_bias_bound_radps * t_mid).powi(2);
-        var_ba += n.accel_vrw_mps_per_sqrt_s.powi(2);
+            + s.duration_s()
+                * ((n.gyro_bias_bound_radps * t_mid).powi(2) + (unmodelled / g).powi(2));
+        var_ba += n.accel_vrw_mps_per_sqrt_s.powi(2) + s.duration_s() * unmodelled.powi(2);
+        var_bg +=
+            (n.accel_vrw_mps_per_sqrt_s / g).powi(2) + s.duration_s() * (unmodelled / g).powi(2);
     }
     let ia = GroupMetric::from_rows(
         StateGroup::InitialAttitude,
@@ -211,7 +223,7 @@ fn compute_metrics(
         ns * var_ba.sqrt(),
         ns,
     )?;
-    let gb_floor = ns * (n.accel_vrw_mps_per_sqrt_s / g) * (rows_ba.len() as f64).sqrt();
+    let gb_floor = ns * var_bg.sqrt();
     let gb = GroupMetric::from_rows(
         StateGroup::GyroBias,
         "(10)",
@@ -237,33 +249,66 @@ fn compute_metrics(
     Ok(vec![sm, ia, la, ab, gb])
 }
 
-/// Global verdicts against the local ranking.
-fn compare(verdicts: &[Verdict], local: &LocalCheck) -> Vec<String> {
+/// Global verdicts against the local ranking. Three checks, each reported
+/// state by state: (1) a globally unobservable state the local model learns
+/// about; (2) a globally weak state in the locally stronger half (or a globally
+/// observable one in the locally weakest quarter); (3) within each group with
+/// per-axis strengths (`l^b`, `b_a`, `b_g`), a pair ordered one way by the
+/// global axis strength and the other way by the local posterior ratio.
+fn compare(verdicts: &[Verdict], metrics: &[GroupMetric], local: &LocalCheck) -> Vec<String> {
     let mut out = Vec::new();
     let nx = local.state_names.len();
-    let rank_of = |name: &str| local.ranking_weakest_first.iter().position(|s| s == name);
+    let idx = |name: &str| local.state_names.iter().position(|s| s == name);
+    let rank = |name: &str| local.ranking_weakest_first.iter().position(|s| s == name);
     for v in verdicts {
-        let Some(i) = local.state_names.iter().position(|s| *s == v.state) else {
+        let (Some(i), Some(r)) = (idx(&v.state), rank(&v.state)) else {
             continue;
         };
         let ratio = local.posterior_ratio[i];
-        let rank = rank_of(&v.state).unwrap_or(nx);
         match v.observability {
             Observability::Unobservable if ratio < 0.5 => out.push(format!(
                 "{}: globally unobservable, but the local model gains information (posterior/prior {ratio:.3})",
                 v.state
             )),
-            Observability::Observable if ratio > 0.9 => out.push(format!(
-                "{}: globally observable, but locally almost no information (posterior/prior {ratio:.3})",
-                v.state
-            )),
-            Observability::WeaklyObservable if rank >= nx / 2 => out.push(format!(
+            Observability::WeaklyObservable if r >= nx / 2 => out.push(format!(
                 "{}: globally weak, but locally in the stronger half (rank {} of {nx} weakest-first, posterior/prior {ratio:.3})",
                 v.state,
-                rank + 1
+                r + 1
             )),
-            Observability::ObservableUpToIndistinguishableSet => {}
+            Observability::Observable if r < nx / 4 => out.push(format!(
+                "{}: globally observable, but locally among the weakest quarter (rank {} of {nx}, posterior/prior {ratio:.3})",
+                v.state,
+                r + 1
+            )),
             _ => {}
+        }
+    }
+    let groups = [
+        (StateGroup::LeverArm, ["l_x", "l_y", "l_z"]),
+        (StateGroup::AccelBias, ["b_ax", "b_ay", "b_az"]),
+        (StateGroup::GyroBias, ["b_gx", "b_gy", "b_gz"]),
+    ];
+    for (g, names) in groups {
+        let Some(m) = metrics.iter().find(|m| m.group == g) else {
+            continue;
+        };
+        for a in 0..3 {
+            for b in (a + 1)..3 {
+                let (Some(ia), Some(ib)) = (idx(names[a]), idx(names[b])) else {
+                    continue;
+                };
+                let global_a_weaker = m.axis_strength[a] < m.axis_strength[b];
+                let local_a_weaker = local.posterior_ratio[ia] > local.posterior_ratio[ib];
+                if global_a_weaker != local_a_weaker {
+                    let (w, st) = if global_a_weaker { (a, b) } else { (b, a) };
+                    out.push(format!(
+                        "{} vs {}: the global metric calls {} the weaker (strength {:.3e} vs {:.3e}), the local model {} (posterior/prior {:.3e} vs {:.3e}); Theorem 1 is only sufficient (remark 1), e.g. heading changes also separate horizontal biases from tilt",
+                        names[a], names[b], names[w], m.axis_strength[w], m.axis_strength[st], names[st],
+                        local.posterior_ratio[if w == a { ia } else { ib }],
+                        local.posterior_ratio[if w == a { ib } else { ia }],
+                    ));
+                }
+            }
         }
     }
     out

@@ -4,9 +4,10 @@
 //! With `x̄` a centred moving average over `W` = [`ObserveConfig::smoothing_window_s`]
 //! and `σ(·)` the standard deviation that white sensor noise alone gives it:
 //!
-//! - **rotating** (`ω_nb^b ≠ 0`): `‖ω̄_ib^b‖ > ω_ie + b_g,max + n·σ(ω̄)`. The gyro
-//!   senses `ω_ie^b + ω_nb^b + b_g`, so a rate above Earth rate plus the bias
-//!   bound can only be an attitude change; `σ(ω̄) = ARW/√W`.
+//! - **rotating** (`ω_nb^b ≠ 0`): `‖ω̄_ib^b‖ > ω_ie + |ȳ|·1.05/(R cos L) + b_g,max + n·σ(ω̄)`.
+//!   The gyro senses `ω_ie^b + ω_en^b + ω_nb^b + b_g` with `‖ω_en‖ ≤ v/(R cos L)` (the
+//!   transport rate; 1.05 covers the scale factor and the ellipsoid), so a rate
+//!   above that floor can only be an attitude change; `σ(ω̄) = ARW/√W`.
 //! - **jerk** (`ḟ^b ≠ 0`): `‖ḟ̄^b‖ > n·σ(ḟ̄)`, `ḟ̄` the difference of adjacent
 //!   averages, `σ(ḟ̄) = √2·VRW/√W / W`.
 //! - Samples within one window of a rotating sample are neither rotating nor
@@ -23,7 +24,7 @@
 //!
 //! Excitation: TYPE3 the peak `‖ω̄‖` (rad/s), TYPE1 the peak `‖ḟ̄‖` (m/s³),
 //! TYPE2 the angle (rad) between the segment's `α` and the duration-weighted
-//! mean `α` of all constant-attitude segments (the tilt difference that TYPE2
+//! mean `α` of all TYPE2 segments (the tilt difference that TYPE2
 //! pairs need).
 
 use nalgebra::Vector3;
@@ -80,7 +81,8 @@ impl Segment {
 /// The per-sample thresholds actually used, for the report.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Thresholds {
-    /// Rotation threshold on `‖ω̄_ib^b‖` (rad/s).
+    /// Rotation threshold on `‖ω̄_ib^b‖` at standstill (rad/s); the transport
+    /// rate bound `|ȳ|·1.05/(R cos L)` is added per sample.
     pub rotation_radps: f64,
     /// Jerk threshold on `‖ḟ̄^b‖` (m/s³).
     pub jerk_mps3: f64,
@@ -136,10 +138,14 @@ fn mean(v: &[Vector3<f64>]) -> Vector3<f64> {
 pub(crate) fn detect(sig: &Signals, cfg: &ObserveConfig, th: &Thresholds) -> Vec<Segment> {
     let n = sig.len();
     let dt = sig.dt;
+    let transport = 1.05
+        / (odoins_strapdown::earth::WGS84_A_M * (1.0 - odoins_strapdown::earth::WGS84_F))
+        / cfg.position.lat_rad.cos();
     let rot: Vec<bool> = sig
         .omega
         .iter()
-        .map(|w| w.norm() > th.rotation_radps)
+        .zip(&sig.y)
+        .map(|(w, y)| w.norm() > th.rotation_radps + y.abs() * transport)
         .collect();
     // Dilate the rotation mask by one full window: averages there straddle an edge.
     let guard = 2 * sig.half + 1;
@@ -216,7 +222,7 @@ pub(crate) fn detect(sig: &Signals, cfg: &ObserveConfig, th: &Thresholds) -> Vec
     segs.sort_by(|a, b| a.start_s.total_cmp(&b.start_s));
     // TYPE2 excitation: tilt of each α against the weighted mean α.
     let mut alpha_mean = Vector3::zeros();
-    for s in &segs {
+    for s in segs.iter().filter(|s| s.kind == SegmentKind::Type2) {
         if let Some(a) = s.alpha_b_mps2 {
             alpha_mean += Vector3::from(a) * s.duration_s();
         }
