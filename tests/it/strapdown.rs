@@ -169,12 +169,22 @@ proptest! {
             let rp = error_rate(&truth, &w, &f, m, &dx);
             dx[j] = -scale[j];
             let rm = error_rate(&truth, &w, &f, m, &dx);
-            for rows in [idx::ATT, idx::VEL, idx::POS] {
-                let fd = Vector3::from_fn(|i, _| (rp[rows.start + i] - rm[rows.start + i]) / (2.0 * scale[j]));
-                let an = Vector3::from_fn(|i, _| fm[(rows.start + i, j)]);
-                let err = (fd - an).norm();
-                prop_assert!(err <= 1e-6 * an.norm() + 1e-18,
-                    "rows {rows:?} column {j} ({m:?}): analytic {an:?} fd {fd:?} err {err:e}");
+            // Per entry: relative 1e-6, with a floor at the round-off level of
+            // the rate being differenced (mag_i · 16 eps / step), far below the
+            // smallest physical entry (v/R² ≈ 1e-12 per metre of height).
+            let rt = nav_derivative(&truth, &w, &f, m);
+            for i in 0..9 {
+                let mag = match i {
+                    0..3 => 1.0,
+                    3..6 => f.norm() + 10.0,
+                    6 | 7 => rt.pos_dot[i - 6].abs() + 1e-7,
+                    _ => v_n.norm() + 1.0,
+                };
+                let fd = (rp[i] - rm[i]) / (2.0 * scale[j]);
+                let an = fm[(i, j)];
+                let tol = 1e-6 * an.abs() + 16.0 * f64::EPSILON * mag / scale[j];
+                prop_assert!((fd - an).abs() <= tol,
+                    "F[{i},{j}] ({m:?}): analytic {an:e} fd {fd:e} tol {tol:e}");
             }
         }
         // Bias rows are zero (constant biases).
@@ -301,6 +311,14 @@ fn stationary_one_hour_at_100_hz_stays_put() {
             s.v_n.norm()
         );
         assert_eq!(ins.sample_index(), 360_000);
+        // Body fixed in n: ω_nb^b vanishes (up to the transport rate of the
+        // residual velocity, |δv|/R ≈ 5e-14 rad/s); f^b is the sensed mean.
+        assert!(
+            ins.omega_nb_b().norm() < 1e-13,
+            "ω_nb {:?}",
+            ins.omega_nb_b()
+        );
+        assert!((ins.f_b() - inc.dv_b / dt.seconds()).norm() < 1e-15);
         assert!(dp < 1e-3, "position drift {dp:e} m");
         assert!(datt < 1e-3, "attitude drift {datt:e} arcsec");
         assert!(ortho < 1e-14, "orthonormality {ortho:e}");
@@ -846,6 +864,14 @@ fn simplified_model_error_is_measured() {
         dp.x,
         dp.y,
         dp.z
+    );
+    // The full model sees the body fixed in n; the simplified one (eq. 10)
+    // sees the transport rate as body motion.
+    assert!(full.omega_nb_b().norm() < 1e-15, "{:?}", full.omega_nb_b());
+    let seen = simp.omega_nb_b() - simp.state().c_b_n.transpose() * w_en;
+    assert!(
+        seen.norm() < 1e-7,
+        "simplified ω_nb − C_n^b ω_en = {seen:?}"
     );
     assert!(
         full_dv < 1e-6 && full_dp < 1e-4,

@@ -83,13 +83,24 @@ pub fn transport_rate_n(pos: &Geodetic, v_n: &Vec3<N>) -> Vec3<N> {
 /// on the ellipsoid with the standard second-order height correction
 /// (TR8350.2 eq. 4-3): γ_h = γ [1 − 2/a (1 + f + m − 2 f sin² L) h + 3 h²/a²].
 pub fn normal_gravity_mps2(pos: &Geodetic) -> f64 {
-    let s2 = pos.lat_rad.sin().powi(2);
+    let s = pos.lat_rad.sin();
+    normal_gravity_from_sin2(s * s, pos.height_m)
+}
+
+/// `m = ω² a² b / GM`, the ratio in the normal-gravity height correction.
+const WGS84_M: f64 = WGS84_OMEGA_IE_RADPS
+    * WGS84_OMEGA_IE_RADPS
+    * WGS84_A_M
+    * WGS84_A_M
+    * (WGS84_A_M * (1.0 - WGS84_F))
+    / WGS84_GM_M3PS2;
+
+/// [`normal_gravity_mps2`] from `sin² L` (shared with the mechanization's
+/// per-step Earth quantities so both give bit-identical gravity).
+pub(crate) fn normal_gravity_from_sin2(s2: f64, h: f64) -> f64 {
     let gamma = WGS84_GAMMA_E_MPS2 * (1.0 + WGS84_SOMIGLIANA_K * s2) / (1.0 - WGS84_E2 * s2).sqrt();
-    let b = WGS84_A_M * (1.0 - WGS84_F);
-    let m = WGS84_OMEGA_IE_RADPS.powi(2) * WGS84_A_M.powi(2) * b / WGS84_GM_M3PS2;
-    let h = pos.height_m;
     gamma
-        * (1.0 - 2.0 / WGS84_A_M * (1.0 + WGS84_F + m - 2.0 * WGS84_F * s2) * h
+        * (1.0 - 2.0 / WGS84_A_M * (1.0 + WGS84_F + WGS84_M - 2.0 * WGS84_F * s2) * h
             + 3.0 * h * h / (WGS84_A_M * WGS84_A_M))
 }
 
@@ -121,10 +132,8 @@ pub fn normal_gravity_partials(pos: &Geodetic) -> (f64, f64) {
     let dgamma0 = WGS84_GAMMA_E_MPS2
         * (WGS84_SOMIGLIANA_K * ds2 / w.sqrt()
             + (1.0 + WGS84_SOMIGLIANA_K * s2) * 0.5 * WGS84_E2 * ds2 / w.powf(1.5));
-    let b = WGS84_A_M * (1.0 - WGS84_F);
-    let m = WGS84_OMEGA_IE_RADPS.powi(2) * WGS84_A_M.powi(2) * b / WGS84_GM_M3PS2;
     let h = pos.height_m;
-    let c1 = 2.0 / WGS84_A_M * (1.0 + WGS84_F + m - 2.0 * WGS84_F * s2);
+    let c1 = 2.0 / WGS84_A_M * (1.0 + WGS84_F + WGS84_M - 2.0 * WGS84_F * s2);
     let dc1 = 2.0 / WGS84_A_M * (-2.0 * WGS84_F * ds2);
     let a2 = WGS84_A_M * WGS84_A_M;
     let factor = 1.0 - c1 * h + 3.0 * h * h / a2;

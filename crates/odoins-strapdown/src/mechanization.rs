@@ -61,12 +61,13 @@
 //! (≈ 3e-7 m/s² for 0.13 rad/s rocking across 1 g at 200 Hz), as in the usual
 //! two-sample algorithms.
 
-use nalgebra::Matrix3;
+use nalgebra::{Matrix3, Vector3};
 use odoins_attitude::frame::{B, N};
 use odoins_attitude::{Dcm, Vec3, rotation_vector_to_matrix};
 
 use crate::earth::{
-    Geodetic, earth_rate_n, gravity_n, meridian_radius_m, transport_rate_n, transverse_radius_m,
+    Geodetic, WGS84_A_M, WGS84_E2, WGS84_OMEGA_IE_RADPS, earth_rate_n, normal_gravity_from_sin2,
+    transport_rate_n,
 };
 use crate::types::{ImuIncrement, NavState, SampleInterval};
 
@@ -144,8 +145,8 @@ pub struct Strapdown {
     dt: SampleInterval,
     cfg: MechanizationConfig,
     k: u64,
+    /// The last increment processed: the "previous sample" of the two-sample terms.
     prev: ImuIncrement,
-    last: ImuIncrement,
     v_prev_n: Vec3<N>,
     omega_in_last_n: Vec3<N>,
 }
@@ -159,7 +160,6 @@ impl Strapdown {
             cfg,
             k: 0,
             prev: ImuIncrement::default(),
-            last: ImuIncrement::default(),
             v_prev_n: initial.v_n,
             omega_in_last_n: omega_in_n(&initial.pos, &initial.v_n, cfg.model),
         }
@@ -175,15 +175,28 @@ impl Strapdown {
 
         // 1. Mid-interval quantities (extrapolated velocity, half-step position).
         let v_half = v0 + 0.5 * (v0 - self.v_prev_n.as_vector());
-        let v_half_n = Vec3::<N>::from_vector(v_half);
-        let pos_half = advance_position(&pos0, &v_half_n, 0.5 * t);
-        let w_ie = earth_rate_n(pos_half.lat_rad);
-        let w_en = transport_rate_n(&pos_half, &v_half_n);
+        let e0 = LocalEarth::at(pos0.lat_rad, pos0.height_m);
+        let pos_half = Geodetic {
+            lat_rad: pos0.lat_rad + 0.5 * t * v_half.y / e0.rm_h,
+            lon_rad: pos0.lon_rad + 0.5 * t * v_half.x / (e0.rn_h * e0.cos_lat),
+            height_m: pos0.height_m + 0.5 * t * v_half.z,
+        };
+        let e = LocalEarth::at(pos_half.lat_rad, pos_half.height_m);
+        let w_ie = Vector3::new(
+            0.0,
+            WGS84_OMEGA_IE_RADPS * e.cos_lat,
+            WGS84_OMEGA_IE_RADPS * e.sin_lat,
+        );
+        let w_en = Vector3::new(
+            -v_half.y / e.rm_h,
+            v_half.x / e.rn_h,
+            v_half.x * e.sin_lat / (e.cos_lat * e.rn_h),
+        );
         let w_in = match model {
             DynamicsModel::Full => w_ie + w_en,
             DynamicsModel::PaperSimplified => w_ie,
         };
-        let zeta = w_in.into_vector() * t;
+        let zeta = w_in * t;
 
         // 2. Velocity.
         let dth = *inc.dtheta_b.as_vector();
@@ -195,16 +208,23 @@ impl Strapdown {
             dv_sf_b += (pth.cross(&dv) + pv.cross(&dth)) / 12.0;
         }
         let dv_sf_n = c0 * dv_sf_b - 0.5 * zeta.cross(&(c0 * dv_sf_b));
-        let g = *gravity_n(&pos_half).as_vector();
+        let g = Vector3::new(0.0, 0.0, -e.gravity);
         let a_extra = match model {
-            DynamicsModel::Full => g - (2.0 * w_ie.as_vector() + w_en.as_vector()).cross(&v_half),
+            DynamicsModel::Full => g - (2.0 * w_ie + w_en).cross(&v_half),
             DynamicsModel::PaperSimplified => g,
         };
         let v1 = v0 + dv_sf_n + a_extra * t;
 
-        // 3. Position with the trapezoidal mean velocity.
-        let v_mean = Vec3::<N>::from_vector(0.5 * (v0 + v1));
-        let pos1 = advance_position(&pos0, &v_mean, t);
+        // 3. Position with the trapezoidal mean velocity; radii at the
+        //    mid-interval point (their change across it is O(vT/R · e²)).
+        let v_mean = 0.5 * (v0 + v1);
+        let h1 = pos0.height_m + v_mean.z * t;
+        let dh_mid = 0.5 * (h1 - pos0.height_m) - (pos_half.height_m - pos0.height_m);
+        let pos1 = Geodetic {
+            lat_rad: pos0.lat_rad + t * v_mean.y / (e.rm_h + dh_mid),
+            lon_rad: pos0.lon_rad + t * v_mean.x / ((e.rn_h + dh_mid) * e.cos_lat),
+            height_m: h1,
+        };
 
         // 4. Attitude.
         let mut phi = dth;
@@ -222,8 +242,7 @@ impl Strapdown {
             pos: pos1,
         };
         self.prev = *inc;
-        self.last = *inc;
-        self.omega_in_last_n = w_in;
+        self.omega_in_last_n = Vec3::from_vector(w_in);
         self.k += 1;
     }
 
@@ -271,15 +290,15 @@ impl Strapdown {
     }
     /// The last increment processed (zero before the first step).
     pub fn last_increment(&self) -> &ImuIncrement {
-        &self.last
+        &self.prev
     }
     /// Mean angular rate `ω_ib^b = Δθ/T` over the last interval (zero before the first step).
     pub fn omega_ib_b(&self) -> Vec3<B> {
-        self.last.dtheta_b / self.dt.seconds()
+        self.prev.dtheta_b / self.dt.seconds()
     }
     /// Mean specific force `f^b = Δv/T` over the last interval (zero before the first step).
     pub fn f_b(&self) -> Vec3<B> {
-        self.last.dv_b / self.dt.seconds()
+        self.prev.dv_b / self.dt.seconds()
     }
     /// `ω_nb^b = ω_ib^b − C_n^b ω_in^n` over the last interval, with the
     /// model's `ω_in^n` (mid-interval value used by the last step: `ω_ie + ω_en`
@@ -290,19 +309,32 @@ impl Strapdown {
     }
 }
 
-/// Position after moving for `dt` at constant velocity `v_n`, with the radii
-/// at the mid-point latitude and height (second-order accurate).
-fn advance_position(pos: &Geodetic, v_n: &Vec3<N>, dt: f64) -> Geodetic {
-    let h1 = pos.height_m + v_n.z() * dt;
-    let h_mid = 0.5 * (pos.height_m + h1);
-    let lat_guess = pos.lat_rad + 0.5 * v_n.y() * dt / (meridian_radius_m(pos.lat_rad) + h_mid);
-    let lat1 = pos.lat_rad + v_n.y() * dt / (meridian_radius_m(lat_guess) + h_mid);
-    let lat_mid = 0.5 * (pos.lat_rad + lat1);
-    let lon1 =
-        pos.lon_rad + v_n.x() * dt / ((transverse_radius_m(lat_mid) + h_mid) * lat_mid.cos());
-    Geodetic {
-        lat_rad: lat1,
-        lon_rad: lon1,
-        height_m: h1,
+/// Earth quantities at one latitude and height, from one `sin_cos` and one
+/// `sqrt` (the per-step hot path; the public functions of [`crate::earth`]
+/// compute the same values one by one).
+struct LocalEarth {
+    sin_lat: f64,
+    cos_lat: f64,
+    /// `R_M + h`.
+    rm_h: f64,
+    /// `R_N + h`.
+    rn_h: f64,
+    /// Normal gravity magnitude.
+    gravity: f64,
+}
+
+impl LocalEarth {
+    fn at(lat_rad: f64, height_m: f64) -> Self {
+        let (s, c) = lat_rad.sin_cos();
+        let w = 1.0 - WGS84_E2 * s * s;
+        let rn = WGS84_A_M / w.sqrt();
+        let rm = rn * (1.0 - WGS84_E2) / w;
+        Self {
+            sin_lat: s,
+            cos_lat: c,
+            rm_h: rm + height_m,
+            rn_h: rn + height_m,
+            gravity: normal_gravity_from_sin2(s * s, height_m),
+        }
     }
 }

@@ -112,7 +112,7 @@ fn error_rate(
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(64))]
+    #![proptest_config(ProptestConfig::with_cases(256))]
     #[test]
     fn f_matrix_matches_finite_differences(
         c_b_n in arb_c_b_n(),
@@ -139,18 +139,21 @@ proptest! {
                 fd[(i, j)] = (rp[i] - rm[i]) / (2.0 * scale[j]);
             }
         }
-        // Block by block, column by column (columns within a block can have
-        // different units, e.g. δL in rad and δh in m): relative error of each
-        // 3-row column, with a floor far below the smallest physical entry
-        // (v/R² ≈ 1e-12 per metre of height).
-        let blocks = [idx::ATT, idx::VEL, idx::POS, idx::BG, idx::BA];
-        for (bi, rows) in blocks.iter().take(3).enumerate() {
+        // Per entry: relative 1e-6, with a floor at the round-off level of
+        // the rate being differenced (mag_i · 16 eps / step), far below the
+        // smallest physical entry (v/R² ≈ 1e-12 per metre of height).
+        let rt = nav_derivative(&truth, &w, &f, m);
+        for i in 0..9 {
+            let mag = match i {
+                0..3 => 1.0,
+                3..6 => f.norm() + 10.0,
+                6 | 7 => rt.pos_dot[i - 6].abs() + 1e-7,
+                _ => v_n.norm() + 1.0,
+            };
             for j in 0..idx::N {
-                let an = fm.fixed_view::<3, 1>(rows.start, j).into_owned();
-                let num = fd.fixed_view::<3, 1>(rows.start, j).into_owned();
-                let err = (an - num).norm();
-                prop_assert!(err <= 1e-6 * an.norm() + 1e-18,
-                    "rows {bi}, column {j}, model {m:?}: analytic {an:e} fd {num:e} err {err:e}");
+                let tol = 1e-6 * fm[(i, j)].abs() + 16.0 * f64::EPSILON * mag / scale[j];
+                prop_assert!((fd[(i, j)] - fm[(i, j)]).abs() <= tol,
+                    "F[{i},{j}] ({m:?}): analytic {:e} fd {:e} tol {tol:e}", fm[(i, j)], fd[(i, j)]);
             }
         }
     }
