@@ -3,15 +3,28 @@
 //! - `tidy`: the layering check. Reads every crate manifest and fails on a
 //!   dependency edge that points up the stack or breaks an invariant of
 //!   ARCHITECTURE.md, and on file I/O in any crate below `odoins`.
+//! - `figures [--check]`: regenerates the data and plots behind the paper's
+//!   Section 4 figures under `figures/`; `--check` fails if the committed files
+//!   are stale.
 
+mod figures;
 mod tidy;
 
 use anyhow::{Result, bail};
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    match args.first().map(String::as_str) {
-        Some("tidy") => tidy::run(),
-        _ => bail!("usage: cargo xtask tidy"),
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("xtask lives one level below the workspace root")
+        .to_path_buf();
+    match (
+        args.first().map(String::as_str),
+        args.get(1).map(String::as_str),
+    ) {
+        (Some("tidy"), None) => tidy::run(),
+        (Some("figures"), None) => figures::run(&root, false),
+        (Some("figures"), Some("--check")) => figures::run(&root, true),
+        _ => bail!("usage: cargo xtask tidy | cargo xtask figures [--check]"),
     }
 }

@@ -1,0 +1,585 @@
+//! `cargo xtask figures [--check]`: the data and plots behind the paper's Section 4
+//! figures (Figs. 2–10), regenerated from the default scenario (`paper_table1`,
+//! self-contained, seed 1) through the same pipeline as `odoins run`.
+//!
+//! Every file is produced in memory; without `--check` the files under `figures/`
+//! are (re)written, with `--check` the command fails if any committed file differs.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use plotters::prelude::*;
+
+use odoins::pipeline;
+use odoins::stack::attitude::frame::{B, N};
+use odoins::stack::attitude::{Dcm, RAD_PER_ARCMIN};
+use odoins::stack::filter::{HistoryRow, idx};
+use odoins::stack::sim::{self as odoins_sim, Scenario, SimOutput};
+use odoins::stack::strapdown as odoins_strapdown;
+
+/// The seed of the reference figures.
+pub const SEED: u64 = 1;
+const DEG_PER_H: f64 = 180.0 / core::f64::consts::PI * 3600.0;
+const UG: f64 = 1.0 / (pipeline::STANDARD_GRAVITY_MPS2 * 1e-6);
+
+struct Panel {
+    y_label: String,
+    series: Vec<Series>,
+}
+
+struct Series {
+    label: String,
+    color: RGBColor,
+    dashed: bool,
+    points: Vec<(f64, f64)>,
+}
+
+fn series(label: &str, color: RGBColor, dashed: bool, points: Vec<(f64, f64)>) -> Series {
+    Series {
+        label: label.to_owned(),
+        color,
+        dashed,
+        points,
+    }
+}
+
+const EST: RGBColor = RGBColor(31, 119, 180);
+const TRUTH: RGBColor = RGBColor(44, 160, 44);
+const BOUND: RGBColor = RGBColor(214, 39, 40);
+const AXES: [RGBColor; 3] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+];
+
+/// Renders stacked panels sharing the x axis into an SVG string.
+fn plot(title: &str, x_label: &str, panels: &[Panel], aspect_equal: bool) -> Result<String> {
+    let mut svg = String::new();
+    let height = if aspect_equal {
+        800
+    } else {
+        220 * panels.len() as u32 + 60
+    };
+    {
+        let root = SVGBackend::with_string(&mut svg, (800, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let root = root
+            .titled(title, ("sans-serif", 20))
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let areas = root.split_evenly((panels.len(), 1));
+        for (panel, area) in panels.iter().zip(areas) {
+            let (mut x0, mut x1, mut y0, mut y1) = (
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+            );
+            for s in &panel.series {
+                for &(x, _) in &s.points {
+                    x0 = x0.min(x);
+                    x1 = x1.max(x);
+                }
+            }
+            // Time plots scale y to the last 90 % so the large initial σ does not
+            // flatten the convergence (lines leaving the range are clipped).
+            let from = if aspect_equal {
+                x0
+            } else {
+                x0 + 0.1 * (x1 - x0)
+            };
+            for s in &panel.series {
+                for &(_, y) in s.points.iter().filter(|p| p.0 >= from) {
+                    y0 = y0.min(y);
+                    y1 = y1.max(y);
+                }
+            }
+            if aspect_equal {
+                let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+                let half = 0.5 * (x1 - x0).max(y1 - y0);
+                (x0, x1, y0, y1) = (cx - half, cx + half, cy - half, cy + half);
+            }
+            let pad = 0.05 * (y1 - y0).max(1e-12);
+            let mut chart = ChartBuilder::on(&area)
+                .margin(10)
+                .x_label_area_size(35)
+                .y_label_area_size(70)
+                .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))
+                .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+            chart
+                .configure_mesh()
+                .x_desc(x_label)
+                .y_desc(panel.y_label.as_str())
+                .light_line_style(WHITE.mix(0.0))
+                .draw()
+                .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+            for s in &panel.series {
+                let style = ShapeStyle::from(&s.color).stroke_width(if s.dashed { 1 } else { 2 });
+                let drawn = if s.dashed {
+                    chart.draw_series(DashedLineSeries::new(s.points.iter().copied(), 6, 4, style))
+                } else {
+                    chart.draw_series(LineSeries::new(s.points.iter().copied(), style))
+                }
+                .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+                if !s.label.is_empty() {
+                    let c = s.color;
+                    drawn
+                        .label(s.label.as_str())
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
+                }
+            }
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .position(SeriesLabelPosition::UpperRight)
+                .draw()
+                .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        }
+        root.present().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    }
+    Ok(svg)
+}
+
+/// Nine significant digits: enough for any plot, robust to the last bit.
+fn f(v: f64) -> String {
+    format!("{v:.9e}")
+}
+
+fn csv(header: &str, rows: impl Iterator<Item = Vec<f64>>) -> String {
+    let mut s = String::from(header);
+    s.push('\n');
+    for r in rows {
+        let line: Vec<String> = r.into_iter().map(f).collect();
+        s += &line.join(",");
+        s.push('\n');
+    }
+    s
+}
+
+fn truth_at(sim: &SimOutput, t_s: f64) -> &odoins_sim::TruthSample {
+    let k = (t_s * sim.rate_hz).round() as usize;
+    &sim.truth[k.min(sim.truth.len() - 1)]
+}
+
+/// All generated files: (path relative to `figures/`, content).
+pub fn generate() -> Result<Vec<(String, String)>> {
+    let sc = Scenario::paper_table1();
+    let (outcome, sim) =
+        pipeline::run_scenario(&sc, SEED).context("running the default scenario")?;
+    let hist: &[HistoryRow] = &outcome.align.history;
+    let tp = &sim.truth_params;
+    let mut files = Vec::new();
+
+    // Fig. 2: trajectory, local east/north/up of P relative to the start (m).
+    let p0 = sim.truth[0].pos;
+    let rm = odoins_strapdown::earth::meridian_radius_m(p0.lat_rad) + p0.height_m;
+    let rn = odoins_strapdown::earth::transverse_radius_m(p0.lat_rad) + p0.height_m;
+    let enu = |p: &odoins_sim::Position| {
+        [
+            (p.lon_rad - p0.lon_rad) * rn * p0.lat_rad.cos(),
+            (p.lat_rad - p0.lat_rad) * rm,
+            p.height_m - p0.height_m,
+        ]
+    };
+    let every_s = |step: usize| sim.truth.iter().step_by(step);
+    let rate = sim.rate_hz.round() as usize;
+    let traj: Vec<(f64, [f64; 3])> = every_s(rate).map(|t| (t.t_s, enu(&t.pos))).collect();
+    files.push((
+        "data/fig2_trajectory.csv".to_owned(),
+        csv(
+            "t_s,east_m,north_m,up_m",
+            traj.iter().map(|(t, p)| vec![*t, p[0], p[1], p[2]]),
+        ),
+    ));
+    files.push((
+        "fig2_trajectory.svg".to_owned(),
+        plot(
+            "Fig. 2 — simulated trajectory (north vs east, m)",
+            "east (m)",
+            &[Panel {
+                y_label: "north (m)".into(),
+                series: vec![series(
+                    "IMU point P",
+                    EST,
+                    false,
+                    traj.iter().map(|(_, p)| (p[0], p[1])).collect(),
+                )],
+            }],
+            true,
+        )?,
+    ));
+
+    // Fig. 3: velocity (ENU, m/s), 4 Hz.
+    let vel: Vec<(f64, [f64; 3])> = every_s(rate / 4)
+        .map(|t| (t.t_s, t.v_n.to_array()))
+        .collect();
+    files.push((
+        "data/fig3_velocity.csv".to_owned(),
+        csv(
+            "t_s,v_e_mps,v_n_mps,v_u_mps",
+            vel.iter().map(|(t, v)| vec![*t, v[0], v[1], v[2]]),
+        ),
+    ));
+    let names = ["east", "north", "up"];
+    files.push((
+        "fig3_velocity.svg".to_owned(),
+        plot(
+            "Fig. 3 — simulated velocity",
+            "t (s)",
+            &[Panel {
+                y_label: "velocity (m/s)".into(),
+                series: (0..3)
+                    .map(|i| {
+                        series(
+                            names[i],
+                            AXES[i],
+                            false,
+                            vel.iter().map(|(t, v)| (*t, v[i])).collect(),
+                        )
+                    })
+                    .collect(),
+            }],
+            false,
+        )?,
+    ));
+
+    // Fig. 4: gyro output in increment form (rad per 10 ms sample), every 25th sample.
+    let gyro: Vec<(f64, [f64; 3])> = sim
+        .imu
+        .iter()
+        .step_by(25)
+        .map(|s| (s.t_s, s.dtheta_b.to_array()))
+        .collect();
+    files.push((
+        "data/fig4_gyro_increments.csv".to_owned(),
+        csv(
+            "t_s,dtheta_x_rad,dtheta_y_rad,dtheta_z_rad",
+            gyro.iter().map(|(t, g)| vec![*t, g[0], g[1], g[2]]),
+        ),
+    ));
+    files.push((
+        "fig4_gyro_increments.svg".to_owned(),
+        plot(
+            "Fig. 4 — gyro outputs (angle increments per sample)",
+            "t (s)",
+            &(0..3)
+                .map(|i| Panel {
+                    y_label: format!("Δθ_{} (rad)", ["x", "y", "z"][i]),
+                    series: vec![series(
+                        "gyro",
+                        AXES[i],
+                        false,
+                        gyro.iter().map(|(t, g)| (*t, g[i])).collect(),
+                    )],
+                })
+                .collect::<Vec<_>>(),
+            false,
+        )?,
+    ));
+
+    // Figs. 5–10: estimate, truth, ±3σ from the EKF history (1 Hz).
+    let t: Vec<f64> = hist.iter().map(|h| h.t_s).collect();
+    let est_panel = |label: &str, est: Vec<f64>, truth: f64, sigma: Vec<f64>| Panel {
+        y_label: label.to_owned(),
+        series: vec![
+            series(
+                "estimate",
+                EST,
+                false,
+                t.iter().copied().zip(est.iter().copied()).collect(),
+            ),
+            series(
+                "truth",
+                TRUTH,
+                true,
+                t.iter().map(|&x| (x, truth)).collect(),
+            ),
+            series(
+                "truth ± 3σ",
+                BOUND,
+                true,
+                t.iter()
+                    .zip(&sigma)
+                    .map(|(&x, s)| (x, truth + 3.0 * s))
+                    .collect(),
+            ),
+            series(
+                "",
+                BOUND,
+                true,
+                t.iter()
+                    .zip(&sigma)
+                    .map(|(&x, s)| (x, truth - 3.0 * s))
+                    .collect(),
+            ),
+        ],
+    };
+    let col = |g: &dyn Fn(&HistoryRow) -> f64| hist.iter().map(g).collect::<Vec<f64>>();
+    let mut est_fig = |stem: &str,
+                       title: &str,
+                       header: &str,
+                       panels: Vec<(String, Vec<f64>, f64, Vec<f64>)>|
+     -> Result<()> {
+        let rows = (0..t.len()).map(|i| {
+            let mut r = vec![t[i]];
+            for (_, e, tr, s) in &panels {
+                r.extend([e[i], *tr, s[i]]);
+            }
+            r
+        });
+        files.push((format!("data/{stem}.csv"), csv(header, rows)));
+        let ps: Vec<Panel> = panels
+            .into_iter()
+            .map(|(l, e, tr, s)| est_panel(&l, e, tr, s))
+            .collect();
+        files.push((format!("{stem}.svg"), plot(title, "t (s)", &ps, false)?));
+        Ok(())
+    };
+
+    est_fig(
+        "fig5_scale_factor",
+        "Fig. 5 — odometer scale factor k",
+        "t_s,k,k_truth,k_sigma",
+        vec![(
+            "k".into(),
+            col(&|h| h.k),
+            tp.odometer_k,
+            col(&|h| h.sigma[idx::K]),
+        )],
+    )?;
+    est_fig(
+        "fig6_mounting_angles",
+        "Fig. 6 — mounting angles αx, αz (′)",
+        "t_s,alpha_x_arcmin,alpha_x_truth_arcmin,alpha_x_sigma_arcmin,alpha_z_arcmin,alpha_z_truth_arcmin,alpha_z_sigma_arcmin",
+        vec![
+            (
+                "αx (′)".into(),
+                col(&|h| h.alpha_x_rad / RAD_PER_ARCMIN),
+                tp.mounting.alpha_x_rad / RAD_PER_ARCMIN,
+                col(&|h| h.sigma[idx::AX] / RAD_PER_ARCMIN),
+            ),
+            (
+                "αz (′)".into(),
+                col(&|h| h.alpha_z_rad / RAD_PER_ARCMIN),
+                tp.mounting.alpha_z_rad / RAD_PER_ARCMIN,
+                col(&|h| h.sigma[idx::AZ] / RAD_PER_ARCMIN),
+            ),
+        ],
+    )?;
+    let xyz = ["x", "y", "z"];
+    let vec3 = |name: &str,
+                unit: &str,
+                pick: fn(&HistoryRow) -> [f64; 3],
+                truth: [f64; 3],
+                start: usize,
+                scale: f64| {
+        (0..3)
+            .map(|i| {
+                (
+                    format!("{name}_{} ({unit})", xyz[i]),
+                    hist.iter()
+                        .map(|h| pick(h)[i] * scale)
+                        .collect::<Vec<f64>>(),
+                    truth[i] * scale,
+                    hist.iter()
+                        .map(|h| h.sigma[start + i] * scale)
+                        .collect::<Vec<f64>>(),
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    let header3 = |stem: &str, unit: &str| {
+        let mut h = String::from("t_s");
+        for a in xyz {
+            let _ = write!(
+                h,
+                ",{stem}_{a}_{unit},{stem}_{a}_truth_{unit},{stem}_{a}_sigma_{unit}"
+            );
+        }
+        h
+    };
+    est_fig(
+        "fig7_lever_arm",
+        "Fig. 7 — lever arm l^b (m)",
+        &header3("lever", "m"),
+        vec3(
+            "l",
+            "m",
+            |h| h.lever_arm_b_m,
+            tp.lever_arm_b_m.to_array(),
+            idx::LEVER.start,
+            1.0,
+        ),
+    )?;
+
+    // Fig. 8: attitude error φ (estimate vs truth, ENU, ′) — its truth is 0 — with ±3σ.
+    let phi: Vec<[f64; 3]> = hist
+        .iter()
+        .map(|h| {
+            let c_est: Dcm<B, N> = h.attitude.to_dcm();
+            let c_true = truth_at(&sim, h.t_s).c_b_n;
+            Dcm::attitude_error_phi(&c_est, &c_true)
+                .to_array()
+                .map(|v| v / RAD_PER_ARCMIN)
+        })
+        .collect();
+    let enu_names = ["φ_E", "φ_N", "φ_U"];
+    est_fig(
+        "fig8_attitude_error",
+        "Fig. 8 — attitude error φ of the estimate (′)",
+        "t_s,phi_e_arcmin,phi_e_truth_arcmin,phi_e_sigma_arcmin,phi_n_arcmin,phi_n_truth_arcmin,phi_n_sigma_arcmin,phi_u_arcmin,phi_u_truth_arcmin,phi_u_sigma_arcmin",
+        (0..3)
+            .map(|i| {
+                (
+                    format!("{} (′)", enu_names[i]),
+                    phi.iter().map(|p| p[i]).collect(),
+                    0.0,
+                    hist.iter()
+                        .map(|h| h.sigma[idx::ATT.start + i] / RAD_PER_ARCMIN)
+                        .collect(),
+                )
+            })
+            .collect(),
+    )?;
+    est_fig(
+        "fig9_accel_bias",
+        "Fig. 9 — accelerometer bias (µg)",
+        &header3("ba", "ug"),
+        vec3(
+            "b_a",
+            "µg",
+            |h| h.accel_bias_b_mps2,
+            tp.accel_bias_b_mps2.to_array(),
+            idx::BA.start,
+            UG,
+        ),
+    )?;
+    est_fig(
+        "fig10_gyro_drift",
+        "Fig. 10 — gyro drift (°/h)",
+        &header3("bg", "deg_per_h"),
+        vec3(
+            "b_g",
+            "°/h",
+            |h| h.gyro_bias_b_radps,
+            tp.gyro_bias_b_radps.to_array(),
+            idx::BG.start,
+            DEG_PER_H,
+        ),
+    )?;
+
+    // Headline numbers beside the paper's.
+    let r = &outcome.report;
+    let e = r.errors.as_ref().context("run reports carry errors")?;
+    let est = &r.estimates;
+    let mut h = String::from("quantity,estimate,sigma,error,paper_accuracy\n");
+    let mut row = |q: &str, v: f64, s: Option<f64>, err: f64, paper: &str| {
+        let _ = writeln!(
+            h,
+            "{q},{},{},{},{paper}",
+            f(v),
+            s.map_or_else(String::new, f),
+            f(err)
+        );
+    };
+    row(
+        "k",
+        est.odometer_scale_k,
+        est.sigma_odometer_scale_k,
+        e.odometer_scale_k,
+        "1e-4 (0.01 %)",
+    );
+    let m = &est.mounting_arcmin;
+    row(
+        "alpha_x_arcmin",
+        m.alpha_x,
+        m.sigma_alpha_x,
+        e.mounting_arcmin.alpha_x,
+        "1",
+    );
+    row(
+        "alpha_z_arcmin",
+        m.alpha_z,
+        m.sigma_alpha_z,
+        e.mounting_arcmin.alpha_z,
+        "1",
+    );
+    for (i, a) in xyz.iter().enumerate() {
+        let s = [
+            est.lever_arm_m.sigma_x,
+            est.lever_arm_m.sigma_y,
+            est.lever_arm_m.sigma_z,
+        ][i];
+        row(
+            &format!("lever_{a}_m"),
+            est.lever_arm_m.to_array()[i],
+            s,
+            e.lever_arm_m.to_array()[i],
+            "0.1",
+        );
+    }
+    let a = &est.attitude_deg;
+    row(
+        "pitch_arcmin",
+        a.pitch * 60.0,
+        a.sigma_pitch.map(|s| s * 60.0),
+        e.attitude_deg.pitch * 60.0,
+        "0.1",
+    );
+    row(
+        "roll_arcmin",
+        a.roll * 60.0,
+        a.sigma_roll.map(|s| s * 60.0),
+        e.attitude_deg.roll * 60.0,
+        "0.1",
+    );
+    row(
+        "heading_arcmin",
+        a.heading * 60.0,
+        a.sigma_heading.map(|s| s * 60.0),
+        e.attitude_deg.heading * 60.0,
+        "0.5",
+    );
+    files.push(("data/headline.csv".to_owned(), h));
+    Ok(files)
+}
+
+/// Writes the files, or with `check` fails if any committed one is stale.
+pub fn run(root: &Path, check: bool) -> Result<()> {
+    let dir: PathBuf = root.join("figures");
+    let files = generate()?;
+    let mut stale = Vec::new();
+    for (rel, content) in &files {
+        let path = dir.join(rel);
+        if check {
+            match std::fs::read_to_string(&path) {
+                Ok(old) if old == *content => {}
+                _ => stale.push(rel.clone()),
+            }
+        } else {
+            if let Some(parent) = path.parent() {
+                std::fs::create_dir_all(parent)
+                    .with_context(|| format!("creating {}", parent.display()))?;
+            }
+            std::fs::write(&path, content)
+                .with_context(|| format!("writing {}", path.display()))?;
+        }
+    }
+    if check {
+        if !stale.is_empty() {
+            bail!(
+                "figures are stale (regenerate with `cargo xtask figures` and commit): {}",
+                stale.join(", ")
+            );
+        }
+        println!("figures: {} files up to date", files.len());
+    } else {
+        println!(
+            "figures: wrote {} files under {}",
+            files.len(),
+            dir.display()
+        );
+    }
+    Ok(())
+}
