@@ -4,8 +4,9 @@
 //! ## Method
 //! Chain rule (eq. 26): `C_n^b(t) = C_{b(0)}^{b(t)} C_n^b(0) C_{n(t)}^{n(0)}`, with
 //! `C_{b(t)}^{b(0)}` integrated from the gyro increments (eq. 27) and
-//! `C_{n(t)}^{n(0)} = exp([ω_ie^n×] t)` (eq. 28 at a known, fixed location; the
-//! transport rate, ~1e-6 rad/s at 10 m/s, is neglected).
+//! `C_{n(t)}^{n(0)}` from `ω_in^n` (eq. 28): in the first pass `ω_ie^n` at the
+//! known start location, in the later passes `ω_ie^n + ω_en^n` along the
+//! odometer dead-reckoned track.
 //!
 //! Instead of eq. (29)'s derivative `ẏ` this uses the exact velocity (integrated)
 //! identity. With `v^b = C_n^b v^n`,
@@ -27,11 +28,16 @@
 //! includes the transport rate (see [`coarse_align`]'s passes); a third pass
 //! repeats that with the second solution.
 //!
-//! ## Accuracy
+//! A constant accelerometer bias enters `V` as `∫ C_b^{b(0)} dτ b_a`; it is
+//! fitted jointly (alternating Wahba and linear least squares), since left in
+//! it costs ~20′ of heading over 600 s.
+//!
+//! ## Accuracy (measured, `tests/it/filter.rs`)
 //! The level axes are limited by the accelerometer bias, `≈ b_a / g` (0.34′ for
-//! 100 µg). Heading is gyrocompassing: its floor is `≈ ε_E / (ω_ie cos L)`, ~6.5′
-//! for a 0.02 °/h drift at 45.75° N while stationary (turns modulate the drift in
-//! the inertial frame and can do better); the EKF refines both.
+//! 100 µg; the joint fit does better on a drive with turns). Heading is
+//! gyrocompassing: its floor is `≈ ε_E / (ω_ie cos L)`, ~6.5′ for a 0.02 °/h
+//! drift at 45.75° N. On the default drive (seed 1) the coarse alignment over
+//! the whole 600 s reaches level 0.08′, 0.08′ and heading 5.8′; the EKF refines both.
 
 use nalgebra::{Matrix3, Vector3};
 use odoins_attitude::frame::{B, B0, N, N0};

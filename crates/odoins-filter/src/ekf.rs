@@ -158,13 +158,51 @@ impl ErrorStateKf {
     }
 
     /// Propagates the covariance over `t_s` with the dynamics at `lin`.
+    ///
+    /// `F` is non-zero only in its first six rows (attitude, velocity) and
+    /// first twelve columns, so `Φ = I + A` with `A` a 6×12 block and
+    /// `Φ P Φᵀ = P + A P₁ + (A P₁)ᵀ + A P₁₁ Aᵀ` (P₁ = rows 0..12): about a
+    /// tenth of the dense 18×18 products, with identical results up to
+    /// round-off (a unit test compares it with the dense form).
     pub fn predict(&mut self, lin: &LinearisationPoint, t_s: f64) {
+        let ft = f_matrix(lin) * t_s;
+        let top: SMatrix<f64, 6, 12> = ft.fixed_view::<6, 12>(0, 0).into_owned();
+        // (F T)² has rows 0..6 only: top[:, 0..6] · top.
+        let a: SMatrix<f64, 6, 12> = top + top.fixed_view::<6, 6>(0, 0) * top * 0.5;
+        let p1: SMatrix<f64, 12, NX> = self.p.fixed_view::<12, NX>(0, 0).into_owned();
+        let ap: SMatrix<f64, 6, NX> = a * p1;
+        let apa: SMatrix<f64, 6, 6> = ap.fixed_view::<6, 12>(0, 0) * a.transpose();
+        let mut p = self.p;
+        {
+            let mut rows = p.fixed_view_mut::<6, NX>(0, 0);
+            rows += ap;
+        }
+        {
+            let mut cols = p.fixed_view_mut::<NX, 6>(0, 0);
+            cols += ap.transpose();
+        }
+        {
+            let mut blk = p.fixed_view_mut::<6, 6>(0, 0);
+            blk += apa;
+        }
+        self.add_process_noise(&mut p, t_s);
+        self.p = (p + p.transpose()) * 0.5;
+    }
+
+    /// The dense reference form of [`ErrorStateKf::predict`]:
+    /// `Φ = I + F T + (F T)²/2`, `P ← Φ P Φᵀ + Q T`.
+    pub fn predict_dense(&mut self, lin: &LinearisationPoint, t_s: f64) {
         let ft = f_matrix(lin) * t_s;
         let mut phi = ft * ft * 0.5 + ft;
         for i in 0..NX {
             phi[(i, i)] += 1.0;
         }
         let mut p = phi * self.p * phi.transpose();
+        self.add_process_noise(&mut p, t_s);
+        self.p = (p + p.transpose()) * 0.5;
+    }
+
+    fn add_process_noise(&self, p: &mut Covariance, t_s: f64) {
         for i in idx::ATT {
             p[(i, i)] += self.q.att * t_s;
         }
@@ -177,7 +215,6 @@ impl ErrorStateKf {
         for i in idx::BA {
             p[(i, i)] += self.q.accel_bias * t_s;
         }
-        self.p = (p + p.transpose()) * 0.5;
     }
 
     /// Measurement update with `z = H δx + noise` (`z` = prediction − measurement,
@@ -263,5 +300,126 @@ impl ErrorStateKf {
         (0..NX)
             .map(|i| (i, self.p[(i, i)]))
             .find(|(_, v)| !(*v > 0.0))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use odoins_attitude::NavAttitude;
+    use odoins_strapdown::Geodetic;
+
+    fn lin() -> LinearisationPoint {
+        LinearisationPoint {
+            nav: NavState {
+                c_b_n: NavAttitude::new(0.05, -0.03, 2.0).to_dcm(),
+                v_n: Vec3::new(7.0, -6.0, 0.3),
+                pos: Geodetic::from_degrees(45.75, 126.63, 150.0),
+            },
+            f_b: Vec3::new(0.4, 1.1, 9.7),
+        }
+    }
+
+    fn spd() -> Covariance {
+        // A dense, well-conditioned SPD matrix: M Mᵀ + I with a deterministic M.
+        let m = Covariance::from_fn(|i, j| ((i * 7 + j * 13) % 11) as f64 * 0.1 - 0.5);
+        m * m.transpose() + Covariance::identity()
+    }
+
+    #[test]
+    fn block_predict_equals_dense_predict() {
+        let q = ProcessNoise {
+            att: 1e-12,
+            vel: 1e-8,
+            gyro_bias: 1e-18,
+            accel_bias: 1e-12,
+        };
+        let mut a = ErrorStateKf::new(spd(), q);
+        let mut b = a.clone();
+        for _ in 0..50 {
+            a.predict(&lin(), 0.1);
+            b.predict_dense(&lin(), 0.1);
+        }
+        let d = (a.p - b.p).abs().max() / b.p.abs().max();
+        assert!(d < 1e-13, "relative difference {d:e}");
+    }
+
+    #[test]
+    fn joseph_update_equals_textbook_forms_for_optimal_gain() {
+        let mut kf = ErrorStateKf::new(
+            spd(),
+            ProcessNoise {
+                att: 0.0,
+                vel: 0.0,
+                gyro_bias: 0.0,
+                accel_bias: 0.0,
+            },
+        );
+        let h = MeasurementMatrix::from_fn(|i, j| ((i * 5 + j * 3) % 7) as f64 * 0.2 - 0.6);
+        let r = Vector3::new(0.3, 0.2, 0.5);
+        let p = kf.p;
+        let s = h * p * h.transpose() + Matrix3::from_diagonal(&r);
+        let k = p * h.transpose() * s.try_inverse().expect("S invertible");
+        let ikh = Covariance::identity() - k * h;
+        let joseph = ikh * p * ikh.transpose() + k * Matrix3::from_diagonal(&r) * k.transpose();
+        let z = Vector3::new(0.1, -0.2, 0.05);
+        let (dx, out) = kf.update(&z, &h, &r, f64::INFINITY);
+        assert!(out.accepted);
+        assert!((kf.p - joseph).abs().max() < 1e-12 * joseph.abs().max());
+        assert!((dx - k * z).abs().max() < 1e-12);
+        let nis = z.dot(&(s.try_inverse().expect("S invertible") * z));
+        assert!((out.nis - nis).abs() < 1e-12 * nis);
+    }
+
+    #[test]
+    fn consider_states_keep_their_estimate_and_joseph_stays_exact() {
+        let mut kf = ErrorStateKf::new(
+            spd(),
+            ProcessNoise {
+                att: 0.0,
+                vel: 0.0,
+                gyro_bias: 0.0,
+                accel_bias: 0.0,
+            },
+        );
+        let h = MeasurementMatrix::from_fn(|i, j| ((i * 5 + j * 3) % 7) as f64 * 0.2 - 0.6);
+        let r = Vector3::new(0.3, 0.2, 0.5);
+        let p = kf.p;
+        let mut consider = [false; NX];
+        consider[2] = true;
+        let s = h * p * h.transpose() + Matrix3::from_diagonal(&r);
+        let mut k = p * h.transpose() * s.try_inverse().expect("S invertible");
+        k.row_mut(2).fill(0.0);
+        let ikh = Covariance::identity() - k * h;
+        let joseph = ikh * p * ikh.transpose() + k * Matrix3::from_diagonal(&r) * k.transpose();
+        let z = Vector3::new(0.1, -0.2, 0.05);
+        let (dx, _) = kf.update_considering(&z, &h, &r, f64::INFINITY, &consider);
+        assert_eq!(dx[2], 0.0);
+        assert!((kf.p - joseph).abs().max() < 1e-12 * joseph.abs().max());
+        assert!((kf.p[(2, 2)] - p[(2, 2)]).abs() < 1e-12 * p[(2, 2)]);
+    }
+
+    #[test]
+    fn gate_rejects_outliers_without_touching_covariance() {
+        let mut kf = ErrorStateKf::new(
+            spd(),
+            ProcessNoise {
+                att: 0.0,
+                vel: 0.0,
+                gyro_bias: 0.0,
+                accel_bias: 0.0,
+            },
+        );
+        let p = kf.p;
+        let h = MeasurementMatrix::from_fn(|i, j| if j == i { 1.0 } else { 0.0 });
+        let (dx, out) = kf.update(
+            &Vector3::new(1e3, 0.0, 0.0),
+            &h,
+            &Vector3::repeat(1e-2),
+            16.27,
+        );
+        assert!(!out.accepted && out.nis > 16.27);
+        assert_eq!(dx, StateVector::zeros());
+        assert_eq!(kf.p, p);
     }
 }
