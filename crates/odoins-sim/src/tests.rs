@@ -583,3 +583,38 @@ fn heading_offset_rotates_the_drive() {
         assert!((dh - 90.0).abs() < 1e-9, "{dh}");
     }
 }
+
+#[test]
+fn paper_drive_has_type1_type2_and_type3_stretches() {
+    let out = simulate(&Scenario::paper_table1().noise_free(), 0).unwrap();
+    let idx = |t: f64| (t * 100.0).round() as usize;
+    let f_b = |t: f64| out.imu[idx(t) - 1].dv_b.into_vector() / 0.01;
+    let w_ib = |t: f64| out.imu[idx(t) - 1].dtheta_b.into_vector() / 0.01;
+    // TYPE1 (Theorem 1): constant attitude, changing specific force — the
+    // straight acceleration and deceleration.
+    for (a, b) in [(90.5, 109.5), (570.5, 589.5)] {
+        for t in [a, 0.5 * (a + b), b] {
+            let w = out.truth[idx(t)].omega_nb_b.norm();
+            assert!(w < 1e-15, "t={t}: ω_nb = {w:e}");
+        }
+        let df = (f_b(0.5 * (a + b)) - f_b(a)).norm();
+        assert!(df > 0.5, "ḟ too small in [{a}, {b}]: {df}");
+    }
+    // TYPE2: constant attitude on different grades/cambers — the specific
+    // forces (α = −f^b at constant speed) point in independent directions.
+    let (flat, grade, camber) = (f_b(130.0), f_b(210.0), f_b(335.0));
+    let angle = |a: &Vector3<f64>, b: &Vector3<f64>| a.angle(b).to_degrees();
+    assert!(angle(&flat, &grade) > 3.5 && angle(&flat, &camber) > 2.5);
+    let det = Matrix3::from_columns(&[flat.normalize(), grade.normalize(), camber.normalize()])
+        .determinant()
+        .abs();
+    assert!(det > 1e-3, "TYPE2 directions nearly coplanar: {det}");
+    // TYPE3: attitude manoeuvres with linearly independent ω̇_ib^b: a turn
+    // (about up) and a grade change (about right).
+    let w_dot = |t: f64| (w_ib(t + 0.5) - w_ib(t - 0.5)).normalize();
+    let s = w_dot(147.0).cross(&w_dot(198.0)).norm();
+    assert!(
+        s > 0.9,
+        "turn and pitch angular accelerations nearly parallel: {s}"
+    );
+}
