@@ -618,3 +618,76 @@ fn paper_drive_has_type1_type2_and_type3_stretches() {
         "turn and pitch angular accelerations nearly parallel: {s}"
     );
 }
+
+mod properties {
+    use proptest::prelude::*;
+
+    use super::*;
+
+    fn arb_segment() -> impl Strategy<Value = Segment> {
+        (
+            1u32..=20,
+            proptest::option::of(0.0..30.0f64),
+            proptest::option::of(-180.0..180.0f64),
+            proptest::option::of(-20.0..20.0f64),
+            proptest::option::of(-20.0..20.0f64),
+        )
+            .prop_map(|(centis, speed, turn, pitch, roll)| Segment {
+                duration_s: f64::from(centis) * 0.05,
+                speed_to_mps: speed,
+                turn_deg: turn,
+                pitch_to_deg: pitch,
+                roll_to_deg: roll,
+                label: None,
+            })
+    }
+
+    fn arb_scenario() -> impl Strategy<Value = Scenario> {
+        (
+            proptest::collection::vec(arb_segment(), 1..4),
+            -80.0..80.0f64,
+            prop::array::uniform3(-120.0..120.0f64),
+            prop::array::uniform3(-6.0..6.0f64),
+            0.5..2.0f64,
+        )
+            .prop_map(|(segments, lat, mount, arm, k)| {
+                let mut sc = Scenario::paper_table1().noise_free();
+                sc.location.lat_deg = lat;
+                sc.odometer.mounting_arcmin = mount;
+                sc.odometer.lever_arm_m = arm;
+                sc.odometer.scale_factor_k = k;
+                sc.segments = segments;
+                sc
+            })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+
+        /// For any drive and installation, Q has no lateral or vertical
+        /// velocity in m (eq. 5) and the odometer reads eq. (4) of the truth.
+        #[test]
+        fn any_drive_satisfies_eqs_4_and_5(sc in arb_scenario()) {
+            let out = simulate(&sc, 0).unwrap();
+            let c_b_m = odoins_attitude::MountingAngles::from_arcmin(
+                sc.odometer.mounting_arcmin[0],
+                sc.odometer.mounting_arcmin[1],
+                sc.odometer.mounting_arcmin[2],
+            ).c_b_m().into_matrix();
+            let l_b = Vector3::from(sc.odometer.lever_arm_m);
+            for (o, t) in out.odo.iter().zip(&out.truth[1..]) {
+                let v_q_b = t.c_b_n.transpose().into_matrix() * t.v_n.as_vector()
+                    + t.omega_nb_b.as_vector().cross(&l_b);
+                let y = c_b_m * v_q_b / sc.odometer.scale_factor_k;
+                prop_assert!(y.x.abs() < 1e-9 && y.z.abs() < 1e-9, "t={}: {y}", t.t_s);
+                prop_assert!((y.y - o.speed_mps).abs() < 1e-9);
+            }
+        }
+
+        /// Any valid scenario survives a TOML round trip unchanged.
+        #[test]
+        fn toml_round_trip(sc in arb_scenario()) {
+            prop_assert_eq!(Scenario::from_toml_str(&sc.to_toml_string()).unwrap(), sc);
+        }
+    }
+}
