@@ -144,6 +144,14 @@ struct InputArgs {
 struct AlignArgs {
     #[command(flatten)]
     input: InputArgs,
+    /// Start from this initial heading (deg clockwise from north, e.g. a GNSS course)
+    /// with pitch and roll levelled from the first seconds of data, instead of the
+    /// self-contained coarse alignment (which needs a gyro that senses Earth rate).
+    #[arg(long)]
+    initial_heading_deg: Option<f64>,
+    /// 1σ of --initial-heading-deg (deg).
+    #[arg(long, default_value_t = 2.0)]
+    initial_heading_sigma_deg: f64,
     /// Write the JSON report here.
     #[arg(long)]
     report: Option<PathBuf>,
@@ -373,7 +381,11 @@ fn cmd_align(a: AlignArgs, out: &mut dyn Write) -> Result<(), CliError> {
     let t0 = std::time::Instant::now();
     let (drive, settings, source) = read_inputs(&a.input)?;
     let read_ms = t0.elapsed().as_secs_f64() * 1e3;
-    let mut outcome = pipeline::process(&drive, &settings, Start::SelfContained, "align", &source)?;
+    let start = match a.initial_heading_deg {
+        None => Start::SelfContained,
+        Some(h) => pipeline::levelled_start(&drive, h, a.initial_heading_sigma_deg)?,
+    };
+    let mut outcome = pipeline::process(&drive, &settings, start, "align", &source)?;
     outcome.report.timings.read_ms = read_ms;
     outcome.report.timings.total_ms += read_ms;
     if let Some(p) = &a.report {

@@ -44,6 +44,14 @@ pub enum PipelineError {
     /// The alignment failed (e.g. no TYPE1 window for the pre-calibration).
     #[error("alignment: {0}")]
     Filter(#[from] FilterError),
+    /// The levelling window of a given-heading start is unusable.
+    #[error("cannot level from the first {seconds} s: {reason}")]
+    Levelling {
+        /// Window length (s).
+        seconds: f64,
+        /// Why.
+        reason: &'static str,
+    },
     /// Perturbed-truth start asked for on recorded data.
     #[error("alignment mode `perturbed_truth` needs the truth; recorded data has none")]
     NeedsTruth,
@@ -430,6 +438,50 @@ pub fn start_for(sc: &Scenario, out: &SimOutput) -> Start {
             }
         }
     }
+}
+
+/// Length of the levelling window of [`levelled_start`] (s).
+pub const LEVELLING_WINDOW_S: f64 = 2.0;
+
+/// A start from a known heading (deg, clockwise from north; e.g. a GNSS course) with
+/// pitch and roll from the mean specific force of the first [`LEVELLING_WINDOW_S`]:
+/// `f^b = a^b + g C_n^b u`, with the vehicle's acceleration `a^b` taken along the body
+/// forward axis from the odometer's speed change (mounting angles and `k` ≈ 1 neglected,
+/// a 1e-4 rad effect for 30′ at 0.2 m/s²). Then `u^b = C_n^b e_up ∝ f̄^b − ā^b`,
+/// pitch = asin u_y, roll = atan2(−u_x, u_z) (rows of `C_b^n = R_z(−H) R_x(θ) R_y(γ)`).
+/// Level 1σ 1°; the heading σ is the caller's.
+pub fn levelled_start(
+    drive: &Drive,
+    heading_deg: f64,
+    heading_sigma_deg: f64,
+) -> Result<Start, PipelineError> {
+    let n = ((LEVELLING_WINDOW_S * drive.rate_hz).round() as usize).min(drive.imu.len());
+    let bad = |reason| PipelineError::Levelling {
+        seconds: LEVELLING_WINDOW_S,
+        reason,
+    };
+    if n < 2
+        || !(heading_deg.is_finite() && heading_sigma_deg.is_finite() && heading_sigma_deg > 0.0)
+    {
+        return Err(bad("too few samples or a non-finite heading"));
+    }
+    let dt = 1.0 / drive.rate_hz;
+    let dv: nalgebra::Vector3<f64> = drive.imu[..n].iter().map(|s| *s.dv_b.as_vector()).sum();
+    let f_mean = dv / (n as f64 * dt);
+    let accel_fwd = (drive.odo_speed_mps[n - 1] - drive.odo_speed_mps[0]) / ((n - 1) as f64 * dt);
+    let up = f_mean - nalgebra::Vector3::new(0.0, accel_fwd, 0.0);
+    let norm = up.norm();
+    if !(norm > 5.0 && norm < 15.0) {
+        return Err(bad("mean specific force is not near 1 g"));
+    }
+    let u = up / norm;
+    let pitch = u.y.clamp(-1.0, 1.0).asin();
+    let roll = (-u.x).atan2(u.z);
+    Ok(Start::Given {
+        c_b_n: NavAttitude::new(pitch, roll, heading_deg.to_radians()).to_dcm(),
+        sigma_level_rad: 1f64.to_radians(),
+        sigma_heading_rad: heading_sigma_deg.to_radians(),
+    })
 }
 
 /// `odoins run`: simulate the scenario with `seed` and process it, with truth and errors.
