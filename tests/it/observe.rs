@@ -260,11 +260,17 @@ fn straight_flat_drive_has_no_type3_and_an_unobservable_lever_arm() {
 #[test]
 fn mismatched_lengths_are_an_error() {
     let sc = straight_flat();
-    let out = simulate(&sc, 1).expect("valid");
-    let (imu, odo, dt) = sensor_data(&out);
-    let err = analyse(&imu, &odo[1..], dt, &config(&sc)).expect_err("length mismatch");
+    let dt = SampleInterval::from_hz(100.0).expect("positive rate");
+    let imu = vec![ImuIncrement::default(); 1000];
+    let err = analyse(&imu, &[0.0; 999], dt, &config(&sc)).expect_err("length mismatch");
     assert!(
-        matches!(err, odoins_observe::ObserveError::LengthMismatch { .. }),
+        matches!(
+            err,
+            odoins_observe::ObserveError::LengthMismatch {
+                imu: 1000,
+                odo: 999
+            }
+        ),
         "{err:?}"
     );
 }

@@ -60,3 +60,6 @@ pub use error::ObserveError;
 pub use metrics::{GroupMetric, StateGroup};
 pub use pwcs::{LocalCheck, STATE_NAMES};
 pub use verdict::{Observability, Verdict};
+
+#[cfg(test)]
+mod tests;

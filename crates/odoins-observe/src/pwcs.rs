@@ -77,7 +77,7 @@ pub struct LocalCheck {
     pub notes: Vec<String>,
 }
 
-fn expm(a: &Mx) -> Mx {
+pub(crate) fn expm(a: &Mx) -> Mx {
     let norm = a.abs().row_sum().max();
     let s = if norm > 0.5 {
         (norm / 0.5).log2().ceil() as i32
