@@ -888,3 +888,106 @@ fn simplified_model_error_is_measured() {
         dv.x()
     );
 }
+
+// ------------------------------------------------ general motion, convergence
+
+/// A smooth manoeuvre: rates and specific forces as sums of sinusoids on top
+/// of the reaction to gravity at the start (fixed in the body, so the vehicle
+/// wanders, turns and accelerates).
+struct Wander {
+    w_amp: Vector3<f64>,
+    w_freq: Vector3<f64>,
+    f_amp: Vector3<f64>,
+    f_freq: Vector3<f64>,
+    f0: Vector3<f64>,
+}
+
+impl Motion for Wander {
+    fn omega_ib_b(&self, t: f64) -> Vector3<f64> {
+        Vector3::from_fn(|i, _| self.w_amp[i] * (self.w_freq[i] * t).sin())
+    }
+    fn f_b(&self, t: f64) -> Vector3<f64> {
+        self.f0 + Vector3::from_fn(|i, _| self.f_amp[i] * (self.f_freq[i] * t).cos())
+    }
+    fn dtheta(&self, t0: f64, t1: f64) -> Vector3<f64> {
+        Vector3::from_fn(|i, _| {
+            let w = self.w_freq[i];
+            self.w_amp[i] * ((w * t0).cos() - (w * t1).cos()) / w
+        })
+    }
+}
+
+/// Final attitude (rad) and velocity (m/s) errors against the RK4 truth.
+fn wander_errors(motion: &Wander, start: NavState, rate_hz: f64, seconds: f64) -> (f64, f64) {
+    let dt = SampleInterval::from_hz(rate_hz).expect("positive");
+    let samples = (seconds * rate_hz).round() as u64;
+    let sub = (4000.0 / rate_hz) as usize;
+    let (mut att, mut vel) = (0.0, 0.0);
+    run_against_truth(
+        motion,
+        start,
+        dt,
+        MechanizationConfig::full(),
+        samples,
+        sub,
+        |_, ins, truth| {
+            att = attitude_error_n(&ins.c_b_n, &truth.c_b_n).norm();
+            vel = (ins.v_n - truth.v_n).norm();
+        },
+    );
+    (att, vel)
+}
+
+#[test]
+fn general_motion_converges_at_second_order() {
+    // Same truth sampled at 100 and 200 Hz: a consistent second-order
+    // algorithm quarters its error when the interval halves.
+    let cases = [
+        (
+            Vector3::new(0.2, 0.1, 0.3),
+            Vector3::new(1.3, 2.1, 0.7),
+            20.0,
+            0.6,
+            45.0,
+        ),
+        (
+            Vector3::new(0.05, 0.3, 0.1),
+            Vector3::new(3.0, 1.1, 1.9),
+            5.0,
+            -0.3,
+            -20.0,
+        ),
+    ];
+    for (w_amp, w_freq, speed, heading, lat) in cases {
+        let pos = Geodetic::from_degrees(lat, 10.0, 200.0);
+        let c_b_n = NavAttitude::new(0.05, -0.04, heading).to_dcm();
+        let f0 = c_b_n.transpose().into_matrix() * (-gravity_n(&pos).into_vector());
+        let motion = Wander {
+            w_amp,
+            w_freq,
+            f_amp: Vector3::new(1.0, 2.0, 0.5),
+            f_freq: Vector3::new(0.9, 1.7, 2.3),
+            f0,
+        };
+        let v_n = c_b_n * Vec3::<B>::new(0.0, speed, 0.0);
+        let start = NavState { c_b_n, v_n, pos };
+        let (a1, v1) = wander_errors(&motion, start, 100.0, 30.0);
+        let (a2, v2) = wander_errors(&motion, start, 200.0, 30.0);
+        println!(
+            "wander {w_amp:?}: 100 Hz att {a1:.3e} rad vel {v1:.3e} m/s; 200 Hz att {a2:.3e} \
+             vel {v2:.3e}; ratios {:.2}, {:.2}",
+            a1 / a2,
+            v1 / v2
+        );
+        assert!(
+            a1 < 1e-6 && v1 < 1e-3,
+            "100 Hz errors {a1:e} rad {v1:e} m/s"
+        );
+        assert!(
+            v1 / v2 > 3.5 && v1 / v2 < 4.5,
+            "velocity error ratio {}",
+            v1 / v2
+        );
+        assert!(a1 / a2 > 3.5, "attitude error ratio {}", a1 / a2);
+    }
+}
