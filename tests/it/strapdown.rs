@@ -991,3 +991,17 @@ fn general_motion_converges_at_second_order() {
         assert!(a1 / a2 > 3.5, "attitude error ratio {}", a1 / a2);
     }
 }
+
+#[test]
+fn mechanization_config_round_trips_and_rejects_unknown_fields() {
+    let cfg = MechanizationConfig::paper_simplified().with_sculling(false);
+    let text = serde_json::to_string(&cfg).expect("serialisable");
+    assert_eq!(
+        text,
+        r#"{"model":"paper_simplified","coning":true,"sculling":false}"#
+    );
+    let back: MechanizationConfig = serde_json::from_str(&text).expect("round trip");
+    assert_eq!(back, cfg);
+    let bad = r#"{"model":"full","coning":true,"sculling":true,"scull":true}"#;
+    assert!(serde_json::from_str::<MechanizationConfig>(bad).is_err());
+}

@@ -12,6 +12,11 @@
 //! - (10) `ω_nb^b = ω_ib^b − b_g − C_n^b ω_ie^n`, (11) `v̇^n = C_b^n (f^b − b_a) + g^n`;
 //! - position `L̇ = v_N/(R_M+h)`, `λ̇ = v_E/((R_N+h) cos L)`, `ḣ = v_U`.
 //!
+//! The discrete algorithm (two-sample coning and sculling, rotation
+//! compensation, mid-interval Earth terms, per-step orthonormalisation) and
+//! its measured accuracy and cost are documented in [`mechanization`]; the
+//! error-state conventions and blocks of `F` in [`error_model`].
+//!
 //! ## Errata
 //! - Eq. (1) prints `ω_nb^b = ω_ib^b − b_g − C_b^n (ω_ie^n + ω_en^n)`: the
 //!   n-frame rates must be resolved in b, i.e. `C_n^b` (eq. 10 has it right).

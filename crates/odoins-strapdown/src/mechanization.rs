@@ -56,6 +56,14 @@
 //! - Planar sculling (θ0 = 0.01 rad, A = 1 m/s², 2 Hz, 200 Hz, 20 s): velocity
 //!   error 6.6e-5 m/s without the sculling term, 6.7e-8 m/s with it (×990).
 //! - Schuler: period 84.28 min = `2π√((R_M+h)/g)` at the equator to < 0.01 %.
+//! - General manoeuvres against an independent RK4 integration of eqs. (1)–(2)
+//!   (`general_motion_converges_at_second_order`): after 30 s at 100 Hz,
+//!   attitude error ≈ 5e-9 rad and velocity error ≈ 1–2e-4 m/s; halving the
+//!   interval divides the velocity error by 4.00 (second order) and the
+//!   attitude error by ≈ 7.9.
+//! - Cost: ≈ 300 ns per step (full model; 220 ns simplified) in release mode,
+//!   measured with `cargo bench -p odoins-benches -- strapdown` on the shared
+//!   2-core machine at load average ≈ 8, so an upper bound.
 //!
 //! Not modelled: the second-order velocity rotation term `−(1/12) ω×(ω×f) T²`
 //! (≈ 3e-7 m/s² for 0.13 rad/s rocking across 1 g at 200 Hz), as in the usual
@@ -64,6 +72,7 @@
 use nalgebra::{Matrix3, Vector3};
 use odoins_attitude::frame::{B, N};
 use odoins_attitude::{Dcm, Vec3, rotation_vector_to_matrix};
+use serde::{Deserialize, Serialize};
 
 use crate::earth::{
     Geodetic, WGS84_A_M, WGS84_E2, WGS84_OMEGA_IE_RADPS, earth_rate_n, normal_gravity_from_sin2,
@@ -72,7 +81,8 @@ use crate::earth::{
 use crate::types::{ImuIncrement, NavState, SampleInterval};
 
 /// Which continuous-time dynamics the mechanization (and the error model) follows.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum DynamicsModel {
     /// Eqs. (1)–(2) complete: Earth rate and transport rate in the attitude
     /// update, Coriolis and transport terms and normal gravity in the velocity update.
@@ -83,7 +93,8 @@ pub enum DynamicsModel {
 }
 
 /// Mechanization options.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct MechanizationConfig {
     /// Continuous-time model discretised.
     pub model: DynamicsModel,
