@@ -61,6 +61,20 @@
 //!   `(D(t_k − τ) − D(t_{k−1} − τ))/k + σ dt w'`, optionally quantised to whole
 //!   pulses with the remainder carried.
 //!
+//! ## How it is checked
+//!
+//! - `ω_ib^b` and `f^b` against an oracle that differentiates the ECEF
+//!   position and `C_b^i` numerically in the inertial frame (no ENU
+//!   kinematics, transport rate or Coriolis formula involved): agreement to
+//!   1e-11 rad/s and 1e-6 m/s² at 35 m/s with every channel moving.
+//! - Increments against composite Simpson of the rates, also across a
+//!   segment boundary inside a sample interval; position against RK4 at
+//!   ten times the rate (< 1e-6 m after 600 s).
+//! - Eqs. (4)–(5) on the truth for random drives and installations (1e-9).
+//! - Workspace test: `odoins-strapdown` integrating the noise-free
+//!   increments of the paper drive stays within 3.6 mm, 1.6e-5 m/s and
+//!   0.004 arcsec of the truth over 600 s.
+//!
 //! ## Example
 //!
 //! ```

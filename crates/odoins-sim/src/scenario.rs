@@ -264,7 +264,7 @@ impl Scenario {
     ///
     /// The legs close: north 450 m + 570 m = south 1020 m, and east = west
     /// (same segments), so the vehicle stops where it started (to the
-    /// ~0.2 m that meridian convergence leaves on a rectangle this size).
+    /// 0.24 m east that meridian convergence leaves on a rectangle this size).
     ///
     /// Sensor values, Table 1: gyro drift 0.02 °/h per axis as
     /// `[+0.02, −0.02, +0.02]`, accelerometer bias 100 µg per axis as

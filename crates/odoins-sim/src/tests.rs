@@ -260,6 +260,7 @@ fn paper_drive_closes_and_has_the_papers_manoeuvres() {
     let (r_m, r_n) = earth::radii_m(a.pos.lat_rad);
     let dn = (b.pos.lat_rad - a.pos.lat_rad) * r_m;
     let de = (b.pos.lon_rad - a.pos.lon_rad) * r_n * a.pos.lat_rad.cos();
+    println!("paper drive stops {dn:.3} m N, {de:.3} m E of the start");
     assert!(
         dn.hypot(de) < 0.5,
         "stop {dn:.3} m N, {de:.3} m E of the start"
