@@ -15,8 +15,10 @@
 //! - The drive is a list of [`Segment`]s. Each moves some of four channels —
 //!   the forward speed `s` of the front-axle centre **Q** and the heading,
 //!   pitch and roll of the vehicle frame **a** (right-forward-up) over local
-//!   ENU — to a target with a rate ∝ sin²(πτ/T); attitude and velocity are C²
-//!   (angular acceleration and acceleration continuous).
+//!   ENU — to a target with a rate ∝ sin²(πτ/T). Attitude and the velocity
+//!   of Q are C² (angular acceleration and acceleration continuous); the
+//!   IMU's velocity is C¹ with continuous specific force (its second
+//!   derivative contains `ω̈ × l`, and `ω̈` jumps at segment boundaries).
 //! - Q moves along a's forward axis: `v_Q^n = s C_a^n e₂`. The odometer
 //!   frame m is parallel to a (the paper's assumption), so Q has no lateral or
 //!   vertical velocity in m, which is what eqs. (4)–(6) state.
