@@ -1005,3 +1005,37 @@ fn mechanization_config_round_trips_and_rejects_unknown_fields() {
     let bad = r#"{"model":"full","coning":true,"sculling":true,"scull":true}"#;
     assert!(serde_json::from_str::<MechanizationConfig>(bad).is_err());
 }
+
+#[test]
+fn restart_mid_stream_with_seeded_previous_increment_is_seamless() {
+    let dt = SampleInterval::from_hz(100.0).expect("positive");
+    let start = NavState {
+        c_b_n: NavAttitude::new(0.1, -0.2, 2.0).to_dcm(),
+        v_n: Vec3::new(1.0, 2.0, 0.0),
+        pos: Geodetic::from_degrees(-10.0, 50.0, 10.0),
+    };
+    let inc = |k: u64| {
+        let a = k as f64;
+        ImuIncrement {
+            dtheta_b: Vec3::new(1e-3 * a.cos(), 1e-3 * a.sin(), 5e-4),
+            dv_b: Vec3::new(0.01 * a.cos(), 0.02, 0.098),
+        }
+    };
+    let mut a = Strapdown::new(start, dt, MechanizationConfig::full());
+    a.step(&inc(0));
+    let mut b = Strapdown::new(*a.state(), dt, MechanizationConfig::full());
+    b.seed_previous_increment(&inc(0));
+    let mut c = Strapdown::new(*a.state(), dt, MechanizationConfig::full());
+    a.step(&inc(1));
+    b.step(&inc(1));
+    c.step(&inc(1));
+    let ab = attitude_error_n(&a.state().c_b_n, &b.state().c_b_n).norm();
+    let ac = attitude_error_n(&a.state().c_b_n, &c.state().c_b_n).norm();
+    // b differs from a only through the velocity extrapolation (≈ 1e-11 rad
+    // here); c also misses the coning term Δθ₀×Δθ₁/12 (≈ 1e-7 rad).
+    assert!(ab < 1e-3 * ac, "seeded {ab:e} rad vs unseeded {ac:e} rad");
+    assert!(
+        ac > 1e-8,
+        "unseeded restart should miss the coning term: {ac:e}"
+    );
+}

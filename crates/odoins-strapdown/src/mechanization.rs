@@ -257,6 +257,14 @@ impl Strapdown {
         self.k += 1;
     }
 
+    /// Sets the "previous" increment used by the two-sample coning and
+    /// sculling terms of the next step, for a navigator started in the middle
+    /// of a data stream (otherwise the first step has no previous sample and
+    /// omits those terms).
+    pub fn seed_previous_increment(&mut self, inc: &ImuIncrement) {
+        self.prev = *inc;
+    }
+
     /// Advances one sample from rate samples held over the interval
     /// (zero-order hold, [`ImuIncrement::from_rates`]).
     pub fn step_rates(&mut self, omega_ib_b: Vec3<B>, f_b: Vec3<B>) {
