@@ -490,6 +490,12 @@ fn distance_increments_integrate_the_speed() {
 fn shipped_toml_equals_the_constructor_and_round_trips() {
     let shipped = Scenario::from_toml_str(Scenario::PAPER_TABLE1_TOML).unwrap();
     assert_eq!(shipped, Scenario::paper_table1());
+    let perturbed = Scenario::PAPER_TABLE1_TOML
+        .replace("mode = \"self_contained\"", "mode = \"perturbed_truth\"");
+    assert_eq!(
+        Scenario::from_toml_str(&perturbed).unwrap().alignment.mode,
+        crate::AlignmentMode::PerturbedTruth
+    );
     for sc in [Scenario::paper_table1(), busy().noise_free()] {
         assert_eq!(Scenario::from_toml_str(&sc.to_toml_string()).unwrap(), sc);
     }
