@@ -19,6 +19,14 @@ fn attitude_error_is_precise_for_tiny_angles() {
         let est: Dcm<B, N> =
             Dcm::from_matrix_unchecked(rotation_vector_to_matrix(&(-phi)) * truth.as_matrix());
         let got = attitude_error_n(&est, &truth);
+        if a >= 1e-3 {
+            // Same convention as odoins-attitude where that one is precise.
+            let theirs = Dcm::attitude_error_phi(&est, &truth);
+            assert!(
+                (got - theirs).norm() < 1e-9 * a,
+                "angle {a:e}: {got:?} vs {theirs:?}"
+            );
+        }
         let rel = (got.into_vector() - phi).norm() / a;
         assert!(
             rel < 1e-9 + 1e-15 / a,
