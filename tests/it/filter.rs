@@ -570,3 +570,142 @@ fn given_attitude_start_with_paper_initial_error_converges() {
     }
     assert_paper_accuracy("given attitude", &e, &sigma);
 }
+
+/// `H` of the filter (odometer Jacobians + interval-mean attitude/velocity
+/// columns, here for a single epoch) against central differences of the
+/// measurement with every estimate perturbed the way the error state says.
+#[test]
+fn measurement_matrix_matches_finite_differences() {
+    use nalgebra::Vector3;
+    use odoins_attitude::{MountingAngles, NavAttitude, Vec3, rotation_vector_to_matrix, skew};
+    use odoins_filter::measurement_matrix;
+    use odoins_odometer::OdometerModel;
+    let c_b_n = NavAttitude::new(0.05, -0.04, 2.3).to_dcm();
+    let v_n = Vec3::<N>::new(6.0, -7.5, 0.4);
+    let omega = Vec3::<B>::new(0.02, -0.01, 0.15);
+    let model = OdometerModel {
+        k: 1.002,
+        mounting: MountingAngles::from_arcmin(20.0, 10.0, 30.0),
+        lever_arm_b: Vec3::new(2.0, 5.0, -0.5),
+    };
+    let jac = model.jacobians(&c_b_n, &v_n, &omega);
+    let c_n_b = c_b_n.as_matrix().transpose();
+    let hm = measurement_matrix(&model, &jac, &c_n_b, &(c_n_b * skew(v_n.as_vector())));
+    let y = |dx: &[f64; idx::N]| -> Vector3<f64> {
+        let phi = Vector3::new(dx[0], dx[1], dx[2]);
+        // Estimate = truth with error dx: C̃ = exp(−[φ×]) C, ṽ = v + δv, ω̃ = ω − δb_g, ...
+        let c_est = Dcm::<B, N>::from_matrix_unchecked(
+            rotation_vector_to_matrix(&(-phi)) * c_b_n.as_matrix(),
+        );
+        let v_est = v_n + Vec3::new(dx[3], dx[4], dx[5]);
+        let w_est = omega - Vec3::new(dx[6], dx[7], dx[8]);
+        let m = OdometerModel {
+            k: model.k + dx[idx::K],
+            mounting: MountingAngles::new(
+                model.mounting.alpha_x_rad + dx[idx::AX],
+                model.mounting.alpha_y_rad,
+                model.mounting.alpha_z_rad + dx[idx::AZ],
+            ),
+            lever_arm_b: model.lever_arm_b + Vec3::new(dx[12], dx[13], dx[14]),
+        };
+        *m.predict_y_m(&c_est, &v_est, &w_est).as_vector()
+    };
+    for j in 0..idx::N {
+        if (idx::BA).contains(&j) {
+            assert_eq!(hm.column(j).norm(), 0.0, "accel bias does not enter y");
+            continue;
+        }
+        let step = 1e-6;
+        let (mut p, mut m) = ([0.0; idx::N], [0.0; idx::N]);
+        p[j] = step;
+        m[j] = -step;
+        let fd = (y(&p) - y(&m)) / (2.0 * step);
+        let err = (fd - hm.column(j)).norm();
+        assert!(
+            err <= 1e-7 * fd.norm().max(1.0),
+            "{}: H {:?} vs FD {:?}",
+            idx::NAMES[j],
+            hm.column(j),
+            fd
+        );
+    }
+}
+
+/// The sign conventions of the error state (estimate − truth, biases
+/// included) against the mechanization itself: two runs of the strapdown
+/// navigator, one fed the truth increments and one fed increments corrected
+/// with a wrong bias estimate and started with attitude and velocity errors;
+/// their difference after 2 s must match `Φ δx₀` with `Φ = exp(F T)`.
+#[test]
+fn error_dynamics_match_mechanization_differences() {
+    use nalgebra::SVector;
+    use odoins_attitude::{NavAttitude, Vec3, rotation_vector_to_matrix};
+    use odoins_filter::LinearisationPoint;
+    use odoins_filter::ekf::f_matrix;
+    use odoins_strapdown::{MechanizationConfig, NavState, Strapdown};
+    let dt = SampleInterval::from_hz(100.0).expect("rate");
+    let truth0 = NavState {
+        c_b_n: NavAttitude::new(0.03, -0.02, 0.8).to_dcm(),
+        v_n: Vec3::new(6.0, 8.0, 0.0),
+        pos: Geodetic::from_degrees(45.75, 126.63, 150.0),
+    };
+    let f_b = Vec3::<B>::new(0.2, 0.5, 9.79);
+    let w_b = Vec3::<B>::new(0.0, 0.0, 1e-4);
+    let inc = ImuIncrement::from_rates(w_b, f_b, dt);
+    let mut dx0 = SVector::<f64, { idx::N }>::zeros();
+    dx0[0] = 2e-5;
+    dx0[1] = -1e-5;
+    dx0[2] = 5e-5;
+    dx0[3] = 1e-3;
+    dx0[4] = -2e-3;
+    dx0[6] = 3e-7;
+    dx0[7] = -2e-7;
+    dx0[8] = 4e-7;
+    dx0[9] = 2e-4;
+    dx0[10] = -3e-4;
+    dx0[11] = 1e-4;
+    let est0 = NavState {
+        c_b_n: Dcm::from_matrix_unchecked(
+            rotation_vector_to_matrix(&(-dx0.fixed_rows::<3>(0).into_owned()))
+                * truth0.c_b_n.as_matrix(),
+        ),
+        v_n: truth0.v_n + Vec3::new(dx0[3], dx0[4], dx0[5]),
+        pos: truth0.pos,
+    };
+    let mut truth = Strapdown::new(truth0, dt, MechanizationConfig::full());
+    let mut est = Strapdown::new(est0, dt, MechanizationConfig::full());
+    // The estimator subtracts b̂ = b + δb from the (here bias-free) readings.
+    let est_inc = ImuIncrement {
+        dtheta_b: inc.dtheta_b - Vec3::new(dx0[6], dx0[7], dx0[8]) * dt.seconds(),
+        dv_b: inc.dv_b - Vec3::new(dx0[9], dx0[10], dx0[11]) * dt.seconds(),
+    };
+    let steps = 200;
+    for _ in 0..steps {
+        truth.step(&inc);
+        est.step(&est_inc);
+    }
+    let t = steps as f64 * dt.seconds();
+    let ft = f_matrix(&LinearisationPoint { nav: truth0, f_b }) * t;
+    // exp(F T) by its series (‖F T‖ ≪ 1 here).
+    let mut phi = odoins_filter::Covariance::identity();
+    let mut term = odoins_filter::Covariance::identity();
+    for n in 1..8 {
+        term = term * ft / n as f64;
+        phi += term;
+    }
+    let pred = phi * dx0;
+    let att = Dcm::<B, N>::attitude_error_phi(&est.state().c_b_n, &truth.state().c_b_n);
+    let dv = est.state().v_n - truth.state().v_n;
+    for a in 0..3 {
+        let (p_att, m_att) = (pred[a], att.to_array()[a]);
+        assert!(
+            (p_att - m_att).abs() < 0.02 * p_att.abs().max(1e-6),
+            "φ[{a}]: model {p_att:e} vs mechanization {m_att:e}"
+        );
+        let (p_v, m_v) = (pred[3 + a], dv.to_array()[a]);
+        assert!(
+            (p_v - m_v).abs() < 0.02 * p_v.abs().max(1e-4),
+            "δv[{a}]: model {p_v:e} vs mechanization {m_v:e}"
+        );
+    }
+}

@@ -125,40 +125,55 @@ fn solve_pass(
     let v_b_0 = u * (k * odo_speed_mps[0]);
     let mut prev_dtheta = Vector3::zeros();
     let c_b0_n0 = c_n0_b0.map(|c| c.transpose());
+    // The navigation frame turns at ~1e-5 rad/s and gravity and Earth rate
+    // change with the position over kilometres: they are updated per block
+    // of samples (0.1 s at 100 Hz), with the block-mean velocity, while the
+    // body attitude and the specific-force integral run at the full rate.
+    let mut block_v_b0 = Vector3::zeros();
+    let mut block_n = 0usize;
     for i in 0..end {
         let dth = *imu[i].dtheta_b.as_vector();
         let dv = *imu[i].dv_b.as_vector();
         // Rotation (½ Δθ×Δv) compensation of the velocity increment.
         int_f += c_b_b0 * (dv + 0.5 * dth.cross(&dv));
         a_acc += c_b_b0 * h;
-        let omega_ie_n = *earth_rate_n(pos.lat_rad).as_vector();
-        let g_n = *gravity_n(&pos).as_vector();
-        // Navigation-frame quantities at the interval start (first order is ample
-        // for rates of 1e-5 rad/s over 10 ms).
-        let (v_n, omega_in_n) = match c_b0_n0 {
-            Some(c_b0_n0) => {
-                let c_b_n = c_n_n0.transpose() * c_b0_n0 * c_b_b0;
-                let v_n = Vec3::<N>::from_vector(c_b_n * (u * (k * odo_speed_mps[i])));
-                let omega_en_n = *transport_rate_n(&pos, &v_n).as_vector();
-                (Some(v_n), omega_ie_n + omega_en_n)
-            }
-            None => (None, omega_ie_n),
-        };
-        let cor_n = v_n.map_or(Vector3::zeros(), |v| omega_ie_n.cross(v.as_vector()));
-        // Mid-interval C_n^{n0} for the integral.
-        let c_mid = c_n_n0 * rotation_vector_to_matrix(&(omega_in_n * (0.5 * h)));
-        int_rhs += c_mid * (cor_n - g_n) * h;
-        c_n_n0 *= rotation_vector_to_matrix(&(omega_in_n * h));
-        if let Some(v) = v_n {
-            let rates = position_rates(&pos, &v);
-            pos.lat_rad += rates[0] * h;
-            pos.lon_rad += rates[1] * h;
-            pos.height_m += rates[2] * h;
-        }
+        // Trapezoid over the interval of the b(0)-frame odometer velocity.
+        let v_b0_start = c_b_b0 * (u * (k * odo_speed_mps[i]));
         let coning = prev_dtheta.cross(&dth) / 12.0;
         c_b_b0 *= rotation_vector_to_matrix(&(dth + coning));
         prev_dtheta = dth;
-        if epoch_ok(imu, i, h, cfg) {
+        let v_b0_end = c_b_b0 * (u * (k * odo_speed_mps[i]));
+        block_v_b0 += 0.5 * (v_b0_start + v_b0_end);
+        block_n += 1;
+        let epoch = epoch_ok(imu, i, h, cfg);
+        if block_n == COARSE_BLOCK_SAMPLES || epoch || i + 1 == end {
+            let tb = block_n as f64 * h;
+            let omega_ie_n = *earth_rate_n(pos.lat_rad).as_vector();
+            let g_n = *gravity_n(&pos).as_vector();
+            let (v_n, omega_in_n) = match c_b0_n0 {
+                Some(c_b0_n0) => {
+                    let v_n = Vec3::<N>::from_vector(
+                        c_n_n0.transpose() * c_b0_n0 * (block_v_b0 / block_n as f64),
+                    );
+                    let omega_en_n = *transport_rate_n(&pos, &v_n).as_vector();
+                    (Some(v_n), omega_ie_n + omega_en_n)
+                }
+                None => (None, omega_ie_n),
+            };
+            let cor_n = v_n.map_or(Vector3::zeros(), |v| omega_ie_n.cross(v.as_vector()));
+            let c_mid = c_n_n0 * rotation_vector_to_matrix(&(omega_in_n * (0.5 * tb)));
+            int_rhs += c_mid * (cor_n - g_n) * tb;
+            c_n_n0 *= rotation_vector_to_matrix(&(omega_in_n * tb));
+            if let Some(v) = v_n {
+                let rates = position_rates(&pos, &v);
+                pos.lat_rad += rates[0] * tb;
+                pos.lon_rad += rates[1] * tb;
+                pos.height_m += rates[2] * tb;
+            }
+            block_v_b0 = Vector3::zeros();
+            block_n = 0;
+        }
+        if epoch {
             let t = (i + 1) as f64 * h;
             // Odometer speed at the epoch: mean of the two adjacent intervals.
             let y_next = odo_speed_mps
@@ -208,6 +223,9 @@ fn solve_pass(
     }
     Ok(c)
 }
+
+/// Samples per navigation-frame block (see `solve_pass`).
+const COARSE_BLOCK_SAMPLES: usize = 10;
 
 /// Alternations of the Wahba / accelerometer-bias fit.
 const COARSE_BIAS_ITERATIONS: usize = 20;
