@@ -70,7 +70,7 @@ impl<F: Frame, T: Frame> Dcm<F, T> {
     }
     /// The rotation vector `phi` with `exp([phi×]) == self` (|phi| <= π).
     pub fn rotation_vector(&self) -> Vector3<f64> {
-        Rotation3::from_matrix_unchecked(self.m).scaled_axis()
+        matrix_to_rotation_vector(&self.m)
     }
     /// The raw matrix (escape hatch for equation-heavy code).
     pub const fn as_matrix(&self) -> &Matrix3<f64> {
@@ -102,7 +102,9 @@ impl<F: Frame, T: Frame> Dcm<F, T> {
     }
     /// Rotation angle between `self` and `other` (rad, in [0, π]).
     pub fn angle_to(&self, other: &Self) -> f64 {
-        Rotation3::from_matrix_unchecked(self.m.transpose() * other.m).angle()
+        // From the rotation vector, not acos((tr − 1)/2): the latter is NaN
+        // when round-off pushes the trace past 3 and loses precision near 0.
+        matrix_to_rotation_vector(&(self.m.transpose() * other.m)).norm()
     }
 }
 
@@ -265,8 +267,22 @@ impl<F: Frame, T: Frame> Mul<Vec3<F>> for Quat<F, T> {
 }
 
 /// The rotation vector of a raw rotation matrix (`log`), |phi| <= π.
+///
+/// Through the quaternion (Shepperd's method) and `θ = 2 atan2(|q_v|, q_w)`,
+/// which keeps full relative precision for tiny angles; the `acos((tr − 1)/2)`
+/// route loses half the digits there (θ = 1e-8 rad would come out as 0).
 pub fn matrix_to_rotation_vector(m: &Matrix3<f64>) -> Vector3<f64> {
-    Rotation3::from_matrix_unchecked(*m).scaled_axis()
+    let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*m));
+    let (w, v) = (q.w, q.imag());
+    let (w, v) = if w < 0.0 { (-w, -v) } else { (w, v) };
+    let n = v.norm();
+    // 2 atan2(n, w) / n → 2 / w as n → 0 (series: 2/w (1 − n²/(3w²))).
+    let scale = if n < 1e-8 {
+        2.0 / w * (1.0 - n * n / (3.0 * w * w))
+    } else {
+        2.0 * n.atan2(w) / n
+    };
+    v * scale
 }
 
 /// Antisymmetric part of `C − I` as a vector: the first-order rotation vector.

@@ -160,6 +160,8 @@ proptest! {
     #[test]
     fn tiny_rotation_vectors_keep_precision(phi in arb_rotation_vector(1e-6)) {
         let c = rotation_vector_to_matrix(&phi);
+        let back = matrix_to_rotation_vector(&c);
+        prop_assert!((back - phi).norm() <= 1e-12 * phi.norm() + 1e-300, "{back:?} vs {phi:?}");
         // Second-order expansion must hold to |φ|³/6 absolute; the naive
         // (1 − cos t)/t² would lose ~1e-16 here through cancellation.
         let k = skew(&phi);
@@ -189,6 +191,11 @@ proptest! {
 
     #[test]
     fn wahba_recovers_rotation_noise_free(c in arb_dcm::<B, N>(), vs in proptest::collection::vec(arb_vec3::<B>(10.0), 2..8)) {
+        // 1e-12 needs directions that span at least a plane decently (an SVD
+        // loses ~ε·σ₁/σ₂); a degenerate set must be refused, not mis-solved.
+        let dm = nalgebra::DMatrix::from_fn(3, vs.len(), |i, j| vs[j].as_vector()[i]);
+        let sv = dm.svd(false, false).singular_values;
+        prop_assume!(sv[1] > 0.1 * sv[0] || sv[1] < 1e-9 * sv[0]);
         let pairs: Vec<_> = vs.iter().map(|v| VectorPair { from: *v, to: c * *v, weight: 1.0 }).collect();
         if let Ok(est) = wahba(&pairs) {
             prop_assert!(close(est.as_matrix(), c.as_matrix(), 1e-12), "{est:?} vs {c:?}");
@@ -249,4 +256,13 @@ fn wahba_beats_triad_on_noisy_pairs() {
         err_w.sqrt(),
         err_t.sqrt()
     );
+}
+
+#[test]
+fn angle_to_is_finite_for_nearly_identical_dcms() {
+    let c = NavAttitude::new(0.1, -0.2, 2.0).to_dcm();
+    let tiny = Dcm::<N, N>::from_rotation_vector(&Vector3::new(1e-13, 0.0, 0.0));
+    let d = tiny * c;
+    assert!(c.angle_to(&c).is_finite() && c.angle_to(&c) < 1e-12);
+    assert!((c.angle_to(&d) - 1e-13).abs() < 1e-14, "{}", c.angle_to(&d));
 }
