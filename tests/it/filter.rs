@@ -202,13 +202,9 @@ fn assert_paper_accuracy(label: &str, e: &[f64; idx::N], sigma: &[f64; idx::N]) 
             e[i]
         );
     }
-    for i in 0..2 {
-        let a = e[i] / RAD_PER_ARCMIN;
-        assert!(
-            a.abs() <= 0.1,
-            "{label}: level {} error {a}'\n{rep}",
-            idx::NAMES[i]
-        );
+    for (name, ei) in idx::NAMES.iter().zip(e).take(2) {
+        let a = ei / RAD_PER_ARCMIN;
+        assert!(a.abs() <= 0.1, "{label}: level {name} error {a}'\n{rep}");
     }
     for i in 0..idx::N {
         assert!(

@@ -260,7 +260,8 @@ impl ErrorStateKf {
         };
         let s_inv_z = chol.solve(z);
         let nis = z.dot(&s_inv_z);
-        if !(nis <= gate) {
+        // NaN NIS is rejected too.
+        if nis.is_nan() || nis > gate {
             return (
                 StateVector::zeros(),
                 UpdateOutcome {
@@ -299,7 +300,7 @@ impl ErrorStateKf {
     pub fn first_non_positive(&self) -> Option<(usize, f64)> {
         (0..NX)
             .map(|i| (i, self.p[(i, i)]))
-            .find(|(_, v)| !(*v > 0.0))
+            .find(|(_, v)| v.is_nan() || *v <= 0.0)
     }
 }
 

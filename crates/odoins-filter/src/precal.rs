@@ -99,11 +99,17 @@ fn quadratic_basis(n: usize) -> [Vec<f64>; 3] {
     let mid = (n as f64 - 1.0) / 2.0;
     let scale = if mid > 0.0 { 1.0 / mid } else { 1.0 };
     let mut basis: [Vec<f64>; 3] = [vec![0.0; n], vec![0.0; n], vec![0.0; n]];
-    for i in 0..n {
+    let [b0, b1, b2] = &mut basis;
+    for (i, ((x0, x1), x2)) in b0
+        .iter_mut()
+        .zip(b1.iter_mut())
+        .zip(b2.iter_mut())
+        .enumerate()
+    {
         let s = (i as f64 - mid) * scale;
-        basis[0][i] = 1.0;
-        basis[1][i] = s;
-        basis[2][i] = s * s;
+        *x0 = 1.0;
+        *x1 = s;
+        *x2 = s * s;
     }
     for j in 0..3 {
         for m in 0..j {
@@ -229,7 +235,7 @@ pub fn precalibrate(
     let energy: f64 = fits.iter().flat_map(|f| f.d.iter()).map(|x| x * x).sum();
     // A detrended distance below ~1 mm RMS per window carries no information.
     let samples: usize = fits.iter().map(|f| f.d.len()).sum();
-    if !(energy > 1e-6 * samples as f64) {
+    if energy.is_nan() || energy <= 1e-6 * samples as f64 {
         return Err(FilterError::DegenerateCalibration { energy_m2: energy });
     }
 
