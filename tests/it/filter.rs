@@ -705,3 +705,41 @@ fn error_dynamics_match_mechanization_differences() {
         );
     }
 }
+
+/// The covariance is propagated (and the measurement averaged) at the update
+/// rate, not at 100 Hz. Halving or doubling that rate must not change the
+/// result beyond a small fraction of its own uncertainty.
+#[test]
+fn update_rate_does_not_cost_accuracy() {
+    let d = drive(&Scenario::paper_table1(), 5);
+    let windows = type1_windows(&d);
+    let run = |every: usize| {
+        let mut cfg = config(&d.scenario, self_contained());
+        cfg.update_every_samples = every;
+        let r = align(&d.imu, &d.odo_speed_mps, d.dt, &cfg, &windows).expect("align");
+        (final_errors(&d, &r), r.sigma())
+    };
+    let (e10, s10) = run(10);
+    for every in [5, 20] {
+        let (e, s) = run(every);
+        eprintln!("update every {every} samples:\n{}", report(&e, &s));
+        for i in 0..idx::N {
+            assert!(
+                (e[i] - e10[i]).abs() <= 0.5 * s10[i],
+                "{}: {} samples {} vs 10 samples {} (σ {})",
+                idx::NAMES[i],
+                every,
+                e[i],
+                e10[i],
+                s10[i]
+            );
+            assert!(
+                (s[i] / s10[i] - 1.0).abs() < 0.25,
+                "{}: σ {} vs {}",
+                idx::NAMES[i],
+                s[i],
+                s10[i]
+            );
+        }
+    }
+}

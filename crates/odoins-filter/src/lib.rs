@@ -18,7 +18,32 @@
 //!    NIS gating, histories for the paper's Figs. 5–10.
 //!
 //! The entry point is [`align()`]; each stage is usable on its own
-//! ([`precalibrate`], [`coarse_align`], [`fine_align`]).
+//! ([`precalibrate`], [`coarse_align`], [`fine_align`], [`ErrorStateKf`]).
+//! The TYPE1 windows are plain `[start, end)` sample ranges, so the API does not
+//! depend on `odoins-observe`'s types.
+//!
+//! ## Measured on the default drive (`Scenario::paper_table1()`, `tests/it/filter.rs`)
+//! | | paper | here (seed 1) | 20-run RMS | filter 1σ |
+//! | --- | --- | --- | --- | --- |
+//! | pre-calibration k / αx / αz | — | 0.015 % / 0.14′ / 0.02′ | | |
+//! | k | 0.01 % | 0.0025 % | 0.0020 % | 0.0018 % |
+//! | αx, αz | 1′ | 0.02′, 0.03′ | 0.076′, 0.055′ | 0.10′, 0.05′ |
+//! | lever arm x, y, z | 0.1 m | 1.3, 0.04, 7 mm | 1.4, 0.5, 6 mm | 1.2, 0.6, 7 mm |
+//! | level | 0.1′ | 0.015′, 0.004′ | 0.008′, 0.006′ | 0.008′ |
+//! | heading | 0.5′ | 1.04′ | 0.77′ | 0.87′ |
+//!
+//! Mean NEES over the 20 runs (true biases drawn from the priors) 15.9, inside
+//! the 95 % interval [15.5, 20.7] for 18 states. The heading figure of the
+//! paper is **out of reach** with the assumed sensor: heading is only
+//! observable through gyrocompassing, `δψ ≈ ε_E/(ω_ie cos L)`, and a filter
+//! linearised about the truth (test-side, same priors and noise) reaches
+//! σ = 0.86′ — the bound; the EKF's own σ is 0.875′. Coarse alignment alone:
+//! level 0.08′, heading 5.8′ (≈ the 6.5′ gyrocompassing floor of 0.02 °/h).
+//! From the paper's `[1 1 10]°` start ([`StartMode::GivenAttitude`]) the same
+//! accuracies are reached. Time in release (criterion, group `filter`): one
+//! covariance prediction 2.3 µs, one update 2.4 µs, the whole 600 s alignment
+//! ≈ 50–160 ms on a shared 2-core machine (coarse 12 ms, EKF with mechanization
+//! the rest).
 //!
 //! ## Example
 //! A stationary IMU, levelled and facing north, with a vehicle that then
