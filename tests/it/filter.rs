@@ -743,3 +743,34 @@ fn update_rate_does_not_cost_accuracy() {
         }
     }
 }
+
+/// Wheel slip: for 1 s the odometer over-reads by 30 % (a spinning wheel).
+/// The NIS gate must reject those updates and the result must keep the
+/// paper's accuracy; without the gate the same data corrupts `k`.
+#[test]
+fn nis_gate_rejects_wheel_slip() {
+    let mut d = drive(&Scenario::paper_table1(), 9);
+    let windows = type1_windows(&d);
+    let slip = (300.0 * d.sim.rate_hz) as usize..(301.0 * d.sim.rate_hz) as usize;
+    for y in &mut d.odo_speed_mps[slip] {
+        *y *= 1.3;
+    }
+    let cfg = config(&d.scenario, self_contained());
+    let r = align(&d.imu, &d.odo_speed_mps, d.dt, &cfg, &windows).expect("align");
+    let e = final_errors(&d, &r);
+    eprintln!("slip, gated: {:?}\n{}", r.stats, report(&e, &r.sigma()));
+    assert!(r.stats.rejected >= 10, "{:?}", r.stats);
+    assert_paper_accuracy("slip, gated", &e, &r.sigma());
+
+    let mut open = cfg;
+    open.nis_gate = f64::INFINITY;
+    let r2 = align(&d.imu, &d.odo_speed_mps, d.dt, &open, &windows).expect("align");
+    let e2 = final_errors(&d, &r2);
+    eprintln!("slip, no gate:\n{}", report(&e2, &r2.sigma()));
+    assert!(
+        e2[idx::K].abs() > 3.0 * e[idx::K].abs().max(r.sigma()[idx::K]),
+        "ungated k error {} vs gated {}",
+        e2[idx::K],
+        e[idx::K]
+    );
+}

@@ -123,7 +123,7 @@ pub struct AlignConfig {
     pub update_every_samples: usize,
     /// History row every this many samples.
     pub history_every_samples: usize,
-    /// NIS gate (χ²(3) quantile).
+    /// NIS gate (χ²(3) quantile); `f64::INFINITY` switches gating off.
     pub nis_gate: f64,
     /// After this many consecutive rejected updates the next one is accepted
     /// whatever its NIS (a slip is short; a long run means the filter is off).
@@ -348,7 +348,13 @@ fn validate(cfg: &AlignConfig) -> Result<(), FilterError> {
     positive("k_sigma", o.k_sigma)?;
     positive("alpha_sigma_rad", o.alpha_sigma_rad)?;
     positive("velocity_sigma_mps", o.velocity_sigma_mps)?;
-    positive("nis_gate", cfg.nis_gate)?;
+    // An infinite gate (no gating) is allowed.
+    if cfg.nis_gate.is_nan() || cfg.nis_gate <= 0.0 {
+        return Err(FilterError::InvalidConfig {
+            field: "nis_gate",
+            value: cfg.nis_gate,
+        });
+    }
     if cfg.update_every_samples == 0 {
         return Err(FilterError::InvalidConfig {
             field: "update_every_samples",

@@ -40,10 +40,12 @@
 //! σ = 0.86′ — the bound; the EKF's own σ is 0.875′. Coarse alignment alone:
 //! level 0.08′, heading 5.8′ (≈ the 6.5′ gyrocompassing floor of 0.02 °/h).
 //! From the paper's `[1 1 10]°` start ([`StartMode::GivenAttitude`]) the same
-//! accuracies are reached. Time in release (criterion, group `filter`): one
-//! covariance prediction 2.3 µs, one update 2.4 µs, the whole 600 s alignment
-//! ≈ 50–160 ms on a shared 2-core machine (coarse 12 ms, EKF with mechanization
-//! the rest).
+//! accuracies are reached. A 1 s wheel slip (odometer +30 %) is rejected by
+//! the NIS gate (ungated it costs 0.12 % of `k`). Time in release (criterion,
+//! group `filter`): one covariance prediction 1.05 µs (dense form 3.3 µs), one
+//! update 1.27 µs, the whole 600 s alignment 56 ms (coarse alignment ≈ 12 ms,
+//! the EKF with its 100 Hz mechanization the rest); up to ~3× that while the
+//! shared 2-core machine is busy.
 //!
 //! ## Example
 //! A stationary IMU, levelled and facing north, with a vehicle that then
