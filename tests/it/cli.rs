@@ -615,3 +615,165 @@ fn simulated_files_read_back_exactly() {
     );
     let _ = std::fs::remove_dir_all(dir);
 }
+
+fn read_columns(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(path).expect("readable CSV");
+    let mut lines = text.lines();
+    let header = lines
+        .next()
+        .expect("header")
+        .split(',')
+        .map(str::to_owned)
+        .collect();
+    let rows = lines
+        .map(|l| l.split(',').map(|x| x.parse().expect("number")).collect())
+        .collect();
+    (header, rows)
+}
+
+/// The recorded-data path on a known drive: the simulated IMU rewritten as rates in
+/// forward-right-down axes, and the odometer as a cumulative distance at 83 Hz with
+/// timestamp jitter (asynchronous to the IMU). `align` must resample both and still
+/// calibrate to the paper's accuracy, agreeing with `run` on the same seed within σ.
+#[test]
+fn align_handles_rates_frd_axes_and_an_asynchronous_jittery_odometer() {
+    let dir = scratch("async");
+    let d = dir.display().to_string();
+    assert_eq!(
+        odoins(&["simulate", "--seed", "3", "--out", &d, "--quiet"]).code,
+        EXIT_OK
+    );
+    let (_, imu) = read_columns(&dir.join("imu.csv"));
+    let (_, odo) = read_columns(&dir.join("odo.csv"));
+    let dt = 0.01;
+    // Rates: each increment's mean rate, stamped at the middle of its interval.
+    let mut s = String::from(
+        "time,gyro_x_radps,gyro_y_radps,gyro_z_radps,acc_x_mps2,acc_y_mps2,acc_z_mps2\n",
+    );
+    for r in &imu {
+        let (w, f) = (
+            [r[1] / dt, r[2] / dt, r[3] / dt],
+            [r[4] / dt, r[5] / dt, r[6] / dt],
+        );
+        // RFU → FRD: x_frd = forward, y_frd = right, z_frd = down.
+        s += &format!(
+            "{:?},{:?},{:?},{:?},{:?},{:?},{:?}\n",
+            r[0] - 0.5 * dt,
+            w[1],
+            w[0],
+            -w[2],
+            f[1],
+            f[0],
+            -f[2]
+        );
+    }
+    std::fs::write(dir.join("imu_frd.csv"), s).expect("write");
+    // Odometer: cumulative distance (piecewise linear between IMU epochs) at 83 Hz ± 1.5 ms.
+    let mut cum = vec![(0.0, 0.0)];
+    for r in &odo {
+        let last = cum.last().expect("non-empty").1;
+        cum.push((r[0], last + r[2]));
+    }
+    let mut s = String::from("time,cum_dist_m\n");
+    let mut j = 0usize;
+    let end = cum.last().expect("non-empty").0;
+    for i in 0.. {
+        let t = f64::from(i) / 83.0 + 0.0015 * ((f64::from(i) * 1.3).sin());
+        if t > end {
+            break;
+        }
+        if t < 0.0 {
+            continue;
+        }
+        while cum[j + 1].0 < t {
+            j += 1;
+        }
+        let (t0, d0) = cum[j];
+        let (t1, d1) = cum[j + 1];
+        s += &format!("{t:?},{:?}\n", d0 + (t - t0) / (t1 - t0) * (d1 - d0));
+    }
+    std::fs::write(dir.join("odo_83hz.csv"), s).expect("write");
+
+    let p = |f: &str| dir.join(f).display().to_string();
+    let (run_json, align_json) = (p("run.json"), p("align.json"));
+    let r = odoins(&["run", "--seed", "3", "--report", &run_json, "--quiet"]);
+    assert_eq!(r.code, EXIT_OK, "{}", r.err);
+    let r = odoins(&[
+        "align",
+        "--imu",
+        &p("imu_frd.csv"),
+        "--odo",
+        &p("odo_83hz.csv"),
+        "--imu-axes",
+        "frd",
+        "--time-column",
+        "time",
+        "--sensors",
+        &p("sensors.toml"),
+        "--report",
+        &align_json,
+        "--quiet",
+    ]);
+    assert_eq!(r.code, EXIT_OK, "{}", r.err);
+    let read = |f: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(f).expect("report")).expect("JSON")
+    };
+    let (run, align) = (read(&run_json), read(&align_json));
+    check_report_schema(&align, false);
+    assert_eq!(align["input"]["imu_resampled"], true);
+    assert_eq!(align["input"]["odo_resampled"], true);
+    let num = |v: &serde_json::Value| v.as_f64().expect("number");
+    let (ea, er) = (&align["estimates"], &run["estimates"]);
+    let truth = &run["truth"];
+    let dk = num(&ea["odometer_scale_k"]) - num(&truth["odometer_scale_k"]);
+    assert!(dk.abs() < 1e-4, "k error {dk} beyond the paper's 0.01 %");
+    let dk_run = num(&ea["odometer_scale_k"]) - num(&er["odometer_scale_k"]);
+    assert!(
+        dk_run.abs() < num(&er["sigma_odometer_scale_k"]),
+        "k differs from run by {dk_run}"
+    );
+    for a in ["alpha_x", "alpha_z"] {
+        let e = num(&ea["mounting_arcmin"][a]) - num(&truth["mounting_arcmin"][a]);
+        assert!(e.abs() < 1.0, "{a} error {e}′");
+    }
+    for axis in ["x", "y", "z"] {
+        let e = num(&ea["lever_arm_m"][axis]) - num(&truth["lever_arm_m"][axis]);
+        assert!(e.abs() < 0.1, "lever {axis} error {e} m");
+    }
+    for (k, tol_arcmin) in [("pitch", 0.1), ("roll", 0.1)] {
+        let e = (num(&ea["attitude_deg"][k]) - num(&truth["attitude_deg"][k])) * 60.0;
+        assert!(e.abs() < tol_arcmin, "{k} error {e}′");
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn montecarlo_summarises_seeded_runs() {
+    let dir = scratch("mc");
+    let rep = dir.join("mc.json");
+    let rs = rep.display().to_string();
+    let r = odoins(&["montecarlo", "--runs", "3", "--jobs", "2", "--report", &rs]);
+    assert_eq!(r.code, EXIT_OK, "{}", r.err);
+    assert!(
+        r.out.contains("mean NEES") && r.out.contains("heading"),
+        "{}",
+        r.out
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&rep).expect("summary")).expect("JSON");
+    assert_eq!(v["runs"], 3);
+    let states = v["states"].as_array().expect("states");
+    assert_eq!(states.len(), 15);
+    for s in states {
+        let (e, sigma, nees) = (
+            s["rms_error"].as_f64().expect("number"),
+            s["rms_sigma"].as_f64().expect("number"),
+            s["mean_nees"].as_f64().expect("number"),
+        );
+        assert!(e.is_finite() && sigma > 0.0 && nees.is_finite(), "{s}");
+    }
+    let k = &states[0];
+    assert_eq!(k["state"], "k");
+    assert!(k["rms_error"].as_f64().expect("number") < 1e-4, "{k}");
+    let _ = std::fs::remove_dir_all(dir);
+}
