@@ -274,3 +274,28 @@ fn mismatched_lengths_are_an_error() {
         "{err:?}"
     );
 }
+
+#[test]
+fn a_drive_without_constant_attitude_is_reported_not_linearised() {
+    // Spinning about the vertical at 0.2 rad/s for 30 s: TYPE3 throughout.
+    let sc = straight_flat();
+    let dt = SampleInterval::from_hz(100.0).expect("positive rate");
+    let inc = ImuIncrement::from_rates(
+        odoins_attitude::Vec3::new(0.0, 0.0, 0.2),
+        odoins_attitude::Vec3::new(0.0, 0.0, 9.8),
+        dt,
+    );
+    let imu = vec![inc; 3000];
+    let segs = odoins_observe::detect_segments(&imu, &[0.0; 3000], dt, &config(&sc))
+        .expect("detection runs");
+    assert_eq!(segs.len(), 1, "{segs:?}");
+    assert_eq!(segs[0].kind, SegmentKind::Type3);
+    let err = analyse(&imu, &[0.0; 3000], dt, &config(&sc)).expect_err("nothing to start from");
+    assert!(
+        matches!(
+            err,
+            odoins_observe::ObserveError::NoConstantAttitudeSegment { samples: 3000 }
+        ),
+        "{err:?}"
+    );
+}

@@ -34,6 +34,13 @@ pub enum ObserveError {
         /// The rejected value.
         value: f64,
     },
+    /// The local cross-check needs one constant-attitude segment to start its
+    /// linearisation (coarse attitude) and the drive has none.
+    #[error("no constant-attitude segment to start the linearisation from ({samples} samples)")]
+    NoConstantAttitudeSegment {
+        /// Samples given.
+        samples: usize,
+    },
     /// A singular value decomposition did not converge.
     #[error("SVD of the {what} matrix did not converge")]
     Svd {

@@ -127,15 +127,14 @@ pub(crate) fn local_check(
 ) -> Result<LocalCheck, ObserveError> {
     let mut notes = Vec::new();
     let dt = sig.dt;
+    // Prefer a steady segment: during an acceleration f^b is not the gravity reaction.
     let first = segments
         .iter()
-        .find(|s| s.kind != SegmentKind::Type3)
+        .find(|s| s.kind == SegmentKind::Type2)
+        .or_else(|| segments.iter().find(|s| s.kind == SegmentKind::Type1))
         .copied();
     let Some(first) = first else {
-        return Err(ObserveError::TooShort {
-            samples: imu.len(),
-            needed: imu.len() + 1,
-        });
+        return Err(ObserveError::NoConstantAttitudeSegment { samples: imu.len() });
     };
     let mut c_b_n = coarse_attitude(&first, cfg.position.lat_rad, &mut notes);
     let w_ie_n = earth_rate_n(cfg.position.lat_rad);
