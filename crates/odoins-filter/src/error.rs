@@ -46,12 +46,12 @@ pub enum FilterError {
         /// Minimum window length in samples.
         min_len: usize,
     },
-    /// The windows carry no excitation: the odometer distance is (nearly) a
-    /// quadratic of time, so `k C_m^b e₂` is confounded with gravity (eq. 21 needs ḟ ≠ 0).
-    #[error("pre-calibration degenerate: detrended distance energy {energy_m2:e} m²")]
+    /// The windows carry no excitation: the odometer speed is (nearly) linear
+    /// in time, so `k C_m^b e₂` is confounded with gravity (eq. 21 needs ḟ ≠ 0).
+    #[error("pre-calibration degenerate: detrended speed energy {energy_m2ps2:e} (m/s)²")]
     DegenerateCalibration {
-        /// Σ of the squared detrended distance over all windows (m²).
-        energy_m2: f64,
+        /// Σ of the squared detrended speed over all windows, noise removed ((m/s)²).
+        energy_m2ps2: f64,
     },
     /// Coarse alignment could not solve Wahba's problem.
     #[error("coarse alignment failed at {epochs} epochs: {source}")]

@@ -25,7 +25,7 @@
 //! ## Measured on the default drive (`Scenario::paper_table1()`, `tests/it/filter.rs`)
 //! | | paper | here (seed 1) | 20-run RMS | filter 1σ |
 //! | --- | --- | --- | --- | --- |
-//! | pre-calibration k / αx / αz | — | 0.015 % / 0.14′ / 0.02′ | | |
+//! | pre-calibration k / αx / αz | — | 0.015 % / 0.06′ / 0.04′ | (6 seeds) 0.019 % / 0.15′ / 0.09′ | formal 0.013 % |
 //! | k | 0.01 % | 0.0025 % | 0.0020 % | 0.0018 % |
 //! | αx, αz | 1′ | 0.02′, 0.03′ | 0.076′, 0.055′ | 0.10′, 0.05′ |
 //! | lever arm x, y, z | 0.1 m | 1.3, 0.04, 7 mm | 1.4, 0.5, 6 mm | 1.2, 0.6, 7 mm |

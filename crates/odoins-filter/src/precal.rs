@@ -12,30 +12,38 @@
 //!
 //! `v̇^b = f̃^b − b_a + C_n^b g^n − (2ω_ie^b + ω_en^b) × v^b`,
 //!
-//! with `f̃^b` the accelerometer output. Integrating twice from the window start,
-//! with `P(t) = ∫∫ f̃^b`, `D(t) = ∫ y` (the odometer distance) and `E(t) = ∫ D`:
+//! with `f̃^b` the accelerometer output. Integrating once from the window
+//! start, with `V(t) = ∫ f̃^b` and `D(t) = ∫ y` (the odometer distance):
 //!
-//! `P(t) = w D(t) − c t²/2 − v^b(t₀) t + a + (2Ω × w) E(t)`
+//! `V(t) = w y(t) − c t − v^b(t₀) + (2Ω × w) D(t)`
 //!
 //! where `c = C_n^b g^n − b_a` is constant per window, `v^b(t₀)` is the unknown
 //! initial velocity and `Ω ≈ ω_ie^b + ω_en^b` is taken as the window's mean gyro
-//! rate (at constant attitude the gyro sees exactly that plus its drift). So per
-//! window the unknown constants enter as a quadratic polynomial in time; they
-//! are eliminated exactly by projecting `P`, `D` and `E` onto the complement of
-//! `{1, t, t²}` (Frisch–Waugh), and `w` is the least-squares slope of the
-//! projected `P` against the projected `D`, pooled over all windows. The
-//! Coriolis term (≈ 1.5e-3 m/s² at 10 m/s: several arcmin of direction if
-//! ignored) is removed by a second pass with the first-pass `w`.
+//! rate (at constant attitude the gyro sees exactly that plus its drift). Every
+//! quantity is used as its mean over each IMU interval (the odometer gives
+//! interval means), which keeps the relation exact. Per window the unknown
+//! constants enter as a straight line in time; they are eliminated exactly by
+//! projecting `V`, `y` and `D` onto the complement of `{1, t}` (Frisch–Waugh),
+//! and `w` is the least-squares slope of the projected `V` against the projected
+//! `y`, pooled over all windows. The Coriolis term (≈ 1.5e-3 m/s² at 10 m/s:
+//! several arcmin of direction if ignored) is removed by further passes with
+//! the previous `w`.
 //!
 //! Then `k = |w|`, `αx = asin(w_z/|w|)`, `αz = atan2(−w_x, w_y)`.
-//! Only what survives the projection informs `w`: the part of the distance that
-//! is not a quadratic of time, i.e. a changing acceleration (jerk, `ḟ^b ≠ 0`),
+//! Only what survives the projection informs `w`: the part of the speed that
+//! is not linear in time, i.e. a changing acceleration (jerk, `ḟ^b ≠ 0`),
 //! which is the paper's TYPE1 condition.
 //!
-//! The double-integral (position) form is preferred to the velocity form
-//! because its regressor `D` is integrated odometer output: its noise is a
-//! random walk of ~mm, so the errors-in-variables bias of the slope is ~1e-6,
-//! where regressing on the raw speed `y` would bias `k` by σ_y²/var(ỹ) ≈ 1e-4.
+//! **Errors in variables.** The regressor `y` is noisy (white, σ_y per sample),
+//! which shrinks the slope by `(n − 2) σ_y² / Σ ỹ²` (~1e-4 here). σ_y is
+//! estimated from the data (second differences of `y`: `6 σ_y²` for white
+//! noise) and its energy removed from `Σ ỹ²`. What remains is the odometer noise
+//! along the excitation, `σ_w ≈ σ_y / √(Σ ỹ²)`: 1.3e-4 (0.013 % of `k`) for the
+//! default drive's two 20 s windows, so the 0.02 % target is a ~1.5σ figure.
+//! This velocity form replaced the paper's double integral (eq. 31) after both
+//! were measured on the default drive: the double integral turns both noises
+//! into random walks that correlate with the smooth excitation, and its `k`
+//! error reached 0.06 % on one of three seeds (velocity form: ≤ 0.033 % on six).
 //!
 //! ## Indistinguishable set (Theorem 1, remark 2)
 //! Only `w = k u` is identified. `(−k, −u)` gives the same `w`, and `u` itself
@@ -70,8 +78,9 @@ pub struct PreCalibration {
     pub mounting: MountingAngles,
     /// The identified vector `w = k C_m^b e₂` in the body frame.
     pub w_b: Vec3<B>,
-    /// Formal 1σ of `k` from the fit residuals, treating them as white (they
-    /// are not: integrated noise is correlated, so this is optimistic).
+    /// Formal 1σ of `k` from the fit residuals, treating them as white (the
+    /// accelerometer part of the residual is a random walk, so this is
+    /// somewhat optimistic: ~1.5× over six seeds of the default drive).
     pub formal_sigma_k: f64,
     /// Formal 1σ of αx (rad), same caveat.
     pub formal_sigma_alpha_x_rad: f64,
@@ -81,53 +90,51 @@ pub struct PreCalibration {
     pub windows_used: usize,
     /// Samples used.
     pub samples_used: usize,
-    /// RMS of the fit residual of `P` (m).
-    pub rms_residual_m: f64,
+    /// RMS of the fit residual of `V` (m/s).
+    pub rms_residual_mps: f64,
 }
 
-/// Per-window projected series: `D̃`, `Ẽ`, `P̃` and the window's mean gyro rate.
+/// Per-window projected series — the regressor `ỹ` (`d`), the Coriolis
+/// regressor `D̃` (`e`), the left side `Ṽ` (`p`) — its noise energy and mean gyro rate.
 struct WindowFit {
+    noise_energy: f64,
     d: Vec<f64>,
     e: Vec<f64>,
     p: Vec<[f64; 3]>,
     omega_b: [f64; 3],
 }
 
-/// Orthonormal basis of `{1, t, t²}` over `n` equally spaced samples (Gram–Schmidt on a
-/// centred, scaled time, so it stays well conditioned for long windows).
-fn quadratic_basis(n: usize) -> [Vec<f64>; 3] {
+/// Orthonormal basis of the polynomials of degree < `order` over `n` equally spaced
+/// samples (Gram–Schmidt on a centred, scaled time, so it stays well conditioned
+/// for long windows).
+fn poly_basis(n: usize, order: usize) -> Vec<Vec<f64>> {
     let mid = (n as f64 - 1.0) / 2.0;
     let scale = if mid > 0.0 { 1.0 / mid } else { 1.0 };
-    let mut basis: [Vec<f64>; 3] = [vec![0.0; n], vec![0.0; n], vec![0.0; n]];
-    let [b0, b1, b2] = &mut basis;
-    for (i, ((x0, x1), x2)) in b0
-        .iter_mut()
-        .zip(b1.iter_mut())
-        .zip(b2.iter_mut())
-        .enumerate()
-    {
-        let s = (i as f64 - mid) * scale;
-        *x0 = 1.0;
-        *x1 = s;
-        *x2 = s * s;
-    }
-    for j in 0..3 {
-        for m in 0..j {
-            let (done, rest) = basis.split_at_mut(j);
-            let dot: f64 = done[m].iter().zip(rest[0].iter()).map(|(a, b)| a * b).sum();
-            for (r, d) in rest[0].iter_mut().zip(done[m].iter()) {
-                *r -= dot * d;
+    let mut basis: Vec<Vec<f64>> = (0..order)
+        .map(|j| {
+            (0..n)
+                .map(|i| ((i as f64 - mid) * scale).powi(j as i32))
+                .collect()
+        })
+        .collect();
+    for j in 0..order {
+        let (done, rest) = basis.split_at_mut(j);
+        let cur = &mut rest[0];
+        for q in done.iter() {
+            let dot: f64 = q.iter().zip(cur.iter()).map(|(a, b)| a * b).sum();
+            for (r, qi) in cur.iter_mut().zip(q.iter()) {
+                *r -= dot * qi;
             }
         }
-        let norm = basis[j].iter().map(|x| x * x).sum::<f64>().sqrt();
-        for x in basis[j].iter_mut() {
+        let norm = cur.iter().map(|x| x * x).sum::<f64>().sqrt();
+        for x in cur.iter_mut() {
             *x /= norm;
         }
     }
     basis
 }
 
-fn project_out(basis: &[Vec<f64>; 3], x: &mut [f64]) {
+fn project_out(basis: &[Vec<f64>], x: &mut [f64]) {
     for q in basis {
         let dot: f64 = q.iter().zip(x.iter()).map(|(a, b)| a * b).sum();
         for (xi, qi) in x.iter_mut().zip(q.iter()) {
@@ -183,33 +190,41 @@ pub fn precalibrate(
         }
         // Cumulative integrals at the sample epochs t_start..t_end (n + 1 points,
         // the first at the window's opening epoch where all are zero).
-        let mut d = Vec::with_capacity(n + 1);
-        let mut e = Vec::with_capacity(n + 1);
-        let mut p = Vec::with_capacity(n + 1);
-        let (mut v, mut pp, mut dd, mut ee) = ([0.0; 3], [0.0; 3], 0.0, 0.0);
-        d.push(0.0);
-        e.push(0.0);
-        p.push([0.0; 3]);
+        // Interval means (interval i covers (t_{i-1}, t_i]) of the speed ȳ, of
+        // V(t) = ∫ f̃ and of D(t) = ∫ y, all from the window's opening epoch.
+        let mut d = Vec::with_capacity(n);
+        let mut e = Vec::with_capacity(n);
+        let mut p = Vec::with_capacity(n);
+        let (mut v, mut dd) = ([0.0; 3], 0.0);
         let mut theta = [0.0; 3];
         for i in start..end {
             let dv = imu[i].dv_b.to_array();
             let dth = imu[i].dtheta_b.to_array();
+            let mut v_mean = [0.0; 3];
             for a in 0..3 {
                 let v_new = v[a] + dv[a];
-                // Trapezoid on V: exact for a specific force constant over the interval
-                // up to O(h³ ḟ), far below the noise.
-                pp[a] += 0.5 * (v[a] + v_new) * h;
+                // Mean of V over the interval: exact for a specific force linear in
+                // time within the interval.
+                v_mean[a] = 0.5 * (v[a] + v_new);
                 v[a] = v_new;
                 theta[a] += dth[a];
             }
             let d_new = dd + odo_speed_mps[i] * h;
-            ee += 0.5 * (dd + d_new) * h;
+            e.push(0.5 * (dd + d_new));
             dd = d_new;
-            d.push(dd);
-            e.push(ee);
-            p.push(pp);
+            d.push(odo_speed_mps[i]);
+            p.push(v_mean);
         }
-        let basis = quadratic_basis(n + 1);
+        // White odometer noise per sample, from the second differences of the
+        // readings (6σ² for white noise; the signal's own second difference,
+        // jerk × h², is ~1e-5 m/s and negligible).
+        let d2: f64 = d
+            .windows(3)
+            .map(|w| (w[2] - 2.0 * w[1] + w[0]).powi(2))
+            .sum::<f64>()
+            / (n - 2) as f64;
+        let noise_var = d2 / 6.0;
+        let basis = poly_basis(n, 2);
         project_out(&basis, &mut d);
         project_out(&basis, &mut e);
         for a in 0..3 {
@@ -221,6 +236,9 @@ pub fn precalibrate(
         }
         let span = n as f64 * h;
         fits.push(WindowFit {
+            // Errors in variables: the projected noise adds (n − 2) σ² to Σ ỹ²
+            // on average, which would shrink |w| by ~1e-4; remove it.
+            noise_energy: (n - 2) as f64 * noise_var,
             d,
             e,
             p,
@@ -232,17 +250,22 @@ pub fn precalibrate(
             min_len: MIN_WINDOW_SAMPLES,
         });
     }
-    let energy: f64 = fits.iter().flat_map(|f| f.d.iter()).map(|x| x * x).sum();
-    // A detrended distance below ~1 mm RMS per window carries no information.
+    let energy: f64 = fits
+        .iter()
+        .map(|f| f.d.iter().map(|x| x * x).sum::<f64>() - f.noise_energy)
+        .sum();
+    // A detrended speed below ~1 mm/s RMS carries no information.
     let samples: usize = fits.iter().map(|f| f.d.len()).sum();
     if energy.is_nan() || energy <= 1e-6 * samples as f64 {
-        return Err(FilterError::DegenerateCalibration { energy_m2: energy });
+        return Err(FilterError::DegenerateCalibration {
+            energy_m2ps2: energy,
+        });
     }
 
     let solve = |w_prev: Option<[f64; 3]>| -> ([f64; 3], f64) {
         let mut num = [0.0; 3];
         for f in &fits {
-            // Coriolis correction (2Ω × w) Ẽ with this window's Ω.
+            // Coriolis correction (2Ω × w) D̃ with this window's Ω.
             let cor = match w_prev {
                 Some(w) => {
                     let o = f.omega_b;
@@ -286,8 +309,8 @@ pub fn precalibrate(
     let k = wv.norm();
     let alpha_x = (w[2] / k).clamp(-1.0, 1.0).asin();
     let alpha_z = (-w[0]).atan2(w[1]);
-    // Each of the 3 axes fits 1 pooled slope + 3 nuisance terms per window.
-    let dof = (3 * samples).saturating_sub(3 + 9 * fits.len()).max(1);
+    // Each of the 3 axes fits 1 pooled slope + 2 nuisance terms per window.
+    let dof = (3 * samples).saturating_sub(3 + 6 * fits.len()).max(1);
     let s2 = ss / dof as f64;
     let sigma_w = (s2 / energy).sqrt();
     Ok(PreCalibration {
@@ -299,6 +322,6 @@ pub fn precalibrate(
         formal_sigma_alpha_z_rad: sigma_w / (k * alpha_x.cos()),
         windows_used: fits.len(),
         samples_used: samples,
-        rms_residual_m: (ss / (3 * samples) as f64).sqrt(),
+        rms_residual_mps: (ss / (3 * samples) as f64).sqrt(),
     })
 }
