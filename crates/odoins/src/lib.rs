@@ -1,7 +1,33 @@
 //! # odoins
 //!
-//! The integration crate of the odoins workspace: file formats ([`io`]), the
-//! pipeline, the report and the `odoins` command-line tool.
+//! The integration crate of the odoins workspace and the `odoins` command-line tool:
+//! it joins the simulator (`odoins-sim`), the observability analysis (`odoins-observe`)
+//! and the estimators (`odoins-filter`) into one pipeline, and owns all file I/O.
+//!
+//! - [`io`]: the CSV schema of recorded drives (IMU increments or rates, any declared
+//!   axes; odometer speed or distance, asynchronous and jittery), its validation, and the
+//!   time-base rule that puts both onto one grid.
+//! - [`pipeline`]: simulate or read → segments and verdicts (Theorem 1) → analytic
+//!   pre-calibration of `k, αx, αz` (eqs. 31–33) → coarse alignment (eqs. 24–29) → EKF with
+//!   the eq. (34) measurement; the same path for simulated and recorded data.
+//! - [`report`] and [`table`]: the JSON report (schema `odoins-report/1`) and the human
+//!   table beside the paper's accuracies; `αy` is reported as null with the reason of
+//!   eq. (7). `k` follows eq. (4): the odometer reads `v/k`.
+//! - [`montecarlo`]: RMS error and mean NEES per state over seeded runs.
+//! - [`cli`]: the command line as a function returning the exit code.
+//!
+//! ```
+//! use odoins::io::ImuAxes;
+//!
+//! // A forward-right-down IMU: file x is forward, y right, z down.
+//! let frd = ImuAxes::parse("frd").expect("right-handed");
+//! assert_eq!(frd.to_rfu([1.0, 2.0, 3.0]), [2.0, 1.0, -3.0]);
+//!
+//! let (mut out, mut err) = (Vec::new(), Vec::new());
+//! let code = odoins::cli::run(["odoins", "scenario", "--print-default"], &mut out, &mut err);
+//! assert_eq!(code, odoins::cli::EXIT_OK);
+//! assert!(String::from_utf8(out).expect("utf-8").contains("rate_hz = 100.0"));
+//! ```
 
 pub mod cli;
 pub mod io;

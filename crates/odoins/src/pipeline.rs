@@ -289,7 +289,7 @@ pub fn process(
             alpha_z_arcmin: align.precal.mounting.alpha_z_rad / RAD_PER_ARCMIN,
             sigma_alpha_z_arcmin: align.precal.formal_sigma_alpha_z_rad / RAD_PER_ARCMIN,
             windows_used: align.precal.windows_used,
-            rms_residual_m: align.precal.rms_residual_m,
+            rms_residual_mps: align.precal.rms_residual_mps,
         },
         segments: observed.segments.clone(),
         observability: observed.observability.clone(),
@@ -505,4 +505,52 @@ pub fn run_scenario(sc: &Scenario, seed: u64) -> Result<(Outcome, SimOutput), Pi
     outcome.report.timings.simulate_ms = sim_ms;
     outcome.report.timings.total_ms += sim_ms;
     Ok((outcome, out))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use odoins_attitude::Vec3;
+
+    #[test]
+    fn levelled_start_recovers_pitch_and_roll_of_a_still_imu() {
+        let att = NavAttitude::new(0.03, -0.02, 1.0);
+        let c_n_b = att.to_dcm().transpose();
+        let g = 9.8;
+        // At rest f^b = C_n^b (0, 0, g): the accelerometer reads "up".
+        let f_b = c_n_b * Vec3::<N>::new(0.0, 0.0, g);
+        let dt = 0.01;
+        let inc = ImuIncrement {
+            dtheta_b: Vec3::zeros(),
+            dv_b: f_b * dt,
+        };
+        let drive = Drive {
+            rate_hz: 100.0,
+            t0_s: 0.0,
+            imu: vec![inc; 300],
+            odo_speed_mps: vec![0.0; 300],
+            imu_resampled: false,
+            odo_resampled: false,
+        };
+        let Start::Given { c_b_n, .. } = levelled_start(&drive, 57.0, 2.0).expect("levels") else {
+            panic!("a given-attitude start");
+        };
+        let got = NavAttitude::from_dcm(&c_b_n);
+        assert!((got.pitch_rad - att.pitch_rad).abs() < 1e-12, "{got:?}");
+        assert!((got.roll_rad - att.roll_rad).abs() < 1e-12, "{got:?}");
+        assert!((got.heading_rad - 57f64.to_radians()).abs() < 1e-12);
+        assert!(levelled_start(&drive, f64::NAN, 2.0).is_err());
+    }
+
+    #[test]
+    fn euler_sigma_at_level_attitude_is_the_phi_sigma() {
+        // Level, any heading: tilt errors rotate between pitch and roll, and
+        // (I − [φ×]) R_z(−H) ≈ R_z(−(H + φ_U)) makes the heading error +φ_U, so J Jᵀ = I.
+        for h in [0.0f64, 0.7, 2.5] {
+            let j = euler_jacobian(&NavAttitude::new(0.0, 0.0, h).to_dcm());
+            let jjt = j * j.transpose();
+            assert!((jjt - Matrix3::identity()).abs().max() < 1e-6, "{jjt}");
+            assert!((j[(2, 2)] - 1.0).abs() < 1e-6, "heading = +φ_U: {j}");
+        }
+    }
 }

@@ -176,8 +176,8 @@ pub struct PreCal {
     pub sigma_alpha_z_arcmin: f64,
     /// TYPE1 windows used.
     pub windows_used: usize,
-    /// RMS fit residual (m).
-    pub rms_residual_m: f64,
+    /// RMS fit residual of the velocity-form fit (m/s).
+    pub rms_residual_mps: f64,
 }
 
 /// One detected segment of the drive.
