@@ -774,3 +774,50 @@ fn nis_gate_rejects_wheel_slip() {
         e[idx::K]
     );
 }
+
+/// The derivations checked numerically on a noise-free drive: the
+/// pre-calibration's velocity form (eqs. 21–23, 31–33 as corrected) and the
+/// inertial-frame coarse alignment (eqs. 24–29 in the velocity form) recover
+/// the truth to the level their documented approximations allow.
+#[test]
+fn noise_free_precalibration_and_coarse_alignment_recover_truth() {
+    use odoins_filter::{CoarseConfig, coarse_align};
+    let d = drive(&Scenario::paper_table1().noise_free(), 1);
+    let windows = type1_windows(&d);
+    let pc = precalibrate(&d.imu, &d.odo_speed_mps, d.dt, &windows).expect("precal");
+    let tp = &d.sim.truth_params;
+    let k_rel = (pc.k - tp.odometer_k) / tp.odometer_k;
+    let ax = (pc.mounting.alpha_x_rad - tp.mounting.alpha_x_rad) / RAD_PER_ARCMIN;
+    let az = (pc.mounting.alpha_z_rad - tp.mounting.alpha_z_rad) / RAD_PER_ARCMIN;
+    eprintln!("noise-free precal: k rel {k_rel:e}, αx {ax:e}′, αz {az:e}′");
+    assert!(k_rel.abs() < 3e-6 && ax.abs() < 3e-3 && az.abs() < 3e-3);
+    let cfg = config(&d.scenario, self_contained());
+    let cc = CoarseConfig {
+        location: cfg.location,
+        end_index: None,
+        epoch_every_samples: 100,
+        min_epoch_time_s: 10.0,
+    };
+    let c = coarse_align(
+        &d.imu,
+        &d.odo_speed_mps,
+        d.dt,
+        pc.k,
+        &pc.mounting.forward_axis_b(),
+        &cc,
+    )
+    .expect("coarse");
+    let phi =
+        Dcm::<B, N>::attitude_error_phi(&c.c_b_n0, &d.sim.truth[0].c_b_n) * (1.0 / RAD_PER_ARCMIN);
+    eprintln!(
+        "noise-free coarse: {:?}′ from {} epochs",
+        phi.to_array(),
+        c.epochs_used
+    );
+    // Without sensor errors only the modelling approximations remain (first-order
+    // n-frame integration in 0.1 s blocks, odometer dead reckoning of the track).
+    assert!(
+        phi.x().abs() < 0.01 && phi.y().abs() < 0.01 && phi.z().abs() < 0.1,
+        "{phi:?}"
+    );
+}
