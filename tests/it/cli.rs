@@ -777,3 +777,66 @@ fn montecarlo_summarises_seeded_runs() {
     assert!(k["rms_error"].as_f64().expect("number") < 1e-4, "{k}");
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// Never a panic: 300 seeded random corruptions of a valid pair of files (a field
+/// replaced by junk, a line dropped, duplicated or swapped, the file cut mid-line) all end
+/// in an exit code with a message; input errors (2) name the corrupted file.
+#[test]
+fn random_corruptions_never_panic() {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2018);
+    let junk = [
+        "", "x", "nan", "-inf", "1e400", "-", "0x10", "1,2", "\"", "1.0.0", "९",
+    ];
+    let dir = scratch("fuzz");
+    for case in 0..300 {
+        let (mut imu, mut odo) = (imu_rows(), odo_rows());
+        let target_imu = rng.random_bool(0.5);
+        let rows = if target_imu { &mut imu } else { &mut odo };
+        let i = rng.random_range(0..rows.len());
+        match rng.random_range(0..5) {
+            0 => {
+                let mut fields: Vec<String> = rows[i].split(',').map(str::to_owned).collect();
+                let f = rng.random_range(0..fields.len());
+                fields[f] = junk[rng.random_range(0..junk.len())].to_owned();
+                rows[i] = fields.join(",");
+            }
+            1 => {
+                rows.remove(i);
+            }
+            2 => {
+                let r = rows[i].clone();
+                rows.insert(i, r);
+            }
+            3 => {
+                let j = rng.random_range(0..rows.len());
+                rows.swap(i, j);
+            }
+            _ => {
+                rows.truncate(i + 1);
+                let cut = rng.random_range(0..rows[i].len());
+                rows[i].truncate(cut);
+            }
+        }
+        let imu_p = write(&dir, "imu.csv", IMU_HEADER, &imu);
+        let odo_p = write(&dir, "odo.csv", "t_s,speed_mps,dist_m", &odo);
+        let r = odoins(&["align", "--imu", &imu_p, "--odo", &odo_p, "--quiet"]);
+        assert!(r.code <= 2, "case {case}: exit code {}", r.code);
+        if r.code != EXIT_OK {
+            assert!(
+                r.err.starts_with("odoins: error: "),
+                "case {case}: {}",
+                r.err
+            );
+        }
+        if r.code == EXIT_BAD_INPUT && !r.err.contains("overlap") {
+            let name = if target_imu { "imu.csv" } else { "odo.csv" };
+            assert!(
+                r.err.contains(name),
+                "case {case}: message should name {name}: {}",
+                r.err
+            );
+        }
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
