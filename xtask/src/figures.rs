@@ -469,18 +469,29 @@ pub fn generate() -> Result<Vec<(String, String)>> {
         ),
     )?;
 
-    // Headline numbers beside the paper's.
+    // Headline numbers beside the paper's, as CSV and as the Markdown table that
+    // figures/README.md links (generated, so it cannot go stale).
     let r = &outcome.report;
     let e = r.errors.as_ref().context("run reports carry errors")?;
     let est = &r.estimates;
     let mut h = String::from("quantity,estimate,sigma,error,paper_accuracy\n");
-    let mut row = |q: &str, v: f64, s: Option<f64>, err: f64, paper: &str| {
+    let mut md = String::from(
+        "| quantity | estimate | 1σ | error | paper's accuracy | \\|error\\| within it? |\n| --- | --- | --- | --- | --- | --- |\n",
+    );
+    let mut row = |q: &str, v: f64, s: Option<f64>, err: f64, paper: f64, unit: &str| {
         let _ = writeln!(
             h,
-            "{q},{},{},{},{paper}",
+            "{q},{},{},{},{}",
             f(v),
             s.map_or_else(String::new, f),
-            f(err)
+            f(err),
+            f(paper)
+        );
+        let _ = writeln!(
+            md,
+            "| {q} | {v:.6} | {} | {err:+.3e} | {paper} {unit} | {} |",
+            s.map_or_else(|| "—".to_owned(), |s| format!("{s:.2e}")),
+            if err.abs() <= paper { "yes" } else { "**no**" }
         );
     };
     row(
@@ -488,22 +499,25 @@ pub fn generate() -> Result<Vec<(String, String)>> {
         est.odometer_scale_k,
         est.sigma_odometer_scale_k,
         e.odometer_scale_k,
-        "1e-4 (0.01 %)",
+        1e-4,
+        "(0.01 %)",
     );
     let m = &est.mounting_arcmin;
     row(
-        "alpha_x_arcmin",
+        "alpha_x (′)",
         m.alpha_x,
         m.sigma_alpha_x,
         e.mounting_arcmin.alpha_x,
-        "1",
+        1.0,
+        "′",
     );
     row(
-        "alpha_z_arcmin",
+        "alpha_z (′)",
         m.alpha_z,
         m.sigma_alpha_z,
         e.mounting_arcmin.alpha_z,
-        "1",
+        1.0,
+        "′",
     );
     for (i, a) in xyz.iter().enumerate() {
         let s = [
@@ -512,36 +526,41 @@ pub fn generate() -> Result<Vec<(String, String)>> {
             est.lever_arm_m.sigma_z,
         ][i];
         row(
-            &format!("lever_{a}_m"),
+            &format!("lever_{a} (m)"),
             est.lever_arm_m.to_array()[i],
             s,
             e.lever_arm_m.to_array()[i],
-            "0.1",
+            0.1,
+            "m",
         );
     }
     let a = &est.attitude_deg;
     row(
-        "pitch_arcmin",
+        "pitch (′)",
         a.pitch * 60.0,
         a.sigma_pitch.map(|s| s * 60.0),
         e.attitude_deg.pitch * 60.0,
-        "0.1",
+        0.1,
+        "′",
     );
     row(
-        "roll_arcmin",
+        "roll (′)",
         a.roll * 60.0,
         a.sigma_roll.map(|s| s * 60.0),
         e.attitude_deg.roll * 60.0,
-        "0.1",
+        0.1,
+        "′",
     );
     row(
-        "heading_arcmin",
+        "heading (′)",
         a.heading * 60.0,
         a.sigma_heading.map(|s| s * 60.0),
         e.attitude_deg.heading * 60.0,
-        "0.5",
+        0.5,
+        "′",
     );
     files.push(("data/headline.csv".to_owned(), h));
+    files.push(("data/headline.md".to_owned(), md));
     Ok(files)
 }
 
