@@ -87,7 +87,7 @@ impl StatePrior {
     }
 }
 
-/// Everything [`crate::analyse`] needs besides the sensor data.
+/// Everything [`crate::analyse()`] needs besides the sensor data.
 ///
 /// **Detection rule.** Every detector compares a moving average over
 /// `smoothing_window_s` (or the centred difference of two adjacent such
