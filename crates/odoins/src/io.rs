@@ -407,13 +407,46 @@ impl Drive {
     }
 }
 
+/// A header and the chosen numeric columns of a CSV file, parsed row by row into
+/// columns (one reused record, no per-row allocation).
 struct Table {
-    path: String,
-    header: Vec<String>,
-    rows: Vec<(u64, csv::StringRecord)>,
+    /// Source line of each data row.
+    lines: Vec<u64>,
+    /// The chosen columns, in the order they were chosen.
+    cols: Vec<Vec<f64>>,
 }
 
-fn read_table(reader: impl Read, path: &str) -> Result<Table, IoError> {
+/// The header of a CSV file, for choosing columns.
+struct Header<'a> {
+    path: &'a str,
+    names: Vec<String>,
+}
+
+impl Header<'_> {
+    fn has(&self, name: &str) -> bool {
+        self.names.iter().any(|h| h == name)
+    }
+
+    fn index(&self, name: &str, expected: &str) -> Result<usize, IoError> {
+        self.names
+            .iter()
+            .position(|h| h == name)
+            .ok_or_else(|| IoError::MissingColumn {
+                path: self.path.to_owned(),
+                column: name.to_owned(),
+                expected: expected.to_owned(),
+                found: self.names.join(","),
+            })
+    }
+}
+
+/// Reads `reader`; `pick` looks at the header and names the column indices to parse
+/// (the first must be the time column, checked strictly increasing).
+fn read_table<T>(
+    reader: impl Read,
+    path: &str,
+    pick: impl FnOnce(&Header<'_>) -> Result<(Vec<usize>, T), IoError>,
+) -> Result<(Table, T), IoError> {
     let mut rdr = csv::ReaderBuilder::new()
         .has_headers(true)
         .trim(csv::Trim::All)
@@ -429,36 +462,74 @@ fn read_table(reader: impl Read, path: &str) -> Result<Table, IoError> {
             },
         }
     };
-    let header: Vec<String> = rdr
+    let names: Vec<String> = rdr
         .headers()
         .map_err(csv_err)?
         .iter()
         .map(str::to_owned)
         .collect();
-    if header.is_empty() || header.iter().all(String::is_empty) {
+    if names.is_empty() || names.iter().all(String::is_empty) {
         return Err(IoError::Empty {
             path: path.to_owned(),
         });
     }
-    let mut rows = Vec::new();
-    for rec in rdr.records() {
-        let rec = rec.map_err(csv_err)?;
+    let header = Header { path, names };
+    let (idx, extra) = pick(&header)?;
+    let mut cols: Vec<Vec<f64>> = idx.iter().map(|_| Vec::new()).collect();
+    let mut lines = Vec::new();
+    let mut rec = csv::ByteRecord::new();
+    while rdr.read_byte_record(&mut rec).map_err(csv_err)? {
         let line = rec.position().map_or(0, csv::Position::line);
-        if rec.len() == 1 && rec.get(0) == Some("") {
+        if rec.len() == 1 && rec.get(0) == Some(b"") {
             continue;
         }
-        rows.push((line, rec));
+        for (c, &i) in cols.iter_mut().zip(&idx) {
+            c.push(number(
+                path,
+                &header.names[i],
+                line,
+                rec.get(i).unwrap_or(b""),
+            )?);
+        }
+        lines.push(line);
     }
-    if rows.is_empty() {
+    if lines.is_empty() {
         return Err(IoError::NoRows {
             path: path.to_owned(),
         });
     }
-    Ok(Table {
+    let t = &cols[0];
+    for k in 1..t.len() {
+        if t[k] <= t[k - 1] {
+            return Err(IoError::NonMonotonicTime {
+                path: path.to_owned(),
+                line: lines[k],
+                field: header.names[idx[0]].clone(),
+                prev_s: t[k - 1],
+                next_s: t[k],
+            });
+        }
+    }
+    Ok((Table { lines, cols }, extra))
+}
+
+fn number(path: &str, field: &str, line: u64, bytes: &[u8]) -> Result<f64, IoError> {
+    let text = std::str::from_utf8(bytes).unwrap_or("");
+    let value: f64 = text.parse().map_err(|_| IoError::NotANumber {
         path: path.to_owned(),
-        header,
-        rows,
-    })
+        line,
+        field: field.to_owned(),
+        text: String::from_utf8_lossy(bytes).into_owned(),
+    })?;
+    if !value.is_finite() {
+        return Err(IoError::NotFinite {
+            path: path.to_owned(),
+            line,
+            field: field.to_owned(),
+            value,
+        });
+    }
+    Ok(value)
 }
 
 fn csv_kind_message(kind: &csv::ErrorKind) -> String {
@@ -468,69 +539,6 @@ fn csv_kind_message(kind: &csv::ErrorKind) -> String {
         } => format!("{len} fields where the header has {expected_len}"),
         csv::ErrorKind::Utf8 { err, .. } => format!("invalid UTF-8 ({err})"),
         other => format!("{other:?}"),
-    }
-}
-
-impl Table {
-    fn has(&self, name: &str) -> bool {
-        self.header.iter().any(|h| h == name)
-    }
-
-    fn index(&self, name: &str, expected: &str) -> Result<usize, IoError> {
-        self.header
-            .iter()
-            .position(|h| h == name)
-            .ok_or_else(|| IoError::MissingColumn {
-                path: self.path.clone(),
-                column: name.to_owned(),
-                expected: expected.to_owned(),
-                found: self.header.join(","),
-            })
-    }
-
-    fn number(&self, line: u64, rec: &csv::StringRecord, idx: usize) -> Result<f64, IoError> {
-        let text = rec.get(idx).unwrap_or("");
-        let field = || self.header[idx].clone();
-        let value: f64 = text.parse().map_err(|_| IoError::NotANumber {
-            path: self.path.clone(),
-            line,
-            field: field(),
-            text: text.to_owned(),
-        })?;
-        if !value.is_finite() {
-            return Err(IoError::NotFinite {
-                path: self.path.clone(),
-                line,
-                field: field(),
-                value,
-            });
-        }
-        Ok(value)
-    }
-
-    fn column(&self, idx: usize) -> Result<Vec<f64>, IoError> {
-        self.rows
-            .iter()
-            .map(|(line, rec)| self.number(*line, rec, idx))
-            .collect()
-    }
-
-    fn time_column(&self, name: &str) -> Result<(Vec<f64>, Vec<u64>), IoError> {
-        let idx = self.index(name, &format!("a time column `{name}`"))?;
-        let t = self.column(idx)?;
-        let lines: Vec<u64> = self.rows.iter().map(|(l, _)| *l).collect();
-        for k in 1..t.len() {
-            if t[k] <= t[k - 1] {
-                return Err(IoError::NonMonotonicTime {
-                    path: self.path.clone(),
-                    line: lines[k],
-                    field: name.to_owned(),
-                    prev_s: t[k - 1],
-                    next_s: t[k],
-                });
-            }
-        }
-        Ok((t, lines))
     }
 }
 
@@ -558,46 +566,39 @@ pub fn read_imu(
     columns: &Columns,
     axes: ImuAxes,
 ) -> Result<ImuLog, IoError> {
-    let table = read_table(reader, path)?;
-    let (kind, names) = if table.has(RATE_COLS[0]) && !table.has(INC_COLS[0]) {
-        (ImuKind::Rates, RATE_COLS)
-    } else {
-        (ImuKind::Increments, INC_COLS)
-    };
     let expected = format!(
         "`{}` and either {} or {}",
         columns.time,
         INC_COLS.join(","),
         RATE_COLS.join(",")
     );
-    let (t_s, line) = table.time_column(&columns.time).map_err(|e| match e {
-        IoError::MissingColumn {
-            path,
-            column,
-            found,
-            ..
-        } => IoError::MissingColumn {
-            path,
-            column,
-            expected: expected.clone(),
-            found,
-        },
-        other => other,
-    })?;
-    let mut idx = [0usize; 6];
-    for (i, name) in names.iter().enumerate() {
-        idx[i] = table.index(name, &expected)?;
-    }
-    let mut gyro = Vec::with_capacity(table.rows.len());
-    let mut accel = Vec::with_capacity(table.rows.len());
-    for (l, rec) in &table.rows {
-        let mut v = [0.0; 6];
-        for i in 0..6 {
-            v[i] = table.number(*l, rec, idx[i])?;
+    let (table, (kind, names)) = read_table(reader, path, |h| {
+        let (kind, names) = if h.has(RATE_COLS[0]) && !h.has(INC_COLS[0]) {
+            (ImuKind::Rates, RATE_COLS)
+        } else {
+            (ImuKind::Increments, INC_COLS)
+        };
+        let mut idx = vec![h.index(&columns.time, &expected)?];
+        for name in names {
+            idx.push(h.index(name, &expected)?);
         }
-        gyro.push(axes.to_rfu([v[0], v[1], v[2]]));
-        accel.push(axes.to_rfu([v[3], v[4], v[5]]));
-    }
+        Ok((idx, (kind, names)))
+    })?;
+    let c = &table.cols;
+    let n = table.lines.len();
+    let gyro: Vec<[f64; 3]> = (0..n)
+        .map(|k| axes.to_rfu([c[1][k], c[2][k], c[3][k]]))
+        .collect();
+    let accel: Vec<[f64; 3]> = (0..n)
+        .map(|k| axes.to_rfu([c[4][k], c[5][k], c[6][k]]))
+        .collect();
+    let Table {
+        lines: line, cols, ..
+    } = table;
+    let t_s = cols
+        .into_iter()
+        .next()
+        .expect("the time column is always chosen");
     if t_s.len() < 2 {
         return Err(IoError::TooFewRows {
             path: path.to_owned(),
@@ -621,36 +622,32 @@ pub fn read_imu(
 /// Reads an odometer log: `speed` column (name from [`Columns::speed`]) if present,
 /// else distance increments `dist_m`, else cumulative distance `cum_dist_m`.
 pub fn read_odo(reader: impl Read, path: &str, columns: &Columns) -> Result<OdoLog, IoError> {
-    let table = read_table(reader, path)?;
     let expected = format!(
         "`{}` and one of `{}`, `dist_m`, `cum_dist_m`",
         columns.time, columns.speed
     );
-    let (kind, name) = if table.has(&columns.speed) {
-        (OdoKind::Speed, columns.speed.as_str())
-    } else if table.has("dist_m") {
-        (OdoKind::DistanceIncrement, "dist_m")
-    } else if table.has("cum_dist_m") {
-        (OdoKind::Distance, "cum_dist_m")
-    } else {
-        (OdoKind::Speed, columns.speed.as_str())
-    };
-    let (t_s, line) = table.time_column(&columns.time).map_err(|e| match e {
-        IoError::MissingColumn {
-            path,
-            column,
-            found,
-            ..
-        } => IoError::MissingColumn {
-            path,
-            column,
-            expected: expected.clone(),
-            found,
-        },
-        other => other,
+    let (table, (kind, name)) = read_table(reader, path, |h| {
+        let (kind, name) = if h.has(&columns.speed) {
+            (OdoKind::Speed, columns.speed.clone())
+        } else if h.has("dist_m") {
+            (OdoKind::DistanceIncrement, "dist_m".to_owned())
+        } else if h.has("cum_dist_m") {
+            (OdoKind::Distance, "cum_dist_m".to_owned())
+        } else {
+            (OdoKind::Speed, columns.speed.clone())
+        };
+        let idx = vec![
+            h.index(&columns.time, &expected)?,
+            h.index(&name, &expected)?,
+        ];
+        Ok((idx, (kind, name)))
     })?;
-    let idx = table.index(name, &expected)?;
-    let value = table.column(idx)?;
+    let Table {
+        lines: line, cols, ..
+    } = table;
+    let mut cols = cols.into_iter();
+    let t_s = cols.next().expect("the time column is always chosen");
+    let value = cols.next().expect("the value column is always chosen");
     if t_s.len() < 2 {
         return Err(IoError::TooFewRows {
             path: path.to_owned(),
