@@ -48,7 +48,9 @@
 //! ## Indistinguishable set (Theorem 1, remark 2)
 //! Only `w = k u` is identified. `(−k, −u)` gives the same `w`, and `u` itself
 //! is reached by `(αx, αz)` and `(π − αx, αz + π)`. The small-angle prior picks
-//! `k > 0` and `|αx| ≤ π/2` (the principal `asin`), which is unique.
+//! `k > 0` and `|αx| ≤ π/2` (the principal `asin`), which is unique. (The set
+//! printed after eq. 23 is itself misprinted; the corrected set and its proof
+//! live in `odoins_odometer::indistinguishable`.)
 //!
 //! ## Errata
 //! - Eq. (32) is inverted relative to eq. (31): from `k C_m^b α = β` with a unit
