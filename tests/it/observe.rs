@@ -299,3 +299,21 @@ fn a_drive_without_constant_attitude_is_reported_not_linearised() {
         "{err:?}"
     );
 }
+
+#[test]
+fn noise_free_loop_gives_the_same_segments() {
+    // With every sensor error off, the noise terms of the rule vanish and only
+    // the deterministic floors (Earth and transport rate, Coriolis) remain.
+    let sc = Scenario::paper_table1().noise_free();
+    let (out, r) = run(&sc, 1);
+    for m in &out.manoeuvres {
+        let kind = expected_kind(m.kind);
+        assert!(
+            r.segments_of(kind)
+                .any(|s| (s.start_s - m.start_s).abs() <= 1.0 && (s.end_s - m.end_s).abs() <= 1.0),
+            "no {kind:?} segment for {m:?}; detected:\n{}",
+            summary(&r)
+        );
+    }
+    assert_eq!(r.segments.len(), out.manoeuvres.len(), "{}", summary(&r));
+}

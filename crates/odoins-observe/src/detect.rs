@@ -8,8 +8,11 @@
 //!   The gyro senses `ω_ie^b + ω_en^b + ω_nb^b + b_g` with `‖ω_en‖ ≤ v/(R cos L)` (the
 //!   transport rate; 1.05 covers the scale factor and the ellipsoid), so a rate
 //!   above that floor can only be an attitude change; `σ(ω̄) = ARW/√W`.
-//! - **jerk** (`ḟ^b ≠ 0`): `‖ḟ̄^b‖ > n·σ(ḟ̄)`, `ḟ̄` the difference of adjacent
-//!   averages, `σ(ḟ̄) = √2·VRW/√W / W`.
+//! - **jerk** (`ḟ^b ≠ 0`): `‖ḟ̄^b‖ > n·σ(ḟ̄) + g·|ȳ|·1.05/(R cos L) + 2.1·ω_ie·|ẏ|`,
+//!   `ḟ̄` the difference of adjacent averages, `σ(ḟ̄) = √2·VRW/√W / W`; the
+//!   deterministic terms are the transport rate turning gravity in the body
+//!   frame and the Coriolis force changing with speed, plus
+//!   [`NUMERICAL_JERK_FLOOR_MPS3`] (they matter only for noise-free data).
 //! - Samples within one window of a rotating sample are neither rotating nor
 //!   steady (the averages straddle the edge).
 //!
@@ -32,6 +35,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::ObserveConfig;
 use crate::signals::Signals;
+
+/// Jerk below this is float round-off of `Δv/dt` differences, not motion
+/// (m/s³): far below a vehicle's jerk (≳ 1e-2) and below the noise term of any
+/// real accelerometer (≈ 1e-4 for 1 µg/√Hz); it only matters for noise-free data.
+pub const NUMERICAL_JERK_FLOOR_MPS3: f64 = 1e-8;
 
 /// Which of Theorem 1's trajectory types a segment is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -84,7 +92,8 @@ pub struct Thresholds {
     /// Rotation threshold on `‖ω̄_ib^b‖` at standstill (rad/s); the transport
     /// rate bound `|ȳ|·1.05/(R cos L)` is added per sample.
     pub rotation_radps: f64,
-    /// Jerk threshold on `‖ḟ̄^b‖` (m/s³).
+    /// Jerk threshold on `‖ḟ̄^b‖` from noise (m/s³); the deterministic floor
+    /// (module documentation) is added per sample.
     pub jerk_mps3: f64,
     /// Averaging time actually used (s).
     pub window_s: f64,
@@ -138,6 +147,7 @@ fn mean(v: &[Vector3<f64>]) -> Vector3<f64> {
 pub(crate) fn detect(sig: &Signals, cfg: &ObserveConfig, th: &Thresholds) -> Vec<Segment> {
     let n = sig.len();
     let dt = sig.dt;
+    let g = odoins_strapdown::earth::normal_gravity_mps2(&cfg.position);
     let transport = 1.05
         / (odoins_strapdown::earth::WGS84_A_M * (1.0 - odoins_strapdown::earth::WGS84_F))
         / cfg.position.lat_rad.cos();
@@ -160,7 +170,15 @@ pub(crate) fn detect(sig: &Signals, cfg: &ObserveConfig, th: &Thresholds) -> Vec
         }
     }
     let jerk: Vec<bool> = (0..n)
-        .map(|i| !near_rot[i] && sig.f_dot[i].norm() > th.jerk_mps3)
+        .map(|i| {
+            // Deterministic floor: the transport rate turns gravity in the body
+            // frame (g·v/(R cos L)) and the Coriolis force changes with speed
+            // (2ω_ie·|ẏ|), both without any manoeuvre.
+            let floor = NUMERICAL_JERK_FLOOR_MPS3
+                + g * sig.y[i].abs() * transport
+                + 2.1 * odoins_strapdown::earth::WGS84_OMEGA_IE_RADPS * sig.y_dot[i].abs();
+            !near_rot[i] && sig.f_dot[i].norm() > th.jerk_mps3 + floor
+        })
         .collect();
     let gap = (cfg.merge_gap_s / dt).round() as usize;
     let type3 = bridge(runs(&rot), gap);
