@@ -215,6 +215,13 @@ fn default_loop_detects_every_manoeuvre_and_calls_the_lever_arm_observable() {
         );
         assert!((a.excitation - b.excitation).abs() <= 1e-12 * b.excitation.abs());
     }
+    for v in &r.verdicts {
+        eprintln!("{:8} {:?}", v.state, v.observability);
+    }
+    eprintln!(
+        "local ranking (weakest first): {:?}",
+        l.ranking_weakest_first
+    );
     eprintln!("disagreements on the default loop: {:#?}", r.disagreements);
 }
 

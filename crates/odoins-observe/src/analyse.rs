@@ -284,11 +284,23 @@ fn compare(verdicts: &[Verdict], metrics: &[GroupMetric], local: &LocalCheck) ->
         }
     }
     let groups = [
-        (StateGroup::LeverArm, ["l_x", "l_y", "l_z"]),
-        (StateGroup::AccelBias, ["b_ax", "b_ay", "b_az"]),
-        (StateGroup::GyroBias, ["b_gx", "b_gy", "b_gz"]),
+        (
+            StateGroup::LeverArm,
+            ["l_x", "l_y", "l_z"],
+            "the centripetal ω×(ω×l) and the NHC channels also inform l^b",
+        ),
+        (
+            StateGroup::AccelBias,
+            ["b_ax", "b_ay", "b_az"],
+            "heading changes also separate horizontal biases from tilt",
+        ),
+        (
+            StateGroup::GyroBias,
+            ["b_gx", "b_gy", "b_gz"],
+            "heading changes also rotate the body biases against the level channels",
+        ),
     ];
-    for (g, names) in groups {
+    for (g, names, why) in groups {
         let Some(m) = metrics.iter().find(|m| m.group == g) else {
             continue;
         };
@@ -302,7 +314,7 @@ fn compare(verdicts: &[Verdict], metrics: &[GroupMetric], local: &LocalCheck) ->
                 if global_a_weaker != local_a_weaker {
                     let (w, st) = if global_a_weaker { (a, b) } else { (b, a) };
                     out.push(format!(
-                        "{} vs {}: the global metric calls {} the weaker (strength {:.3e} vs {:.3e}), the local model {} (posterior/prior {:.3e} vs {:.3e}); Theorem 1 is only sufficient (remark 1), e.g. heading changes also separate horizontal biases from tilt",
+                        "{} vs {}: the global metric calls {} the weaker (strength {:.3e} vs {:.3e}), the local model {} (posterior/prior {:.3e} vs {:.3e}); Theorem 1 is only sufficient (remark 1): {why}",
                         names[a], names[b], names[w], m.axis_strength[w], m.axis_strength[st], names[st],
                         local.posterior_ratio[if w == a { ia } else { ib }],
                         local.posterior_ratio[if w == a { ib } else { ia }],
