@@ -263,9 +263,23 @@ pub fn load_scenario(path: Option<&Path>) -> Result<Scenario, CliError> {
     }
 }
 
+/// A spinner on stderr for work that may take more than a second (hidden with `--quiet`
+/// and, by indicatif, when stderr is not a terminal).
+fn spinner(quiet: bool, msg: &'static str) -> indicatif::ProgressBar {
+    if quiet {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new_spinner().with_message(msg);
+    bar.enable_steady_tick(std::time::Duration::from_millis(120));
+    bar
+}
+
 fn cmd_run(a: RunArgs, out: &mut dyn Write) -> Result<(), CliError> {
     let sc = load_scenario(a.config.as_deref())?;
-    let (outcome, _) = pipeline::run_scenario(&sc, a.seed)?;
+    let bar = spinner(a.quiet, "simulating and aligning");
+    let result = pipeline::run_scenario(&sc, a.seed);
+    bar.finish_and_clear();
+    let (outcome, _) = result?;
     if let Some(p) = &a.report {
         io::write_atomic(p, outcome.report.to_json().as_bytes())?;
     }
@@ -277,8 +291,16 @@ fn cmd_run(a: RunArgs, out: &mut dyn Write) -> Result<(), CliError> {
 
 fn cmd_simulate(a: SimulateArgs, out: &mut dyn Write) -> Result<(), CliError> {
     let sc = load_scenario(a.config.as_deref())?;
-    let sim = odoins_sim::simulate(&sc, a.seed).map_err(PipelineError::from)?;
-    write_simulation(&a.out, &sc, &sim)?;
+    let bar = spinner(a.quiet, "simulating and writing");
+    let result = odoins_sim::simulate(&sc, a.seed)
+        .map_err(|e| CliError::from(PipelineError::from(e)))
+        .and_then(|sim| {
+            write_simulation(&a.out, &sc, &sim)
+                .map(|()| sim)
+                .map_err(CliError::from)
+        });
+    bar.finish_and_clear();
+    let sim = result?;
     if !a.quiet {
         let _ = writeln!(
             out,
@@ -379,13 +401,20 @@ fn read_inputs(a: &InputArgs) -> Result<(io::Drive, Settings, String), CliError>
 
 fn cmd_align(a: AlignArgs, out: &mut dyn Write) -> Result<(), CliError> {
     let t0 = std::time::Instant::now();
-    let (drive, settings, source) = read_inputs(&a.input)?;
-    let read_ms = t0.elapsed().as_secs_f64() * 1e3;
-    let start = match a.initial_heading_deg {
-        None => Start::SelfContained,
-        Some(h) => pipeline::levelled_start(&drive, h, a.initial_heading_sigma_deg)?,
-    };
-    let mut outcome = pipeline::process(&drive, &settings, start, "align", &source)?;
+    let bar = spinner(a.quiet, "reading and aligning");
+    let result = read_inputs(&a.input).and_then(|(drive, settings, source)| {
+        let read_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let start = match a.initial_heading_deg {
+            None => Start::SelfContained,
+            Some(h) => pipeline::levelled_start(&drive, h, a.initial_heading_sigma_deg)?,
+        };
+        Ok((
+            pipeline::process(&drive, &settings, start, "align", &source)?,
+            read_ms,
+        ))
+    });
+    bar.finish_and_clear();
+    let (mut outcome, read_ms) = result?;
     outcome.report.timings.read_ms = read_ms;
     outcome.report.timings.total_ms += read_ms;
     if let Some(p) = &a.report {
