@@ -602,3 +602,21 @@ pub fn run(root: &Path, check: bool) -> Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn check_passes_on_fresh_files_and_fails_on_a_changed_one() {
+        let root =
+            std::env::temp_dir().join(format!("odoins-xtask-figures-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        super::run(&root, false).expect("generate");
+        super::run(&root, true).expect("fresh files pass --check");
+        let p = root.join("figures/data/headline.csv");
+        let text = std::fs::read_to_string(&p).expect("written") + "tampered\n";
+        std::fs::write(&p, text).expect("write");
+        let err = super::run(&root, true).expect_err("a changed file fails --check");
+        assert!(err.to_string().contains("data/headline.csv"), "{err}");
+        let _ = std::fs::remove_dir_all(&root);
+    }
+}
