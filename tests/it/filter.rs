@@ -181,6 +181,72 @@ fn precalibration_alone_meets_k_and_mounting_targets() {
     assert!(az_err.abs() <= 2.0, "αz error {az_err}'");
 }
 
+/// The target must hold on every seed, not only a lucky one: six seeds, each
+/// within 0.02 % (measured: worst 0.009 %) and 2′ (worst 0.23′).
+#[test]
+fn precalibration_meets_targets_on_every_seed() {
+    let mut worst = (0.0f64, 0.0f64);
+    for seed in 1..=6 {
+        let d = drive(&Scenario::paper_table1(), seed);
+        let pc = precalibrate(&d.imu, &d.odo_speed_mps, d.dt, &type1_windows(&d)).expect("precal");
+        let tp = &d.sim.truth_params;
+        let k_pct = ((pc.k - tp.odometer_k) / tp.odometer_k * 100.0).abs();
+        let a = ((pc.mounting.alpha_x_rad - tp.mounting.alpha_x_rad).abs())
+            .max((pc.mounting.alpha_z_rad - tp.mounting.alpha_z_rad).abs())
+            / RAD_PER_ARCMIN;
+        worst = (worst.0.max(k_pct), worst.1.max(a));
+    }
+    eprintln!(
+        "precal worst over 6 seeds: k {:.4} %, mounting {:.3}'",
+        worst.0, worst.1
+    );
+    assert!(worst.0 <= 0.02 && worst.1 <= 2.0, "{worst:?}");
+}
+
+#[test]
+fn padding_extends_type1_windows_only_over_constant_attitude() {
+    let d = drive(&Scenario::paper_table1(), 1);
+    let windows = type1_windows(&d);
+    let padded = odoins_filter::precal::pad_windows(&d.imu, d.dt, &windows);
+    let rate = d.sim.rate_hz;
+    let turns: Vec<(f64, f64)> = d
+        .sim
+        .manoeuvres
+        .iter()
+        .filter(|m| {
+            matches!(
+                m.kind,
+                ManoeuvreKind::Turn | ManoeuvreKind::Pitch | ManoeuvreKind::Roll
+            )
+        })
+        .map(|m| (m.start_s, m.end_s))
+        .collect();
+    for (&(s0, e0), &(s1, e1)) in windows.iter().zip(&padded) {
+        assert!(s1 <= s0 && e1 >= e0, "{:?} -> {:?}", (s0, e0), (s1, e1));
+        // It does widen (the default drive has quiet stretches around both ramps)...
+        assert!(s0 - s1 > (10.0 * rate) as usize || e1 - e0 > (10.0 * rate) as usize);
+        // ...but never into an attitude manoeuvre.
+        let (a, b) = (s1 as f64 / rate, e1 as f64 / rate);
+        for &(ts, te) in &turns {
+            assert!(
+                b <= ts + 0.05 || a >= te - 0.05,
+                "[{a}, {b}] overlaps manoeuvre [{ts}, {te}]"
+            );
+        }
+    }
+}
+
+#[test]
+fn reversed_odometer_sign_is_an_error_not_a_180_degree_mounting() {
+    let d = drive(&Scenario::paper_table1(), 1);
+    let negated: Vec<f64> = d.odo_speed_mps.iter().map(|y| -y).collect();
+    let err = precalibrate(&d.imu, &negated, d.dt, &type1_windows(&d)).unwrap_err();
+    assert!(
+        matches!(err, odoins_filter::FilterError::ReversedOdometer { w_y_mps } if w_y_mps < -0.9),
+        "{err:?}"
+    );
+}
+
 /// The paper's accuracy figures (Section 4) checked on one run; heading separately.
 fn assert_paper_accuracy(label: &str, e: &[f64; idx::N], sigma: &[f64; idx::N]) {
     let rep = report(e, sigma);

@@ -54,6 +54,17 @@ pub enum FilterError {
         energy_m2ps2: f64,
     },
     /// Coarse alignment could not solve Wahba's problem.
+    /// The odometer's forward axis points backwards in the IMU frame: no member
+    /// of the indistinguishable set has both `k > 0` and small mounting angles
+    /// (remark 2), so the sign convention of the data is wrong.
+    #[error(
+        "odometer forward axis points backwards in the IMU frame (w_y = {w_y_mps:.4}): \
+         the speed sign or the IMU axes (--imu-axes) are wrong"
+    )]
+    ReversedOdometer {
+        /// Forward component of the identified `w = k C_m^b e₂`.
+        w_y_mps: f64,
+    },
     #[error("coarse alignment failed at {epochs} epochs: {source}")]
     CoarseAlignment {
         /// Number of vector pairs tried.
