@@ -53,7 +53,6 @@ pub enum FilterError {
         /// Σ of the squared detrended speed over all windows, noise removed ((m/s)²).
         energy_m2ps2: f64,
     },
-    /// Coarse alignment could not solve Wahba's problem.
     /// The odometer's forward axis points backwards in the IMU frame: no member
     /// of the indistinguishable set has both `k > 0` and small mounting angles
     /// (remark 2), so the sign convention of the data is wrong.
@@ -65,6 +64,7 @@ pub enum FilterError {
         /// Forward component of the identified `w = k C_m^b e₂`.
         w_y_mps: f64,
     },
+    /// Coarse alignment could not solve Wahba's problem.
     #[error("coarse alignment failed at {epochs} epochs: {source}")]
     CoarseAlignment {
         /// Number of vector pairs tried.

@@ -392,7 +392,7 @@ pub fn precalibrate(
     let wv = Vec3::<B>::from_array(w);
     // Remark 2's prior (k > 0, small angles) needs the forward axis forward;
     // otherwise the principal angles would silently report αz ≈ 180°.
-    if !(w[1] > 0.0) {
+    if w[1].is_nan() || w[1] <= 0.0 {
         return Err(FilterError::ReversedOdometer { w_y_mps: w[1] });
     }
     let k = wv.norm();
