@@ -463,6 +463,27 @@ fn check_report_schema(v: &serde_json::Value, with_truth: bool) {
     }
     let set = top["indistinguishable_set"].as_array().expect("array");
     assert_eq!(set.len(), 4);
+    // The set is built around the estimate: its first member is the estimate itself.
+    let est = &top["estimates"];
+    let close = |a: &serde_json::Value, b: &serde_json::Value| {
+        let (a, b) = (a.as_f64().expect("number"), b.as_f64().expect("number"));
+        (a - b).abs() <= 1e-9 * b.abs().max(1.0)
+    };
+    assert!(close(&set[0]["k"], &est["odometer_scale_k"]), "{set:?}");
+    assert!(
+        close(
+            &set[0]["alpha_x_arcmin"],
+            &est["mounting_arcmin"]["alpha_x"]
+        ),
+        "{set:?}"
+    );
+    assert!(
+        close(
+            &set[0]["alpha_z_arcmin"],
+            &est["mounting_arcmin"]["alpha_z"]
+        ),
+        "{set:?}"
+    );
     for t in set {
         let t = obj(t, "triple");
         for k in ["k", "alpha_z_arcmin", "alpha_x_arcmin"] {
@@ -752,7 +773,7 @@ fn montecarlo_summarises_seeded_runs() {
     let dir = scratch("mc");
     let rep = dir.join("mc.json");
     let rs = rep.display().to_string();
-    let r = odoins(&["montecarlo", "--runs", "3", "--jobs", "2", "--report", &rs]);
+    let r = odoins(&["montecarlo", "--runs", "10", "--jobs", "2", "--report", &rs]);
     assert_eq!(r.code, EXIT_OK, "{}", r.err);
     assert!(
         r.out.contains("mean NEES") && r.out.contains("heading"),
@@ -761,7 +782,7 @@ fn montecarlo_summarises_seeded_runs() {
     );
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&rep).expect("summary")).expect("JSON");
-    assert_eq!(v["runs"], 3);
+    assert_eq!(v["runs"], 10);
     let states = v["states"].as_array().expect("states");
     assert_eq!(states.len(), 15);
     for s in states {

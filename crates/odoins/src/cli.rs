@@ -41,6 +41,16 @@ pub enum CliError {
     /// The pipeline failed.
     #[error(transparent)]
     Pipeline(#[from] PipelineError),
+    /// A command-line value that parses but makes no sense.
+    #[error("--{name} {value}: {why}")]
+    BadArgument {
+        /// The option.
+        name: &'static str,
+        /// Its value as given.
+        value: String,
+        /// What is wrong with it.
+        why: &'static str,
+    },
     /// The thread pool could not be built.
     #[error("thread pool: {0}")]
     ThreadPool(#[from] rayon::ThreadPoolBuildError),
@@ -50,7 +60,7 @@ impl CliError {
     /// The exit code for this failure.
     pub fn exit_code(&self) -> u8 {
         match self {
-            Self::Input(_) | Self::Scenario { .. } => EXIT_BAD_INPUT,
+            Self::Input(_) | Self::Scenario { .. } | Self::BadArgument { .. } => EXIT_BAD_INPUT,
             Self::Pipeline(PipelineError::Sim(_) | PipelineError::NeedsTruth) => EXIT_BAD_INPUT,
             Self::Pipeline(_) | Self::ThreadPool(_) => EXIT_FAILED,
         }
@@ -181,8 +191,9 @@ struct ScenarioArgs {
 
 #[derive(Args, Debug)]
 struct MonteCarloArgs {
-    /// Number of runs (seeds first_seed .. first_seed + runs).
-    #[arg(long, default_value_t = 100)]
+    /// Number of runs (seeds first_seed .. first_seed + runs); at least 10,
+    /// below which the χ² interval of the mean NEES is not meaningful.
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(10..))]
     runs: u64,
     /// Scenario TOML (default: the embedded paper_table1).
     #[arg(long)]
@@ -400,6 +411,13 @@ fn read_inputs(a: &InputArgs) -> Result<(io::Drive, Settings, String), CliError>
 }
 
 fn cmd_align(a: AlignArgs, out: &mut dyn Write) -> Result<(), CliError> {
+    if let Some(h) = a.initial_heading_deg.filter(|h| !h.is_finite()) {
+        return Err(CliError::BadArgument {
+            name: "initial-heading-deg",
+            value: h.to_string(),
+            why: "must be a finite angle in degrees",
+        });
+    }
     let t0 = std::time::Instant::now();
     let bar = spinner(a.quiet, "reading and aligning");
     let result = read_inputs(&a.input).and_then(|(drive, settings, source)| {
@@ -486,7 +504,14 @@ fn cmd_montecarlo(a: MonteCarloArgs, out: &mut dyn Write) -> Result<(), CliError
         indicatif::ProgressBar::new(a.runs)
     };
     let t0 = std::time::Instant::now();
-    let seeds: Vec<u64> = (a.first_seed..a.first_seed + a.runs).collect();
+    let Some(last_seed) = a.first_seed.checked_add(a.runs) else {
+        return Err(CliError::BadArgument {
+            name: "first-seed",
+            value: a.first_seed.to_string(),
+            why: "first seed + runs overflows a 64-bit seed",
+        });
+    };
+    let seeds: Vec<u64> = (a.first_seed..last_seed).collect();
     let results: Vec<Result<crate::report::Report, PipelineError>> = pool.install(|| {
         seeds
             .par_iter()

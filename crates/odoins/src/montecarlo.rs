@@ -4,6 +4,16 @@
 //! the mean NEES is χ²(N)/N distributed, so its two-sided 95 % interval is
 //! `[χ²_{0.025}(N)/N, χ²_{0.975}(N)/N]` (Wilson–Hilferty approximation, good to
 //! < 1 % for N ≥ 10).
+//!
+//! **What the runs vary.** Every run uses the scenario's own sensor errors
+//! (biases, k, mounting, lever arm) and a new noise seed, so these NEES are
+//! *conditional on that fixed truth*. For states the drive determines well the
+//! prior's influence is gone and the interval applies; for weakly observable
+//! states (z-gyro drift, horizontal accelerometer bias) the error keeps a
+//! fixed share of (truth − prior mean), so their NEES reads low or high for
+//! this truth rather than testing consistency. The workspace test
+//! `filter::monte_carlo_rms_meets_targets_and_nees_is_consistent` draws the
+//! truth from the priors as well and is the consistency check proper.
 
 use std::fmt::Write as _;
 

@@ -293,7 +293,20 @@ pub fn process(
         },
         segments: observed.segments.clone(),
         observability: observed.observability.clone(),
-        indistinguishable_set: observed.indistinguishable_set.clone(),
+        // Theorem 1's set around what was estimated: the triples this drive
+        // cannot tell from the estimate (the observe-only command, which has
+        // no estimate, reports it around the nominal installation).
+        indistinguishable_set: odoins_odometer::indistinguishable_set(
+            align.estimate.odometer.k,
+            &align.estimate.odometer.mounting,
+        )
+        .iter()
+        .map(|t| Triple {
+            k: t.k,
+            alpha_z_arcmin: t.alpha_z_rad / RAD_PER_ARCMIN,
+            alpha_x_arcmin: t.alpha_x_rad / RAD_PER_ARCMIN,
+        })
+        .collect(),
         filter: FilterStats {
             accepted_updates: align.stats.accepted,
             rejected_updates: align.stats.rejected,
