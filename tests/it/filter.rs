@@ -41,13 +41,9 @@ fn drive(s: &Scenario, seed: u64) -> Drive {
     }
 }
 
-/// TYPE1 windows as sample ranges: the drive's straight, constant-attitude
-/// speed changes (from the drive's definition; the pipeline takes them from
-/// `odoins-observe`).
-fn type1_windows(d: &Drive) -> Vec<(usize, usize)> {
-    let rate = d.sim.rate_hz;
-    let attitude_spans: Vec<(f64, f64)> = d
-        .sim
+/// The drive's attitude manoeuvres (turns, pitch, roll) as `(start_s, end_s)`.
+fn attitude_manoeuvres(d: &Drive) -> Vec<(f64, f64)> {
+    d.sim
         .manoeuvres
         .iter()
         .filter(|m| {
@@ -57,7 +53,15 @@ fn type1_windows(d: &Drive) -> Vec<(usize, usize)> {
             )
         })
         .map(|m| (m.start_s, m.end_s))
-        .collect();
+        .collect()
+}
+
+/// TYPE1 windows as sample ranges: the drive's straight, constant-attitude
+/// speed changes (from the drive's definition; the pipeline takes them from
+/// `odoins-observe`).
+fn type1_windows(d: &Drive) -> Vec<(usize, usize)> {
+    let rate = d.sim.rate_hz;
+    let attitude_spans = attitude_manoeuvres(d);
     d.sim
         .manoeuvres
         .iter()
@@ -209,18 +213,7 @@ fn padding_extends_type1_windows_only_over_constant_attitude() {
     let windows = type1_windows(&d);
     let padded = odoins_filter::precal::pad_windows(&d.imu, d.dt, &windows);
     let rate = d.sim.rate_hz;
-    let turns: Vec<(f64, f64)> = d
-        .sim
-        .manoeuvres
-        .iter()
-        .filter(|m| {
-            matches!(
-                m.kind,
-                ManoeuvreKind::Turn | ManoeuvreKind::Pitch | ManoeuvreKind::Roll
-            )
-        })
-        .map(|m| (m.start_s, m.end_s))
-        .collect();
+    let turns = attitude_manoeuvres(&d);
     for (&(s0, e0), &(s1, e1)) in windows.iter().zip(&padded) {
         assert!(s1 <= s0 && e1 >= e0, "{:?} -> {:?}", (s0, e0), (s1, e1));
         // It does widen (the default drive has quiet stretches around both ramps)...

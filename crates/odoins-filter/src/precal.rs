@@ -259,15 +259,8 @@ pub fn precalibrate(
     let windows = &pad_windows(imu, dt, windows)[..];
     let h = dt.seconds();
     let mut fits = Vec::with_capacity(windows.len());
-    for (window, &(start, end)) in windows.iter().enumerate() {
-        if start > end || end > imu.len() {
-            return Err(FilterError::WindowOutOfRange {
-                window,
-                start,
-                end,
-                len: imu.len(),
-            });
-        }
+    // Validated above; padding keeps every window inside the drive.
+    for &(start, end) in windows {
         let n = end - start;
         if n < MIN_WINDOW_SAMPLES {
             continue;
