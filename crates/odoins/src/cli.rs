@@ -403,10 +403,17 @@ fn read_inputs(a: &InputArgs) -> Result<(io::Drive, Settings, String), CliError>
             io::parse_sensors(&text, &name)?
         }
     };
+    // Latitude sets gravity, Earth rate and the gyrocompass heading: say so in
+    // the report (and the table's first line) when it was not given.
+    let assumed = if sensors.location.is_none() {
+        " (no [location] in a sensors file: assumed Harbin 45.75° N, 126.63° E, 150 m)"
+    } else {
+        ""
+    };
     Ok((
         drive,
         Settings::from_sensors(&sensors),
-        format!("{imu_name} + {odo_name}"),
+        format!("{imu_name} + {odo_name}{assumed}"),
     ))
 }
 
