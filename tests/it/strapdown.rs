@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use nalgebra::{Matrix3, Vector3};
 use odoins_attitude::frame::{B, N};
-use odoins_attitude::strategies::{arb_c_b_n, arb_vec3};
+use odoins_attitude::strategies::arb_vec3;
 use odoins_attitude::{
     Dcm, NavAttitude, RAD_PER_ARCSEC, Vec3, rotation_vector_to_matrix, skew, unskew,
 };
@@ -20,7 +20,7 @@ use odoins_strapdown::earth::{
 use odoins_strapdown::error_model::attitude_error_n;
 use odoins_strapdown::{
     DynamicsModel, Geodetic, ImuIncrement, MechanizationConfig, NavState, SampleInterval,
-    Strapdown, f_matrix, idx, nav_derivative,
+    Strapdown, nav_derivative,
 };
 use proptest::prelude::*;
 
@@ -141,116 +141,8 @@ fn normal_gravity_matches_published_values() {
     assert_eq!(gravity_n(&p45).z(), -down);
 }
 
-// ------------------------------------------------------------ error model F
-
-proptest! {
-    #![proptest_config(ProptestConfig::with_cases(48))]
-
-    /// Each 3×3 block of F against a central finite difference of the exact
-    /// error rate (attitude via the derivative of the matrix log, see the
-    /// crate's unit test for the same check with more cases).
-    #[test]
-    fn f_matrix_blocks_match_finite_differences(
-        c_b_n in arb_c_b_n(),
-        v_n in arb_vec3::<N>(30.0),
-        lat in -80f64..80.0,
-        h in -200f64..5000.0,
-        w in arb_vec3::<B>(0.5),
-        f in arb_vec3::<B>(12.0),
-        simplified in any::<bool>(),
-    ) {
-        let m = if simplified { DynamicsModel::PaperSimplified } else { DynamicsModel::Full };
-        let truth = NavState { c_b_n, v_n, pos: Geodetic::from_degrees(lat, -40.0, h) };
-        let fm = f_matrix(&truth, &f, m);
-        let scale = [1e-4, 1e-4, 1e-4, 1e-2, 1e-2, 1e-2, 1e-6, 1e-6, 10.0, 1e-4, 1e-4, 1e-4, 1e-2, 1e-2, 1e-2];
-        for j in 0..idx::N {
-            let mut dx = [0.0; 15];
-            dx[j] = scale[j];
-            let rp = error_rate(&truth, &w, &f, m, &dx);
-            dx[j] = -scale[j];
-            let rm = error_rate(&truth, &w, &f, m, &dx);
-            // Per entry: relative 1e-6, with a floor at the round-off level of
-            // the rate being differenced (mag_i · 16 eps / step), far below the
-            // smallest physical entry (v/R² ≈ 1e-12 per metre of height).
-            let rt = nav_derivative(&truth, &w, &f, m);
-            for i in 0..9 {
-                let mag = match i {
-                    0..3 => 1.0,
-                    3..6 => f.norm() + 10.0,
-                    6 | 7 => rt.pos_dot[i - 6].abs() + 1e-7,
-                    _ => v_n.norm() + 1.0,
-                };
-                let fd = (rp[i] - rm[i]) / (2.0 * scale[j]);
-                let an = fm[(i, j)];
-                let tol = 1e-6 * an.abs() + 16.0 * f64::EPSILON * mag / scale[j];
-                prop_assert!((fd - an).abs() <= tol,
-                    "F[{i},{j}] ({m:?}): analytic {an:e} fd {fd:e} tol {tol:e}");
-            }
-        }
-        // Bias rows are zero (constant biases).
-        for i in 9..15 {
-            for j in 0..15 {
-                prop_assert_eq!(fm[(i, j)], 0.0);
-            }
-        }
-    }
-}
-
-/// Exact error rate for an estimate perturbed by `dx[0..9]` and driven by
-/// sensors biased by `dx[9..15]` (gyro measures ω + b_g, accelerometer f + b_a).
-fn error_rate(
-    truth: &NavState,
-    w: &Vec3<B>,
-    f: &Vec3<B>,
-    m: DynamicsModel,
-    dx: &[f64; 15],
-) -> [f64; 9] {
-    let phi = Vector3::new(dx[0], dx[1], dx[2]);
-    let c = *truth.c_b_n.as_matrix();
-    let c_est = rotation_vector_to_matrix(&(-phi)) * c;
-    let est = NavState {
-        c_b_n: Dcm::from_matrix_unchecked(c_est),
-        v_n: truth.v_n + Vec3::new(dx[3], dx[4], dx[5]),
-        pos: Geodetic {
-            lat_rad: truth.pos.lat_rad + dx[6],
-            lon_rad: truth.pos.lon_rad + dx[7],
-            height_m: truth.pos.height_m + dx[8],
-        },
-    };
-    let wm = *w + Vec3::new(dx[9], dx[10], dx[11]);
-    let fm = *f + Vec3::new(dx[12], dx[13], dx[14]);
-    let rt = nav_derivative(truth, w, f, m);
-    let re = nav_derivative(&est, &wm, &fm, m);
-    // D = C̃Cᵀ = exp([ψ×]) with ψ = −φ; Ḋ = C̃[(ω̃−ω)×]Cᵀ − [ω̃_in×]D + D[ω_in×];
-    // ψ̇ = J_l(ψ)⁻¹ σ with [σ×] = Ḋ Dᵀ.
-    let d = c_est * c.transpose();
-    let d_dot = c_est * skew(&(wm - *w).into_vector()) * c.transpose()
-        - skew(re.omega_in_n.as_vector()) * d
-        + d * skew(rt.omega_in_n.as_vector());
-    let sigma = unskew(&(d_dot * d.transpose()));
-    let psi = -phi;
-    let th = psi.norm();
-    let k = skew(&psi);
-    let jinv = if th > 0.0 {
-        Matrix3::identity() - 0.5 * k
-            + (1.0 / (th * th) - (1.0 + th.cos()) / (2.0 * th * th.sin())) * k * k
-    } else {
-        Matrix3::identity()
-    };
-    let phi_dot = -(jinv * sigma);
-    let dv = re.v_dot_n - rt.v_dot_n;
-    [
-        phi_dot.x,
-        phi_dot.y,
-        phi_dot.z,
-        dv.x(),
-        dv.y(),
-        dv.z(),
-        re.pos_dot[0] - rt.pos_dot[0],
-        re.pos_dot[1] - rt.pos_dot[1],
-        re.pos_dot[2] - rt.pos_dot[2],
-    ]
-}
+// F against finite differences of the exact error rate is a property test of
+// the crate itself (`odoins-strapdown/src/tests.rs`), with its oracle there.
 
 // ------------------------------------------------------------- stationary
 

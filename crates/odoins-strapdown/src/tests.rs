@@ -164,5 +164,11 @@ proptest! {
                     "F[{i},{j}] ({m:?}): analytic {:e} fd {:e} tol {tol:e}", fm[(i, j)], fd[(i, j)]);
             }
         }
+        // Bias rows are zero (constant biases, eq. 8).
+        for i in 9..15 {
+            for j in 0..15 {
+                prop_assert_eq!(fm[(i, j)], 0.0);
+            }
+        }
     }
 }
