@@ -285,19 +285,29 @@ fn spinner(quiet: bool, msg: &'static str) -> indicatif::ProgressBar {
     bar
 }
 
+/// Writes the JSON report (atomically, if asked for) and then the table.
+fn emit(
+    report: &crate::report::Report,
+    path: Option<&Path>,
+    quiet: bool,
+    out: &mut dyn Write,
+) -> Result<(), CliError> {
+    if let Some(p) = path {
+        io::write_atomic(p, report.to_json().as_bytes())?;
+    }
+    if !quiet {
+        let _ = write!(out, "{}", table::render(report));
+    }
+    Ok(())
+}
+
 fn cmd_run(a: RunArgs, out: &mut dyn Write) -> Result<(), CliError> {
     let sc = load_scenario(a.config.as_deref())?;
     let bar = spinner(a.quiet, "simulating and aligning");
     let result = pipeline::run_scenario(&sc, a.seed);
     bar.finish_and_clear();
     let (outcome, _) = result?;
-    if let Some(p) = &a.report {
-        io::write_atomic(p, outcome.report.to_json().as_bytes())?;
-    }
-    if !a.quiet {
-        let _ = write!(out, "{}", table::render(&outcome.report));
-    }
-    Ok(())
+    emit(&outcome.report, a.report.as_deref(), a.quiet, out)
 }
 
 fn cmd_simulate(a: SimulateArgs, out: &mut dyn Write) -> Result<(), CliError> {
@@ -442,13 +452,7 @@ fn cmd_align(a: AlignArgs, out: &mut dyn Write) -> Result<(), CliError> {
     let (mut outcome, read_ms) = result?;
     outcome.report.timings.read_ms = read_ms;
     outcome.report.timings.total_ms += read_ms;
-    if let Some(p) = &a.report {
-        io::write_atomic(p, outcome.report.to_json().as_bytes())?;
-    }
-    if !a.quiet {
-        let _ = write!(out, "{}", table::render(&outcome.report));
-    }
-    Ok(())
+    emit(&outcome.report, a.report.as_deref(), a.quiet, out)
 }
 
 fn cmd_observe(a: ObserveArgs, out: &mut dyn Write) -> Result<(), CliError> {
