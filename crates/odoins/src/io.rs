@@ -599,12 +599,7 @@ pub fn read_imu(
         .into_iter()
         .next()
         .expect("the time column is always chosen");
-    if t_s.len() < 2 {
-        return Err(IoError::TooFewRows {
-            path: path.to_owned(),
-            rows: t_s.len(),
-        });
-    }
+    let nominal = time_base(path, &columns.time, &t_s, &line)?;
     let log = ImuLog {
         path: path.to_owned(),
         kind,
@@ -613,10 +608,22 @@ pub fn read_imu(
         accel,
         line,
     };
-    let nominal = nominal_interval(&log.t_s);
-    check_gaps(&log.path, &columns.time, &log.t_s, &log.line, nominal)?;
     check_imu_magnitudes(&log, &names, nominal)?;
     Ok(log)
+}
+
+/// The common time-base checks of a log: at least two rows, no gaps; returns
+/// the nominal interval (s).
+fn time_base(path: &str, time_col: &str, t_s: &[f64], line: &[u64]) -> Result<f64, IoError> {
+    if t_s.len() < 2 {
+        return Err(IoError::TooFewRows {
+            path: path.to_owned(),
+            rows: t_s.len(),
+        });
+    }
+    let nominal = nominal_interval(t_s);
+    check_gaps(path, time_col, t_s, line, nominal)?;
+    Ok(nominal)
 }
 
 /// Reads an odometer log: `speed` column (name from [`Columns::speed`]) if present,
@@ -648,12 +655,7 @@ pub fn read_odo(reader: impl Read, path: &str, columns: &Columns) -> Result<OdoL
     let mut cols = cols.into_iter();
     let t_s = cols.next().expect("the time column is always chosen");
     let value = cols.next().expect("the value column is always chosen");
-    if t_s.len() < 2 {
-        return Err(IoError::TooFewRows {
-            path: path.to_owned(),
-            rows: t_s.len(),
-        });
-    }
+    let nominal = time_base(path, &columns.time, &t_s, &line)?;
     let log = OdoLog {
         path: path.to_owned(),
         kind,
@@ -661,8 +663,6 @@ pub fn read_odo(reader: impl Read, path: &str, columns: &Columns) -> Result<OdoL
         value,
         line,
     };
-    let nominal = nominal_interval(&log.t_s);
-    check_gaps(&log.path, &columns.time, &log.t_s, &log.line, nominal)?;
     // Speed plausibility, from whichever quantity the file holds.
     for k in 0..log.t_s.len() {
         let speed = match kind {
