@@ -66,8 +66,11 @@ impl Position {
 ///
 /// `R_N = a / W`, `R_M = R_N (1 − e²) / W²` with `W = √(1 − e² sin² L)`.
 pub fn radii_m(lat_rad: f64) -> (f64, f64) {
+    radii_from_sin(lat_rad.sin())
+}
+
+fn radii_from_sin(s: f64) -> (f64, f64) {
     let e2 = ecc2();
-    let s = lat_rad.sin();
     let w2 = 1.0 - e2 * s * s;
     let r_n = A_M / w2.sqrt();
     (r_n * (1.0 - e2) / w2, r_n)
@@ -97,10 +100,11 @@ pub fn transport_rate_n(pos: &Position, v_n: &Vector3<f64>) -> Vector3<f64> {
 
 /// Rates of the geodetic coordinates, `[dL/dt, dλ/dt, dh/dt]`, for an ENU velocity.
 pub fn position_rate(pos: &Position, v_n: &Vector3<f64>) -> Vector3<f64> {
-    let (r_m, r_n) = radii_m(pos.lat_rad);
+    let (s, c) = pos.lat_rad.sin_cos();
+    let (r_m, r_n) = radii_from_sin(s);
     Vector3::new(
         v_n.y / (r_m + pos.height_m),
-        v_n.x / ((r_n + pos.height_m) * pos.lat_rad.cos()),
+        v_n.x / ((r_n + pos.height_m) * c),
         v_n.z,
     )
 }
@@ -111,15 +115,36 @@ pub fn position_rate(pos: &Position, v_n: &Vector3<f64>) -> Vector3<f64> {
 /// `1 − 2h/a (1 + f + m − 2 f sin² L) + 3 h²/a²` (TR8350.2 eq. 4-3),
 /// `m = ω² a² b / GM`.
 pub fn normal_gravity_mps2(pos: &Position) -> f64 {
-    let b = A_M * (1.0 - flattening());
     let (s, c) = pos.lat_rad.sin_cos();
+    gravity_from_sin_cos(s, c, pos.height_m)
+}
+
+fn gravity_from_sin_cos(s: f64, c: f64, h: f64) -> f64 {
+    let b = A_M * (1.0 - flattening());
     let (s2, c2) = (s * s, c * c);
     let gamma0 = (A_M * GAMMA_EQUATOR_MPS2 * c2 + b * GAMMA_POLE_MPS2 * s2)
         / (A_M * A_M * c2 + b * b * s2).sqrt();
     let m = OMEGA_IE_RADPS * OMEGA_IE_RADPS * A_M * A_M * b / GM_M3PS2;
-    let h = pos.height_m;
     let f = flattening();
     gamma0 * (1.0 - 2.0 * h / A_M * (1.0 + f + m - 2.0 * f * s2) + 3.0 * h * h / (A_M * A_M))
+}
+
+/// `ω_ie^n`, `ω_en^n` and `g^n` at one position and velocity: the same
+/// formulas as [`earth_rate_n`], [`transport_rate_n`] and [`gravity_n`], with
+/// the latitude's sine and cosine computed once (the simulator evaluates
+/// these several times per sample; the trigonometry dominated its profile).
+pub fn navigation_terms(
+    pos: &Position,
+    v_n: &Vector3<f64>,
+) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+    let (s, c) = pos.lat_rad.sin_cos();
+    let (r_m, r_n) = radii_from_sin(s);
+    let east = v_n.x / (r_n + pos.height_m);
+    (
+        Vector3::new(0.0, OMEGA_IE_RADPS * c, OMEGA_IE_RADPS * s),
+        Vector3::new(-v_n.y / (r_m + pos.height_m), east, east * (s / c)),
+        Vector3::new(0.0, 0.0, -gravity_from_sin_cos(s, c, pos.height_m)),
+    )
 }
 
 /// Gravity (plumb line along the ellipsoid normal) in ENU, `[0, 0, −γ]`.

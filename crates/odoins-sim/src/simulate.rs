@@ -12,13 +12,17 @@ use crate::output::{ImuSample, ManoeuvreSpan, OdoSample, SimOutput, TruthParams,
 use crate::scenario::{ImuErrors, Scenario};
 use crate::trajectory::{Kinematics, Trajectory};
 
-/// Gauss–Legendre 5-point nodes and weights on [−1, 1] (exact for degree 9).
-const GL5: [(f64, f64); 5] = [
-    (-0.906_179_845_938_664, 0.236_926_885_056_189_1),
-    (-0.538_469_310_105_683_1, 0.478_628_670_499_366_5),
-    (0.0, 0.568_888_888_888_888_9),
-    (0.538_469_310_105_683_1, 0.478_628_670_499_366_5),
-    (0.906_179_845_938_664, 0.236_926_885_056_189_1),
+/// Gauss–Legendre 3-point nodes and weights on [−1, 1] (exact for degree 5).
+/// On one smooth piece of a 10 ms interval the quadrature error is of order
+/// `h⁷ f⁽⁶⁾ / 2 016 000`, far below the ~1e-15 rounding of the increment for
+/// segments of a second or longer; `GL3_VS_GL5` in the tests measures it.
+/// The middle node is the interval's midpoint, which the position RK4 step
+/// evaluates anyway, so an interval inside one piece costs two new
+/// trajectory evaluations, not three.
+pub(crate) const GL3: [(f64, f64); 3] = [
+    (-0.774_596_669_241_483_4, 5.0 / 9.0),
+    (0.0, 8.0 / 9.0),
+    (0.774_596_669_241_483_4, 5.0 / 9.0),
 ];
 
 /// Boundaries closer than this to an epoch count as on it (s).
@@ -46,12 +50,10 @@ pub(crate) fn inertial_rates(
     c_a_b: &Matrix3<f64>,
     p: &Vector3<f64>,
 ) -> (Vector3<f64>, Vector3<f64>) {
-    let pos = position(p);
-    let w_ie = earth::earth_rate_n(pos.lat_rad);
-    let w_en = earth::transport_rate_n(&pos, &k.v_p_n);
+    let (w_ie, w_en, g_n) = earth::navigation_terms(&position(p), &k.v_p_n);
     let c_n_b = c_a_b * k.c_a_n.transpose();
     let omega_ib_b = c_a_b * k.omega_na_a + c_n_b * (w_ie + w_en);
-    let f_b = c_n_b * (k.v_dot_p_n + (2.0 * w_ie + w_en).cross(&k.v_p_n) - earth::gravity_n(&pos));
+    let f_b = c_n_b * (k.v_dot_p_n + (2.0 * w_ie + w_en).cross(&k.v_p_n) - g_n);
     (omega_ib_b, f_b)
 }
 
@@ -60,14 +62,13 @@ pub(crate) fn inertial_rates(
 /// not lose the ~1e-16 rad (1e-9 m) per step that adding to ~0.8 rad would.
 /// `v_n` is an explicit function of time (the drive); only the Earth geometry
 /// couples it to the position.
-pub(crate) struct PositionIntegrator<'a> {
-    tr: &'a Trajectory,
+pub(crate) struct PositionIntegrator {
     origin: Vector3<f64>,
 }
 
-impl<'a> PositionIntegrator<'a> {
-    pub(crate) fn new(tr: &'a Trajectory, origin: Vector3<f64>) -> Self {
-        Self { tr, origin }
+impl PositionIntegrator {
+    pub(crate) fn new(origin: Vector3<f64>) -> Self {
+        Self { origin }
     }
     /// `[L, λ, h]` of an offset.
     pub(crate) fn absolute(&self, d: &Vector3<f64>) -> Vector3<f64> {
@@ -77,22 +78,23 @@ impl<'a> PositionIntegrator<'a> {
     pub(crate) fn rate(&self, d: &Vector3<f64>, v_n: &Vector3<f64>) -> Vector3<f64> {
         earth::position_rate(&position(&self.absolute(d)), v_n)
     }
-    /// One RK4 step from `t` to `t + h`, given the rate at `t`; returns the
+    /// One RK4 step of length `h`, given the rate at its start and the
+    /// velocities at its middle and end (the simulator evaluates those once
+    /// and reuses them for the increments and the truth record); returns the
     /// new offset and its rate.
-    pub(crate) fn step(
+    pub(crate) fn step_with(
         &self,
         d: &Vector3<f64>,
         ddot: &Vector3<f64>,
-        t: f64,
         h: f64,
+        v_mid: &Vector3<f64>,
+        v_end: &Vector3<f64>,
     ) -> (Vector3<f64>, Vector3<f64>) {
-        let v_mid = self.tr.eval(t + 0.5 * h).v_p_n;
-        let v_end = self.tr.eval(t + h).v_p_n;
-        let k2 = self.rate(&(d + 0.5 * h * ddot), &v_mid);
-        let k3 = self.rate(&(d + 0.5 * h * k2), &v_mid);
-        let k4 = self.rate(&(d + h * k3), &v_end);
+        let k2 = self.rate(&(d + 0.5 * h * ddot), v_mid);
+        let k3 = self.rate(&(d + 0.5 * h * k2), v_mid);
+        let k4 = self.rate(&(d + h * k3), v_end);
         let d1 = d + h / 6.0 * (ddot + 2.0 * k2 + 2.0 * k3 + k4);
-        (d1, self.rate(&d1, &v_end))
+        (d1, self.rate(&d1, v_end))
     }
 }
 
@@ -110,6 +112,74 @@ fn hermite(
         + m0 * (h * (s3 - 2.0 * s2 + s))
         + p1 * (3.0 * s2 - 2.0 * s3)
         + m1 * (h * (s3 - s2))
+}
+
+/// One IMU interval of the truth: its end points, the position step's end
+/// values and rates (for the Hermite interpolation inside it) and the
+/// kinematics at its midpoint (already evaluated for the position step).
+pub(crate) struct Interval<'k> {
+    pub t0: f64,
+    pub t1: f64,
+    pub p0: Vector3<f64>,
+    pub pdot0: Vector3<f64>,
+    pub p1: Vector3<f64>,
+    pub pdot1: Vector3<f64>,
+    pub k_mid: &'k Kinematics,
+}
+
+/// Exact increments `(Δθ, Δv)` of one interval: Gauss–Legendre with `rule`
+/// on each smooth piece of it (segment boundaries split it, so no node sees
+/// a jump in a higher derivative). `bi` is the index of the first boundary
+/// not yet passed; it only moves forward, intervals must come in order.
+pub(crate) fn exact_increments<const Q: usize>(
+    tr: &Trajectory,
+    c_a_b: &Matrix3<f64>,
+    integ: &PositionIntegrator,
+    boundaries: &[f64],
+    bi: &mut usize,
+    iv: &Interval<'_>,
+    rule: &[(f64, f64); Q],
+) -> (Vector3<f64>, Vector3<f64>) {
+    let (t0, t1) = (iv.t0, iv.t1);
+    let mut dtheta = Vector3::zeros();
+    let mut dv = Vector3::zeros();
+    let mut a = t0;
+    loop {
+        while *bi < boundaries.len() && boundaries[*bi] <= a + BOUNDARY_EPS_S {
+            *bi += 1;
+        }
+        let b = match boundaries.get(*bi) {
+            Some(&tb) if tb < t1 - BOUNDARY_EPS_S => tb,
+            _ => t1,
+        };
+        let piece = tr.piece_at(0.5 * (a + b));
+        let (mid, half) = (0.5 * (a + b), 0.5 * (b - a));
+        // One piece spans the whole interval: its midpoint node is `k_mid`.
+        let whole = a == t0 && b >= t1;
+        for &(x, w) in rule {
+            let t = mid + half * x;
+            let kin = if whole && x == 0.0 {
+                *iv.k_mid
+            } else {
+                tr.eval_in(piece, t)
+            };
+            let pt = hermite(
+                &iv.p0,
+                &iv.pdot0,
+                &iv.p1,
+                &iv.pdot1,
+                t1 - t0,
+                (t - t0) / (t1 - t0),
+            );
+            let (w_ib, f_b) = inertial_rates(&kin, c_a_b, &integ.absolute(&pt));
+            dtheta += w_ib * (w * half);
+            dv += f_b * (w * half);
+        }
+        if b >= t1 {
+            return (dtheta, dv);
+        }
+        a = b;
+    }
 }
 
 /// `I + S` from scale factors (ppm) and misalignments (arcsec, `[xy, xz, yx, yz, zx, zy]`).
@@ -321,14 +391,11 @@ pub fn simulate(s: &Scenario, seed: u64) -> Result<SimOutput, SimError> {
     };
 
     let loc = &s.location;
-    let integ = PositionIntegrator::new(
-        &tr,
-        Vector3::new(
-            loc.lat_deg.to_radians(),
-            loc.lon_deg.to_radians(),
-            loc.height_m,
-        ),
-    );
+    let integ = PositionIntegrator::new(Vector3::new(
+        loc.lat_deg.to_radians(),
+        loc.lon_deg.to_radians(),
+        loc.height_m,
+    ));
     let mut p = Vector3::zeros();
     let k0 = tr.eval(0.0);
     let mut pdot = integ.rate(&p, &k0.v_p_n);
@@ -340,35 +407,21 @@ pub fn simulate(s: &Scenario, seed: u64) -> Result<SimOutput, SimError> {
     let mut d_prev = tr.distance_m(-delay);
     for k in 1..=n {
         let (t0, t1) = (epoch(k - 1), epoch(k));
-        let (p1, pdot1) = integ.step(&p, &pdot, t0, t1 - t0);
+        let t_mid = 0.5 * (t0 + t1);
+        let k_mid = tr.eval(t_mid);
+        let k_end = tr.eval(t1);
+        let (p1, pdot1) = integ.step_with(&p, &pdot, t1 - t0, &k_mid.v_p_n, &k_end.v_p_n);
 
-        // Exact increments: Gauss–Legendre on each smooth piece of the interval.
-        let mut dtheta = Vector3::zeros();
-        let mut dv = Vector3::zeros();
-        let mut a = t0;
-        loop {
-            while bi < boundaries.len() && boundaries[bi] <= a + BOUNDARY_EPS_S {
-                bi += 1;
-            }
-            let b = match boundaries.get(bi) {
-                Some(&tb) if tb < t1 - BOUNDARY_EPS_S => tb,
-                _ => t1,
-            };
-            let piece = tr.piece_at(0.5 * (a + b));
-            let (mid, half) = (0.5 * (a + b), 0.5 * (b - a));
-            for (x, w) in GL5 {
-                let t = mid + half * x;
-                let kin = tr.eval_in(piece, t);
-                let pt = hermite(&p, &pdot, &p1, &pdot1, t1 - t0, (t - t0) / (t1 - t0));
-                let (w_ib, f_b) = inertial_rates(&kin, &c_a_b, &integ.absolute(&pt));
-                dtheta += w_ib * (w * half);
-                dv += f_b * (w * half);
-            }
-            if b >= t1 {
-                break;
-            }
-            a = b;
-        }
+        let iv = Interval {
+            t0,
+            t1,
+            p0: p,
+            pdot0: pdot,
+            p1,
+            pdot1,
+            k_mid: &k_mid,
+        };
+        let (dtheta, dv) = exact_increments(&tr, &c_a_b, &integ, &boundaries, &mut bi, &iv, &GL3);
         let dtheta_meas = gyro.apply(&dtheta, dt);
         let dv_meas = accel.apply(&dv, dt);
         imu.push(ImuSample {
@@ -388,7 +441,7 @@ pub fn simulate(s: &Scenario, seed: u64) -> Result<SimOutput, SimError> {
             dist_m: dist,
         });
 
-        truth.push(truth_at(t1, &tr.eval(t1), &integ.absolute(&p1)));
+        truth.push(truth_at(t1, &k_end, &integ.absolute(&p1)));
         p = p1;
         pdot = pdot1;
     }

@@ -48,10 +48,11 @@ fn traj(sc: &Scenario) -> Trajectory {
 /// Position at each of `times` (increasing), by RK4 with steps ≤ `h_max`.
 fn positions_at(sc: &Scenario, tr: &Trajectory, times: &[f64], h_max: f64) -> Vec<Vector3<f64>> {
     let l = &sc.location;
-    let integ = PositionIntegrator::new(
-        tr,
-        Vector3::new(l.lat_deg.to_radians(), l.lon_deg.to_radians(), l.height_m),
-    );
+    let integ = PositionIntegrator::new(Vector3::new(
+        l.lat_deg.to_radians(),
+        l.lon_deg.to_radians(),
+        l.height_m,
+    ));
     let mut p = Vector3::zeros();
     let mut pd = integ.rate(&p, &tr.eval(0.0).v_p_n);
     let mut t = 0.0;
@@ -60,7 +61,9 @@ fn positions_at(sc: &Scenario, tr: &Trajectory, times: &[f64], h_max: f64) -> Ve
         let n = ((target - t) / h_max).ceil().max(1.0) as usize;
         let h = (target - t) / n as f64;
         for i in 0..n {
-            (p, pd) = integ.step(&p, &pd, t + i as f64 * h, h);
+            let ti = t + i as f64 * h;
+            let (v_mid, v_end) = (tr.eval(ti + 0.5 * h).v_p_n, tr.eval(ti + h).v_p_n);
+            (p, pd) = integ.step_with(&p, &pd, h, &v_mid, &v_end);
         }
         t = target;
         out.push(integ.absolute(&p));
@@ -696,5 +699,83 @@ mod properties {
         fn toml_round_trip(sc in arb_scenario()) {
             prop_assert_eq!(Scenario::from_toml_str(&sc.to_toml_string()).unwrap(), sc);
         }
+    }
+}
+
+/// The 3-point rule the simulator uses against a 5-point reference (exact
+/// for degree 9) over every 10 ms interval of a drive that moves every
+/// channel at once, with boundaries inside intervals: the two agree to the
+/// rounding of the increments, so the cheaper rule loses nothing.
+#[test]
+fn three_point_quadrature_matches_five_point_on_a_busy_drive() {
+    use crate::simulate::{GL3, Interval, exact_increments};
+    const GL5: [(f64, f64); 5] = [
+        (-0.906_179_845_938_664, 0.236_926_885_056_189_1),
+        (-0.538_469_310_105_683_1, 0.478_628_670_499_366_5),
+        (0.0, 0.568_888_888_888_888_9),
+        (0.538_469_310_105_683_1, 0.478_628_670_499_366_5),
+        (0.906_179_845_938_664, 0.236_926_885_056_189_1),
+    ];
+    // The nodes are ±√(3/5) and 0; the weights integrate x⁴ exactly.
+    assert!((GL3[2].0 - 0.6f64.sqrt()).abs() < 1e-16);
+    let x4: f64 = GL3.iter().map(|(x, w)| w * x.powi(4)).sum();
+    assert!((x4 - 0.4).abs() < 1e-15, "{x4}");
+    let sc = busy();
+    let tr = traj(&sc);
+    let c_a_b = c_b_a(&sc).transpose();
+    let l = &sc.location;
+    let integ = PositionIntegrator::new(Vector3::new(
+        l.lat_deg.to_radians(),
+        l.lon_deg.to_radians(),
+        l.height_m,
+    ));
+    let boundaries: Vec<f64> = tr.boundaries().collect();
+    let (mut bi3, mut bi5) = (0, 0);
+    let h = 0.01;
+    let mut p = Vector3::zeros();
+    let mut pdot = integ.rate(&p, &tr.eval(0.0).v_p_n);
+    let (mut worst_theta, mut worst_v) = (0.0f64, 0.0f64);
+    let (mut max_theta, mut max_v) = (0.0f64, 0.0f64);
+    for k in 0..700 {
+        let t0 = k as f64 * h;
+        let k_mid = tr.eval(t0 + 0.5 * h);
+        let k_end = tr.eval(t0 + h);
+        let (p1, pdot1) = integ.step_with(&p, &pdot, h, &k_mid.v_p_n, &k_end.v_p_n);
+        let iv = Interval {
+            t0,
+            t1: t0 + h,
+            p0: p,
+            pdot0: pdot,
+            p1,
+            pdot1,
+            k_mid: &k_mid,
+        };
+        let (th3, v3) = exact_increments(&tr, &c_a_b, &integ, &boundaries, &mut bi3, &iv, &GL3);
+        let (th5, v5) = exact_increments(&tr, &c_a_b, &integ, &boundaries, &mut bi5, &iv, &GL5);
+        worst_theta = worst_theta.max((th3 - th5).norm());
+        worst_v = worst_v.max((v3 - v5).norm());
+        max_theta = max_theta.max(th5.norm());
+        max_v = max_v.max(v5.norm());
+        (p, pdot) = (p1, pdot1);
+    }
+    // The increments reach ~1e-2 rad and ~1e-1 m/s; 1e-14 of that is rounding.
+    assert!(max_theta > 1e-3 && max_v > 1e-2, "{max_theta} {max_v}");
+    assert!(
+        worst_theta < 1e-14 * max_theta.max(1.0),
+        "Δθ differs by {worst_theta:e} rad"
+    );
+    assert!(worst_v < 1e-13, "Δv differs by {worst_v:e} m/s");
+}
+
+/// The fused Earth terms are the separate formulas, to rounding.
+#[test]
+fn fused_navigation_terms_equal_the_separate_formulas() {
+    for (lat_deg, h) in [(45.78, 120.0), (-33.9, -20.0), (0.0, 0.0), (80.0, 3000.0)] {
+        let pos = Position::from_degrees(lat_deg, 126.0, h);
+        let v = Vector3::new(12.0, -7.0, 0.4);
+        let (w_ie, w_en, g) = earth::navigation_terms(&pos, &v);
+        assert!((w_ie - earth::earth_rate_n(pos.lat_rad)).norm() < 1e-20);
+        assert!((w_en - earth::transport_rate_n(&pos, &v)).norm() < 1e-18);
+        assert!((g - earth::gravity_n(&pos)).norm() < 1e-14);
     }
 }

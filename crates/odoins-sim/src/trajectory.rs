@@ -31,12 +31,31 @@ fn shape_integral(x: f64) -> f64 {
 struct Channel {
     start: f64,
     delta: f64,
+    /// `sin_cos(start)`, for an angle channel that does not move in its piece
+    /// (most pieces move one channel; the trigonometry dominated the profile).
+    start_sin_cos: (f64, f64),
 }
 
 impl Channel {
-    /// Value, rate and acceleration at fraction `x`, for a segment of `dur` s.
-    fn eval(&self, x: f64, dur: f64) -> (f64, f64, f64) {
-        let (s, ds, dds) = shape(x);
+    fn new(start: f64, delta: f64) -> Self {
+        Self {
+            start,
+            delta,
+            start_sin_cos: start.sin_cos(),
+        }
+    }
+    /// `sin_cos` of the value `v` this channel has at some instant.
+    fn sin_cos_of(&self, v: f64) -> (f64, f64) {
+        if self.delta == 0.0 {
+            self.start_sin_cos
+        } else {
+            v.sin_cos()
+        }
+    }
+    /// Value, rate and acceleration for the shape values `S, S', S''` of one
+    /// instant (shared by the four channels of a piece: one `sin_cos`, not four),
+    /// for a segment of `dur` s.
+    fn eval(&self, (s, ds, dds): (f64, f64, f64), dur: f64) -> (f64, f64, f64) {
         (
             self.start + self.delta * s,
             self.delta * ds / dur,
@@ -95,18 +114,13 @@ impl Trajectory {
             ini.roll_deg.to_radians(),
         ];
         for seg in &sc.segments {
-            let ch = |start: f64, end: Option<f64>| Channel {
-                start,
-                delta: end.map_or(0.0, |e| e - start),
-            };
+            let ch =
+                |start: f64, end: Option<f64>| Channel::new(start, end.map_or(0.0, |e| e - start));
             let p = Piece {
                 t0,
                 dur: seg.duration_s,
                 speed: ch(cur[0], seg.speed_to_mps),
-                heading: Channel {
-                    start: cur[1],
-                    delta: seg.turn_deg.unwrap_or(0.0).to_radians(),
-                },
+                heading: Channel::new(cur[1], seg.turn_deg.unwrap_or(0.0).to_radians()),
                 pitch: ch(cur[2], seg.pitch_to_deg.map(f64::to_radians)),
                 roll: ch(cur[3], seg.roll_to_deg.map(f64::to_radians)),
                 dist0,
@@ -148,13 +162,19 @@ impl Trajectory {
                 + p.dur * (p.speed.start + p.speed.delta * shape_integral(1.0))
                 + p.speed.end() * (tau - p.dur);
         }
+        if p.speed.delta == 0.0 {
+            return p.dist0 + p.speed.start * tau;
+        }
         p.dist0 + p.speed.start * tau + p.speed.delta * p.dur * shape_integral(tau / p.dur)
     }
 
     /// Forward speed of Q at `t` (m/s).
     pub fn speed_mps(&self, t: f64) -> f64 {
         let p = &self.pieces[self.piece_at(t)];
-        p.speed.eval((t - p.t0) / p.dur, p.dur).0
+        if p.speed.delta == 0.0 {
+            return p.speed.start;
+        }
+        p.speed.eval(shape((t - p.t0) / p.dur), p.dur).0
     }
 
     /// The motion at `t`, evaluated in piece `i` (so a quadrature node just
@@ -162,15 +182,21 @@ impl Trajectory {
     pub fn eval_in(&self, i: usize, t: f64) -> Kinematics {
         let p = &self.pieces[i];
         let x = (t - p.t0) / p.dur;
-        let (s, s_dot, _) = p.speed.eval(x, p.dur);
-        let (h, h_dot, h_ddot) = p.heading.eval(x, p.dur);
-        let (th, th_dot, th_ddot) = p.pitch.eval(x, p.dur);
-        let (ga, ga_dot, ga_ddot) = p.roll.eval(x, p.dur);
+        // A piece where nothing moves needs no shape function at all.
+        let moving = p.speed.delta != 0.0
+            || p.heading.delta != 0.0
+            || p.pitch.delta != 0.0
+            || p.roll.delta != 0.0;
+        let sh = if moving { shape(x) } else { (0.0, 0.0, 0.0) };
+        let (s, s_dot, _) = p.speed.eval(sh, p.dur);
+        let (h, h_dot, h_ddot) = p.heading.eval(sh, p.dur);
+        let (th, th_dot, th_ddot) = p.pitch.eval(sh, p.dur);
+        let (ga, ga_dot, ga_ddot) = p.roll.eval(sh, p.dur);
         // C_a^n = R_z(ψ) R_x(θ) R_y(γ) with ψ = −H (NavAttitude's convention).
         let (psi_dot, psi_ddot) = (-h_dot, -h_ddot);
-        let (sh, ch) = h.sin_cos();
-        let (st, ct) = th.sin_cos();
-        let (sg, cg) = ga.sin_cos();
+        let (sh, ch) = p.heading.sin_cos_of(h);
+        let (st, ct) = p.pitch.sin_cos_of(th);
+        let (sg, cg) = p.roll.sin_cos_of(ga);
         let rz = Matrix3::new(ch, sh, 0.0, -sh, ch, 0.0, 0.0, 0.0, 1.0);
         let rx = Matrix3::new(1.0, 0.0, 0.0, 0.0, ct, -st, 0.0, st, ct);
         let ry = Matrix3::new(cg, 0.0, sg, 0.0, 1.0, 0.0, -sg, 0.0, cg);
