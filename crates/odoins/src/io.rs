@@ -28,13 +28,28 @@
 //! - The drive is the overlap of the two time ranges; no overlap is an error.
 //! - An interval longer than [`GAP_FACTOR`] × nominal is a gap and an error (the pipeline
 //!   assumes one continuous drive).
+//!
+//! # Reading: in memory or as a stream
+//!
+//! [`read_imu`], [`read_odo`] and [`synchronise`] hold whole logs and give a [`Drive`];
+//! [`DriveFiles`] validates and lays out the same drive in a scan ([`DriveLayout`]) and
+//! then yields its samples while holding a few rows, so passes over an hours-long drive
+//! take memory independent of its length. Both are one algorithm (the private
+//! `stream` module): the same checks in the same order, the same messages, the same
+//! samples bit for bit. The median of the intervals is exact in bounded memory
+//! ([`MEDIAN_DISTINCT_CAP`]).
 
 use std::io::{Read, Write};
+use std::path::PathBuf;
 
-use odoins_attitude::Vec3;
-use odoins_attitude::frame::B;
 use odoins_strapdown::{ImuIncrement, SampleInterval};
 use serde::{Deserialize, Serialize};
+
+mod median;
+mod stream;
+
+pub use median::{MEDIAN_COLLECT_CAP, MEDIAN_DISTINCT_CAP};
+use stream::{CsvRows, FileRows, FileSource, MemSource, Rewind, RowSource, Which};
 
 /// Largest plausible angular rate (rad/s); larger values usually mean deg/s given as rad/s.
 pub const MAX_RATE_RADPS: f64 = 10.0;
@@ -209,6 +224,13 @@ pub enum IoError {
         axes: String,
         /// What is wrong.
         reason: &'static str,
+    },
+    /// A file changed between two passes of a streaming read (or a log in memory has
+    /// columns of different lengths).
+    #[error("{path}: the file changed while it was being read (its rows differ between passes)")]
+    Changed {
+        /// The file.
+        path: String,
     },
     /// The sensors TOML file is invalid.
     #[error("{path}: {message}")]
@@ -407,141 +429,6 @@ impl Drive {
     }
 }
 
-/// A header and the chosen numeric columns of a CSV file, parsed row by row into
-/// columns (one reused record, no per-row allocation).
-struct Table {
-    /// Source line of each data row.
-    lines: Vec<u64>,
-    /// The chosen columns, in the order they were chosen.
-    cols: Vec<Vec<f64>>,
-}
-
-/// The header of a CSV file, for choosing columns.
-struct Header<'a> {
-    path: &'a str,
-    names: Vec<String>,
-}
-
-impl Header<'_> {
-    fn has(&self, name: &str) -> bool {
-        self.names.iter().any(|h| h == name)
-    }
-
-    fn index(&self, name: &str, expected: &str) -> Result<usize, IoError> {
-        self.names
-            .iter()
-            .position(|h| h == name)
-            .ok_or_else(|| IoError::MissingColumn {
-                path: self.path.to_owned(),
-                column: name.to_owned(),
-                expected: expected.to_owned(),
-                found: self.names.join(","),
-            })
-    }
-}
-
-/// Reads `reader`; `pick` looks at the header and names the column indices to parse
-/// (the first must be the time column, checked strictly increasing).
-fn read_table<T>(
-    reader: impl Read,
-    path: &str,
-    pick: impl FnOnce(&Header<'_>) -> Result<(Vec<usize>, T), IoError>,
-) -> Result<(Table, T), IoError> {
-    let mut rdr = csv::ReaderBuilder::new()
-        .has_headers(true)
-        .trim(csv::Trim::All)
-        .from_reader(reader);
-    let csv_err = |e: csv::Error| {
-        let line = e.position().map_or(0, csv::Position::line);
-        match e.into_kind() {
-            csv::ErrorKind::Io(source) => IoError::file(path, source),
-            kind => IoError::Csv {
-                path: path.to_owned(),
-                line,
-                message: csv_kind_message(&kind),
-            },
-        }
-    };
-    let names: Vec<String> = rdr
-        .headers()
-        .map_err(csv_err)?
-        .iter()
-        .map(str::to_owned)
-        .collect();
-    if names.is_empty() || names.iter().all(String::is_empty) {
-        return Err(IoError::Empty {
-            path: path.to_owned(),
-        });
-    }
-    let header = Header { path, names };
-    let (idx, extra) = pick(&header)?;
-    let mut cols: Vec<Vec<f64>> = idx.iter().map(|_| Vec::new()).collect();
-    let mut lines = Vec::new();
-    let mut rec = csv::ByteRecord::new();
-    while rdr.read_byte_record(&mut rec).map_err(csv_err)? {
-        let line = rec.position().map_or(0, csv::Position::line);
-        if rec.len() == 1 && rec.get(0) == Some(b"") {
-            continue;
-        }
-        for (c, &i) in cols.iter_mut().zip(&idx) {
-            c.push(number(
-                path,
-                &header.names[i],
-                line,
-                rec.get(i).unwrap_or(b""),
-            )?);
-        }
-        lines.push(line);
-    }
-    if lines.is_empty() {
-        return Err(IoError::NoRows {
-            path: path.to_owned(),
-        });
-    }
-    let t = &cols[0];
-    for k in 1..t.len() {
-        if t[k] <= t[k - 1] {
-            return Err(IoError::NonMonotonicTime {
-                path: path.to_owned(),
-                line: lines[k],
-                field: header.names[idx[0]].clone(),
-                prev_s: t[k - 1],
-                next_s: t[k],
-            });
-        }
-    }
-    Ok((Table { lines, cols }, extra))
-}
-
-fn number(path: &str, field: &str, line: u64, bytes: &[u8]) -> Result<f64, IoError> {
-    let text = std::str::from_utf8(bytes).unwrap_or("");
-    let value: f64 = text.parse().map_err(|_| IoError::NotANumber {
-        path: path.to_owned(),
-        line,
-        field: field.to_owned(),
-        text: String::from_utf8_lossy(bytes).into_owned(),
-    })?;
-    if !value.is_finite() {
-        return Err(IoError::NotFinite {
-            path: path.to_owned(),
-            line,
-            field: field.to_owned(),
-            value,
-        });
-    }
-    Ok(value)
-}
-
-fn csv_kind_message(kind: &csv::ErrorKind) -> String {
-    match kind {
-        csv::ErrorKind::UnequalLengths {
-            expected_len, len, ..
-        } => format!("{len} fields where the header has {expected_len}"),
-        csv::ErrorKind::Utf8 { err, .. } => format!("invalid UTF-8 ({err})"),
-        other => format!("{other:?}"),
-    }
-}
-
 const INC_COLS: [&str; 6] = [
     "dtheta_x_rad",
     "dtheta_y_rad",
@@ -560,454 +447,289 @@ const RATE_COLS: [&str; 6] = [
 ];
 
 /// Reads an IMU log (increments or rates, found by column name) and maps its axes to RFU.
+///
+/// The whole file is held in memory; [`DriveFiles`] reads a drive without that. Both
+/// run the same parsing and validation.
 pub fn read_imu(
     reader: impl Read,
     path: &str,
     columns: &Columns,
     axes: ImuAxes,
 ) -> Result<ImuLog, IoError> {
-    let expected = format!(
-        "`{}` and either {} or {}",
-        columns.time,
-        INC_COLS.join(","),
-        RATE_COLS.join(",")
-    );
-    let (table, (kind, names)) = read_table(reader, path, |h| {
-        let (kind, names) = if h.has(RATE_COLS[0]) && !h.has(INC_COLS[0]) {
-            (ImuKind::Rates, RATE_COLS)
-        } else {
-            (ImuKind::Increments, INC_COLS)
-        };
-        let mut idx = vec![h.index(&columns.time, &expected)?];
-        for name in names {
-            idx.push(h.index(name, &expected)?);
-        }
-        Ok((idx, (kind, names)))
-    })?;
-    let c = &table.cols;
-    let n = table.lines.len();
-    let gyro: Vec<[f64; 3]> = (0..n)
-        .map(|k| axes.to_rfu([c[1][k], c[2][k], c[3][k]]))
-        .collect();
-    let accel: Vec<[f64; 3]> = (0..n)
-        .map(|k| axes.to_rfu([c[4][k], c[5][k], c[6][k]]))
-        .collect();
-    let Table {
-        lines: line, cols, ..
-    } = table;
-    let t_s = cols
-        .into_iter()
-        .next()
-        .expect("the time column is always chosen");
-    let nominal = time_base(path, &columns.time, &t_s, &line)?;
-    let log = ImuLog {
+    let mut rows = CsvRows::open(reader, path, columns, axes, Which::Imu, false)?;
+    let spec = rows.spec().clone();
+    let mut log = ImuLog {
         path: path.to_owned(),
-        kind,
-        t_s,
-        gyro,
-        accel,
-        line,
+        kind: spec.imu_kind().expect("an IMU header gives an IMU kind"),
+        t_s: Vec::new(),
+        gyro: Vec::new(),
+        accel: Vec::new(),
+        line: Vec::new(),
     };
-    check_imu_magnitudes(&log, &names, nominal)?;
-    Ok(log)
-}
-
-/// The common time-base checks of a log: at least two rows, no gaps; returns
-/// the nominal interval (s).
-fn time_base(path: &str, time_col: &str, t_s: &[f64], line: &[u64]) -> Result<f64, IoError> {
-    if t_s.len() < 2 {
-        return Err(IoError::TooFewRows {
-            path: path.to_owned(),
-            rows: t_s.len(),
-        });
+    while let Some(r) = rows.next_row()? {
+        log.t_s.push(r.t);
+        log.gyro.push([r.v[0], r.v[1], r.v[2]]);
+        log.accel.push([r.v[3], r.v[4], r.v[5]]);
+        log.line.push(r.line);
     }
-    let nominal = nominal_interval(t_s);
-    check_gaps(path, time_col, t_s, line, nominal)?;
-    Ok(nominal)
+    stream::validate(&MemSource::imu(&log, Some(spec)))?;
+    Ok(log)
 }
 
 /// Reads an odometer log: `speed` column (name from [`Columns::speed`]) if present,
 /// else distance increments `dist_m`, else cumulative distance `cum_dist_m`.
+///
+/// The whole file is held in memory; [`DriveFiles`] reads a drive without that. Both
+/// run the same parsing and validation.
 pub fn read_odo(reader: impl Read, path: &str, columns: &Columns) -> Result<OdoLog, IoError> {
-    let expected = format!(
-        "`{}` and one of `{}`, `dist_m`, `cum_dist_m`",
-        columns.time, columns.speed
-    );
-    let (table, (kind, name)) = read_table(reader, path, |h| {
-        let (kind, name) = if h.has(&columns.speed) {
-            (OdoKind::Speed, columns.speed.clone())
-        } else if h.has("dist_m") {
-            (OdoKind::DistanceIncrement, "dist_m".to_owned())
-        } else if h.has("cum_dist_m") {
-            (OdoKind::Distance, "cum_dist_m".to_owned())
-        } else {
-            (OdoKind::Speed, columns.speed.clone())
-        };
-        let idx = vec![
-            h.index(&columns.time, &expected)?,
-            h.index(&name, &expected)?,
-        ];
-        Ok((idx, (kind, name)))
-    })?;
-    let Table {
-        lines: line, cols, ..
-    } = table;
-    let mut cols = cols.into_iter();
-    let t_s = cols.next().expect("the time column is always chosen");
-    let value = cols.next().expect("the value column is always chosen");
-    let nominal = time_base(path, &columns.time, &t_s, &line)?;
-    let log = OdoLog {
+    let mut rows = CsvRows::open(reader, path, columns, ImuAxes::RFU, Which::Odo, false)?;
+    let spec = rows.spec().clone();
+    let mut log = OdoLog {
         path: path.to_owned(),
-        kind,
-        t_s,
-        value,
-        line,
+        kind: spec
+            .odo_kind()
+            .expect("an odometer header gives an odometer kind"),
+        t_s: Vec::new(),
+        value: Vec::new(),
+        line: Vec::new(),
     };
-    // Speed plausibility, from whichever quantity the file holds.
-    for k in 0..log.t_s.len() {
-        let speed = match kind {
-            OdoKind::Speed => log.value[k].abs(),
-            OdoKind::Distance if k > 0 => {
-                (log.value[k] - log.value[k - 1]).abs() / (log.t_s[k] - log.t_s[k - 1])
-            }
-            OdoKind::DistanceIncrement if k > 0 => {
-                log.value[k].abs() / (log.t_s[k] - log.t_s[k - 1])
-            }
-            OdoKind::DistanceIncrement => log.value[k].abs() / nominal,
-            OdoKind::Distance => 0.0,
-        };
-        if speed > MAX_SPEED_MPS {
-            return Err(IoError::Implausible {
-                path: log.path.clone(),
-                line: log.line[k],
-                field: name.to_owned(),
-                quantity: "speed",
-                value: speed,
-                limit: MAX_SPEED_MPS,
-                unit: "m/s",
-                hint: "km/h given as m/s?",
-            });
-        }
+    while let Some(r) = rows.next_row()? {
+        log.t_s.push(r.t);
+        log.value.push(r.v[0]);
+        log.line.push(r.line);
     }
+    stream::validate(&MemSource::odo(&log, Some(spec)))?;
     Ok(log)
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
 /// The nominal interval of strictly increasing timestamps (median rule, snapped to
-/// whole hertz within 1e-6). Needs at least two timestamps.
+/// whole hertz within 1e-6). Needs at least two timestamps (else NaN).
 pub fn nominal_interval(t_s: &[f64]) -> f64 {
-    let d: Vec<f64> = t_s.windows(2).map(|w| w[1] - w[0]).collect();
-    let dt = median(d);
-    let rate = 1.0 / dt;
-    let whole = rate.round();
-    if whole >= 1.0 && (rate - whole).abs() <= 1e-6 * rate {
-        1.0 / whole
-    } else {
-        dt
-    }
-}
-
-fn check_gaps(
-    path: &str,
-    field: &str,
-    t: &[f64],
-    line: &[u64],
-    nominal: f64,
-) -> Result<(), IoError> {
-    for k in 1..t.len() {
-        let gap = t[k] - t[k - 1];
-        if gap > GAP_FACTOR * nominal {
-            return Err(IoError::Gap {
-                path: path.to_owned(),
-                line: line[k],
-                field: field.to_owned(),
-                prev_s: t[k - 1],
-                gap_s: gap,
-                nominal_s: nominal,
-            });
-        }
-    }
-    Ok(())
-}
-
-fn norm(v: [f64; 3]) -> f64 {
-    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
-}
-
-fn check_imu_magnitudes(log: &ImuLog, names: &[&str; 6], nominal: f64) -> Result<(), IoError> {
-    for k in 0..log.t_s.len() {
-        let scale = match log.kind {
-            ImuKind::Rates => 1.0,
-            ImuKind::Increments if k > 0 => 1.0 / (log.t_s[k] - log.t_s[k - 1]),
-            ImuKind::Increments => 1.0 / nominal,
-        };
-        let (w, f) = (norm(log.gyro[k]) * scale, norm(log.accel[k]) * scale);
-        let implausible = |field: &str, quantity, value, limit, unit, hint| IoError::Implausible {
-            path: log.path.clone(),
-            line: log.line[k],
-            field: field.to_owned(),
-            quantity,
-            value,
-            limit,
-            unit,
-            hint,
-        };
-        if w > MAX_RATE_RADPS {
-            let field = names[..3].join("|");
-            return Err(implausible(
-                &field,
-                "angular rate",
-                w,
-                MAX_RATE_RADPS,
-                "rad/s",
-                "deg/s given as rad/s?",
-            ));
-        }
-        if f > MAX_SPECIFIC_FORCE_MPS2 {
-            let field = names[3..].join("|");
-            return Err(implausible(
-                &field,
-                "specific force",
-                f,
-                MAX_SPECIFIC_FORCE_MPS2,
-                "m/s²",
-                "mm/s² or a wrong unit?",
-            ));
-        }
-    }
-    Ok(())
-}
-
-/// The segment of increasing knots `t` holding `x` and the weight within it
-/// (clamped to the ends), advancing the cursor `j` (x must not decrease between calls).
-fn locate(t: &[f64], x: f64, j: &mut usize) -> (usize, f64) {
-    while *j + 2 < t.len() && t[*j + 1] < x {
-        *j += 1;
-    }
-    let (t0, t1) = (t[*j], t[*j + 1]);
-    (*j, ((x - t0) / (t1 - t0)).clamp(0.0, 1.0))
-}
-
-/// The integral from `t[0]` to `x` of the piecewise-linear interpolant of `rate`, given its
-/// cumulative trapezoid integral `cum` at the knots: exact for a rate linear between knots,
-/// where interpolating `cum` linearly would not be.
-fn integral_at(t: &[f64], rate: &[f64], cum: &[f64], x: f64, j: &mut usize) -> f64 {
-    let (seg, w) = locate(t, x, j);
-    let h = w * (t[seg + 1] - t[seg]);
-    cum[seg] + h * (rate[seg] + 0.5 * w * (rate[seg + 1] - rate[seg]))
-}
-
-fn interp(t: &[f64], y: &[f64], x: f64, j: &mut usize) -> f64 {
-    let (seg, w) = locate(t, x, j);
-    y[seg] + w * (y[seg + 1] - y[seg])
+    let intervals = || t_s.windows(2).map(|w| w[1] - w[0]).filter(|&d| d > 0.0);
+    let mut acc = median::IntervalMedian::new();
+    intervals().for_each(|d| acc.push(d));
+    let dt = acc
+        .finish("timestamps", |f| {
+            intervals().for_each(f);
+            Ok(())
+        })
+        .expect("a slice feeds the same intervals again")
+        .unwrap_or(f64::NAN);
+    stream::snap_interval(dt)
 }
 
 /// Puts an IMU log and an odometer log onto one uniform grid (the module's time-base rule).
+///
+/// The logs are validated again (as [`read_imu`] and [`read_odo`] do; messages name the
+/// default columns), then laid out and sampled by the code [`DriveFiles`] streams with.
 pub fn synchronise(imu: &ImuLog, odo: &OdoLog) -> Result<Drive, IoError> {
-    let dt = nominal_interval(&imu.t_s);
-    let rate_hz = 1.0 / dt;
-    let n = imu.t_s.len();
-    let uniform = imu.kind == ImuKind::Increments
-        && (1..n).all(|k| ((imu.t_s[k] - imu.t_s[k - 1]) - dt).abs() <= 1e-6 * dt);
-    // Cumulative IMU integrals at knot times.
-    let (imu_knots, cum_g, cum_a) = cumulative_imu(imu, dt);
-    let imu_start = imu_knots[0];
-    let imu_end = *imu_knots.last().expect("at least two rows");
-    let (odo_knots, cum_d) = cumulative_odo(odo, nominal_interval(&odo.t_s));
-    // An odometer sampled at the IMU's own epochs covers the IMU's intervals, the first
-    // one included (its speed at t_k stands for the interval ending at t_k).
-    let same_stamps = uniform
-        && odo.kind == OdoKind::Speed
-        && odo.t_s.len() == n
-        && (0..n).all(|k| (odo.t_s[k] - imu.t_s[k]).abs() <= 1e-6 * dt);
-    let odo_start = if same_stamps { imu_start } else { odo_knots[0] };
-    let odo_end = *odo_knots.last().expect("at least two rows");
-    let start = imu_start.max(odo_start);
-    let end = imu_end.min(odo_end);
-    let no_overlap = || IoError::NoOverlap {
-        imu_path: imu.path.clone(),
-        imu_start_s: imu_start,
-        imu_end_s: imu_end,
-        odo_path: odo.path.clone(),
-        odo_start_s: odo_start,
-        odo_end_s: odo_end,
-    };
-    // Timestamps are validated finite, so the span is a number.
-    if end - start < MIN_OVERLAP_SAMPLES as f64 * dt {
-        return Err(no_overlap());
-    }
-
-    let (t0_s, imu_inc, first_k) = if uniform {
-        // Rows whose whole interval lies in the overlap, used unchanged.
-        let tol = 1e-6 * dt;
-        let first = (0..n)
-            .find(|&k| imu.t_s[k] - dt >= start - tol)
-            .unwrap_or(n);
-        let last = (0..n).rev().find(|&k| imu.t_s[k] <= end + tol);
-        let rows: Vec<ImuIncrement> = match last {
-            Some(last) if last >= first => (first..=last)
-                .map(|k| ImuIncrement {
-                    dtheta_b: Vec3::<B>::new(imu.gyro[k][0], imu.gyro[k][1], imu.gyro[k][2]),
-                    dv_b: Vec3::<B>::new(imu.accel[k][0], imu.accel[k][1], imu.accel[k][2]),
-                })
-                .collect(),
-            _ => Vec::new(),
-        };
-        (imu.t_s.get(first).map_or(start, |t| t - dt), rows, first)
-    } else {
-        let count = ((end - start) / dt).floor() as usize;
-        let mut rows = Vec::with_capacity(count);
-        let (mut j, mut prev_g, mut prev_a) = (0usize, [0.0; 3], [0.0; 3]);
-        let gyro_i: [Vec<f64>; 3] =
-            std::array::from_fn(|i| imu.gyro.iter().map(|v| v[i]).collect());
-        let accel_i: [Vec<f64>; 3] =
-            std::array::from_fn(|i| imu.accel.iter().map(|v| v[i]).collect());
-        for step in 0..=count {
-            let x = start + step as f64 * dt;
-            let (seg, w) = locate(&imu_knots, x, &mut j);
-            let (g, a) = match imu.kind {
-                ImuKind::Increments => {
-                    let at = |y: &[f64]| y[seg] + w * (y[seg + 1] - y[seg]);
-                    (
-                        [at(&cum_g[0]), at(&cum_g[1]), at(&cum_g[2])],
-                        [at(&cum_a[0]), at(&cum_a[1]), at(&cum_a[2])],
-                    )
-                }
-                ImuKind::Rates => {
-                    let at = |r: &[f64], c: &[f64]| {
-                        let mut jj = seg;
-                        integral_at(&imu_knots, r, c, x, &mut jj)
-                    };
-                    (
-                        std::array::from_fn(|i| at(&gyro_i[i], &cum_g[i])),
-                        std::array::from_fn(|i| at(&accel_i[i], &cum_a[i])),
-                    )
-                }
-            };
-            if step > 0 {
-                rows.push(ImuIncrement {
-                    dtheta_b: Vec3::<B>::new(g[0] - prev_g[0], g[1] - prev_g[1], g[2] - prev_g[2]),
-                    dv_b: Vec3::<B>::new(a[0] - prev_a[0], a[1] - prev_a[1], a[2] - prev_a[2]),
-                });
-            }
-            prev_g = g;
-            prev_a = a;
-        }
-        (start, rows, usize::MAX)
-    };
-    if imu_inc.len() < MIN_OVERLAP_SAMPLES {
-        return Err(no_overlap());
-    }
-    let m = imu_inc.len();
-    // Odometer on the same rows, unchanged when it shares the IMU timestamps.
-    let synchronous = same_stamps;
-    let odo_speed_mps: Vec<f64> = if synchronous {
-        odo.value[first_k..first_k + m].to_vec()
-    } else {
-        let mut j = 0usize;
-        let mut dist_at = |x: f64| match odo.kind {
-            OdoKind::Speed => integral_at(&odo_knots, &odo.value, &cum_d, x, &mut j),
-            OdoKind::Distance | OdoKind::DistanceIncrement => interp(&odo_knots, &cum_d, x, &mut j),
-        };
-        let mut prev = dist_at(t0_s);
-        (1..=m)
-            .map(|i| {
-                let d = dist_at(t0_s + i as f64 * dt);
-                let v = (d - prev) / dt;
-                prev = d;
-                v
-            })
-            .collect()
-    };
-    Ok(Drive {
-        rate_hz,
-        t0_s,
-        imu: imu_inc,
-        odo_speed_mps,
-        imu_resampled: !uniform,
-        odo_resampled: !synchronous,
-    })
+    let (i, o) = (MemSource::imu(imu, None), MemSource::odo(odo, None));
+    let layout = stream::scan_pair(&i, &o)?;
+    let samples = stream::SampleStream::new(&layout, i.rows(false)?, o.rows(false)?)?;
+    layout.collect(samples)
 }
 
-type Cum3 = [Vec<f64>; 3];
-
-fn cumulative_imu(imu: &ImuLog, dt: f64) -> (Vec<f64>, Cum3, Cum3) {
-    let n = imu.t_s.len();
-    let mut g: Cum3 = Default::default();
-    let mut a: Cum3 = Default::default();
-    let mut knots = Vec::with_capacity(n + 1);
-    match imu.kind {
-        ImuKind::Increments => {
-            // Row k integrates over (t_{k-1}, t_k]; the first row's interval is one nominal dt.
-            knots.push(imu.t_s[0] - dt);
-            for i in 0..3 {
-                g[i].push(0.0);
-                a[i].push(0.0);
-            }
-            for k in 0..n {
-                knots.push(imu.t_s[k]);
-                for i in 0..3 {
-                    let (pg, pa) = (g[i][k], a[i][k]);
-                    g[i].push(pg + imu.gyro[k][i]);
-                    a[i].push(pa + imu.accel[k][i]);
-                }
-            }
-        }
-        ImuKind::Rates => {
-            knots.push(imu.t_s[0]);
-            for i in 0..3 {
-                g[i].push(0.0);
-                a[i].push(0.0);
-            }
-            for k in 1..n {
-                let h = imu.t_s[k] - imu.t_s[k - 1];
-                knots.push(imu.t_s[k]);
-                for i in 0..3 {
-                    let (pg, pa) = (g[i][k - 1], a[i][k - 1]);
-                    g[i].push(pg + 0.5 * h * (imu.gyro[k - 1][i] + imu.gyro[k][i]));
-                    a[i].push(pa + 0.5 * h * (imu.accel[k - 1][i] + imu.accel[k][i]));
-                }
-            }
-        }
-    }
-    (knots, g, a)
+/// Where a synchronised drive lies and how its samples are made, found by
+/// [`DriveFiles::scan`] without holding the files: everything a [`Drive`] holds but
+/// the samples.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DriveLayout {
+    /// IMU rate (Hz), `1 / dt_s`.
+    pub rate_hz: f64,
+    /// The nominal IMU interval (s) of the time-base rule; the grid is
+    /// `t0_s + k · dt_s` (use this, not `1 / rate_hz`, to reproduce it bit for bit).
+    pub dt_s: f64,
+    /// Start of the first interval (s).
+    pub t0_s: f64,
+    /// Number of samples on the grid.
+    pub samples: usize,
+    /// Whether the IMU is resampled.
+    pub imu_resampled: bool,
+    /// Whether the odometer is resampled.
+    pub odo_resampled: bool,
+    /// The overlap `[start, end]` (s) of the two logs' time ranges.
+    pub overlap_s: [f64; 2],
+    /// What the IMU file holds.
+    pub imu_kind: ImuKind,
+    /// What the odometer file holds.
+    pub odo_kind: OdoKind,
+    /// Data rows of the IMU file.
+    pub imu_rows: usize,
+    /// Data rows of the odometer file.
+    pub odo_rows: usize,
+    /// Rows skipped before the first sample (when rows are used unchanged).
+    first_row: usize,
+    /// The odometer's own nominal interval (s).
+    odo_nominal_s: f64,
 }
 
-fn cumulative_odo(odo: &OdoLog, nominal: f64) -> (Vec<f64>, Vec<f64>) {
-    let n = odo.t_s.len();
-    match odo.kind {
-        OdoKind::Distance => (odo.t_s.clone(), odo.value.clone()),
-        OdoKind::DistanceIncrement => {
-            // Row k covers (t_{k-1}, t_k]; the first row's interval is one nominal interval.
-            let mut knots = Vec::with_capacity(n + 1);
-            let mut d = Vec::with_capacity(n + 1);
-            knots.push(odo.t_s[0] - nominal);
-            d.push(0.0);
-            for k in 0..n {
-                knots.push(odo.t_s[k]);
-                d.push(d[k] + odo.value[k]);
-            }
-            (knots, d)
+impl DriveLayout {
+    /// The validated sample interval.
+    pub fn interval(&self) -> SampleInterval {
+        SampleInterval::from_hz(self.rate_hz).expect("rate validated when the layout was made")
+    }
+
+    /// Duration of the drive (s).
+    pub fn duration_s(&self) -> f64 {
+        self.samples as f64 * self.dt_s
+    }
+
+    fn collect(
+        &self,
+        samples: impl Iterator<Item = Result<(ImuIncrement, f64), IoError>>,
+    ) -> Result<Drive, IoError> {
+        let mut imu = Vec::with_capacity(self.samples);
+        let mut odo_speed_mps = Vec::with_capacity(self.samples);
+        for s in samples {
+            let (inc, v) = s?;
+            imu.push(inc);
+            odo_speed_mps.push(v);
         }
-        OdoKind::Speed => {
-            let mut d = Vec::with_capacity(n);
-            d.push(0.0);
-            for k in 1..n {
-                let h = odo.t_s[k] - odo.t_s[k - 1];
-                let p = d[k - 1];
-                d.push(p + 0.5 * h * (odo.value[k - 1] + odo.value[k]));
-            }
-            (odo.t_s.clone(), d)
+        Ok(Drive {
+            rate_hz: self.rate_hz,
+            t0_s: self.t0_s,
+            imu,
+            odo_speed_mps,
+            imu_resampled: self.imu_resampled,
+            odo_resampled: self.odo_resampled,
+        })
+    }
+}
+
+/// A recorded drive on disk, read as a stream: [`scan`](Self::scan) validates both
+/// files and lays out the drive, [`samples`](Self::samples) yields its samples. Memory
+/// does not grow with the length of the files: each pass holds one CSV record (and a
+/// 64 KiB read buffer) per file, the scan a bounded interval table (see
+/// [`MEDIAN_DISTINCT_CAP`]), the samples at most four rows per file
+/// ([`Samples::buffered_rows`]).
+///
+/// The checks, their messages and the samples are those of [`read_imu`], [`read_odo`]
+/// and [`synchronise`] (the same code): `samples` yields bit for bit the `imu` and
+/// `odo_speed_mps` of the batch [`Drive`].
+///
+/// ```no_run
+/// use odoins::io::{Columns, DriveFiles, ImuAxes};
+///
+/// let files = DriveFiles::new("imu.csv", "odo.csv", Columns::default(), ImuAxes::RFU);
+/// let layout = files.scan()?;
+/// let mut distance_m = 0.0;
+/// for s in files.samples(&layout)? {
+///     let (_imu, speed_mps) = s?;
+///     distance_m += speed_mps * layout.dt_s;
+/// }
+/// println!("{} samples at {} Hz, {distance_m} m", layout.samples, layout.rate_hz);
+/// # Ok::<(), odoins::io::IoError>(())
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct DriveFiles {
+    imu: PathBuf,
+    odo: PathBuf,
+    columns: Columns,
+    axes: ImuAxes,
+}
+
+impl DriveFiles {
+    /// The drive in `imu` and `odo` (messages name the paths as given), with the
+    /// column names and IMU axes to read them with.
+    pub fn new(
+        imu: impl Into<PathBuf>,
+        odo: impl Into<PathBuf>,
+        columns: Columns,
+        axes: ImuAxes,
+    ) -> Self {
+        Self {
+            imu: imu.into(),
+            odo: odo.into(),
+            columns,
+            axes,
         }
+    }
+
+    fn sources(&self) -> (FileSource<'_>, FileSource<'_>) {
+        let src = |path, which| FileSource {
+            path,
+            columns: &self.columns,
+            axes: self.axes,
+            which,
+        };
+        (
+            src(self.imu.as_path(), Which::Imu),
+            src(self.odo.as_path(), Which::Odo),
+        )
+    }
+
+    /// Reads both files, in lockstep, validating every row as [`read_imu`],
+    /// [`read_odo`] and [`synchronise`] do (same errors, first error of the IMU file
+    /// before any of the odometer file), and lays out the drive.
+    ///
+    /// One pass over each file, plus: up to five time-column passes of a file whose
+    /// intervals take more than [`MEDIAN_DISTINCT_CAP`] distinct values (jittery
+    /// clocks; see the median's documentation), one to find the line of a gap (an
+    /// error), one of the IMU file when the odometer starts later or ends earlier than
+    /// an IMU used unchanged.
+    pub fn scan(&self) -> Result<DriveLayout, IoError> {
+        let (i, o) = self.sources();
+        stream::scan_pair(&i, &o)
+    }
+
+    /// Reads the files again and yields the samples of `layout` (from [`scan`](Self::scan)
+    /// of these files): the IMU increment (RFU) and the mean odometer speed (m/s) of each
+    /// interval. A file that changed since the scan gives an error, never wrong samples
+    /// silently (as far as its rows show it).
+    pub fn samples(&self, layout: &DriveLayout) -> Result<Samples, IoError> {
+        let (i, o) = self.sources();
+        Ok(Samples {
+            inner: stream::SampleStream::new(layout, i.rows(false)?, o.rows(false)?)?,
+        })
+    }
+
+    /// [`scan`](Self::scan), then all the samples in memory: the [`Drive`] that
+    /// [`read_imu`], [`read_odo`] and [`synchronise`] give.
+    pub fn read_drive(&self) -> Result<Drive, IoError> {
+        let layout = self.scan()?;
+        let samples = self.samples(&layout)?;
+        layout.collect(samples)
+    }
+}
+
+/// The samples of a [`DriveFiles`] drive, read as they are needed. Yields
+/// `Ok((increment, speed_mps))` per grid interval; after an `Err` it ends.
+pub struct Samples {
+    inner: stream::SampleStream<FileRows, FileRows>,
+}
+
+impl Samples {
+    /// The rows (or integral knots) of both files held now: at most 8 (4 per file: a
+    /// resampled file keeps its current segment, the next knot and one pending row; a
+    /// file used unchanged, the current row). Independent of the length of the files.
+    pub fn buffered_rows(&self) -> usize {
+        self.inner.buffered_rows()
+    }
+
+    /// Samples not yet yielded.
+    pub fn remaining(&self) -> usize {
+        self.inner.remaining()
+    }
+}
+
+impl Iterator for Samples {
+    type Item = Result<(ImuIncrement, f64), IoError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        self.inner.next()
+    }
+
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        self.inner.size_hint()
+    }
+}
+
+impl std::fmt::Debug for Samples {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Samples")
+            .field("remaining", &self.remaining())
+            .field("buffered_rows", &self.buffered_rows())
+            .finish()
     }
 }
 
