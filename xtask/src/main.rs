@@ -6,8 +6,11 @@
 //! - `figures [--check]`: regenerates the data and plots behind the paper's
 //!   Section 4 figures under `figures/`; `--check` fails if the committed files
 //!   are stale.
+//! - `memory [--check]`: peak resident memory of the release `odoins align`
+//!   on a 600 s and a 6000 s drive; `--check` fails unless it streams.
 
 mod figures;
+mod memory;
 mod tidy;
 
 use anyhow::{Result, bail};
@@ -25,6 +28,10 @@ fn main() -> Result<()> {
         (Some("tidy"), None) => tidy::run(),
         (Some("figures"), None) => figures::run(&root, false),
         (Some("figures"), Some("--check")) => figures::run(&root, true),
-        _ => bail!("usage: cargo xtask tidy | cargo xtask figures [--check]"),
+        (Some("memory"), None) => memory::run(&root, false),
+        (Some("memory"), Some("--check")) => memory::run(&root, true),
+        _ => bail!(
+            "usage: cargo xtask tidy | cargo xtask figures [--check] | cargo xtask memory [--check]"
+        ),
     }
 }

@@ -286,17 +286,27 @@ fn spinner(quiet: bool, msg: &'static str) -> indicatif::ProgressBar {
 }
 
 /// Writes the JSON report (atomically, if asked for) and then the table.
+/// Peak resident set size of this process (KiB), from Linux's `/proc/self/status`
+/// (`VmHWM`); `None` elsewhere. It is how `cargo xtask memory` shows that `align`
+/// streams: the figure must not grow with the length of the drive.
+pub fn peak_rss_kib() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
 fn emit(
-    report: &crate::report::Report,
+    mut report: crate::report::Report,
     path: Option<&Path>,
     quiet: bool,
     out: &mut dyn Write,
 ) -> Result<(), CliError> {
+    report.timings.peak_rss_kib = peak_rss_kib();
     if let Some(p) = path {
         io::write_atomic(p, report.to_json().as_bytes())?;
     }
     if !quiet {
-        let _ = write!(out, "{}", table::render(report));
+        let _ = write!(out, "{}", table::render(&report));
     }
     Ok(())
 }
@@ -307,7 +317,7 @@ fn cmd_run(a: RunArgs, out: &mut dyn Write) -> Result<(), CliError> {
     let result = pipeline::run_scenario(&sc, a.seed);
     bar.finish_and_clear();
     let (outcome, _) = result?;
-    emit(&outcome.report, a.report.as_deref(), a.quiet, out)
+    emit(outcome.report, a.report.as_deref(), a.quiet, out)
 }
 
 fn cmd_simulate(a: SimulateArgs, out: &mut dyn Write) -> Result<(), CliError> {
@@ -452,7 +462,7 @@ fn cmd_align(a: AlignArgs, out: &mut dyn Write) -> Result<(), CliError> {
     let (mut outcome, read_ms) = result?;
     outcome.report.timings.read_ms = read_ms;
     outcome.report.timings.total_ms += read_ms;
-    emit(&outcome.report, a.report.as_deref(), a.quiet, out)
+    emit(outcome.report, a.report.as_deref(), a.quiet, out)
 }
 
 fn cmd_observe(a: ObserveArgs, out: &mut dyn Write) -> Result<(), CliError> {

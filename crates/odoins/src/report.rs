@@ -225,6 +225,10 @@ pub struct Timings {
     pub align_ms: f64,
     /// Everything.
     pub total_ms: f64,
+    /// Peak resident memory of the process (KiB, Linux `VmHWM`), filled when the
+    /// report is emitted; absent where the platform does not tell.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub peak_rss_kib: Option<u64>,
 }
 
 /// What the pipeline ran on.
