@@ -2,6 +2,7 @@
 
 mod cli;
 mod filter;
+mod io;
 mod observe;
 mod odometer;
 mod sim;
