@@ -51,6 +51,7 @@ pub mod error;
 pub mod metrics;
 pub mod pwcs;
 mod signals;
+mod tri;
 pub mod verdict;
 
 pub use analyse::{ObservabilityReport, analyse, detect_segments};

@@ -43,6 +43,7 @@ use crate::config::ObserveConfig;
 use crate::detect::{Segment, SegmentKind};
 use crate::error::ObserveError;
 use crate::signals::Signals;
+use crate::tri::TriFactor;
 
 /// Number of states of the local model.
 pub const NX: usize = 19;
@@ -119,6 +120,210 @@ fn coarse_attitude(seg: &Segment, lat_rad: f64, notes: &mut Vec<String>) -> Dcm<
     Dcm::from_matrix_unchecked(Matrix3::from_columns(&[east, north, up]).transpose())
 }
 
+/// The exponential of `A` when only the first [`DYN`] rows of `A` can be
+/// non-zero (constant parameters have zero rows): `exp(A)` then has identity
+/// lower rows and only its top `DYN × NX` block is computed, by the same
+/// scaling and squaring Taylor series as [`expm`] applied to the block
+/// powers `Aᵏ = [A₁₁ᵏ⁻¹·[A₁₁ A₁₂]; 0]`. `None` when a lower row is not zero.
+pub(crate) fn expm_top(a: &Mx) -> Option<SMatrix<f64, DYN, NX>> {
+    if a.fixed_rows::<{ NX - DYN }>(DYN).iter().any(|x| *x != 0.0) {
+        return None;
+    }
+    let norm = a.abs().row_sum().max();
+    let s = if norm > 0.5 {
+        (norm / 0.5).log2().ceil() as i32
+    } else {
+        0
+    };
+    let top = a.fixed_rows::<DYN>(0) / 2f64.powi(s);
+    let a11 = top.fixed_columns::<DYN>(0).into_owned();
+    let mut term = top;
+    let mut sum = top;
+    for k in 2..=12 {
+        term = a11 * term / k as f64;
+        sum += term;
+    }
+    // `sum` is exp(A) − [I 0]; square `[P Q; 0 I]` s times: `[P² PQ + Q; 0 I]`.
+    for i in 0..DYN {
+        sum[(i, i)] += 1.0;
+    }
+    for _ in 0..s {
+        let p = sum.fixed_columns::<DYN>(0).into_owned();
+        let mut next = p * sum;
+        let q = sum.fixed_columns::<{ NX - DYN }>(DYN).into_owned();
+        let mut next_q = next.fixed_columns_mut::<{ NX - DYN }>(DYN);
+        next_q += q;
+        sum = next;
+    }
+    Some(sum)
+}
+
+/// Rows that the error model can couple (attitude and velocity errors); the
+/// others are constants.
+pub(crate) const DYN: usize = 6;
+
+/// The stacked PWCS observability matrix, kept as its triangular factor.
+#[derive(Debug, Clone)]
+pub(crate) struct PwcsStack {
+    d_diag: [f64; NX],
+    r_inv_sqrt: Matrix3<f64>,
+    dt: f64,
+    phi: Mx,
+    stack: TriFactor<NX>,
+    pieces: usize,
+}
+
+impl PwcsStack {
+    pub fn new(cfg: &ObserveConfig, dt: f64) -> Self {
+        let p = &cfg.prior;
+        let mut d = [0.0; NX];
+        let tilt = p.tilt_deg.to_radians();
+        let scale: [(core::ops::Range<usize>, f64); 8] = [
+            (0..2, tilt),
+            (2..3, p.heading_deg.to_radians()),
+            (3..6, p.velocity_mps),
+            (6..9, p.gyro_bias_deg_per_h.to_radians() / 3600.0),
+            (9..12, p.accel_bias_ug * 9.806_65e-6),
+            (12..15, p.lever_arm_m),
+            (15..16, p.scale_factor),
+            (16..19, p.mounting_arcmin.to_radians() / 60.0),
+        ];
+        for (r, s) in scale {
+            for i in r {
+                d[i] = s;
+            }
+        }
+        let noise = &cfg.noise;
+        Self {
+            d_diag: d,
+            r_inv_sqrt: Matrix3::from_diagonal(&Vector3::new(
+                1.0 / noise.nhc_noise_mps,
+                1.0 / noise.odo_speed_noise_mps,
+                1.0 / noise.nhc_noise_mps,
+            )),
+            dt,
+            phi: Mx::identity(),
+            stack: TriFactor::default(),
+            pieces: 0,
+        }
+    }
+
+    /// Adds the piece of `len` samples that starts with the body attitude
+    /// `c_b_n`, smoothed rate `omega_ib_b` and odometer speed `y`, with the
+    /// smoothed specific force `f_b_mid` at its middle sample.
+    pub fn add_piece(
+        &mut self,
+        cfg: &ObserveConfig,
+        c_b_n: &Dcm<B, N>,
+        omega_ib_b: &Vector3<f64>,
+        y: f64,
+        f_b_mid: &Vector3<f64>,
+        len: usize,
+    ) {
+        let nominal = &cfg.nominal;
+        let u = *nominal.mounting.forward_axis_b().as_vector();
+        let w_ie_n = earth_rate_n(cfg.position.lat_rad);
+        let omega_nb = Vec3::<B>::from_vector(*omega_ib_b) - c_b_n.transpose() * w_ie_n;
+        let v_q_b = Vec3::<B>::from_vector(u * (nominal.k * y));
+        let v_n = *c_b_n * (v_q_b - omega_nb.cross(&nominal.lever_arm_b));
+        let state = NavState {
+            c_b_n: *c_b_n,
+            v_n,
+            pos: cfg.position,
+        };
+        let f15 = f_matrix(
+            &state,
+            &Vec3::<B>::from_vector(*f_b_mid),
+            DynamicsModel::Full,
+        );
+        // F scaled by the prior: D⁻¹ F D.
+        let mut f_s = Mx::zeros();
+        let map = [(idx::ATT, 0), (idx::VEL, 3), (idx::BG, 6), (idx::BA, 9)];
+        for (rr, ro) in &map {
+            for (cr, co) in &map {
+                for a in 0..3 {
+                    for b in 0..3 {
+                        f_s[(ro + a, co + b)] = f15[(rr.start + a, cr.start + b)]
+                            * self.d_diag[co + b]
+                            / self.d_diag[ro + a];
+                    }
+                }
+            }
+        }
+        let j = nominal.jacobians(c_b_n, &v_n, &omega_nb);
+        let mut h = SMatrix::<f64, 3, NX>::zeros();
+        h.fixed_view_mut::<3, 3>(0, 0).copy_from(&j.d_phi_n);
+        h.fixed_view_mut::<3, 3>(0, 3).copy_from(&j.d_v_n);
+        h.fixed_view_mut::<3, 3>(0, 6).copy_from(&j.d_omega_nb_b);
+        h.fixed_view_mut::<3, 3>(0, 12).copy_from(&j.d_lever_arm_b);
+        h.set_column(15, &j.d_k);
+        h.set_column(16, &j.d_alpha_x);
+        h.set_column(17, &j.d_alpha_y);
+        h.set_column(18, &j.d_alpha_z);
+        // Weight √(samples in the piece), R^{-1/2}, column scaling D.
+        let w = (len as f64).sqrt();
+        let mut hs = self.r_inv_sqrt * h * w;
+        for (c, d) in self.d_diag.iter().enumerate() {
+            hs.column_mut(c).scale_mut(*d);
+        }
+        let block = hs * self.phi;
+        for r in 0..3 {
+            self.stack.fold_row(core::array::from_fn(|c| block[(r, c)]));
+        }
+        let a = f_s * (len as f64 * self.dt);
+        match expm_top(&a) {
+            // exp(A) = [E; 0 I]: only the dynamic rows of Φ change.
+            Some(e) => {
+                let top = e * self.phi;
+                self.phi.fixed_rows_mut::<DYN>(0).copy_from(&top);
+            }
+            None => self.phi = expm(&a) * self.phi,
+        }
+        self.pieces += 1;
+    }
+
+    /// The SVD of the stack and the per-state indices.
+    pub fn finish(self, start_s: f64, notes: Vec<String>) -> Result<LocalCheck, ObserveError> {
+        let r = self.stack.rows_of_r();
+        let a = faer::Mat::<f64>::from_fn(NX, NX, |i, j| r[i][j]);
+        let svd = a.thin_svd().map_err(|_| ObserveError::Svd {
+            what: "PWCS observability",
+        })?;
+        let s: Vec<f64> = (0..NX).map(|k| svd.S().column_vector()[k]).collect();
+        let v = svd.V();
+        let posterior_ratio: Vec<f64> = (0..NX)
+            .map(|i| {
+                (0..NX)
+                    .map(|k| v[(i, k)].powi(2) / (s[k] * s[k] + 1.0))
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .collect();
+        let null_direction: Vec<f64> = (0..NX).map(|i| v[(i, NX - 1)]).collect();
+        let null_idx = (0..NX)
+            .max_by(|&a, &b| null_direction[a].abs().total_cmp(&null_direction[b].abs()))
+            .expect("NX > 0");
+        let mut order: Vec<usize> = (0..NX).collect();
+        order.sort_by(|&a, &b| posterior_ratio[b].total_cmp(&posterior_ratio[a]));
+        Ok(LocalCheck {
+            state_names: STATE_NAMES.iter().map(|s| (*s).to_owned()).collect(),
+            singular_values: s,
+            null_direction,
+            null_state: STATE_NAMES[null_idx].to_owned(),
+            posterior_ratio,
+            ranking_weakest_first: order.iter().map(|&i| STATE_NAMES[i].to_owned()).collect(),
+            pieces: self.pieces,
+            start_s,
+            notes,
+        })
+    }
+}
+
+/// Samples per PWCS piece.
+pub(crate) fn piece_samples(cfg: &ObserveConfig, dt: f64) -> usize {
+    ((cfg.pwcs_piece_s / dt).round() as usize).max(1)
+}
+
 pub(crate) fn local_check(
     imu: &[ImuIncrement],
     sig: &Signals,
@@ -139,89 +344,20 @@ pub(crate) fn local_check(
     let mut c_b_n = coarse_attitude(&first, cfg.position.lat_rad, &mut notes);
     let w_ie_n = earth_rate_n(cfg.position.lat_rad);
     let earth_step = rotation_vector_to_matrix(&(-w_ie_n.into_vector() * dt));
-    let piece = ((cfg.pwcs_piece_s / dt).round() as usize).max(1);
-    let p = &cfg.prior;
-    let mut d = [0.0; NX];
-    let tilt = p.tilt_deg.to_radians();
-    let scale: [(core::ops::Range<usize>, f64); 8] = [
-        (0..2, tilt),
-        (2..3, p.heading_deg.to_radians()),
-        (3..6, p.velocity_mps),
-        (6..9, p.gyro_bias_deg_per_h.to_radians() / 3600.0),
-        (9..12, p.accel_bias_ug * 9.806_65e-6),
-        (12..15, p.lever_arm_m),
-        (15..16, p.scale_factor),
-        (16..19, p.mounting_arcmin.to_radians() / 60.0),
-    ];
-    for (r, s) in scale {
-        for i in r {
-            d[i] = s;
-        }
-    }
-    let dvec = SMatrix::<f64, NX, 1>::from_column_slice(&d);
-    let d_mat = Mx::from_diagonal(&dvec);
-    let d_inv = Mx::from_diagonal(&dvec.map(|x| 1.0 / x));
-    let noise = &cfg.noise;
-    let r_inv_sqrt = Matrix3::from_diagonal(&Vector3::new(
-        1.0 / noise.nhc_noise_mps,
-        1.0 / noise.odo_speed_noise_mps,
-        1.0 / noise.nhc_noise_mps,
-    ));
-    let weight = (piece as f64).sqrt();
-    let nominal = &cfg.nominal;
-    let u = *nominal.mounting.forward_axis_b().as_vector();
-
-    let mut phi = Mx::identity();
-    let mut rows: Vec<[f64; NX]> = Vec::new();
-    let mut pieces = 0;
+    let piece = piece_samples(cfg, dt);
+    let mut stack = PwcsStack::new(cfg, dt);
     let start = first.first_sample;
     let mut i = start;
     while i < imu.len() {
-        // Linearisation point at the start of the piece.
-        let omega_nb = Vec3::<B>::from_vector(sig.omega[i]) - c_b_n.transpose() * w_ie_n;
-        let v_q_b = Vec3::<B>::from_vector(u * (nominal.k * sig.y[i]));
-        let v_n = c_b_n * (v_q_b - omega_nb.cross(&nominal.lever_arm_b));
         let end = (i + piece).min(imu.len());
-        let f_b = Vec3::<B>::from_vector(sig.f[(i + end) / 2]);
-        let state = NavState {
-            c_b_n,
-            v_n,
-            pos: cfg.position,
-        };
-        let f15 = f_matrix(&state, &f_b, DynamicsModel::Full);
-        let mut f = Mx::zeros();
-        let map = [(idx::ATT, 0), (idx::VEL, 3), (idx::BG, 6), (idx::BA, 9)];
-        for (rr, ro) in &map {
-            for (cr, co) in &map {
-                for a in 0..3 {
-                    for b in 0..3 {
-                        f[(ro + a, co + b)] = f15[(rr.start + a, cr.start + b)];
-                    }
-                }
-            }
-        }
-        let j = nominal.jacobians(&c_b_n, &v_n, &omega_nb);
-        let mut h = SMatrix::<f64, 3, NX>::zeros();
-        h.fixed_view_mut::<3, 3>(0, 0).copy_from(&j.d_phi_n);
-        h.fixed_view_mut::<3, 3>(0, 3).copy_from(&j.d_v_n);
-        h.fixed_view_mut::<3, 3>(0, 6).copy_from(&j.d_omega_nb_b);
-        h.fixed_view_mut::<3, 3>(0, 12).copy_from(&j.d_lever_arm_b);
-        h.set_column(15, &j.d_k);
-        h.set_column(16, &j.d_alpha_x);
-        h.set_column(17, &j.d_alpha_y);
-        h.set_column(18, &j.d_alpha_z);
-        let block =
-            r_inv_sqrt * h * d_mat * phi * weight * ((end - i) as f64 / piece as f64).sqrt();
-        for r in 0..3 {
-            let mut row = [0.0; NX];
-            for (c, x) in row.iter_mut().enumerate() {
-                *x = block[(r, c)];
-            }
-            rows.push(row);
-        }
-        let f_s = d_inv * f * d_mat;
-        phi = expm(&(f_s * ((end - i) as f64 * dt))) * phi;
-        pieces += 1;
+        stack.add_piece(
+            cfg,
+            &c_b_n,
+            &sig.omega[i],
+            sig.y[i],
+            &sig.f[(i + end) / 2],
+            end - i,
+        );
         // Dead-reckon the attitude over the piece.
         for inc in &imu[i..end] {
             let m = earth_step
@@ -232,37 +368,5 @@ pub(crate) fn local_check(
         c_b_n = c_b_n.orthonormalized();
         i = end;
     }
-    let a = faer::Mat::<f64>::from_fn(rows.len().max(NX), NX, |r, c| {
-        rows.get(r).map_or(0.0, |row| row[c])
-    });
-    let svd = a.thin_svd().map_err(|_| ObserveError::Svd {
-        what: "PWCS observability",
-    })?;
-    let s: Vec<f64> = (0..NX).map(|k| svd.S().column_vector()[k]).collect();
-    let v = svd.V();
-    let posterior_ratio: Vec<f64> = (0..NX)
-        .map(|i| {
-            (0..NX)
-                .map(|k| v[(i, k)].powi(2) / (s[k] * s[k] + 1.0))
-                .sum::<f64>()
-                .sqrt()
-        })
-        .collect();
-    let null_direction: Vec<f64> = (0..NX).map(|i| v[(i, NX - 1)]).collect();
-    let null_idx = (0..NX)
-        .max_by(|&a, &b| null_direction[a].abs().total_cmp(&null_direction[b].abs()))
-        .expect("NX > 0");
-    let mut order: Vec<usize> = (0..NX).collect();
-    order.sort_by(|&a, &b| posterior_ratio[b].total_cmp(&posterior_ratio[a]));
-    Ok(LocalCheck {
-        state_names: STATE_NAMES.iter().map(|s| (*s).to_owned()).collect(),
-        singular_values: s,
-        null_direction,
-        null_state: STATE_NAMES[null_idx].to_owned(),
-        posterior_ratio,
-        ranking_weakest_first: order.iter().map(|&i| STATE_NAMES[i].to_owned()).collect(),
-        pieces,
-        start_s: start as f64 * dt,
-        notes,
-    })
+    stack.finish(start as f64 * dt, notes)
 }

@@ -7,8 +7,9 @@ use odoins_strapdown::{ImuIncrement, SampleInterval};
 use proptest::prelude::*;
 
 use crate::metrics::svd3;
-use crate::pwcs::{NX, expm};
+use crate::pwcs::{DYN, NX, expm, expm_top};
 use crate::signals::Signals;
+use crate::tri::TriFactor;
 
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
@@ -44,6 +45,59 @@ proptest! {
         let theirs = a.exp();
         let err = (ours - theirs).norm() / theirs.norm();
         prop_assert!(err < 1e-10, "relative error {err:e}");
+    }
+
+    /// The block exponential (zero lower rows) against the full one.
+    #[test]
+    fn expm_top_matches_the_full_exponential(entries in proptest::collection::vec(-2.0f64..2.0, DYN * NX), scale in 0.001f64..3.0) {
+        let mut a = SMatrix::<f64, NX, NX>::zeros();
+        for (k, x) in entries.iter().enumerate() {
+            a[(k % DYN, k / DYN)] = *x * scale;
+        }
+        let full = expm(&a);
+        let top = expm_top(&a).expect("lower rows are zero");
+        let err = (full.fixed_rows::<DYN>(0) - top).norm() / full.norm();
+        prop_assert!(err < 1e-13, "relative error {err:e}");
+        let lower = full.fixed_rows::<{ NX - DYN }>(DYN)
+            - SMatrix::<f64, NX, NX>::identity().fixed_rows::<{ NX - DYN }>(DYN);
+        prop_assert!(lower.norm() == 0.0, "lower rows of exp: {}", lower);
+        a[(NX - 1, 0)] = 1.0;
+        prop_assert!(expm_top(&a).is_none());
+    }
+
+    /// Givens-folded triangular factor: same singular values as the SVD of
+    /// the stack itself, including a rank-deficient column (zero σ_min).
+    #[test]
+    fn tri_factor_keeps_the_singular_values_of_the_stack(rows in proptest::collection::vec(
+        proptest::collection::vec(-3.0f64..3.0, 5), 1..60), dead in 0usize..5
+    ) {
+        let mut t = TriFactor::<5>::default();
+        let mut split = TriFactor::<5>::default();
+        let mut other = TriFactor::<5>::default();
+        for (k, r) in rows.iter().enumerate() {
+            let mut row: [f64; 5] = core::array::from_fn(|j| r[j]);
+            row[dead] = 0.0;
+            t.fold_row(row);
+            if k % 2 == 0 { split.fold_row(row) } else { other.fold_row(row) }
+        }
+        split.merge(&other);
+        prop_assert_eq!(t.rows(), rows.len());
+        prop_assert_eq!(split.rows(), rows.len());
+        let a = faer::Mat::<f64>::from_fn(rows.len().max(5), 5, |i, j| rows.get(i).map_or(0.0, |r| if j == dead { 0.0 } else { r[j] }));
+        let sv = |m: &faer::Mat<f64>| -> Vec<f64> {
+            let s = m.thin_svd().expect("converges");
+            (0..5).map(|k| s.S().column_vector()[k]).collect()
+        };
+        let want = sv(&a);
+        for f in [&t, &split] {
+            let r = f.matrix();
+            prop_assert!((0..5).all(|i| (0..i).all(|j| r[(i, j)] == 0.0)), "not triangular: {r}");
+            let got = sv(&faer::Mat::<f64>::from_fn(5, 5, |i, j| r[(i, j)]));
+            for k in 0..5 {
+                prop_assert!((got[k] - want[k]).abs() <= 1e-12 * want[0], "{got:?} vs {want:?}");
+            }
+            prop_assert!(got[4] <= 1e-14 * want[0], "dead column: {got:?}");
+        }
     }
 }
 
