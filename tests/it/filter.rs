@@ -3,7 +3,8 @@
 use odoins_attitude::frame::{B, N};
 use odoins_attitude::{Dcm, RAD_PER_ARCMIN};
 use odoins_filter::{
-    AlignConfig, AlignResult, OdometerPrior, SensorNoise, StartMode, align, idx, precalibrate,
+    AlignConfig, AlignResult, Aligner, OdometerPrior, PreCalibrator, SensorNoise, StartMode, align,
+    idx, precalibrate,
 };
 use odoins_sim::{ManoeuvreKind, Scenario, SimOutput, simulate};
 use odoins_strapdown::{Geodetic, ImuIncrement, SampleInterval};
@@ -879,4 +880,208 @@ fn noise_free_precalibration_and_coarse_alignment_recover_truth() {
         phi.x().abs() < 0.01 && phi.y().abs() < 0.01 && phi.z().abs() < 0.1,
         "{phi:?}"
     );
+}
+
+/// Streams one drive through [`PreCalibrator`] and [`Aligner`] sample by
+/// sample, taking the history rows as they fall due; returns the result with
+/// the taken rows put back, the peak buffered samples of both objects and
+/// the peak history rows held, as seen between two pushes.
+fn stream(
+    imu: &[ImuIncrement],
+    odo: &[f64],
+    dt: SampleInterval,
+    cfg: &AlignConfig,
+    windows: &[(usize, usize)],
+) -> (AlignResult, usize, usize, usize) {
+    let mut pc = PreCalibrator::new(dt, windows).expect("pre-calibrator");
+    let mut peak_pc = 0;
+    for (inc, &y) in imu.iter().zip(odo) {
+        pc.push(inc, y).expect("push");
+        peak_pc = peak_pc.max(pc.buffered_samples());
+    }
+    let bound = pc.max_buffered_samples();
+    assert!(peak_pc <= bound, "pre-calibration held {peak_pc} > {bound}");
+    let precal = pc.finish().expect("precal");
+    let mut a = Aligner::new(dt, cfg, &precal).expect("aligner");
+    let (mut peak_a, mut peak_rows) = (0, 0);
+    let mut rows = Vec::new();
+    for (inc, &y) in imu.iter().zip(odo) {
+        a.push(inc, y).expect("push");
+        peak_a = peak_a.max(a.buffered_samples());
+        peak_rows = peak_rows.max(a.buffered_history_rows());
+        rows.extend(a.drain_history());
+    }
+    let mut r = a.finish().expect("finish");
+    // Rows that fall due in `finish` (a coarse prefix that ends with the
+    // data is replayed there) come in the result.
+    rows.append(&mut r.history);
+    r.history = rows;
+    (r, peak_pc, peak_a, peak_rows)
+}
+
+/// The streaming objects and the batch functions are one code path: the
+/// same numbers bit for bit, in both start modes, with the coarse alignment
+/// over the whole drive and over a prefix (where the EKF replays it mid-stream).
+#[test]
+fn streaming_equals_batch_bit_for_bit() {
+    let d = drive(&Scenario::paper_table1(), 1);
+    let windows = type1_windows(&d);
+    let given = StartMode::GivenAttitude {
+        c_b_n: odoins_attitude::NavAttitude::new(0.01, 0.02, 0.3).to_dcm(),
+        sigma_level_rad: 1.5f64.to_radians(),
+        sigma_heading_rad: 15f64.to_radians(),
+        heading_hold_s: 10.0,
+    };
+    let prefix = StartMode::SelfContained {
+        coarse_end_index: Some(30_000),
+        sigma_level_rad: 3.0 * RAD_PER_ARCMIN,
+        sigma_heading_rad: 10.0 * RAD_PER_ARCMIN,
+    };
+    for start in [self_contained(), prefix, given] {
+        let cfg = config(&d.scenario, start);
+        let batch = align(&d.imu, &d.odo_speed_mps, d.dt, &cfg, &windows).expect("align");
+        let (streamed, _, peak_a, peak_rows) =
+            stream(&d.imu, &d.odo_speed_mps, d.dt, &cfg, &windows);
+        assert!(streamed == batch, "{start:?}: streaming differs from batch");
+        assert_eq!(batch.history.len(), 601);
+        match start {
+            StartMode::SelfContained {
+                coarse_end_index: Some(e),
+                ..
+            } => {
+                // The prefix; with the look-ahead sample the coarse alignment
+                // is solved and the prefix replayed within that push.
+                assert_eq!(peak_a, e);
+                // The replayed prefix's rows all fall due at once.
+                assert_eq!(peak_rows, e / 100 + 1);
+            }
+            StartMode::SelfContained { .. } => assert_eq!(peak_a, d.imu.len()),
+            StartMode::GivenAttitude { .. } => {
+                assert_eq!(peak_a, 0);
+                assert!(peak_rows <= 2, "{peak_rows}");
+            }
+        }
+        // Histories off: nothing held, no rows, the same estimates.
+        let mut quiet = cfg;
+        quiet.history_every_samples = 0;
+        let r = align(&d.imu, &d.odo_speed_mps, d.dt, &quiet, &windows).expect("align");
+        assert!(r.history.is_empty());
+        assert!(r.estimate == batch.estimate && r.covariance == batch.covariance);
+    }
+    let pc = precalibrate(&d.imu, &d.odo_speed_mps, d.dt, &windows).expect("precal");
+    let mut s = PreCalibrator::new(d.dt, &windows).expect("pre-calibrator");
+    for (inc, y) in d.imu.iter().zip(&d.odo_speed_mps) {
+        s.push(inc, *y).expect("push");
+    }
+    assert!(s.finish().expect("precal") == pc);
+}
+
+/// The paper's loop driven ten times in a row (5190 s, 20 TYPE1 windows):
+/// what the streaming objects hold is bounded by their configuration — the
+/// same peak as on the 600 s drive — and the result still meets the targets.
+#[test]
+fn streaming_memory_is_bounded_on_a_ten_times_longer_drive() {
+    let base = Scenario::paper_table1();
+    let mut long = base.clone();
+    long.segments = vec![base.segments[0].clone()];
+    for _ in 0..10 {
+        long.segments.extend(base.segments[1..].iter().cloned());
+    }
+    let d = drive(&long, 1);
+    let windows = type1_windows(&d);
+    assert_eq!(windows.len(), 20, "{windows:?}");
+    let short = drive(&base, 1);
+    let e = 30_000;
+    let start = StartMode::SelfContained {
+        coarse_end_index: Some(e),
+        sigma_level_rad: 3.0 * RAD_PER_ARCMIN,
+        sigma_heading_rad: 10.0 * RAD_PER_ARCMIN,
+    };
+    let mut cfg = config(&d.scenario, start);
+    cfg.history_every_samples = 0;
+    let (r, peak_pc, peak_a, peak_rows) = stream(&d.imu, &d.odo_speed_mps, d.dt, &cfg, &windows);
+    let (_, peak_pc_short, peak_a_short, _) = stream(
+        &short.imu,
+        &short.odo_speed_mps,
+        short.dt,
+        &cfg,
+        &type1_windows(&short),
+    );
+    eprintln!(
+        "{} samples: pre-calibration held ≤ {peak_pc} samples (600 s drive: {peak_pc_short}), \
+         aligner ≤ {peak_a} ({peak_a_short}), history rows ≤ {peak_rows}",
+        d.imu.len()
+    );
+    // The configuration's bound: the longest piece plus 30 s of padding on
+    // each side (the actual peak: a 20 s ramp and its padding).
+    let config_bound = ((odoins_filter::precal::MAX_WINDOW_S
+        + 2.0 * odoins_filter::precal::MAX_PAD_S)
+        * d.sim.rate_hz) as usize
+        + 1;
+    assert!(
+        peak_pc <= config_bound && peak_pc_short <= config_bound,
+        "{peak_pc}"
+    );
+    assert!(peak_a == e && peak_a_short == e, "{peak_a}");
+    assert_eq!(peak_rows, 0);
+    assert!(r.history.is_empty());
+    let err = final_errors(&d, &r);
+    assert_paper_accuracy("10 loops, streamed", &err, &r.sigma());
+}
+
+/// A TYPE1 window longer than `MAX_WINDOW_S` is fitted in pieces, each with
+/// its own nuisance line, so the pre-calibration's buffer stays bounded; the
+/// cost is the excitation the extra lines absorb. Measured here in the worst
+/// case, forcing the split on the default drive's two 20 s ramps (pieces of
+/// 8 s, 3 per ramp, only the outer ones padded): σ_k grows from 0.0027 % to
+/// 0.018 % and the mounting error from ≤ 0.23′ to ≤ 0.65′ (3 seeds), still
+/// within the pre-calibration targets; the formal σ reports the loss.
+/// (The default 120 s pieces are never cut on the default drive.)
+#[test]
+fn splitting_windows_bounds_memory_at_a_measured_cost() {
+    let mut worst = (0.0f64, 0.0f64);
+    for seed in 1..=3 {
+        let d = drive(&Scenario::paper_table1(), seed);
+        let windows = type1_windows(&d);
+        let tp = &d.sim.truth_params;
+        let run = |max_s: f64| {
+            let mut pc =
+                PreCalibrator::with_max_window_s(d.dt, &windows, max_s).expect("pre-calibrator");
+            let mut peak = 0;
+            for (inc, y) in d.imu.iter().zip(&d.odo_speed_mps) {
+                pc.push(inc, *y).expect("push");
+                peak = peak.max(pc.buffered_samples());
+            }
+            let bound = pc.max_buffered_samples();
+            let r = pc.finish().expect("precal");
+            assert!(peak <= bound);
+            ((r.k - tp.odometer_k) / tp.odometer_k * 100.0, r, peak)
+        };
+        let (k_whole, whole, peak_whole) = run(f64::INFINITY);
+        let (k_split, split, peak_split) = run(8.0);
+        let a = |r: &odoins_filter::PreCalibration| {
+            (r.mounting.alpha_x_rad - tp.mounting.alpha_x_rad)
+                .abs()
+                .max((r.mounting.alpha_z_rad - tp.mounting.alpha_z_rad).abs())
+                / RAD_PER_ARCMIN
+        };
+        eprintln!(
+            "seed {seed}: k err whole {k_whole:+.5} % (σ {:.5} %), split {k_split:+.5} % (σ {:.5} %); \
+             mounting {:.3}' / {:.3}'; pieces {} / {}; peak buffer {peak_whole} / {peak_split}",
+            whole.formal_sigma_k * 100.0,
+            split.formal_sigma_k * 100.0,
+            a(&whole),
+            a(&split),
+            whole.windows_used,
+            split.windows_used
+        );
+        assert!(split.windows_used == 3 * whole.windows_used);
+        assert!(peak_split < peak_whole);
+        // The loss is reported, and the error is consistent with it.
+        assert!(split.formal_sigma_k > 3.0 * whole.formal_sigma_k);
+        assert!(k_split.abs() / 100.0 <= 3.0 * split.formal_sigma_k / tp.odometer_k);
+        worst = (worst.0.max(k_split.abs()), worst.1.max(a(&split)));
+    }
+    // The split fit still meets the pre-calibration targets.
+    assert!(worst.0 <= 0.02 && worst.1 <= 2.0, "{worst:?}");
 }

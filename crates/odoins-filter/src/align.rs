@@ -33,7 +33,7 @@ use odoins_strapdown::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::coarse::{CoarseAlignment, CoarseConfig, coarse_align};
+use crate::coarse::{CoarseAligner, CoarseAlignment, CoarseConfig};
 use crate::ekf::{
     Covariance, ErrorStateKf, LinearisationPoint, MeasurementMatrix, NX, ProcessNoise, StateVector,
     idx,
@@ -121,7 +121,9 @@ pub struct AlignConfig {
     pub start: StartMode,
     /// Covariance propagation and measurement update every this many samples.
     pub update_every_samples: usize,
-    /// History row every this many samples.
+    /// History row every this many samples (and one at t = 0); 0 = no
+    /// history at all (what a streaming caller that keeps no histories wants:
+    /// then [`AlignResult::history`] is empty and nothing is held per row).
     pub history_every_samples: usize,
     /// NIS gate (χ²(3) quantile); `f64::INFINITY` switches gating off.
     pub nis_gate: f64,
@@ -361,12 +363,6 @@ fn validate(cfg: &AlignConfig) -> Result<(), FilterError> {
             value: 0.0,
         });
     }
-    if cfg.history_every_samples == 0 {
-        return Err(FilterError::InvalidConfig {
-            field: "history_every_samples",
-            value: 0.0,
-        });
-    }
     Ok(())
 }
 
@@ -403,60 +399,117 @@ pub struct FineResult {
     pub stats: UpdateStats,
 }
 
-/// The EKF fine alignment alone, from a given start (usable on its own: e.g. with
-/// a known calibration, or to re-run with other settings).
-pub fn fine_align(
-    imu: &[ImuIncrement],
-    odo_speed_mps: &[f64],
+/// The streaming EKF fine alignment from a given start: push the samples one
+/// at a time ([`FineAligner::push`]), take the history rows as they fall due
+/// ([`FineAligner::drain_history`]) or leave them for the result, then
+/// [`FineAligner::finish`]. It holds no samples: its memory is constant apart
+/// from the history rows not yet taken.
+#[derive(Debug, Clone)]
+pub struct FineAligner {
     dt: SampleInterval,
-    cfg: &AlignConfig,
-    start: &FineStart,
-) -> Result<FineResult, FilterError> {
-    validate_inputs(imu, odo_speed_mps)?;
-    validate(cfg)?;
-    let h = dt.seconds();
-    let nz = &cfg.noise;
+    cfg: AlignConfig,
+    kf: ErrorStateKf,
+    p: Params,
+    nav: Strapdown,
+    acc: IntervalMeans,
+    prev: EpochTerms,
+    stats: UpdateStats,
+    nis_sum: f64,
+    consecutive_rejections: usize,
+    heading_hold_samples: usize,
+    samples: usize,
+    history: Vec<HistoryRow>,
+}
 
-    let mut kf = ErrorStateKf::new(
-        initial_covariance(cfg, start.sigma_level_rad, start.sigma_heading_rad),
-        process_noise(&cfg.noise),
-    );
+impl FineAligner {
+    /// The filter at `start` (t = 0, before increment 0). With histories on,
+    /// the t = 0 row is the first one due.
+    pub fn new(
+        dt: SampleInterval,
+        cfg: &AlignConfig,
+        start: &FineStart,
+    ) -> Result<Self, FilterError> {
+        validate(cfg)?;
+        let h = dt.seconds();
+        let kf = ErrorStateKf::new(
+            initial_covariance(cfg, start.sigma_level_rad, start.sigma_heading_rad),
+            process_noise(&cfg.noise),
+        );
+        let p = Params {
+            b_g: Vector3::zeros(),
+            b_a: Vector3::zeros(),
+            l_b: *start.odometer.lever_arm_b.as_vector(),
+            k: start.odometer.k,
+            alpha_x: start.odometer.mounting.alpha_x_rad,
+            alpha_z: start.odometer.mounting.alpha_z_rad,
+            alpha_y: start.odometer.mounting.alpha_y_rad,
+        };
+        let nav = Strapdown::new(start.nav, dt, MechanizationConfig::full());
+        let mut history = Vec::new();
+        if cfg.history_every_samples > 0 {
+            history.push(history_row(0.0, nav.state(), &p, &kf));
+        }
+        let prev = epoch_terms(nav.state());
+        Ok(Self {
+            dt,
+            cfg: *cfg,
+            kf,
+            p,
+            nav,
+            acc: IntervalMeans::zero(),
+            prev,
+            stats: UpdateStats::default(),
+            nis_sum: 0.0,
+            consecutive_rejections: 0,
+            heading_hold_samples: (start.heading_hold_s / h).round().max(0.0) as usize,
+            samples: 0,
+            history,
+        })
+    }
 
-    let mut p = Params {
-        b_g: Vector3::zeros(),
-        b_a: Vector3::zeros(),
-        l_b: *start.odometer.lever_arm_b.as_vector(),
-        k: start.odometer.k,
-        alpha_x: start.odometer.mounting.alpha_x_rad,
-        alpha_z: start.odometer.mounting.alpha_z_rad,
-        alpha_y: start.odometer.mounting.alpha_y_rad,
-    };
-    let mut nav = Strapdown::new(start.nav, dt, MechanizationConfig::full());
-    let n_hist = imu.len() / cfg.history_every_samples + 2;
-    let mut history = Vec::with_capacity(n_hist);
-    history.push(history_row(0.0, nav.state(), &p, &kf));
+    /// Samples pushed so far.
+    pub fn samples(&self) -> usize {
+        self.samples
+    }
 
-    let mut acc = IntervalMeans::zero();
-    let mut prev = epoch_terms(nav.state());
-    let mut stats = UpdateStats::default();
-    let mut nis_sum = 0.0;
-    let mut consecutive_rejections = 0usize;
-    let heading_hold_samples = (start.heading_hold_s / h).round().max(0.0) as usize;
-    for (i, (inc, &y)) in imu.iter().zip(odo_speed_mps).enumerate() {
+    /// The history rows due since the last call, oldest first (at most two
+    /// between two pushes). Rows never taken end up in [`FineResult::history`].
+    pub fn drain_history(&mut self) -> std::vec::Drain<'_, HistoryRow> {
+        self.history.drain(..)
+    }
+
+    /// History rows held (due but not taken).
+    pub fn buffered_history_rows(&self) -> usize {
+        self.history.len()
+    }
+
+    /// One IMU increment and the odometer's mean speed over the same interval:
+    /// mechanization, and every `update_every_samples` a covariance
+    /// prediction and a measurement update with feedback.
+    pub fn push(&mut self, inc: &ImuIncrement, odo_speed_mps: f64) -> Result<(), FilterError> {
+        let i = self.samples;
+        if !(inc.dtheta_b.is_finite() && inc.dv_b.is_finite() && odo_speed_mps.is_finite()) {
+            return Err(FilterError::NonFiniteInput { index: i });
+        }
+        self.samples += 1;
+        let h = self.dt.seconds();
+        let cfg = &self.cfg;
+        let (nav, p, kf, acc) = (&mut self.nav, &mut self.p, &mut self.kf, &mut self.acc);
         let corrected = ImuIncrement {
             dtheta_b: Vec3::from_vector(inc.dtheta_b.as_vector() - p.b_g * h),
             dv_b: Vec3::from_vector(inc.dv_b.as_vector() - p.b_a * h),
         };
         nav.step(&corrected);
         let cur = epoch_terms(nav.state());
+        let prev = &self.prev;
         acc.n += 1;
         acc.v_b += 0.5 * (prev.v_b + cur.v_b);
         acc.c_n_b += 0.5 * (prev.c_n_b + cur.c_n_b);
         acc.c_n_b_vx += 0.5 * (prev.c_n_b_vx + cur.c_n_b_vx);
         acc.omega_nb_b += nav.omega_nb_b().as_vector();
         acc.f_n += nav.state().c_b_n.as_matrix() * nav.f_b().as_vector();
-        acc.y += y;
-        prev = cur;
+        acc.y += odo_speed_mps;
+        self.prev = cur;
 
         if acc.n == cfg.update_every_samples {
             let inv_n = 1.0 / acc.n as f64;
@@ -478,26 +531,26 @@ pub fn fine_align(
             let jac = odo.jacobians(&s.c_b_n, &v_n_equiv, &omega_mean);
             let hm = measurement_matrix(&odo, &jac, &(acc.c_n_b * inv_n), &(acc.c_n_b_vx * inv_n));
             let z = y_hat.as_vector() - Vector3::new(0.0, acc.y * inv_n, 0.0);
-            let r = measurement_variances(nz, acc.n);
+            let r = measurement_variances(&cfg.noise, acc.n);
             // After a run of rejections the filter, not the wheel, is the likely
             // culprit: accept the next update rather than freeze for good.
-            let gate = if consecutive_rejections >= cfg.max_consecutive_rejections {
+            let gate = if self.consecutive_rejections >= cfg.max_consecutive_rejections {
                 f64::INFINITY
             } else {
                 cfg.nis_gate
             };
             let mut consider = [false; NX];
-            consider[idx::ATT.start + 2] = i < heading_hold_samples;
+            consider[idx::ATT.start + 2] = i < self.heading_hold_samples;
             let (dx, outcome) = kf.update_considering(&z, &hm, &r, gate, &consider);
             if outcome.accepted {
-                consecutive_rejections = 0;
-                stats.accepted += 1;
-                nis_sum += outcome.nis;
-                apply_feedback(&mut nav, &mut p, &dx);
-                prev = epoch_terms(nav.state());
+                self.consecutive_rejections = 0;
+                self.stats.accepted += 1;
+                self.nis_sum += outcome.nis;
+                apply_feedback(nav, p, &dx);
+                self.prev = epoch_terms(nav.state());
             } else {
-                stats.rejected += 1;
-                consecutive_rejections += 1;
+                self.stats.rejected += 1;
+                self.consecutive_rejections += 1;
             }
             if let Some((state, value)) = kf.first_non_positive() {
                 return Err(FilterError::NotPositiveDefinite {
@@ -506,35 +559,60 @@ pub fn fine_align(
                     value,
                 });
             }
-            acc = IntervalMeans::zero();
+            *acc = IntervalMeans::zero();
         }
-        if (i + 1) % cfg.history_every_samples == 0 {
-            history.push(history_row(
-                dt.time_of((i + 1) as u64),
-                nav.state(),
-                &p,
-                &kf,
+        let every = cfg.history_every_samples;
+        if every > 0 && (i + 1) % every == 0 {
+            self.history.push(history_row(
+                self.dt.time_of((i + 1) as u64),
+                self.nav.state(),
+                &self.p,
+                &self.kf,
             ));
         }
+        Ok(())
     }
-    stats.mean_nis = if stats.accepted > 0 {
-        nis_sum / stats.accepted as f64
-    } else {
-        0.0
-    };
-    let s = *nav.state();
-    Ok(FineResult {
-        estimate: Estimate {
-            nav: s,
-            attitude: NavAttitude::from_dcm(&s.c_b_n),
-            gyro_bias_b: Vec3::from_vector(p.b_g),
-            accel_bias_b: Vec3::from_vector(p.b_a),
-            odometer: p.odometer(),
-        },
-        covariance: kf.p,
-        history,
-        stats,
-    })
+
+    /// The final estimates, covariance, statistics and the history rows not taken.
+    pub fn finish(self) -> FineResult {
+        let mut stats = self.stats;
+        stats.mean_nis = if stats.accepted > 0 {
+            self.nis_sum / stats.accepted as f64
+        } else {
+            0.0
+        };
+        let s = *self.nav.state();
+        FineResult {
+            estimate: Estimate {
+                nav: s,
+                attitude: NavAttitude::from_dcm(&s.c_b_n),
+                gyro_bias_b: Vec3::from_vector(self.p.b_g),
+                accel_bias_b: Vec3::from_vector(self.p.b_a),
+                odometer: self.p.odometer(),
+            },
+            covariance: self.kf.p,
+            history: self.history,
+            stats,
+        }
+    }
+}
+
+/// The EKF fine alignment alone, from a given start (usable on its own: e.g. with
+/// a known calibration, or to re-run with other settings): [`FineAligner`]
+/// over the slices.
+pub fn fine_align(
+    imu: &[ImuIncrement],
+    odo_speed_mps: &[f64],
+    dt: SampleInterval,
+    cfg: &AlignConfig,
+    start: &FineStart,
+) -> Result<FineResult, FilterError> {
+    validate_inputs(imu, odo_speed_mps)?;
+    let mut f = FineAligner::new(dt, cfg, start)?;
+    for (inc, &y) in imu.iter().zip(odo_speed_mps) {
+        f.push(inc, y)?;
+    }
+    Ok(f.finish())
 }
 
 /// The initial error covariance: attitude from the start mode's σ (level on
@@ -641,9 +719,291 @@ fn apply_feedback(nav: &mut Strapdown, p: &mut Params, dx: &StateVector) {
     p.alpha_z -= dx[idx::AZ];
 }
 
+/// Where the streaming [`Aligner`] is.
+#[derive(Debug, Clone)]
+enum Phase {
+    /// Given attitude, before the first sample (its odometer speed gives the
+    /// initial velocity).
+    Start,
+    /// Self-contained: the coarse alignment runs over the prefix, which is
+    /// kept for the EKF to replay from t = 0.
+    Coarse {
+        coarse: Box<CoarseAligner>,
+        prefix: Vec<(ImuIncrement, f64)>,
+    },
+    /// The EKF runs per sample.
+    Fine(Box<FineAligner>),
+    /// An error was returned; the aligner is spent.
+    Failed,
+}
+
+/// The streaming alignment after the pre-calibration: (self-contained mode)
+/// coarse alignment over the prefix `[0, coarse_end_index)`, then the EKF
+/// from t = 0 over everything pushed.
+///
+/// Memory: in [`StartMode::GivenAttitude`] nothing grows with the drive. In
+/// [`StartMode::SelfContained`] the prefix samples are kept until the coarse
+/// alignment is solved (once sample `coarse_end_index` — the coarse
+/// alignment's one-sample look-ahead — has been pushed), replayed through the
+/// EKF and dropped: at most `coarse_end_index + 1` samples
+/// ([`Aligner::buffered_samples`]) plus the coarse alignment's block summaries
+/// (a tenth of that, [`CoarseAligner`]). With `coarse_end_index: None` the
+/// prefix is the whole drive, so everything is held until
+/// [`Aligner::finish`]: bounded memory needs an index (or a separate
+/// [`CoarseAligner`] pass over the data and [`Aligner::with_coarse`]).
+/// History rows are held until taken with [`Aligner::drain_history`]; with
+/// `history_every_samples = 0` there are none.
+///
+/// After an error the aligner is spent: every later call returns an error.
+#[derive(Debug, Clone)]
+pub struct Aligner {
+    dt: SampleInterval,
+    cfg: AlignConfig,
+    precal: PreCalibration,
+    mounting: MountingAngles,
+    coarse: Option<CoarseAlignment>,
+    phase: Phase,
+    samples: usize,
+}
+
+impl Aligner {
+    /// An alignment with the pre-calibration `precal` (from [`crate::PreCalibrator`]
+    /// over the same data) and the start mode of `cfg`.
+    pub fn new(
+        dt: SampleInterval,
+        cfg: &AlignConfig,
+        precal: &PreCalibration,
+    ) -> Result<Self, FilterError> {
+        validate(cfg)?;
+        let mounting = MountingAngles::new(
+            precal.mounting.alpha_x_rad,
+            cfg.odometer.alpha_y_rad,
+            precal.mounting.alpha_z_rad,
+        );
+        let phase = match cfg.start {
+            StartMode::SelfContained {
+                coarse_end_index, ..
+            } => {
+                let cc = CoarseConfig {
+                    location: cfg.location,
+                    end_index: coarse_end_index,
+                    epoch_every_samples: (1.0 / dt.seconds()).round().max(1.0) as usize,
+                    min_epoch_time_s: 10.0,
+                };
+                Phase::Coarse {
+                    coarse: Box::new(CoarseAligner::new(
+                        dt,
+                        precal.k,
+                        &mounting.forward_axis_b(),
+                        &cc,
+                    )?),
+                    prefix: Vec::new(),
+                }
+            }
+            StartMode::GivenAttitude { .. } => Phase::Start,
+        };
+        Ok(Self {
+            dt,
+            cfg: *cfg,
+            precal: *precal,
+            mounting,
+            coarse: None,
+            phase,
+            samples: 0,
+        })
+    }
+
+    /// A self-contained alignment whose coarse alignment was solved
+    /// elsewhere (e.g. a [`CoarseAligner`] pass over a file before this one):
+    /// the EKF starts at `coarse.c_b_n0` with the σ of `cfg`'s
+    /// [`StartMode::SelfContained`] and holds no samples.
+    pub fn with_coarse(
+        dt: SampleInterval,
+        cfg: &AlignConfig,
+        precal: &PreCalibration,
+        coarse: &CoarseAlignment,
+    ) -> Result<Self, FilterError> {
+        let mut a = Self::new(dt, cfg, precal)?;
+        if matches!(cfg.start, StartMode::SelfContained { .. }) {
+            a.coarse = Some(*coarse);
+            a.phase = Phase::Start;
+        }
+        Ok(a)
+    }
+
+    /// Samples pushed so far.
+    pub fn samples(&self) -> usize {
+        self.samples
+    }
+
+    /// Samples held for the EKF's replay of the coarse-alignment prefix (see
+    /// the type's doc for the bound); 0 once the EKF runs.
+    pub fn buffered_samples(&self) -> usize {
+        match &self.phase {
+            Phase::Coarse { prefix, .. } => prefix.len(),
+            _ => 0,
+        }
+    }
+
+    /// History rows due but not yet taken.
+    pub fn buffered_history_rows(&self) -> usize {
+        match &self.phase {
+            Phase::Fine(f) => f.buffered_history_rows(),
+            _ => 0,
+        }
+    }
+
+    /// The history rows due since the last call, oldest first. Usually at
+    /// most two per push; when the coarse alignment completes, the rows of
+    /// the replayed prefix all fall due at once. Rows never taken end up in
+    /// [`AlignResult::history`].
+    pub fn drain_history(&mut self) -> impl Iterator<Item = HistoryRow> + '_ {
+        match &mut self.phase {
+            Phase::Fine(f) => Some(f.drain_history()),
+            _ => None,
+        }
+        .into_iter()
+        .flatten()
+    }
+
+    fn start_fine(&mut self, first_odo_speed_mps: f64) -> Result<FineAligner, FilterError> {
+        let u_b = self.mounting.forward_axis_b();
+        let (c_b_n0, sigma_level_rad, sigma_heading_rad, heading_hold_s) = match self.cfg.start {
+            StartMode::SelfContained {
+                sigma_level_rad,
+                sigma_heading_rad,
+                ..
+            } => {
+                let c = self
+                    .coarse
+                    .expect("the coarse alignment is solved before the EKF starts");
+                (c.c_b_n0, sigma_level_rad, sigma_heading_rad, 0.0)
+            }
+            StartMode::GivenAttitude {
+                c_b_n,
+                sigma_level_rad,
+                sigma_heading_rad,
+                heading_hold_s,
+            } => (c_b_n, sigma_level_rad, sigma_heading_rad, heading_hold_s),
+        };
+        let v_b0 = u_b * (self.precal.k * first_odo_speed_mps);
+        let start = FineStart {
+            nav: NavState {
+                c_b_n: c_b_n0,
+                v_n: c_b_n0 * v_b0,
+                pos: self.cfg.location,
+            },
+            odometer: OdometerModel {
+                k: self.precal.k,
+                mounting: self.mounting,
+                lever_arm_b: Vec3::from_array(self.cfg.odometer.lever_arm_b_m),
+            },
+            sigma_level_rad,
+            sigma_heading_rad,
+            heading_hold_s,
+        };
+        FineAligner::new(self.dt, &self.cfg, &start)
+    }
+
+    /// Solves the coarse alignment and replays the prefix through a new EKF.
+    fn coarse_then_replay(
+        &mut self,
+        coarse: Box<CoarseAligner>,
+        prefix: Vec<(ImuIncrement, f64)>,
+    ) -> Result<(), FilterError> {
+        self.coarse = Some(coarse.finish()?);
+        let first = prefix.first().map_or(0.0, |s| s.1);
+        let mut fine = self.start_fine(first)?;
+        for (inc, y) in &prefix {
+            fine.push(inc, *y)?;
+        }
+        self.phase = Phase::Fine(Box::new(fine));
+        Ok(())
+    }
+
+    /// The next IMU increment and the odometer's mean speed over its interval.
+    pub fn push(&mut self, inc: &ImuIncrement, odo_speed_mps: f64) -> Result<(), FilterError> {
+        let r = self.push_inner(inc, odo_speed_mps);
+        if r.is_err() {
+            self.phase = Phase::Failed;
+        }
+        r
+    }
+
+    fn push_inner(&mut self, inc: &ImuIncrement, odo_speed_mps: f64) -> Result<(), FilterError> {
+        let index = self.samples;
+        if !(inc.dtheta_b.is_finite() && inc.dv_b.is_finite() && odo_speed_mps.is_finite()) {
+            return Err(FilterError::NonFiniteInput { index });
+        }
+        self.samples += 1;
+        match core::mem::replace(&mut self.phase, Phase::Failed) {
+            Phase::Start => {
+                let mut fine = self.start_fine(odo_speed_mps)?;
+                fine.push(inc, odo_speed_mps)?;
+                self.phase = Phase::Fine(Box::new(fine));
+            }
+            Phase::Coarse {
+                mut coarse,
+                mut prefix,
+            } => {
+                prefix.push((*inc, odo_speed_mps));
+                coarse.push(inc, odo_speed_mps)?;
+                if coarse.is_complete() {
+                    self.coarse_then_replay(coarse, prefix)?;
+                } else {
+                    self.phase = Phase::Coarse { coarse, prefix };
+                }
+            }
+            Phase::Fine(mut fine) => {
+                fine.push(inc, odo_speed_mps)?;
+                self.phase = Phase::Fine(fine);
+            }
+            Phase::Failed => return Err(spent()),
+        }
+        Ok(())
+    }
+
+    /// The result: estimates, covariance, statistics, and the history rows
+    /// not taken.
+    pub fn finish(mut self) -> Result<AlignResult, FilterError> {
+        if self.samples < self.cfg.update_every_samples {
+            return Err(FilterError::TooFewSamples {
+                needed: self.cfg.update_every_samples,
+                got: self.samples,
+            });
+        }
+        match core::mem::replace(&mut self.phase, Phase::Failed) {
+            Phase::Coarse { coarse, prefix } => self.coarse_then_replay(coarse, prefix)?,
+            Phase::Failed => return Err(spent()),
+            other => self.phase = other,
+        }
+        // Samples were pushed (at least `update_every_samples` ≥ 1), so the EKF runs.
+        let Phase::Fine(fine) = self.phase else {
+            return Err(FilterError::TooFewSamples {
+                needed: 1,
+                got: self.samples,
+            });
+        };
+        let fine = fine.finish();
+        Ok(AlignResult {
+            precal: self.precal,
+            coarse: self.coarse,
+            estimate: fine.estimate,
+            covariance: fine.covariance,
+            history: fine.history,
+            stats: fine.stats,
+        })
+    }
+}
+
+fn spent() -> FilterError {
+    FilterError::Spent
+}
+
 /// The whole alignment: pre-calibration over the TYPE1 `windows`
 /// (`[start, end)` increment indices, e.g. from `odoins-observe`), coarse
-/// alignment (self-contained mode), then the EKF over all data.
+/// alignment (self-contained mode), then the EKF over all data — a
+/// [`crate::PreCalibrator`] pass and an [`Aligner`] pass over the slices.
 pub fn align(
     imu: &[ImuIncrement],
     odo_speed_mps: &[f64],
@@ -660,63 +1020,9 @@ pub fn align(
         });
     }
     let precal = precalibrate(imu, odo_speed_mps, dt, windows)?;
-    let mounting = MountingAngles::new(
-        precal.mounting.alpha_x_rad,
-        cfg.odometer.alpha_y_rad,
-        precal.mounting.alpha_z_rad,
-    );
-    let u_b = mounting.forward_axis_b();
-    let (c_b_n0, coarse, sigma_level_rad, sigma_heading_rad, heading_hold_s) = match cfg.start {
-        StartMode::SelfContained {
-            coarse_end_index,
-            sigma_level_rad,
-            sigma_heading_rad,
-        } => {
-            let cc = CoarseConfig {
-                location: cfg.location,
-                end_index: coarse_end_index,
-                epoch_every_samples: (1.0 / dt.seconds()).round().max(1.0) as usize,
-                min_epoch_time_s: 10.0,
-            };
-            let c = coarse_align(imu, odo_speed_mps, dt, precal.k, &u_b, &cc)?;
-            (c.c_b_n0, Some(c), sigma_level_rad, sigma_heading_rad, 0.0)
-        }
-        StartMode::GivenAttitude {
-            c_b_n,
-            sigma_level_rad,
-            sigma_heading_rad,
-            heading_hold_s,
-        } => (
-            c_b_n,
-            None,
-            sigma_level_rad,
-            sigma_heading_rad,
-            heading_hold_s,
-        ),
-    };
-    let v_b0 = u_b * (precal.k * odo_speed_mps[0]);
-    let start = FineStart {
-        nav: NavState {
-            c_b_n: c_b_n0,
-            v_n: c_b_n0 * v_b0,
-            pos: cfg.location,
-        },
-        odometer: OdometerModel {
-            k: precal.k,
-            mounting,
-            lever_arm_b: Vec3::from_array(cfg.odometer.lever_arm_b_m),
-        },
-        sigma_level_rad,
-        sigma_heading_rad,
-        heading_hold_s,
-    };
-    let fine = fine_align(imu, odo_speed_mps, dt, cfg, &start)?;
-    Ok(AlignResult {
-        precal,
-        coarse,
-        estimate: fine.estimate,
-        covariance: fine.covariance,
-        history: fine.history,
-        stats: fine.stats,
-    })
+    let mut a = Aligner::new(dt, cfg, &precal)?;
+    for (inc, &y) in imu.iter().zip(odo_speed_mps) {
+        a.push(inc, y)?;
+    }
+    a.finish()
 }

@@ -79,81 +79,256 @@ pub struct CoarseConfig {
     pub min_epoch_time_s: f64,
 }
 
-fn epoch_ok(imu: &[ImuIncrement], i: usize, h: f64, cfg: &CoarseConfig) -> bool {
+fn epoch_ok(i: usize, rate: f64, next_rate: Option<f64>, h: f64, cfg: &CoarseConfig) -> bool {
     let t = (i + 1) as f64 * h;
-    let rate = imu[i].dtheta_b.norm() / h;
-    let next_rate = imu.get(i + 1).map_or(0.0, |m| m.dtheta_b.norm() / h);
     (i + 1) % cfg.epoch_every_samples == 0
         && t >= cfg.min_epoch_time_s
         && rate < MAX_EPOCH_RATE_RADPS
-        && next_rate < MAX_EPOCH_RATE_RADPS
+        && next_rate.unwrap_or(0.0) < MAX_EPOCH_RATE_RADPS
 }
 
-fn count_epochs(imu: &[ImuIncrement], h: f64, end: usize, cfg: &CoarseConfig) -> usize {
-    (0..end).filter(|&i| epoch_ok(imu, i, h, cfg)).count()
+/// One block of samples (≤ [`COARSE_BLOCK_SAMPLES`], closed early at an
+/// epoch or at the end of the data): what the navigation-frame part of a
+/// pass needs. Everything here is independent of the pass's prior attitude,
+/// so the body-frame integration runs once, not once per pass.
+#[derive(Debug, Clone, Copy)]
+struct Block {
+    /// Σ over the block of the interval-mean b(0)-frame odometer velocity.
+    v_b0_sum: Vector3<f64>,
+    /// Samples in the block.
+    n: usize,
+    /// Whether the block ends at an epoch (then it owns the next [`Epoch`]).
+    epoch: bool,
 }
 
-/// One pass over the data and one Wahba solution. Without a prior attitude
-/// the n frame is taken as fixed on the Earth (`ω_in = ω_ie`, no Coriolis
-/// term); with one (`c_n0_b0` = the previous pass's `C_{n(0)}^{b(0)}`) the
-/// trajectory is dead-reckoned from the odometer, `v^n = C_b^n v^b`, so that
-/// `C_{n(t)}^{n(0)}` includes the transport rate and gravity and Earth rate follow
-/// the position. That matters for heading: over the 600 s drive the plumb line
-/// turns by ~1.5e-4 rad with the position while Earth rotation turns it by
-/// only ~0.03 rad, so ignoring it costs ~5e-3 rad (~17′) of heading.
-#[allow(clippy::too_many_arguments)]
-fn solve_pass(
-    imu: &[ImuIncrement],
-    odo_speed_mps: &[f64],
+/// The prior-independent half of one vector pair.
+#[derive(Debug, Clone, Copy)]
+struct Epoch {
+    /// `V(t)` in b(0): `∫ C_b^{b0} f dτ − (C_{b(t)}^{b0} v^b(t) − v^b(0))`.
+    to: Vector3<f64>,
+    /// `1/t²` (|V| grows ∝ t: equalise the epochs).
+    weight: f64,
+    /// `A(t) = ∫ C_b^{b0} dτ`: how a constant accelerometer bias enters V.
+    a: Matrix3<f64>,
+}
+
+/// The streaming coarse alignment: push the IMU increments and odometer
+/// speeds from the start of the data, then [`CoarseAligner::finish`].
+///
+/// The body-frame integration (`C_b^{b(0)}`, `∫ C_b^{b0} f`, the odometer
+/// velocity in b(0)) runs once per sample as the data arrive; what the three
+/// passes of the n-frame integration need is kept per block of
+/// [`COARSE_BLOCK_SAMPLES`] samples (one [`Block`] per block, one `Epoch`
+/// per vector pair), so [`CoarseAligner::finish`] solves the three passes
+/// from those summaries without the samples. Memory: about
+/// `end / COARSE_BLOCK_SAMPLES` blocks of 5 words plus `end / epoch_every_samples`
+/// epochs of 13 words — bounded by `end_index`; [`CoarseAligner::buffered_blocks`]
+/// reports it. Samples after `end_index` are ignored, except the one at
+/// `end_index` itself: an epoch's validity and its odometer speed look one
+/// sample ahead.
+#[derive(Debug, Clone)]
+pub struct CoarseAligner {
     h: f64,
-    end: usize,
     k: f64,
-    u: &Vector3<f64>,
-    cfg: &CoarseConfig,
-    c_n0_b0: Option<&Matrix3<f64>>,
-) -> Result<Matrix3<f64>, FilterError> {
-    let mut pairs: Vec<VectorPair<N0, B0>> = Vec::with_capacity(end / cfg.epoch_every_samples + 1);
-    // A(t) = ∫ C_b^{b0} dτ: how a constant accelerometer bias enters V.
-    let mut a_int: Vec<Matrix3<f64>> = Vec::with_capacity(end / cfg.epoch_every_samples + 1);
-    let mut a_acc = Matrix3::<f64>::zeros();
-    let mut c_b_b0 = Matrix3::<f64>::identity();
-    let mut c_n_n0 = Matrix3::<f64>::identity();
-    let mut pos = cfg.location;
-    let mut int_f = Vector3::zeros();
-    // ∫ C_n^{n0} (ω_ie^n × v^n − g^n) dτ, the right-hand side in n(0).
-    let mut int_rhs = Vector3::zeros();
-    let v_b_0 = u * (k * odo_speed_mps[0]);
-    let mut prev_dtheta = Vector3::zeros();
-    let c_b0_n0 = c_n0_b0.map(|c| c.transpose());
-    // The navigation frame turns at ~1e-5 rad/s and gravity and Earth rate
-    // change with the position over kilometres: they are updated per block
-    // of samples (0.1 s at 100 Hz), with the block-mean velocity, while the
-    // body attitude and the specific-force integral run at the full rate.
-    let mut block_v_b0 = Vector3::zeros();
-    let mut block_n = 0usize;
-    for i in 0..end {
-        let dth = *imu[i].dtheta_b.as_vector();
-        let dv = *imu[i].dv_b.as_vector();
+    u: Vector3<f64>,
+    cfg: CoarseConfig,
+    /// Samples pushed (including ignored ones).
+    pushed: usize,
+    /// The last sample, waiting for its successor (the epoch test looks ahead).
+    pending: Option<(ImuIncrement, f64)>,
+    blocks: Vec<Block>,
+    epochs: Vec<Epoch>,
+    a_acc: Matrix3<f64>,
+    c_b_b0: Matrix3<f64>,
+    int_f: Vector3<f64>,
+    v_b_0: Vector3<f64>,
+    prev_dtheta: Vector3<f64>,
+    block_v_b0: Vector3<f64>,
+    block_n: usize,
+    /// Samples processed (the index of the next one to process).
+    processed: usize,
+}
+
+impl CoarseAligner {
+    /// A coarse alignment with `k` and `u_b = C_m^b e₂` from the
+    /// pre-calibration ([`crate::precal`]): they turn the odometer speed into
+    /// the body velocity that cancels the vehicle's acceleration.
+    pub fn new(
+        dt: SampleInterval,
+        k: f64,
+        u_b: &Vec3<B>,
+        cfg: &CoarseConfig,
+    ) -> Result<Self, FilterError> {
+        if cfg.epoch_every_samples == 0 {
+            return Err(FilterError::InvalidConfig {
+                field: "epoch_every_samples",
+                value: 0.0,
+            });
+        }
+        Ok(Self {
+            h: dt.seconds(),
+            k,
+            u: *u_b.as_vector(),
+            cfg: *cfg,
+            pushed: 0,
+            pending: None,
+            blocks: Vec::new(),
+            epochs: Vec::new(),
+            a_acc: Matrix3::zeros(),
+            c_b_b0: Matrix3::identity(),
+            int_f: Vector3::zeros(),
+            v_b_0: Vector3::zeros(),
+            prev_dtheta: Vector3::zeros(),
+            block_v_b0: Vector3::zeros(),
+            block_n: 0,
+            processed: 0,
+        })
+    }
+
+    /// Whether every sample the alignment uses (up to `end_index`, plus the
+    /// one look-ahead sample) has been pushed; later pushes are ignored.
+    pub fn is_complete(&self) -> bool {
+        self.cfg.end_index.is_some_and(|e| self.pushed > e)
+    }
+
+    /// Blocks and epochs held (see the type's doc for the bound).
+    pub fn buffered_blocks(&self) -> usize {
+        self.blocks.len() + self.epochs.len()
+    }
+
+    /// The next sample (increment `i` covers `(t_{i−1}, t_i]`; the speed is
+    /// its interval mean).
+    pub fn push(&mut self, inc: &ImuIncrement, odo_speed_mps: f64) -> Result<(), FilterError> {
+        let index = self.pushed;
+        if self.is_complete() {
+            self.pushed += 1;
+            return Ok(());
+        }
+        if !(inc.dtheta_b.is_finite() && inc.dv_b.is_finite() && odo_speed_mps.is_finite()) {
+            return Err(FilterError::NonFiniteInput { index });
+        }
+        self.pushed += 1;
+        if index == 0 {
+            self.v_b_0 = self.u * (self.k * odo_speed_mps);
+        }
+        if let Some((prev, y_prev)) = self.pending.take() {
+            let is_last = self.cfg.end_index == Some(index);
+            self.process(&prev, y_prev, Some((inc, odo_speed_mps)), is_last);
+        }
+        if !self.is_complete() {
+            self.pending = Some((*inc, odo_speed_mps));
+        }
+        Ok(())
+    }
+
+    /// One sample of the body-frame integration; `next` is the following
+    /// sample if there is one, `is_last` whether this sample ends the data used.
+    fn process(
+        &mut self,
+        inc: &ImuIncrement,
+        y: f64,
+        next: Option<(&ImuIncrement, f64)>,
+        is_last: bool,
+    ) {
+        let (h, k, u) = (self.h, self.k, self.u);
+        let i = self.processed;
+        self.processed += 1;
+        let dth = *inc.dtheta_b.as_vector();
+        let dv = *inc.dv_b.as_vector();
         // Rotation (½ Δθ×Δv) compensation of the velocity increment.
-        int_f += c_b_b0 * (dv + 0.5 * dth.cross(&dv));
-        a_acc += c_b_b0 * h;
+        self.int_f += self.c_b_b0 * (dv + 0.5 * dth.cross(&dv));
+        self.a_acc += self.c_b_b0 * h;
         // Trapezoid over the interval of the b(0)-frame odometer velocity.
-        let v_b0_start = c_b_b0 * (u * (k * odo_speed_mps[i]));
-        let coning = prev_dtheta.cross(&dth) / 12.0;
-        c_b_b0 *= rotation_vector_to_matrix(&(dth + coning));
-        prev_dtheta = dth;
-        let v_b0_end = c_b_b0 * (u * (k * odo_speed_mps[i]));
-        block_v_b0 += 0.5 * (v_b0_start + v_b0_end);
-        block_n += 1;
-        let epoch = epoch_ok(imu, i, h, cfg);
-        if block_n == COARSE_BLOCK_SAMPLES || epoch || i + 1 == end {
-            let tb = block_n as f64 * h;
+        let v_b0_start = self.c_b_b0 * (u * (k * y));
+        let coning = self.prev_dtheta.cross(&dth) / 12.0;
+        self.c_b_b0 *= rotation_vector_to_matrix(&(dth + coning));
+        self.prev_dtheta = dth;
+        let v_b0_end = self.c_b_b0 * (u * (k * y));
+        self.block_v_b0 += 0.5 * (v_b0_start + v_b0_end);
+        self.block_n += 1;
+        let rate = inc.dtheta_b.norm() / h;
+        let next_rate = next.map(|(m, _)| m.dtheta_b.norm() / h);
+        let epoch = epoch_ok(i, rate, next_rate, h, &self.cfg);
+        if self.block_n == COARSE_BLOCK_SAMPLES || epoch || is_last {
+            self.blocks.push(Block {
+                v_b0_sum: self.block_v_b0,
+                n: self.block_n,
+                epoch,
+            });
+            self.block_v_b0 = Vector3::zeros();
+            self.block_n = 0;
+        }
+        if epoch {
+            let t = (i + 1) as f64 * h;
+            // Odometer speed at the epoch: mean of the two adjacent intervals.
+            let y_next = next.map_or(y, |(_, y)| y);
+            let y_now = 0.5 * (y + y_next);
+            let v_t_b0 = self.c_b_b0 * (u * (k * y_now));
+            self.epochs.push(Epoch {
+                to: self.int_f - (v_t_b0 - self.v_b_0),
+                weight: 1.0 / (t * t),
+                a: self.a_acc,
+            });
+        }
+    }
+
+    /// Solves the three passes (see [`coarse_align`]).
+    pub fn finish(mut self) -> Result<CoarseAlignment, FilterError> {
+        if let Some((last, y)) = self.pending.take() {
+            self.process(&last, y, None, true);
+        }
+        let end = self.processed;
+        if end < 2 {
+            return Err(FilterError::TooFewSamples {
+                needed: 2,
+                got: end,
+            });
+        }
+        let c1 = self.solve_pass(None)?;
+        let c2 = self.solve_pass(Some(&c1))?;
+        let c3 = self.solve_pass(Some(&c2))?;
+        // C_{n(0)}^{b(0)} = C_n^b(0): transpose for C_b^n(0).
+        let c_b_n0: Dcm<B, N> = Dcm::from_matrix_orthonormalized(c3.transpose());
+        Ok(CoarseAlignment {
+            c_b_n0,
+            attitude0: NavAttitude::from_dcm(&c_b_n0),
+            epochs_used: self.epochs.len(),
+            duration_s: end as f64 * self.h,
+        })
+    }
+
+    /// One pass of the navigation-frame integration and one Wahba solution.
+    /// Without a prior attitude the n frame is taken as fixed on the Earth
+    /// (`ω_in = ω_ie`, no Coriolis term); with one (`c_n0_b0` = the previous
+    /// pass's `C_{n(0)}^{b(0)}`) the trajectory is dead-reckoned from the
+    /// odometer, `v^n = C_b^n v^b`, so that `C_{n(t)}^{n(0)}` includes the
+    /// transport rate and gravity and Earth rate follow the position. That
+    /// matters for heading: over the 600 s drive the plumb line turns by
+    /// ~1.5e-4 rad with the position while Earth rotation turns it by only
+    /// ~0.03 rad, so ignoring it costs ~5e-3 rad (~17′) of heading.
+    ///
+    /// The navigation frame turns at ~1e-5 rad/s and gravity and Earth rate
+    /// change with the position over kilometres: they are updated per block
+    /// of samples (0.1 s at 100 Hz), with the block-mean velocity, while the
+    /// body attitude and the specific-force integral run at the full rate.
+    fn solve_pass(&self, c_n0_b0: Option<&Matrix3<f64>>) -> Result<Matrix3<f64>, FilterError> {
+        let h = self.h;
+        let cfg = &self.cfg;
+        let mut pairs: Vec<VectorPair<N0, B0>> = Vec::with_capacity(self.epochs.len());
+        let mut c_n_n0 = Matrix3::<f64>::identity();
+        let mut pos = cfg.location;
+        // ∫ C_n^{n0} (ω_ie^n × v^n − g^n) dτ, the right-hand side in n(0).
+        let mut int_rhs = Vector3::zeros();
+        let c_b0_n0 = c_n0_b0.map(|c| c.transpose());
+        let mut epochs = self.epochs.iter();
+        for blk in &self.blocks {
+            let tb = blk.n as f64 * h;
             let omega_ie_n = *earth_rate_n(pos.lat_rad).as_vector();
             let g_n = *gravity_n(&pos).as_vector();
             let (v_n, omega_in_n) = match c_b0_n0 {
                 Some(c_b0_n0) => {
                     let v_n = Vec3::<N>::from_vector(
-                        c_n_n0.transpose() * c_b0_n0 * (block_v_b0 / block_n as f64),
+                        c_n_n0.transpose() * c_b0_n0 * (blk.v_b0_sum / blk.n as f64),
                     );
                     let omega_en_n = *transport_rate_n(&pos, &v_n).as_vector();
                     (Some(v_n), omega_ie_n + omega_en_n)
@@ -170,58 +345,48 @@ fn solve_pass(
                 pos.lon_rad += rates[1] * tb;
                 pos.height_m += rates[2] * tb;
             }
-            block_v_b0 = Vector3::zeros();
-            block_n = 0;
+            if blk.epoch {
+                let e = epochs
+                    .next()
+                    .expect("one epoch record per epoch block, pushed together");
+                pairs.push(VectorPair {
+                    from: Vec3::<N0>::from_vector(int_rhs),
+                    to: Vec3::<B0>::from_vector(e.to),
+                    weight: e.weight,
+                });
+            }
         }
-        if epoch {
-            let t = (i + 1) as f64 * h;
-            // Odometer speed at the epoch: mean of the two adjacent intervals.
-            let y_next = odo_speed_mps
-                .get(i + 1)
-                .copied()
-                .unwrap_or(odo_speed_mps[i]);
-            let y_now = 0.5 * (odo_speed_mps[i] + y_next);
-            let v_t_b0 = c_b_b0 * (u * (k * y_now));
-            pairs.push(VectorPair {
-                from: Vec3::<N0>::from_vector(int_rhs),
-                to: Vec3::<B0>::from_vector(int_f - (v_t_b0 - v_b_0)),
-                // |V| grows ∝ t: equalise the epochs.
-                weight: 1.0 / (t * t),
-            });
-            a_int.push(a_acc);
+        // V = C G + A b_a: alternate Wahba for C with linear least squares for b_a.
+        // A horizontal bias grows linearly in V where the Earth-rotation part of G
+        // grows quadratically, so left in it would bias heading by
+        // ≈ 2 b_a / (g ω_ie cos L T) (~20′ for 100 µg over 600 s); fitted, it only
+        // trades against tilt (b_a/g), the classical level-bias ambiguity.
+        let n_pairs = pairs.len();
+        let err = |source| FilterError::CoarseAlignment {
+            epochs: n_pairs,
+            source,
+        };
+        let mut c = wahba(&pairs).map_err(err)?.into_matrix();
+        let mut normal = Matrix3::<f64>::zeros();
+        for (p, e) in pairs.iter().zip(&self.epochs) {
+            normal += p.weight * e.a.transpose() * e.a;
         }
+        let Some(normal_inv) = normal.try_inverse() else {
+            return Ok(c);
+        };
+        for _ in 0..COARSE_BIAS_ITERATIONS {
+            let mut rhs = Vector3::zeros();
+            for (p, e) in pairs.iter().zip(&self.epochs) {
+                rhs += p.weight * e.a.transpose() * (e.to - c * p.from.as_vector());
+            }
+            let b_a = normal_inv * rhs;
+            for (p, e) in pairs.iter_mut().zip(&self.epochs) {
+                p.to = Vec3::from_vector(e.to - e.a * b_a);
+            }
+            c = wahba(&pairs).map_err(err)?.into_matrix();
+        }
+        Ok(c)
     }
-    // V = C G + A b_a: alternate Wahba for C with linear least squares for b_a.
-    // A horizontal bias grows linearly in V where the Earth-rotation part of G
-    // grows quadratically, so left in it would bias heading by
-    // ≈ 2 b_a / (g ω_ie cos L T) (~20′ for 100 µg over 600 s); fitted, it only
-    // trades against tilt (b_a/g), the classical level-bias ambiguity.
-    let n_pairs = pairs.len();
-    let err = |source| FilterError::CoarseAlignment {
-        epochs: n_pairs,
-        source,
-    };
-    let raw: Vec<Vector3<f64>> = pairs.iter().map(|p| *p.to.as_vector()).collect();
-    let mut c = wahba(&pairs).map_err(err)?.into_matrix();
-    let mut normal = Matrix3::<f64>::zeros();
-    for (p, a) in pairs.iter().zip(&a_int) {
-        normal += p.weight * a.transpose() * a;
-    }
-    let Some(normal_inv) = normal.try_inverse() else {
-        return Ok(c);
-    };
-    for _ in 0..COARSE_BIAS_ITERATIONS {
-        let mut rhs = Vector3::zeros();
-        for ((p, a), v) in pairs.iter().zip(&a_int).zip(&raw) {
-            rhs += p.weight * a.transpose() * (v - c * p.from.as_vector());
-        }
-        let b_a = normal_inv * rhs;
-        for ((p, a), v) in pairs.iter_mut().zip(&a_int).zip(&raw) {
-            p.to = Vec3::from_vector(v - a * b_a);
-        }
-        c = wahba(&pairs).map_err(err)?.into_matrix();
-    }
-    Ok(c)
 }
 
 /// Samples per navigation-frame block (see `solve_pass`).
@@ -244,33 +409,12 @@ pub fn coarse_align(
     cfg: &CoarseConfig,
 ) -> Result<CoarseAlignment, FilterError> {
     validate_inputs(imu, odo_speed_mps)?;
-    let end = cfg.end_index.unwrap_or(imu.len()).min(imu.len());
-    if end < 2 {
-        return Err(FilterError::TooFewSamples {
-            needed: 2,
-            got: end,
-        });
+    let mut c = CoarseAligner::new(dt, k, u_b, cfg)?;
+    for (inc, &y) in imu.iter().zip(odo_speed_mps) {
+        if c.is_complete() {
+            break;
+        }
+        c.push(inc, y)?;
     }
-    if cfg.epoch_every_samples == 0 {
-        return Err(FilterError::InvalidConfig {
-            field: "epoch_every_samples",
-            value: 0.0,
-        });
-    }
-    let h = dt.seconds();
-    let u = *u_b.as_vector();
-    let c1 = solve_pass(imu, odo_speed_mps, h, end, k, &u, cfg, None)?;
-    let c2 = solve_pass(imu, odo_speed_mps, h, end, k, &u, cfg, Some(&c1))?;
-    let (c3, epochs_used) = {
-        let c = solve_pass(imu, odo_speed_mps, h, end, k, &u, cfg, Some(&c2))?;
-        (c, count_epochs(imu, h, end, cfg))
-    };
-    // C_{n(0)}^{b(0)} = C_n^b(0): transpose for C_b^n(0).
-    let c_b_n0: Dcm<B, N> = Dcm::from_matrix_orthonormalized(c3.transpose());
-    Ok(CoarseAlignment {
-        c_b_n0,
-        attitude0: NavAttitude::from_dcm(&c_b_n0),
-        epochs_used,
-        duration_s: end as f64 * h,
-    })
+    c.finish()
 }

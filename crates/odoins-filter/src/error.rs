@@ -90,4 +90,7 @@ pub enum FilterError {
         /// Offending diagonal value.
         value: f64,
     },
+    /// A streaming object was used after it had returned an error.
+    #[error("used after an earlier error; start a new one")]
+    Spent,
 }

@@ -22,6 +22,26 @@
 //! The TYPE1 windows are plain `[start, end)` sample ranges, so the API does not
 //! depend on `odoins-observe`'s types.
 //!
+//! ## Streaming
+//! The batch functions are loops over streaming objects that take one sample
+//! at a time (`push`, then `finish`), so a long log can be aligned in passes
+//! over a file without holding it:
+//! - [`PreCalibrator`] (pass 1, once the windows are known): holds the last
+//!   [`precal::MAX_PAD_S`] of samples and the open window, at most
+//!   [`PreCalibrator::max_buffered_samples`]; windows longer than
+//!   [`precal::MAX_WINDOW_S`] are fitted in pieces. Each fitted window is folded
+//!   into a fixed set of sums.
+//! - [`Aligner`] (pass 2): the EKF per sample; in self-contained mode it first
+//!   holds the coarse-alignment prefix (`coarse_end_index + 1` samples; the
+//!   whole drive if `None`) and replays it. History rows are taken with
+//!   [`Aligner::drain_history`] as they fall due, or left for the result;
+//!   `history_every_samples = 0` turns them off. [`Aligner::with_coarse`]
+//!   starts from a coarse alignment solved in an earlier pass
+//!   ([`CoarseAligner`], which keeps 10 Hz block summaries instead of samples).
+//! - [`FineAligner`]: the EKF alone, from a [`FineStart`].
+//!
+//! Streaming and batch give the same numbers bit for bit (one code path).
+//!
 //! ## Measured on the default drive (`Scenario::paper_table1()`, `tests/it/filter.rs`)
 //! | | paper | here (seed 1) | 20-run RMS | filter 1σ |
 //! | --- | --- | --- | --- | --- |
@@ -63,6 +83,72 @@
 //! assert!(matches!(err, FilterError::DegenerateCalibration { .. }));
 //! ```
 
+//! Streaming, with a known attitude and calibration: a vehicle standing still,
+//! levelled and facing north, for 20 s.
+//! ```
+//! use odoins_attitude::{MountingAngles, NavAttitude, Vec3};
+//! use odoins_filter::{
+//!     AlignConfig, Aligner, OdometerPrior, PreCalibration, SensorNoise, StartMode,
+//! };
+//! use odoins_strapdown::{Geodetic, ImuIncrement, SampleInterval};
+//!
+//! let dt = SampleInterval::from_hz(100.0).unwrap();
+//! let noise = SensorNoise {
+//!     gyro_arw_rad_per_sqrt_s: 3e-7,
+//!     accel_vrw_mps_per_sqrt_s: 1e-4,
+//!     odo_speed_sigma_mps: 0.01,
+//!     nhc_sigma_mps: 1e-3,
+//!     gyro_bias_sigma_radps: 1e-7,
+//!     accel_bias_sigma_mps2: 1e-3,
+//!     gyro_bias_rw_radps_per_sqrt_s: 0.0,
+//!     accel_bias_rw_mps2_per_sqrt_s: 0.0,
+//! };
+//! let prior = OdometerPrior {
+//!     lever_arm_b_m: [0.0; 3],
+//!     lever_arm_sigma_m: 1.0,
+//!     k_sigma: 1e-3,
+//!     alpha_sigma_rad: 1e-3,
+//!     alpha_y_rad: 0.0,
+//!     velocity_sigma_mps: 0.1,
+//! };
+//! let start = StartMode::GivenAttitude {
+//!     c_b_n: NavAttitude::new(0.0, 0.0, 0.0).to_dcm(),
+//!     sigma_level_rad: 1e-3,
+//!     sigma_heading_rad: 1e-2,
+//!     heading_hold_s: 0.0,
+//! };
+//! let location = Geodetic::from_degrees(45.75, 126.63, 150.0);
+//! let cfg = AlignConfig::new(location, noise, prior, start);
+//! // A calibration from an earlier drive (normally a `PreCalibrator` pass).
+//! let precal = PreCalibration {
+//!     k: 1.0,
+//!     mounting: MountingAngles::new(0.0, 0.0, 0.0),
+//!     w_b: Vec3::new(0.0, 1.0, 0.0),
+//!     formal_sigma_k: 1e-4,
+//!     formal_sigma_alpha_x_rad: 1e-4,
+//!     formal_sigma_alpha_z_rad: 1e-4,
+//!     windows_used: 1,
+//!     samples_used: 1000,
+//!     rms_residual_mps: 1e-3,
+//! };
+//! // Body axes = ENU (level, facing north): the gyros read the Earth rate.
+//! let omega_ie = odoins_strapdown::earth::earth_rate_n(location.lat_rad);
+//! let g = odoins_strapdown::earth::gravity_n(&location).as_vector().norm();
+//! let w_b = Vec3::from_vector(*omega_ie.as_vector());
+//! let still = ImuIncrement::from_rates(w_b, Vec3::new(0.0, 0.0, g), dt);
+//! let mut aligner = Aligner::new(dt, &cfg, &precal).unwrap();
+//! let mut rows = 0;
+//! for _ in 0..2000 {
+//!     aligner.push(&still, 0.0).unwrap();
+//!     rows += aligner.drain_history().count(); // or write them out
+//! }
+//! assert_eq!(aligner.buffered_samples(), 0);
+//! let result = aligner.finish().unwrap();
+//! assert_eq!(rows, 21); // t = 0, 1, …, 20 s
+//! assert!(result.history.is_empty()); // all taken
+//! assert!(result.estimate.nav.v_n.norm() < 1e-3, "{:?}", result.estimate.nav.v_n);
+//! ```
+
 pub mod align;
 pub mod coarse;
 pub mod ekf;
@@ -70,11 +156,11 @@ pub mod error;
 pub mod precal;
 
 pub use align::{
-    AlignConfig, AlignResult, Estimate, FineResult, FineStart, HistoryRow, OdometerPrior,
-    SensorNoise, StartMode, UpdateStats, align, fine_align, initial_covariance, measurement_matrix,
-    measurement_variances, process_noise,
+    AlignConfig, AlignResult, Aligner, Estimate, FineAligner, FineResult, FineStart, HistoryRow,
+    OdometerPrior, SensorNoise, StartMode, UpdateStats, align, fine_align, initial_covariance,
+    measurement_matrix, measurement_variances, process_noise,
 };
-pub use coarse::{CoarseAlignment, CoarseConfig, coarse_align};
+pub use coarse::{CoarseAligner, CoarseAlignment, CoarseConfig, coarse_align};
 pub use ekf::{Covariance, ErrorStateKf, LinearisationPoint, MeasurementMatrix, ProcessNoise, idx};
 pub use error::FilterError;
-pub use precal::{PreCalibration, precalibrate};
+pub use precal::{PreCalibration, PreCalibrator, precalibrate};

@@ -61,9 +61,11 @@
 //!   gravity/bias constant by subtracting `f^b(t₀)(t − t₀)`, which holds only if
 //!   `f^b(t₀)` is noise-free); here all such constants are fitted, not assumed.
 
-use nalgebra::Vector3;
+use std::collections::VecDeque;
+
+use nalgebra::{Matrix3, Vector3};
 use odoins_attitude::frame::B;
-use odoins_attitude::{MountingAngles, Vec3};
+use odoins_attitude::{MountingAngles, Vec3, skew};
 use odoins_strapdown::{ImuIncrement, SampleInterval};
 use serde::{Deserialize, Serialize};
 
@@ -98,47 +100,183 @@ pub fn pad_windows(
     dt: SampleInterval,
     windows: &[(usize, usize)],
 ) -> Vec<(usize, usize)> {
-    let h = dt.seconds();
-    let max_pad = (MAX_PAD_S / h).round() as usize;
-    let mut order: Vec<usize> = (0..windows.len()).collect();
-    order.sort_by_key(|&i| windows[i].0);
-    let mut out = windows.to_vec();
-    let mut prev_end = 0usize;
-    for (rank, &wi) in order.iter().enumerate() {
-        let (start, end) = windows[wi];
-        if start >= end || end > imu.len() {
-            prev_end = prev_end.max(end.min(imu.len()));
-            continue; // precalibrate reports the bad window itself
-        }
-        let next_start = order
-            .get(rank + 1)
-            .map_or(imu.len(), |&j| windows[j].0.max(end));
-        let mut omega = Vector3::zeros();
-        for m in &imu[start..end] {
-            omega += m.dtheta_b.as_vector();
-        }
-        let drift_per_sample = omega / (end - start) as f64;
-        let departs = |acc: &Vector3<f64>| acc.norm() > PAD_ATTITUDE_TOL_RAD;
-        let (mut lo, mut acc) = (start, Vector3::zeros());
-        while lo > prev_end.max(start.saturating_sub(max_pad)) {
-            acc += imu[lo - 1].dtheta_b.as_vector() - drift_per_sample;
-            if departs(&acc) {
-                break;
-            }
-            lo -= 1;
-        }
-        let (mut hi, mut acc) = (end, Vector3::zeros());
-        while hi < next_start.min(end + max_pad) {
-            acc += imu[hi].dtheta_b.as_vector() - drift_per_sample;
-            if departs(&acc) {
-                break;
-            }
-            hi += 1;
-        }
-        out[wi] = (lo, hi);
-        prev_end = hi;
+    let mut p = Padder::new(dt, windows.to_vec());
+    for inc in imu {
+        p.push(inc, 0.0);
+        while p.resolve(None).is_some() {}
+        p.trim();
     }
-    out
+    while p.resolve(Some(imu.len())).is_some() {}
+    p.out
+}
+
+/// Longest TYPE1 window (s) fitted as one piece: a longer one is split into
+/// consecutive pieces of equal length ≤ this, each padded (only at the
+/// outer ends, since the pieces adjoin) and fitted with its own straight
+/// line, so that what [`PreCalibrator`] buffers is bounded by configuration
+/// (≤ `MAX_WINDOW_S + 2 MAX_PAD_S`), not by the drive. The split costs the
+/// information the per-piece lines absorb at the cut; measured in
+/// `tests/it/filter.rs` (`long_window_split_costs_little`).
+pub const MAX_WINDOW_S: f64 = 120.0;
+
+/// The padding of [`pad_windows`] in streaming form: the windows are
+/// resolved one at a time in order of their start, each as soon as its
+/// padded end is known, from a buffer of the recent samples.
+#[derive(Debug, Clone)]
+struct Padder {
+    max_pad: usize,
+    windows: Vec<(usize, usize)>,
+    /// Window indices sorted by start (stable).
+    order: Vec<usize>,
+    /// Rank in `order` of the next window to resolve.
+    next: usize,
+    /// Padded end of the previously resolved window (padding never crosses it).
+    prev_end: usize,
+    /// The next window's drift, padded start and forward scan so far.
+    pending: Option<Pending>,
+    buf: VecDeque<(ImuIncrement, f64)>,
+    /// Sample index of `buf[0]`.
+    buf_start: usize,
+    /// Samples pushed.
+    n: usize,
+    /// Padded windows, in the order given (unresolved ones as given).
+    out: Vec<(usize, usize)>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Pending {
+    drift_per_sample: Vector3<f64>,
+    lo: usize,
+    hi: usize,
+    acc: Vector3<f64>,
+}
+
+impl Padder {
+    fn new(dt: SampleInterval, windows: Vec<(usize, usize)>) -> Self {
+        let mut order: Vec<usize> = (0..windows.len()).collect();
+        order.sort_by_key(|&i| windows[i].0);
+        Self {
+            max_pad: (MAX_PAD_S / dt.seconds()).round() as usize,
+            out: windows.clone(),
+            windows,
+            order,
+            next: 0,
+            prev_end: 0,
+            pending: None,
+            buf: VecDeque::new(),
+            buf_start: 0,
+            n: 0,
+        }
+    }
+
+    fn push(&mut self, inc: &ImuIncrement, y: f64) {
+        self.buf.push_back((*inc, y));
+        self.n += 1;
+    }
+
+    fn dtheta(&self, i: usize) -> Vector3<f64> {
+        *self.buf[i - self.buf_start].0.dtheta_b.as_vector()
+    }
+
+    /// Samples `[lo, hi)`, which must still be buffered.
+    fn samples(&self, lo: usize, hi: usize) -> impl Iterator<Item = &(ImuIncrement, f64)> {
+        self.buf.range(lo - self.buf_start..hi - self.buf_start)
+    }
+
+    /// Drops what no window can still need: the backward padding of a
+    /// window not yet resolved reaches at most `MAX_PAD_S` before its start.
+    fn trim(&mut self) {
+        let mut keep = self.n.saturating_sub(self.max_pad);
+        if let Some(&j) = self.order.get(self.next) {
+            keep = keep.min(self.windows[j].0.saturating_sub(self.max_pad));
+        }
+        while self.buf_start < keep && !self.buf.is_empty() {
+            self.buf.pop_front();
+            self.buf_start += 1;
+        }
+    }
+
+    /// Resolves the next window if its padding is decided by the samples so
+    /// far (`len`: the data have ended with this many samples). Returns
+    /// `(index, lo, hi)` of a resolved window with data, and skips (resolves
+    /// without returning) empty or out-of-range ones; `None` when it has to
+    /// wait for more samples or all are resolved.
+    fn resolve(&mut self, len: Option<usize>) -> Option<(usize, usize, usize)> {
+        loop {
+            let &wi = self.order.get(self.next)?;
+            let (start, end) = self.windows[wi];
+            let known_len = len.unwrap_or(usize::MAX);
+            if start >= end || end > known_len {
+                // No data to pad (or the data end first, which the caller
+                // reports): a barrier for its neighbours' padding.
+                if len.is_none() && self.n < end {
+                    return None;
+                }
+                self.prev_end = self.prev_end.max(end.min(known_len));
+                self.next += 1;
+                continue;
+            }
+            if self.n < end {
+                return None;
+            }
+            let mut pd = match self.pending {
+                Some(pd) => pd,
+                None => {
+                    let mut omega = Vector3::zeros();
+                    for i in start..end {
+                        omega += self.dtheta(i);
+                    }
+                    let drift_per_sample = omega / (end - start) as f64;
+                    let (mut lo, mut acc) = (start, Vector3::zeros());
+                    while lo > self.prev_end.max(start.saturating_sub(self.max_pad)) {
+                        acc += self.dtheta(lo - 1) - drift_per_sample;
+                        if departs(&acc) {
+                            break;
+                        }
+                        lo -= 1;
+                    }
+                    Pending {
+                        drift_per_sample,
+                        lo,
+                        hi: end,
+                        acc: Vector3::zeros(),
+                    }
+                }
+            };
+            let next_start = self
+                .order
+                .get(self.next + 1)
+                .map_or(known_len, |&j| self.windows[j].0.max(end));
+            let bound = next_start.min(end + self.max_pad).min(known_len);
+            let mut done = false;
+            while pd.hi < bound {
+                if pd.hi >= self.n {
+                    break;
+                }
+                pd.acc += self.dtheta(pd.hi) - pd.drift_per_sample;
+                if departs(&pd.acc) {
+                    done = true;
+                    break;
+                }
+                pd.hi += 1;
+            }
+            if !(done || pd.hi >= bound) {
+                self.pending = Some(pd);
+                return None;
+            }
+            self.pending = None;
+            self.out[wi] = (pd.lo, pd.hi);
+            self.prev_end = pd.hi;
+            self.next += 1;
+            return Some((wi, pd.lo, pd.hi));
+        }
+    }
+}
+
+/// Whether the integrated gyro output, less the window's own mean rate, has
+/// left the constant attitude.
+fn departs(acc: &Vector3<f64>) -> bool {
+    acc.norm() > PAD_ATTITUDE_TOL_RAD
 }
 
 /// The pre-calibration result.
@@ -166,14 +304,154 @@ pub struct PreCalibration {
     pub rms_residual_mps: f64,
 }
 
-/// Per-window projected series — the regressor `ỹ` (`d`), the Coriolis
-/// regressor `D̃` (`e`), the left side `Ṽ` (`p`) — its noise energy and mean gyro rate.
-struct WindowFit {
+/// One window's contribution to the pooled fit: the sums over the window of
+/// products of the projected series — the regressor `ỹ` (`d`), the Coriolis
+/// regressor `D̃` (`e`), the left side `Ṽ` (`p`) — its noise energy and the
+/// Coriolis matrix `C = 2[Ω×]` of its mean gyro rate `Ω`.
+#[derive(Debug, Clone, Copy)]
+struct WindowSums {
+    samples: usize,
     noise_energy: f64,
-    d: Vec<f64>,
-    e: Vec<f64>,
-    p: Vec<[f64; 3]>,
-    omega_b: [f64; 3],
+    dd: f64,
+    dp: Vector3<f64>,
+    de: f64,
+    ee: f64,
+    pe: Vector3<f64>,
+    pp: f64,
+    c: Matrix3<f64>,
+}
+
+/// The pooled normal equations of `w` over the windows folded so far.
+///
+/// Per window the residual is `r = p − C w e − w d`, linear in `w`, so
+/// `Σ ỹ (Ṽ − C w D̃) = Σ dp − (Σ de C) w` and
+/// `Σ |r|² = Σ pp − 2 wᵀ Σ Cᵀ pe − 2 w·Σ dp + wᵀ (Σ ee CᵀC) w + |w|² Σ dd`
+/// (the cross term `2 de (Cw)·w` vanishes because `C` is a cross product):
+/// a fixed number of sums, whatever the number of windows.
+#[derive(Debug, Clone, Copy, Default)]
+struct Normal {
+    fits: usize,
+    samples: usize,
+    energy: f64,
+    dp: Vector3<f64>,
+    m: Matrix3<f64>,
+    pp: f64,
+    cpe: Vector3<f64>,
+    g: Matrix3<f64>,
+    dd: f64,
+}
+
+impl Normal {
+    fn fold(&mut self, f: &WindowSums) {
+        self.fits += 1;
+        self.samples += f.samples;
+        // Errors in variables: the projected noise adds (n − 2) σ² to Σ ỹ²
+        // on average, which would shrink |w| by ~1e-4; remove it.
+        self.energy += f.dd - f.noise_energy;
+        self.dp += f.dp;
+        self.m += f.c * f.de;
+        self.pp += f.pp;
+        self.cpe += f.c.transpose() * f.pe;
+        self.g += f.c.transpose() * f.c * f.ee;
+        self.dd += f.dd;
+    }
+
+    /// `w` with the Coriolis correction of `w_prev` (none in the first pass).
+    fn solve(&self, w_prev: Option<&Vector3<f64>>) -> Vector3<f64> {
+        let num = match w_prev {
+            Some(w) => self.dp - self.m * w,
+            None => self.dp,
+        };
+        num / self.energy
+    }
+
+    /// Σ of the squared residuals at `w` (≥ 0; round-off can make the
+    /// expanded form slightly negative for an exact fit).
+    fn residual_ss(&self, w: &Vector3<f64>) -> f64 {
+        let ss = self.pp - 2.0 * w.dot(&self.cpe) - 2.0 * w.dot(&self.dp)
+            + w.dot(&(self.g * w))
+            + w.norm_squared() * self.dd;
+        ss.max(0.0)
+    }
+}
+
+/// The fit of one padded window `[lo, hi)` (its samples in order): interval
+/// means of the speed ȳ, of `V(t) = ∫ f̃` and of `D(t) = ∫ y` from the
+/// window's opening epoch, projected onto the complement of `{1, t}`, and
+/// their sums. `None` for a window shorter than [`MIN_WINDOW_SAMPLES`].
+fn fit_window<'a>(
+    samples: impl Iterator<Item = &'a (ImuIncrement, f64)>,
+    n: usize,
+    h: f64,
+) -> Option<WindowSums> {
+    if n < MIN_WINDOW_SAMPLES {
+        return None;
+    }
+    let mut d = Vec::with_capacity(n);
+    let mut e = Vec::with_capacity(n);
+    let mut p = Vec::with_capacity(n);
+    let (mut v, mut dd) = ([0.0; 3], 0.0);
+    let mut theta = [0.0; 3];
+    for (inc, y) in samples {
+        let dv = inc.dv_b.to_array();
+        let dth = inc.dtheta_b.to_array();
+        let mut v_mean = [0.0; 3];
+        for a in 0..3 {
+            let v_new = v[a] + dv[a];
+            // Mean of V over the interval: exact for a specific force linear in
+            // time within the interval.
+            v_mean[a] = 0.5 * (v[a] + v_new);
+            v[a] = v_new;
+            theta[a] += dth[a];
+        }
+        let d_new = dd + y * h;
+        e.push(0.5 * (dd + d_new));
+        dd = d_new;
+        d.push(*y);
+        p.push(v_mean);
+    }
+    debug_assert_eq!(d.len(), n);
+    // White odometer noise per sample, from the second differences of the
+    // readings (6σ² for white noise; the signal's own second difference,
+    // jerk × h², is ~1e-5 m/s and negligible).
+    let d2: f64 = d
+        .windows(3)
+        .map(|w| (w[2] - 2.0 * w[1] + w[0]).powi(2))
+        .sum::<f64>()
+        / (n - 2) as f64;
+    let noise_var = d2 / 6.0;
+    let basis = poly_basis(n, 2);
+    project_out(&basis, &mut d);
+    project_out(&basis, &mut e);
+    for a in 0..3 {
+        let mut col: Vec<f64> = p.iter().map(|x| x[a]).collect();
+        project_out(&basis, &mut col);
+        for (x, c) in p.iter_mut().zip(col) {
+            x[a] = c;
+        }
+    }
+    let span = n as f64 * h;
+    let omega = Vector3::new(theta[0] / span, theta[1] / span, theta[2] / span);
+    let mut f = WindowSums {
+        samples: n,
+        noise_energy: (n - 2) as f64 * noise_var,
+        dd: d.iter().map(|x| x * x).sum::<f64>(),
+        dp: Vector3::zeros(),
+        de: 0.0,
+        ee: 0.0,
+        pe: Vector3::zeros(),
+        pp: 0.0,
+        c: skew(&omega) * 2.0,
+    };
+    for i in 0..n {
+        let pi = Vector3::from(p[i]);
+        f.dp += pi * d[i];
+        f.de += d[i] * e[i];
+        f.ee += e[i] * e[i];
+        f.pe += pi * e[i];
+        f.pp += pi.norm_squared();
+    }
+    Some(f)
 }
 
 /// Orthonormal basis of the polynomials of degree < `order` over `n` equally spaced
@@ -233,12 +511,201 @@ pub(crate) fn validate_inputs(
     Ok(())
 }
 
+/// The streaming pre-calibration: push every sample of the drive in order
+/// ([`PreCalibrator::push`]), then [`PreCalibrator::finish`].
+///
+/// The windows are `[start, end)` ranges of IMU increment indices (increment
+/// `i` covers `(t_{i−1}, t_i]` and its odometer speed is the mean over that
+/// interval). Each is widened as [`pad_windows`] describes, fitted as soon
+/// as its padded end is known, folded into the pooled normal equations and
+/// its samples dropped; windows shorter than [`MIN_WINDOW_SAMPLES`] are
+/// skipped, windows longer than [`MAX_WINDOW_S`] are fitted in pieces.
+///
+/// Memory: a buffer of the recent samples — the last [`MAX_PAD_S`] (a later
+/// window's backward padding) and, while a window is open, its data from
+/// `MAX_PAD_S` before its start — at most
+/// [`PreCalibrator::max_buffered_samples`] `= max_window + 2·max_pad + 1`
+/// samples ([`PreCalibrator::buffered_samples`]), whatever the drive's
+/// length; plus a fixed-size set of sums.
+#[derive(Debug, Clone)]
+pub struct PreCalibrator {
+    h: f64,
+    padder: Padder,
+    /// The windows as given (for error reports).
+    given: Vec<(usize, usize)>,
+    max_window: usize,
+    normal: Normal,
+    spent: bool,
+}
+
+impl PreCalibrator {
+    /// A pre-calibration over `windows`, split at [`MAX_WINDOW_S`].
+    pub fn new(dt: SampleInterval, windows: &[(usize, usize)]) -> Result<Self, FilterError> {
+        Self::with_max_window_s(dt, windows, MAX_WINDOW_S)
+    }
+
+    /// As [`PreCalibrator::new`] with another split length (s; `f64::INFINITY`:
+    /// never split, memory then bounded by the longest window).
+    pub fn with_max_window_s(
+        dt: SampleInterval,
+        windows: &[(usize, usize)],
+        max_window_s: f64,
+    ) -> Result<Self, FilterError> {
+        if max_window_s.is_nan() || max_window_s / dt.seconds() < MIN_WINDOW_SAMPLES as f64 {
+            return Err(FilterError::InvalidConfig {
+                field: "max_window_s",
+                value: max_window_s,
+            });
+        }
+        let max_window = if max_window_s.is_finite() {
+            (max_window_s / dt.seconds()).round() as usize
+        } else {
+            usize::MAX
+        };
+        let mut pieces = Vec::with_capacity(windows.len());
+        for &(start, end) in windows {
+            let len = end.saturating_sub(start);
+            if len <= max_window {
+                pieces.push((start, end));
+                continue;
+            }
+            let m = len.div_ceil(max_window);
+            pieces.extend((0..m).map(|j| (start + len * j / m, start + len * (j + 1) / m)));
+        }
+        Ok(Self {
+            h: dt.seconds(),
+            padder: Padder::new(dt, pieces),
+            given: windows.to_vec(),
+            max_window,
+            normal: Normal::default(),
+            spent: false,
+        })
+    }
+
+    /// Samples held now.
+    pub fn buffered_samples(&self) -> usize {
+        self.padder.buf.len()
+    }
+
+    /// The bound on [`PreCalibrator::buffered_samples`]: the longest piece
+    /// plus twice the padding, plus one.
+    pub fn max_buffered_samples(&self) -> usize {
+        let longest = self
+            .padder
+            .windows
+            .iter()
+            .map(|&(s, e)| e.saturating_sub(s))
+            .max()
+            .unwrap_or(0);
+        longest
+            .min(self.max_window)
+            .saturating_add(2 * self.padder.max_pad + 1)
+    }
+
+    /// Samples pushed so far.
+    pub fn samples(&self) -> usize {
+        self.padder.n
+    }
+
+    /// The next sample.
+    pub fn push(&mut self, inc: &ImuIncrement, odo_speed_mps: f64) -> Result<(), FilterError> {
+        if self.spent {
+            return Err(FilterError::Spent);
+        }
+        if !(inc.dtheta_b.is_finite() && inc.dv_b.is_finite() && odo_speed_mps.is_finite()) {
+            self.spent = true;
+            return Err(FilterError::NonFiniteInput {
+                index: self.padder.n,
+            });
+        }
+        self.padder.push(inc, odo_speed_mps);
+        self.fold_resolved(None);
+        self.padder.trim();
+        Ok(())
+    }
+
+    fn fold_resolved(&mut self, len: Option<usize>) {
+        while let Some((_, lo, hi)) = self.padder.resolve(len) {
+            if let Some(f) = fit_window(self.padder.samples(lo, hi), hi - lo, self.h) {
+                self.normal.fold(&f);
+            }
+        }
+    }
+
+    /// Solves for `k`, `αx`, `αz`.
+    pub fn finish(mut self) -> Result<PreCalibration, FilterError> {
+        if self.spent {
+            return Err(FilterError::Spent);
+        }
+        let len = self.padder.n;
+        for (window, &(start, end)) in self.given.iter().enumerate() {
+            if start > end || end > len {
+                return Err(FilterError::WindowOutOfRange {
+                    window,
+                    start,
+                    end,
+                    len,
+                });
+            }
+        }
+        self.fold_resolved(Some(len));
+        solve(&self.normal)
+    }
+}
+
+/// `w` from the pooled sums: the slope, then two passes of the Coriolis
+/// correction `(2Ω × w) D̃` with the previous `w`; then `k`, `αx`, `αz`.
+fn solve(nm: &Normal) -> Result<PreCalibration, FilterError> {
+    if nm.fits == 0 {
+        return Err(FilterError::NoCalibrationWindows {
+            min_len: MIN_WINDOW_SAMPLES,
+        });
+    }
+    let energy = nm.energy;
+    let samples = nm.samples;
+    // A detrended speed below ~1 mm/s RMS carries no information.
+    if energy.is_nan() || energy <= 1e-6 * samples as f64 {
+        return Err(FilterError::DegenerateCalibration {
+            energy_m2ps2: energy,
+        });
+    }
+    let w0 = nm.solve(None);
+    let w1 = nm.solve(Some(&w0));
+    let w = nm.solve(Some(&w1));
+    let ss = nm.residual_ss(&w);
+    // Remark 2's prior (k > 0, small angles) needs the forward axis forward;
+    // otherwise the principal angles would silently report αz ≈ 180°.
+    if w[1].is_nan() || w[1] <= 0.0 {
+        return Err(FilterError::ReversedOdometer { w_y_mps: w[1] });
+    }
+    let wv = Vec3::<B>::from_vector(w);
+    let k = wv.norm();
+    let alpha_x = (w[2] / k).clamp(-1.0, 1.0).asin();
+    let alpha_z = (-w[0]).atan2(w[1]);
+    // Each of the 3 axes fits 1 pooled slope + 2 nuisance terms per window.
+    let dof = (3 * samples).saturating_sub(3 + 6 * nm.fits).max(1);
+    let s2 = ss / dof as f64;
+    let sigma_w = (s2 / energy).sqrt();
+    Ok(PreCalibration {
+        k,
+        mounting: MountingAngles::new(alpha_x, 0.0, alpha_z),
+        w_b: wv,
+        formal_sigma_k: sigma_w,
+        formal_sigma_alpha_x_rad: sigma_w / k,
+        formal_sigma_alpha_z_rad: sigma_w / (k * alpha_x.cos()),
+        windows_used: nm.fits,
+        samples_used: samples,
+        rms_residual_mps: (ss / (3 * samples) as f64).sqrt(),
+    })
+}
+
 /// Solves for `k`, `αx`, `αz` from the TYPE1 windows (`[start, end)` ranges of
 /// IMU increment indices; increment `i` covers `(t_{i−1}, t_i]` and
-/// `odo_speed_mps[i]` is the mean odometer speed over that interval).
+/// `odo_speed_mps[i]` is the mean odometer speed over that interval):
+/// a [`PreCalibrator`] over the slices.
 ///
 /// Each window is first widened by [`pad_windows`]. Windows shorter than
-/// [`MIN_WINDOW_SAMPLES`] are skipped.
+/// [`MIN_WINDOW_SAMPLES`] are skipped; longer than [`MAX_WINDOW_S`], split.
 pub fn precalibrate(
     imu: &[ImuIncrement],
     odo_speed_mps: &[f64],
@@ -256,154 +723,125 @@ pub fn precalibrate(
             });
         }
     }
-    let windows = &pad_windows(imu, dt, windows)[..];
-    let h = dt.seconds();
-    let mut fits = Vec::with_capacity(windows.len());
-    // Validated above; padding keeps every window inside the drive.
-    for &(start, end) in windows {
-        let n = end - start;
-        if n < MIN_WINDOW_SAMPLES {
-            continue;
-        }
-        // Cumulative integrals at the sample epochs t_start..t_end (n + 1 points,
-        // the first at the window's opening epoch where all are zero).
-        // Interval means (interval i covers (t_{i-1}, t_i]) of the speed ȳ, of
-        // V(t) = ∫ f̃ and of D(t) = ∫ y, all from the window's opening epoch.
-        let mut d = Vec::with_capacity(n);
-        let mut e = Vec::with_capacity(n);
-        let mut p = Vec::with_capacity(n);
-        let (mut v, mut dd) = ([0.0; 3], 0.0);
-        let mut theta = [0.0; 3];
-        for i in start..end {
-            let dv = imu[i].dv_b.to_array();
-            let dth = imu[i].dtheta_b.to_array();
-            let mut v_mean = [0.0; 3];
-            for a in 0..3 {
-                let v_new = v[a] + dv[a];
-                // Mean of V over the interval: exact for a specific force linear in
-                // time within the interval.
-                v_mean[a] = 0.5 * (v[a] + v_new);
-                v[a] = v_new;
-                theta[a] += dth[a];
-            }
-            let d_new = dd + odo_speed_mps[i] * h;
-            e.push(0.5 * (dd + d_new));
-            dd = d_new;
-            d.push(odo_speed_mps[i]);
-            p.push(v_mean);
-        }
-        // White odometer noise per sample, from the second differences of the
-        // readings (6σ² for white noise; the signal's own second difference,
-        // jerk × h², is ~1e-5 m/s and negligible).
-        let d2: f64 = d
-            .windows(3)
-            .map(|w| (w[2] - 2.0 * w[1] + w[0]).powi(2))
-            .sum::<f64>()
-            / (n - 2) as f64;
-        let noise_var = d2 / 6.0;
-        let basis = poly_basis(n, 2);
-        project_out(&basis, &mut d);
-        project_out(&basis, &mut e);
-        for a in 0..3 {
-            let mut col: Vec<f64> = p.iter().map(|x| x[a]).collect();
-            project_out(&basis, &mut col);
-            for (x, c) in p.iter_mut().zip(col) {
-                x[a] = c;
-            }
-        }
-        let span = n as f64 * h;
-        fits.push(WindowFit {
-            // Errors in variables: the projected noise adds (n − 2) σ² to Σ ỹ²
-            // on average, which would shrink |w| by ~1e-4; remove it.
-            noise_energy: (n - 2) as f64 * noise_var,
-            d,
-            e,
-            p,
-            omega_b: [theta[0] / span, theta[1] / span, theta[2] / span],
-        });
+    let mut pc = PreCalibrator::new(dt, windows)?;
+    for (inc, &y) in imu.iter().zip(odo_speed_mps) {
+        pc.push(inc, y)?;
     }
-    if fits.is_empty() {
-        return Err(FilterError::NoCalibrationWindows {
-            min_len: MIN_WINDOW_SAMPLES,
-        });
-    }
-    let energy: f64 = fits
-        .iter()
-        .map(|f| f.d.iter().map(|x| x * x).sum::<f64>() - f.noise_energy)
-        .sum();
-    // A detrended speed below ~1 mm/s RMS carries no information.
-    let samples: usize = fits.iter().map(|f| f.d.len()).sum();
-    if energy.is_nan() || energy <= 1e-6 * samples as f64 {
-        return Err(FilterError::DegenerateCalibration {
-            energy_m2ps2: energy,
-        });
+    pc.finish()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// The padding as one loop over the whole series (the form the streaming
+    /// [`Padder`] replaced), kept as the oracle.
+    fn pad_windows_reference(
+        imu: &[ImuIncrement],
+        dt: SampleInterval,
+        windows: &[(usize, usize)],
+    ) -> Vec<(usize, usize)> {
+        let max_pad = (MAX_PAD_S / dt.seconds()).round() as usize;
+        let mut order: Vec<usize> = (0..windows.len()).collect();
+        order.sort_by_key(|&i| windows[i].0);
+        let mut out = windows.to_vec();
+        let mut prev_end = 0usize;
+        for (rank, &wi) in order.iter().enumerate() {
+            let (start, end) = windows[wi];
+            if start >= end || end > imu.len() {
+                prev_end = prev_end.max(end.min(imu.len()));
+                continue;
+            }
+            let next_start = order
+                .get(rank + 1)
+                .map_or(imu.len(), |&j| windows[j].0.max(end));
+            let mut omega = Vector3::zeros();
+            for m in &imu[start..end] {
+                omega += m.dtheta_b.as_vector();
+            }
+            let drift = omega / (end - start) as f64;
+            let (mut lo, mut acc) = (start, Vector3::zeros());
+            while lo > prev_end.max(start.saturating_sub(max_pad)) {
+                acc += imu[lo - 1].dtheta_b.as_vector() - drift;
+                if departs(&acc) {
+                    break;
+                }
+                lo -= 1;
+            }
+            let (mut hi, mut acc) = (end, Vector3::zeros());
+            while hi < next_start.min(end + max_pad) {
+                acc += imu[hi].dtheta_b.as_vector() - drift;
+                if departs(&acc) {
+                    break;
+                }
+                hi += 1;
+            }
+            out[wi] = (lo, hi);
+            prev_end = hi;
+        }
+        out
     }
 
-    let solve = |w_prev: Option<[f64; 3]>| -> ([f64; 3], f64) {
-        let mut num = [0.0; 3];
-        for f in &fits {
-            // Coriolis correction (2Ω × w) D̃ with this window's Ω.
-            let cor = match w_prev {
-                Some(w) => {
-                    let o = f.omega_b;
-                    [
-                        2.0 * (o[1] * w[2] - o[2] * w[1]),
-                        2.0 * (o[2] * w[0] - o[0] * w[2]),
-                        2.0 * (o[0] * w[1] - o[1] * w[0]),
-                    ]
-                }
-                None => [0.0; 3],
-            };
-            for i in 0..f.d.len() {
-                for a in 0..3 {
-                    num[a] += f.d[i] * (f.p[i][a] - cor[a] * f.e[i]);
-                }
-            }
-        }
-        let w = [num[0] / energy, num[1] / energy, num[2] / energy];
-        let mut ss = 0.0;
-        for f in &fits {
-            let o = f.omega_b;
-            let cor = [
-                2.0 * (o[1] * w[2] - o[2] * w[1]),
-                2.0 * (o[2] * w[0] - o[0] * w[2]),
-                2.0 * (o[0] * w[1] - o[1] * w[0]),
+    /// A still IMU (20 Hz, so the 30 s padding is 600 samples) with turns
+    /// (bursts of rotation) at the given samples.
+    fn imu_with_turns(len: usize, turns: &[usize]) -> (Vec<ImuIncrement>, SampleInterval) {
+        let dt = SampleInterval::from_hz(20.0).expect("rate");
+        let mut imu =
+            vec![
+                ImuIncrement::from_rates(Vec3::new(1e-6, 2e-6, 3e-6), Vec3::new(0.0, 0.0, 9.8), dt);
+                len
             ];
-            for i in 0..f.d.len() {
-                for a in 0..3 {
-                    let r = f.p[i][a] - cor[a] * f.e[i] - w[a] * f.d[i];
-                    ss += r * r;
-                }
+        for &t in turns {
+            for m in imu.iter_mut().skip(t).take(5) {
+                *m = ImuIncrement::from_rates(
+                    Vec3::new(0.0, 0.0, 0.05),
+                    Vec3::new(0.0, 0.0, 9.8),
+                    dt,
+                );
             }
         }
-        (w, ss)
-    };
-    let (w0, _) = solve(None);
-    let (w1, _) = solve(Some(w0));
-    let (w, ss) = solve(Some(w1));
-
-    let wv = Vec3::<B>::from_array(w);
-    // Remark 2's prior (k > 0, small angles) needs the forward axis forward;
-    // otherwise the principal angles would silently report αz ≈ 180°.
-    if w[1].is_nan() || w[1] <= 0.0 {
-        return Err(FilterError::ReversedOdometer { w_y_mps: w[1] });
+        (imu, dt)
     }
-    let k = wv.norm();
-    let alpha_x = (w[2] / k).clamp(-1.0, 1.0).asin();
-    let alpha_z = (-w[0]).atan2(w[1]);
-    // Each of the 3 axes fits 1 pooled slope + 2 nuisance terms per window.
-    let dof = (3 * samples).saturating_sub(3 + 6 * fits.len()).max(1);
-    let s2 = ss / dof as f64;
-    let sigma_w = (s2 / energy).sqrt();
-    Ok(PreCalibration {
-        k,
-        mounting: MountingAngles::new(alpha_x, 0.0, alpha_z),
-        w_b: wv,
-        formal_sigma_k: sigma_w,
-        formal_sigma_alpha_x_rad: sigma_w / k,
-        formal_sigma_alpha_z_rad: sigma_w / (k * alpha_x.cos()),
-        windows_used: fits.len(),
-        samples_used: samples,
-        rms_residual_mps: (ss / (3 * samples) as f64).sqrt(),
-    })
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(200))]
+        /// Any windows — unsorted, overlapping, nested, empty, reversed —
+        /// are padded exactly as the whole-series loop does.
+        #[test]
+        fn streaming_padding_equals_the_whole_series_loop(
+            raw in proptest::collection::vec((0usize..3000, 0usize..1500), 0..6),
+            turns in proptest::collection::vec(0usize..3000, 0..6),
+        ) {
+            let len = 3000;
+            let (imu, dt) = imu_with_turns(len, &turns);
+            let windows: Vec<(usize, usize)> = raw
+                .iter()
+                .map(|&(s, l)| if l % 7 == 0 { (s, s.saturating_sub(l)) } else { (s, (s + l).min(len)) })
+                .collect();
+            prop_assert_eq!(
+                pad_windows(&imu, dt, &windows),
+                pad_windows_reference(&imu, dt, &windows)
+            );
+        }
+
+        /// What the pre-calibrator holds stays within its bound for any windows.
+        #[test]
+        fn buffer_stays_within_its_bound(
+            raw in proptest::collection::vec((0usize..6000, 0usize..4000), 0..6),
+            turns in proptest::collection::vec(0usize..6000, 0..6),
+        ) {
+            let len = 6000;
+            let (imu, dt) = imu_with_turns(len, &turns);
+            let windows: Vec<(usize, usize)> =
+                raw.iter().map(|&(s, l)| (s, (s + l).min(len))).collect();
+            let mut pc = PreCalibrator::with_max_window_s(dt, &windows, 60.0).expect("valid");
+            let bound = pc.max_buffered_samples();
+            prop_assert!(bound <= 1200 + 2 * 600 + 1);
+            for m in &imu {
+                pc.push(m, 1.0).expect("finite");
+                prop_assert!(pc.buffered_samples() <= bound, "{} > {}", pc.buffered_samples(), bound);
+            }
+        }
+    }
 }
