@@ -234,26 +234,42 @@ fn csv_kind_message(kind: &csv::ErrorKind) -> String {
     }
 }
 
-/// Parses one (trimmed) field as a finite number.
-pub(super) fn number(path: &str, field: &str, line: u64, bytes: &[u8]) -> Result<f64, IoError> {
-    let value: f64 = std::str::from_utf8(bytes)
-        .ok()
-        .and_then(|text| text.parse().ok())
-        .ok_or_else(|| IoError::NotANumber {
-            path: path.to_owned(),
-            line,
-            field: field.to_owned(),
-            text: String::from_utf8_lossy(bytes).into_owned(),
-        })?;
-    if !value.is_finite() {
-        return Err(IoError::NotFinite {
-            path: path.to_owned(),
-            line,
-            field: field.to_owned(),
-            value,
-        });
+/// Parses one (trimmed) field as a finite number; `text` is the field as `str` when
+/// it is known to be UTF-8 (else the bytes are checked here).
+#[inline]
+pub(super) fn number(
+    path: &str,
+    field: &str,
+    line: u64,
+    bytes: &[u8],
+    text: Option<&str>,
+) -> Result<f64, IoError> {
+    let text = text.or_else(|| std::str::from_utf8(bytes).ok());
+    match text.and_then(|t| t.parse::<f64>().ok()) {
+        Some(value) if value.is_finite() => Ok(value),
+        Some(value) => Err(not_finite(path, field, line, value)),
+        None => Err(not_a_number(path, field, line, bytes)),
     }
-    Ok(value)
+}
+
+#[cold]
+fn not_finite(path: &str, field: &str, line: u64, value: f64) -> IoError {
+    IoError::NotFinite {
+        path: path.to_owned(),
+        line,
+        field: field.to_owned(),
+        value,
+    }
+}
+
+#[cold]
+fn not_a_number(path: &str, field: &str, line: u64, bytes: &[u8]) -> IoError {
+    IoError::NotANumber {
+        path: path.to_owned(),
+        line,
+        field: field.to_owned(),
+        text: String::from_utf8_lossy(bytes).into_owned(),
+    }
 }
 
 /// The rows of a CSV file: one reused [`csv::ByteRecord`], fields trimmed in place and
@@ -280,6 +296,7 @@ impl<R: Read> CsvRows<R> {
         let mut rdr = csv::ReaderBuilder::new()
             .has_headers(true)
             .trim(csv::Trim::Headers)
+            .buffer_capacity(1 << 16)
             .from_reader(reader);
         let names: Vec<String> = rdr
             .headers()
@@ -318,9 +335,17 @@ impl<R: Read> RowSource for CsvRows<R> {
             }
             let s = &self.spec;
             let rec = &self.rec;
+            // One UTF-8 check of the record's bytes instead of one per field; a field
+            // whose range is not a boundary of that text is checked on its own.
+            let all = std::str::from_utf8(rec.as_slice()).ok();
             let field = |j: usize| {
-                let bytes = rec.get(s.idx[j]).unwrap_or(b"").trim_ascii();
-                number(&s.path, &s.names[j], line, bytes)
+                let i = s.idx[j];
+                let bytes = rec.get(i).unwrap_or(b"").trim_ascii();
+                let text = all
+                    .zip(rec.range(i))
+                    .and_then(|(all, r)| all.get(r))
+                    .map(str::trim_ascii);
+                number(&s.path, &s.names[j], line, bytes, text)
             };
             let t = field(0)?;
             let mut v = [0.0; 6];
@@ -352,7 +377,7 @@ pub(super) struct FileSource<'a> {
 }
 
 /// The rows of a file on disk.
-pub(super) type FileRows = CsvRows<std::io::BufReader<std::fs::File>>;
+pub(super) type FileRows = CsvRows<std::fs::File>;
 
 impl Rewind for FileSource<'_> {
     type Rows = FileRows;
@@ -360,14 +385,7 @@ impl Rewind for FileSource<'_> {
     fn rows(&self, time_only: bool) -> Result<FileRows, IoError> {
         let name = self.path.display().to_string();
         let file = std::fs::File::open(self.path).map_err(|e| IoError::file(&name, e))?;
-        CsvRows::open(
-            std::io::BufReader::with_capacity(1 << 16, file),
-            &name,
-            self.columns,
-            self.axes,
-            self.which,
-            time_only,
-        )
+        CsvRows::open(file, &name, self.columns, self.axes, self.which, time_only)
     }
 }
 
