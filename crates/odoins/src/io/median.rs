@@ -8,7 +8,7 @@
 //! bit patterns (positive `f64`s order like their bits), and further passes over the
 //! intervals narrow the bucket holding each middle rank by 16 bits at a time, until it
 //! holds at most [`MEDIAN_COLLECT_CAP`] values, which one last pass collects and sorts.
-//! That is at most five extra passes (three for a jittery log of a million rows), and the
+//! That is at most five extra passes (three for the jittery logs of the tests), and the
 //! result is exactly the median a full sort would give.
 //!
 //! Memory: the table (`2 × MEDIAN_DISTINCT_CAP` slots of 16 bytes, 128 KiB), then per
@@ -17,10 +17,21 @@
 
 use super::IoError;
 
-/// Distinct interval values the first pass counts exactly before it falls back to
-/// narrowing histograms (see the [module](self) documentation).
+/// Distinct interval values the first pass of the median counts exactly.
+///
+/// The nominal interval is the exact median of the intervals, found in memory bounded
+/// independently of the log's length: the first pass counts distinct values in a
+/// table of this many entries (timestamps from a clock, or from `odoins simulate`,
+/// differ by a few dozen distinct `f64`s, so that pass is the only one). Past the cap
+/// the table becomes a histogram of the top 16 bits of the values' bit patterns
+/// (positive `f64`s order like their bits), and passes over the time column narrow the
+/// bucket holding each middle rank by 16 bits at a time until it holds at most
+/// [`MEDIAN_COLLECT_CAP`] values, which one pass collects and sorts: at most five
+/// extra passes, and exactly the median a full sort gives. Memory: 128 KiB for the
+/// table, then per middle rank a 512 KiB histogram or 256 KiB of collected values.
 pub const MEDIAN_DISTINCT_CAP: usize = 4096;
-/// A histogram bucket with at most this many values is collected and sorted.
+/// A histogram bucket of the median's narrowing with at most this many values is
+/// collected and sorted (see [`MEDIAN_DISTINCT_CAP`]).
 pub const MEDIAN_COLLECT_CAP: usize = 1 << 15;
 
 const SLOTS: usize = 2 * MEDIAN_DISTINCT_CAP;
@@ -297,7 +308,7 @@ mod tests {
                 .collect();
             let (med, overflowed, passes) = streamed(&v);
             assert!(overflowed, "n {n}");
-            assert!(passes <= 5, "n {n}: {passes} passes");
+            assert!(passes <= 3, "n {n}: {passes} passes");
             assert_eq!(med.to_bits(), sorted_median(v).to_bits(), "n {n}");
         }
         // Values spread over many binades (outliers, gaps).

@@ -1243,3 +1243,126 @@ impl<I: RowSource, O: RowSource> Iterator for SampleStream<I, O> {
         (0, Some(self.remaining()))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Rows from plain vectors, as a source.
+    struct VecRows(std::vec::IntoIter<Row>, Spec);
+
+    impl RowSource for VecRows {
+        fn next_row(&mut self) -> Result<Option<Row>, IoError> {
+            Ok(self.0.next())
+        }
+        fn spec(&self) -> &Spec {
+            &self.1
+        }
+    }
+
+    /// The cursor's segment search against a search over the whole knot slice (the
+    /// batch formulation: advance while a next knot exists and is before x).
+    #[test]
+    fn knot_cursor_finds_the_segments_a_slice_search_finds() {
+        let t: Vec<f64> = (0..40)
+            .map(|k| k as f64 * 0.1 + 0.03 * (k as f64 * 2.1).sin())
+            .collect();
+        let y: Vec<f64> = t.iter().map(|x| x * x - 0.5 * x).collect();
+        let spec = Spec::odo("odo", OdoKind::Distance, "t_s", "cum_dist_m", [0; 7]);
+        let rows: Vec<Row> = t
+            .iter()
+            .zip(&y)
+            .enumerate()
+            .map(|(k, (&t, &y))| Row {
+                line: k as u64 + 2,
+                t,
+                v: [y, 0.0, 0.0, 0.0, 0.0, 0.0],
+            })
+            .collect();
+        let mut cursor = KnotCursor::new(KnotGen {
+            rows: VecRows(rows.into_iter(), spec),
+            mode: KnotMode::Value,
+            last: None,
+            pending: None,
+        })
+        .expect("two knots");
+        let mut j = 0usize;
+        for i in 0..500 {
+            // From before the first knot to past the last one (both clamp).
+            let x = -0.3 + i as f64 * 0.01;
+            while j + 2 < t.len() && t[j + 1] < x {
+                j += 1;
+            }
+            let w_ref = ((x - t[j]) / (t[j + 1] - t[j])).clamp(0.0, 1.0);
+            let want = y[j] + w_ref * (y[j + 1] - y[j]);
+            let w = cursor.locate(x).expect("in memory");
+            assert_eq!(w.to_bits(), w_ref.to_bits(), "x {x}");
+            assert_eq!(cursor.interp(w, 0).to_bits(), want.to_bits(), "x {x}");
+            assert!(cursor.buffered() <= 4);
+        }
+    }
+
+    /// Trapezoid knots integrate a rate linear between samples exactly, and the
+    /// integral inside a segment is that of the linear interpolant.
+    #[test]
+    fn trapezoid_knots_integrate_linear_rates_exactly() {
+        let rate = |t: f64| 2.0 + 0.5 * t;
+        let integral = |t: f64| 2.0 * t + 0.25 * t * t;
+        let spec = Spec::odo("odo", OdoKind::Speed, "t_s", "speed_mps", [0; 7]);
+        let rows: Vec<Row> = (0..=20)
+            .map(|k| {
+                let t = k as f64 * 0.25;
+                Row {
+                    line: k + 2,
+                    t,
+                    v: [rate(t), 0.0, 0.0, 0.0, 0.0, 0.0],
+                }
+            })
+            .collect();
+        let mut cursor = KnotCursor::new(KnotGen {
+            rows: VecRows(rows.into_iter(), spec),
+            mode: KnotMode::Trapezoid,
+            last: None,
+            pending: None,
+        })
+        .expect("two knots");
+        for i in 0..=100 {
+            let x = i as f64 * 0.05;
+            let got = dist_at(&mut cursor, true, x).expect("in memory");
+            assert!((got - integral(x)).abs() < 1e-12, "x {x}: {got}");
+        }
+    }
+
+    #[test]
+    fn a_log_with_columns_of_different_lengths_is_refused() {
+        let log = OdoLog {
+            path: "odo".into(),
+            kind: OdoKind::Speed,
+            t_s: vec![0.0, 0.1, 0.2],
+            value: vec![1.0, 1.0],
+            line: vec![2, 3, 4],
+        };
+        let r = MemSource::odo(&log, None).rows(false).map(|_| ());
+        assert!(matches!(r, Err(IoError::Changed { .. })), "{r:?}");
+    }
+
+    #[test]
+    fn whitespace_around_fields_and_blank_lines_are_accepted() {
+        let text = "t_s , speed_mps\n0.01, 1.5\n\n 0.02 ,2.5 \n";
+        let mut rows = CsvRows::open(
+            text.as_bytes(),
+            "odo",
+            &Columns::default(),
+            ImuAxes::RFU,
+            Which::Odo,
+            false,
+        )
+        .expect("header");
+        let a = rows.next_row().expect("row").expect("some");
+        let b = rows.next_row().expect("row").expect("some");
+        assert_eq!((a.line, a.t, a.v[0]), (2, 0.01, 1.5));
+        // (The csv reader numbers a row after blank lines from the first blank line.)
+        assert_eq!((b.t, b.v[0]), (0.02, 2.5));
+        assert!(rows.next_row().expect("end").is_none());
+    }
+}
