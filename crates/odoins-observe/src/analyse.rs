@@ -1,18 +1,24 @@
 //! The one-call analysis: sensor data in, [`ObservabilityReport`] out.
 
+#[cfg(test)]
 use nalgebra::{Matrix3, Vector3};
+#[cfg(test)]
 use odoins_attitude::rotation_vector_to_matrix;
-use odoins_odometer::{OdometerTriple, indistinguishable_set};
+use odoins_odometer::OdometerTriple;
 use odoins_strapdown::{ImuIncrement, SampleInterval};
 use serde::{Deserialize, Serialize};
 
 use crate::config::ObserveConfig;
-use crate::detect::{Segment, SegmentKind, Thresholds, detect, thresholds};
+use crate::detect::{Segment, SegmentKind, Thresholds};
 use crate::error::ObserveError;
-use crate::metrics::{GroupMetric, StateGroup, push_projector_rows, push_skew_rows};
-use crate::pwcs::{LocalCheck, local_check};
+use crate::metrics::{GroupMetric, StateGroup};
+#[cfg(test)]
+use crate::metrics::{push_projector_rows, push_skew_rows};
+use crate::pwcs::LocalCheck;
+#[cfg(test)]
 use crate::signals::Signals;
-use crate::verdict::{Observability, Verdict, verdicts};
+use crate::stream::StreamingAnalyser;
+use crate::verdict::{Observability, Verdict};
 
 /// Everything the analysis found.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -62,41 +68,20 @@ fn validate(imu: &[ImuIncrement], odo: &[f64], sig_len_needed: usize) -> Result<
             needed: sig_len_needed,
         });
     }
-    for (index, (s, y)) in imu.iter().zip(odo).enumerate() {
-        if !(s.dtheta_b.is_finite() && s.dv_b.is_finite() && y.is_finite()) {
-            return Err(ObserveError::NonFinite { index });
-        }
-    }
+    // Non-finite samples are the streaming analyser's check.
     Ok(())
 }
 
 /// Runs the whole analysis: segment detection, metrics, verdicts and the
-/// local cross-check, from sensor data and configuration only.
+/// local cross-check, from sensor data and configuration only. The batch
+/// form of [`StreamingAnalyser`]: every sample pushed in order, then finished.
 pub fn analyse(
     imu: &[ImuIncrement],
     odo_speed_mps: &[f64],
     dt: SampleInterval,
     cfg: &ObserveConfig,
 ) -> Result<ObservabilityReport, ObserveError> {
-    cfg.validate()?;
-    let needed = (4.0 * cfg.smoothing_window_s / dt.seconds()).ceil() as usize + 4;
-    validate(imu, odo_speed_mps, needed)?;
-    let sig = Signals::new(imu, odo_speed_mps, dt, cfg.smoothing_window_s);
-    let th = thresholds(&sig, cfg);
-    let segments = detect(&sig, cfg, &th);
-    let metrics = compute_metrics(imu, &sig, &segments, cfg)?;
-    let verdicts = verdicts(&segments, &metrics, cfg);
-    let local = local_check(imu, &sig, &segments, cfg)?;
-    let disagreements = compare(&verdicts, &metrics, &local);
-    Ok(ObservabilityReport {
-        segments,
-        thresholds: th,
-        metrics,
-        verdicts,
-        indistinguishable_set: indistinguishable_set(cfg.nominal.k, &cfg.nominal.mounting),
-        local,
-        disagreements,
-    })
+    streamed(imu, odo_speed_mps, dt, cfg)?.finish()
 }
 
 /// Only the segment detection (for callers that need no verdicts).
@@ -106,15 +91,28 @@ pub fn detect_segments(
     dt: SampleInterval,
     cfg: &ObserveConfig,
 ) -> Result<Vec<Segment>, ObserveError> {
-    cfg.validate()?;
-    let needed = (4.0 * cfg.smoothing_window_s / dt.seconds()).ceil() as usize + 4;
-    validate(imu, odo_speed_mps, needed)?;
-    let sig = Signals::new(imu, odo_speed_mps, dt, cfg.smoothing_window_s);
-    let th = thresholds(&sig, cfg);
-    Ok(detect(&sig, cfg, &th))
+    streamed(imu, odo_speed_mps, dt, cfg)?.finish_segments()
 }
 
-fn compute_metrics(
+fn streamed(
+    imu: &[ImuIncrement],
+    odo_speed_mps: &[f64],
+    dt: SampleInterval,
+    cfg: &ObserveConfig,
+) -> Result<StreamingAnalyser, ObserveError> {
+    let mut a = StreamingAnalyser::new(dt, cfg)?;
+    // Whole-record checks first, so that errors keep their precedence.
+    let needed = (4.0 * cfg.smoothing_window_s / dt.seconds()).ceil() as usize + 4;
+    validate(imu, odo_speed_mps, needed)?;
+    for (inc, y) in imu.iter().zip(odo_speed_mps) {
+        a.push(inc, *y)?;
+    }
+    Ok(a)
+}
+
+/// The batch reference of the metrics (tests only).
+#[cfg(test)]
+pub(crate) fn compute_metrics(
     imu: &[ImuIncrement],
     sig: &Signals,
     segments: &[Segment],
@@ -255,7 +253,11 @@ fn compute_metrics(
 /// observable one in the locally weakest quarter); (3) within each group with
 /// per-axis strengths (`l^b`, `b_a`, `b_g`), a pair ordered one way by the
 /// global axis strength and the other way by the local posterior ratio.
-fn compare(verdicts: &[Verdict], metrics: &[GroupMetric], local: &LocalCheck) -> Vec<String> {
+pub(crate) fn compare(
+    verdicts: &[Verdict],
+    metrics: &[GroupMetric],
+    local: &LocalCheck,
+) -> Vec<String> {
     let mut out = Vec::new();
     let nx = local.state_names.len();
     let idx = |name: &str| local.state_names.iter().position(|s| s == name);

@@ -30,10 +30,13 @@
 //! mean `α` of all TYPE2 segments (the tilt difference that TYPE2
 //! pairs need).
 
+#[cfg(test)]
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+#[cfg(test)]
 use crate::config::ObserveConfig;
+#[cfg(test)]
 use crate::signals::Signals;
 
 /// Jerk below this is float round-off of `Δv/dt` differences, not motion
@@ -99,6 +102,7 @@ pub struct Thresholds {
     pub window_s: f64,
 }
 
+#[cfg(test)]
 fn runs(mask: &[bool]) -> Vec<(usize, usize)> {
     let mut out = Vec::new();
     let mut start = None;
@@ -118,6 +122,7 @@ fn runs(mask: &[bool]) -> Vec<(usize, usize)> {
     out
 }
 
+#[cfg(test)]
 fn bridge(runs: Vec<(usize, usize)>, max_gap: usize) -> Vec<(usize, usize)> {
     let mut out: Vec<(usize, usize)> = Vec::with_capacity(runs.len());
     for r in runs {
@@ -129,6 +134,7 @@ fn bridge(runs: Vec<(usize, usize)>, max_gap: usize) -> Vec<(usize, usize)> {
     out
 }
 
+#[cfg(test)]
 pub(crate) fn thresholds(sig: &Signals, cfg: &ObserveConfig) -> Thresholds {
     let n = &cfg.noise;
     Thresholds {
@@ -140,10 +146,12 @@ pub(crate) fn thresholds(sig: &Signals, cfg: &ObserveConfig) -> Thresholds {
     }
 }
 
+#[cfg(test)]
 fn mean(v: &[Vector3<f64>]) -> Vector3<f64> {
     v.iter().sum::<Vector3<f64>>() / v.len().max(1) as f64
 }
 
+#[cfg(test)]
 pub(crate) fn detect(sig: &Signals, cfg: &ObserveConfig, th: &Thresholds) -> Vec<Segment> {
     let n = sig.len();
     let dt = sig.dt;

@@ -51,6 +51,7 @@ pub mod error;
 pub mod metrics;
 pub mod pwcs;
 mod signals;
+pub mod stream;
 mod tri;
 pub mod verdict;
 
@@ -60,6 +61,7 @@ pub use detect::{Segment, SegmentKind, Thresholds};
 pub use error::ObserveError;
 pub use metrics::{GroupMetric, StateGroup};
 pub use pwcs::{LocalCheck, STATE_NAMES};
+pub use stream::{COARSE_MAX_S, StreamingAnalyser};
 pub use verdict::{Observability, Verdict};
 
 #[cfg(test)]

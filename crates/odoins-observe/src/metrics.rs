@@ -28,7 +28,10 @@
 //! correlations with the others are accounted for.
 
 use faer::Mat;
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Matrix3;
+#[cfg(test)]
+use nalgebra::Vector3;
+#[cfg(test)]
 use odoins_attitude::skew;
 use serde::{Deserialize, Serialize};
 
@@ -137,6 +140,7 @@ pub(crate) fn svd3(rows: &[[f64; 3]]) -> Result<([f64; 3], Matrix3<f64>), Observ
 }
 
 /// Appends the three rows of `w·[v×]`.
+#[cfg(test)]
 pub(crate) fn push_skew_rows(rows: &mut Vec<[f64; 3]>, v: &Vector3<f64>, w: f64) {
     let s = skew(v) * w;
     for r in 0..3 {
@@ -145,6 +149,7 @@ pub(crate) fn push_skew_rows(rows: &mut Vec<[f64; 3]>, v: &Vector3<f64>, w: f64)
 }
 
 /// Appends the three rows of `w·(I − û ûᵀ)`.
+#[cfg(test)]
 pub(crate) fn push_projector_rows(rows: &mut Vec<[f64; 3]>, u: &Vector3<f64>, w: f64) {
     let p = (Matrix3::identity() - u * u.transpose()) * w;
     for r in 0..3 {

@@ -32,16 +32,22 @@
 
 use nalgebra::{Matrix3, SMatrix, Vector3};
 use odoins_attitude::frame::{B, N};
-use odoins_attitude::{Dcm, Vec3, rotation_vector_to_matrix};
+#[cfg(test)]
+use odoins_attitude::rotation_vector_to_matrix;
+use odoins_attitude::{Dcm, Vec3};
+#[cfg(test)]
+use odoins_strapdown::ImuIncrement;
+use odoins_strapdown::NavState;
 use odoins_strapdown::earth::{WGS84_OMEGA_IE_RADPS, earth_rate_n};
 use odoins_strapdown::error_model::{f_matrix, idx};
 use odoins_strapdown::mechanization::DynamicsModel;
-use odoins_strapdown::{ImuIncrement, NavState};
 use serde::{Deserialize, Serialize};
 
 use crate::config::ObserveConfig;
+#[cfg(test)]
 use crate::detect::{Segment, SegmentKind};
 use crate::error::ObserveError;
+#[cfg(test)]
 use crate::signals::Signals;
 use crate::tri::TriFactor;
 
@@ -98,9 +104,15 @@ pub(crate) fn expm(a: &Mx) -> Mx {
     sum
 }
 
-fn coarse_attitude(seg: &Segment, lat_rad: f64, notes: &mut Vec<String>) -> Dcm<B, N> {
-    let f = Vector3::from(seg.mean_specific_force_b_mps2);
-    let w = Vector3::from(seg.mean_angular_rate_b_radps);
+/// Coarse `C_b^n` from the mean specific force `f` and rate `w` over the
+/// span `(start_s, end_s)` of a constant-attitude segment.
+pub(crate) fn coarse_attitude(
+    f: &Vector3<f64>,
+    w: &Vector3<f64>,
+    (start_s, end_s): (f64, f64),
+    lat_rad: f64,
+    notes: &mut Vec<String>,
+) -> Dcm<B, N> {
     let up = f.try_normalize(1e-9).unwrap_or_else(Vector3::z);
     let w_h = w - up * w.dot(&up);
     let north = if w_h.norm() > 0.3 * WGS84_OMEGA_IE_RADPS * lat_rad.cos() {
@@ -108,7 +120,7 @@ fn coarse_attitude(seg: &Segment, lat_rad: f64, notes: &mut Vec<String>) -> Dcm<
     } else {
         notes.push(format!(
             "heading not gyrocompassable in the first steady segment ({:.1}–{:.1} s): linearised with the body y axis as north",
-            seg.start_s, seg.end_s
+            start_s, end_s
         ));
         (Vector3::y() - up * up.y)
             .try_normalize(1e-9)
@@ -136,9 +148,26 @@ pub(crate) fn expm_top(a: &Mx) -> Option<SMatrix<f64, DYN, NX>> {
         0
     };
     let top = a.fixed_rows::<DYN>(0) / 2f64.powi(s);
+    // Columns of parameters that never enter the dynamics (l^b, k, α) stay zero.
+    if top
+        .fixed_columns::<{ NX - DYN_COLS }>(DYN_COLS)
+        .iter()
+        .all(|x| *x == 0.0)
+    {
+        let e = taylor_top(&top.fixed_columns::<DYN_COLS>(0).into_owned(), s);
+        let mut out = SMatrix::<f64, DYN, NX>::zeros();
+        out.fixed_columns_mut::<DYN_COLS>(0).copy_from(&e);
+        Some(out)
+    } else {
+        Some(taylor_top(&top, s))
+    }
+}
+
+/// `[P Q]` of `exp([A₁₁ A₁₂; 0 0]·2ˢ) = [P Q; 0 I]` from the scaled top rows.
+fn taylor_top<const C: usize>(top: &SMatrix<f64, DYN, C>, s: i32) -> SMatrix<f64, DYN, C> {
     let a11 = top.fixed_columns::<DYN>(0).into_owned();
-    let mut term = top;
-    let mut sum = top;
+    let mut term = *top;
+    let mut sum = *top;
     for k in 2..=12 {
         term = a11 * term / k as f64;
         sum += term;
@@ -150,13 +179,18 @@ pub(crate) fn expm_top(a: &Mx) -> Option<SMatrix<f64, DYN, NX>> {
     for _ in 0..s {
         let p = sum.fixed_columns::<DYN>(0).into_owned();
         let mut next = p * sum;
-        let q = sum.fixed_columns::<{ NX - DYN }>(DYN).into_owned();
-        let mut next_q = next.fixed_columns_mut::<{ NX - DYN }>(DYN);
-        next_q += q;
+        for c in DYN..C {
+            for r in 0..DYN {
+                next[(r, c)] += sum[(r, c)];
+            }
+        }
         sum = next;
     }
-    Some(sum)
+    sum
 }
+
+/// Columns of the states that enter the dynamics (attitude, velocity, biases).
+pub(crate) const DYN_COLS: usize = 12;
 
 /// Rows that the error model can couple (attitude and velocity errors); the
 /// others are constants.
@@ -274,12 +308,21 @@ impl PwcsStack {
         match expm_top(&a) {
             // exp(A) = [E; 0 I]: only the dynamic rows of Φ change.
             Some(e) => {
-                let top = e * self.phi;
+                // Rows DYN_COLS.. of Φ are identity rows of constant states; e's
+                // columns there are zero whenever the parameters stay out of F.
+                let top = e.fixed_columns::<DYN_COLS>(0) * self.phi.fixed_rows::<DYN_COLS>(0)
+                    + e.fixed_columns::<{ NX - DYN_COLS }>(DYN_COLS)
+                        * self.phi.fixed_rows::<{ NX - DYN_COLS }>(DYN_COLS);
                 self.phi.fixed_rows_mut::<DYN>(0).copy_from(&top);
             }
             None => self.phi = expm(&a) * self.phi,
         }
         self.pieces += 1;
+    }
+
+    /// Sample interval (s).
+    pub fn dt(&self) -> f64 {
+        self.dt
     }
 
     /// The SVD of the stack and the per-state indices.
@@ -324,6 +367,8 @@ pub(crate) fn piece_samples(cfg: &ObserveConfig, dt: f64) -> usize {
     ((cfg.pwcs_piece_s / dt).round() as usize).max(1)
 }
 
+/// The batch reference of the PWCS stacking (tests only).
+#[cfg(test)]
 pub(crate) fn local_check(
     imu: &[ImuIncrement],
     sig: &Signals,
@@ -341,7 +386,13 @@ pub(crate) fn local_check(
     let Some(first) = first else {
         return Err(ObserveError::NoConstantAttitudeSegment { samples: imu.len() });
     };
-    let mut c_b_n = coarse_attitude(&first, cfg.position.lat_rad, &mut notes);
+    let mut c_b_n = coarse_attitude(
+        &Vector3::from(first.mean_specific_force_b_mps2),
+        &Vector3::from(first.mean_angular_rate_b_radps),
+        (first.start_s, first.end_s),
+        cfg.position.lat_rad,
+        &mut notes,
+    );
     let w_ie_n = earth_rate_n(cfg.position.lat_rad);
     let earth_step = rotation_vector_to_matrix(&(-w_ie_n.into_vector() * dt));
     let piece = piece_samples(cfg, dt);

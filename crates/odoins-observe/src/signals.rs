@@ -1,10 +1,47 @@
 //! Sensor streams turned into the smoothed quantities the detectors and
 //! metrics use. Allocates once per analysis, never per sample.
 
+#[cfg(test)]
 use nalgebra::Vector3;
+#[cfg(test)]
 use odoins_strapdown::{ImuIncrement, SampleInterval};
 
-/// Smoothed per-sample signals. Sample `i` covers `[i·dt, (i+1)·dt]`.
+/// The smoothing window and the noise statistics of its averages.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Window {
+    pub dt: f64,
+    /// Half window (samples).
+    pub half: usize,
+}
+
+impl Window {
+    pub fn new(dt: f64, window_s: f64) -> Self {
+        Self {
+            dt,
+            half: ((window_s / dt / 2.0).round() as usize).max(1),
+        }
+    }
+
+    /// The averaging time of one moving average (s).
+    pub fn window_s(&self) -> f64 {
+        (2 * self.half + 1) as f64 * self.dt
+    }
+
+    /// 1σ of a moving average of white noise of density `d` (unit/√s).
+    pub fn sigma_mean(&self, density: f64) -> f64 {
+        density / self.window_s().sqrt()
+    }
+
+    /// 1σ of the rate of change of such an average.
+    pub fn sigma_rate(&self, density: f64) -> f64 {
+        // Two nearly independent averages 2h samples apart.
+        core::f64::consts::SQRT_2 * self.sigma_mean(density) / (2 * self.half) as f64 / self.dt
+    }
+}
+
+/// Smoothed per-sample signals: the batch reference of the streaming
+/// analyser's (tests only). Sample `i` covers `[i·dt, (i+1)·dt]`.
+#[cfg(test)]
 #[derive(Debug, Clone)]
 pub(crate) struct Signals {
     pub dt: f64,
@@ -25,6 +62,7 @@ pub(crate) struct Signals {
 }
 
 /// Centred moving average of `x` over `2·half + 1` samples (shrunk at the ends).
+#[cfg(test)]
 fn moving_average<T>(x: &[T], half: usize) -> Vec<T>
 where
     T: Copy
@@ -51,6 +89,7 @@ where
 }
 
 /// Centred difference over the two adjacent half-windows: `(x̄[i+h] − x̄[i−h]) / (2h·dt)`.
+#[cfg(test)]
 fn rate_of_change<T>(x: &[T], half: usize, dt: f64) -> Vec<T>
 where
     T: Copy + core::ops::Sub<Output = T> + core::ops::Mul<f64, Output = T>,
@@ -66,6 +105,7 @@ where
         .collect()
 }
 
+#[cfg(test)]
 impl Signals {
     pub fn new(
         imu: &[ImuIncrement],
@@ -97,19 +137,22 @@ impl Signals {
         self.omega.len()
     }
 
-    /// The averaging time of one moving average (s).
+    fn window(&self) -> Window {
+        Window {
+            dt: self.dt,
+            half: self.half,
+        }
+    }
+
     pub fn window_s(&self) -> f64 {
-        (2 * self.half + 1) as f64 * self.dt
+        self.window().window_s()
     }
 
-    /// 1σ of a moving average of white noise of density `d` (unit/√s).
     pub fn sigma_mean(&self, density: f64) -> f64 {
-        density / self.window_s().sqrt()
+        self.window().sigma_mean(density)
     }
 
-    /// 1σ of the rate of change of such an average.
     pub fn sigma_rate(&self, density: f64) -> f64 {
-        // Two nearly independent averages 2h samples apart.
-        core::f64::consts::SQRT_2 * self.sigma_mean(density) / (2 * self.half) as f64 / self.dt
+        self.window().sigma_rate(density)
     }
 }

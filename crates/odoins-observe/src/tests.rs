@@ -138,3 +138,231 @@ fn noise_sigma_formulas_match_monte_carlo() {
         "rate: MC {rate_mc:e} vs formula {rate_f:e}"
     );
 }
+
+/// The sensor data of a simulated drive and the configuration an engineer
+/// would write for it (as in the integration tests).
+fn drive(
+    sc: &odoins_sim::Scenario,
+    seed: u64,
+) -> (
+    Vec<ImuIncrement>,
+    Vec<f64>,
+    SampleInterval,
+    crate::ObserveConfig,
+) {
+    use odoins_attitude::MountingAngles;
+    use odoins_odometer::OdometerModel;
+    let out = odoins_sim::simulate(sc, seed).expect("valid scenario");
+    let dt = SampleInterval::from_hz(out.rate_hz).expect("positive rate");
+    let imu = out
+        .imu
+        .iter()
+        .map(|s| ImuIncrement {
+            dtheta_b: s.dtheta_b,
+            dv_b: s.dv_b,
+        })
+        .collect();
+    let odo = out.odo.iter().map(|o| o.dist_m / dt.seconds()).collect();
+    let pos = odoins_strapdown::Geodetic::from_degrees(
+        sc.location.lat_deg,
+        sc.location.lon_deg,
+        sc.location.height_m,
+    );
+    let noise = crate::SensorNoise::from_datasheet(
+        sc.imu.gyro_arw_deg_per_sqrt_h,
+        sc.imu.accel_vrw_ug_per_sqrt_hz,
+        0.02,
+        sc.odometer.speed_noise_mps.max(1e-3),
+        0.1,
+    );
+    let nominal = OdometerModel {
+        k: 1.0,
+        mounting: MountingAngles::new(0.0, 0.0, 0.0),
+        lever_arm_b: Vec3::new(2.1, 4.9, -0.4),
+    };
+    let cfg = crate::ObserveConfig::new(pos, noise, nominal, crate::StatePrior::paper_table1());
+    (imu, odo, dt, cfg)
+}
+
+/// `|a − b| ≤ rel · max(scale, |a|, |b|)`.
+fn close(a: f64, b: f64, rel: f64, scale: f64) -> bool {
+    (a - b).abs() <= rel * scale.max(a.abs()).max(b.abs())
+}
+
+/// The streaming analyser against the straightforward batch definitions
+/// (whole-record moving averages, masks, runs, stacked rows and their SVDs):
+/// the same signals per sample, the same segments, metrics and local check.
+#[test]
+fn streaming_reproduces_the_batch_reference() {
+    use crate::analyse::compute_metrics;
+    use crate::detect::{detect, thresholds};
+    use crate::pwcs::local_check;
+    use crate::stream::StreamingAnalyser;
+    let mut flat = odoins_sim::Scenario::paper_table1();
+    flat.segments = vec![
+        odoins_sim::Segment::hold(60.0),
+        odoins_sim::Segment::speed_to(20.0, 10.0),
+        odoins_sim::Segment::hold(120.0),
+        odoins_sim::Segment::speed_to(20.0, 0.0),
+        odoins_sim::Segment::hold(20.0),
+    ];
+    for (name, sc, seed) in [
+        ("default", odoins_sim::Scenario::paper_table1(), 7),
+        (
+            "noise-free default",
+            odoins_sim::Scenario::paper_table1().noise_free(),
+            1,
+        ),
+        ("straight flat", flat, 11),
+    ] {
+        let (imu, odo, dt, cfg) = drive(&sc, seed);
+        // Reference.
+        let sig = Signals::new(&imu, &odo, dt, cfg.smoothing_window_s);
+        let th = thresholds(&sig, &cfg);
+        let segs = detect(&sig, &cfg, &th);
+        let metrics = compute_metrics(&imu, &sig, &segs, &cfg).expect("reference metrics");
+        let local = local_check(&imu, &sig, &segs, &cfg).expect("reference local check");
+        // Stream.
+        let mut a = StreamingAnalyser::new(dt, &cfg).expect("valid config");
+        for (inc, y) in imu.iter().zip(&odo) {
+            a.push(inc, *y).expect("finite");
+        }
+        let r = a.finish().expect("analysis runs");
+        // Signals, sample by sample (the tap of the last stage, after the flush).
+        let tap = {
+            let mut t = StreamingAnalyser::new(dt, &cfg).expect("valid config");
+            for (inc, y) in imu.iter().zip(&odo) {
+                t.push(inc, *y).expect("finite");
+            }
+            t.flush().expect("long enough");
+            core::mem::take(&mut t.tap)
+        };
+        assert_eq!(tap.len(), imu.len(), "{name}");
+        for (i, t) in tap.iter().enumerate() {
+            let ok = (t.omega - sig.omega[i]).norm() <= 1e-12
+                && (t.f - sig.f[i]).norm() <= 1e-10
+                && (t.y - sig.y[i]).abs() <= 1e-10
+                && (t.f_dot - sig.f_dot[i]).norm() <= 1e-9
+                && (t.omega_dot - sig.omega_dot[i]).norm() <= 1e-11
+                && (t.y_dot - sig.y_dot[i]).abs() <= 1e-9
+                && t.dtheta == *imu[i].dtheta_b.as_vector();
+            assert!(
+                ok,
+                "{name}: sample {i}: stream {t:?} vs batch ω {:?} f {:?} y {} ḟ {:?} ω̇ {:?} ẏ {}",
+                sig.omega[i], sig.f[i], sig.y[i], sig.f_dot[i], sig.omega_dot[i], sig.y_dot[i]
+            );
+        }
+        assert_eq!(r.thresholds, th, "{name}");
+        assert_eq!(
+            r.segments.len(),
+            segs.len(),
+            "{name}: {:?}\nvs\n{:?}",
+            r.segments,
+            segs
+        );
+        for (s, b) in r.segments.iter().zip(&segs) {
+            assert_eq!(
+                (s.kind, s.first_sample, s.end_sample),
+                (b.kind, b.first_sample, b.end_sample),
+                "{name}"
+            );
+            assert!(
+                close(s.excitation, b.excitation, 1e-9, 1e-12),
+                "{name}: {s:?} vs {b:?}"
+            );
+            for k in 0..3 {
+                assert!(
+                    close(
+                        s.mean_specific_force_b_mps2[k],
+                        b.mean_specific_force_b_mps2[k],
+                        1e-10,
+                        10.0 // the reference's prefix sums reach 6e5 m/s²: round-off 1e-10 of g
+                    ),
+                    "{name}: {s:?} vs {b:?}"
+                );
+                assert!(
+                    close(
+                        s.mean_angular_rate_b_radps[k],
+                        b.mean_angular_rate_b_radps[k],
+                        1e-9,
+                        1e-12
+                    ),
+                    "{name}: {s:?} vs {b:?}"
+                );
+                assert!(
+                    close(
+                        s.alpha_b_mps2.map_or(0.0, |a| a[k]),
+                        b.alpha_b_mps2.map_or(0.0, |a| a[k]),
+                        1e-9,
+                        1e-9
+                    ),
+                    "{name}: {s:?} vs {b:?}"
+                );
+            }
+        }
+        for (m, b) in r.metrics.iter().zip(&metrics) {
+            assert_eq!((m.group, m.vectors), (b.group, b.vectors), "{name}");
+            assert!(
+                close(m.noise_floor, b.noise_floor, 1e-12, 0.0),
+                "{name}: {m:?} vs {b:?}"
+            );
+            // Eq. (29) uses the segment-mean C_b^b0 instead of its middle
+            // sample (module docs of `stream`): rows move by ~1e-8 of σ₁.
+            let (rel, abs, strength) = if m.group == crate::StateGroup::InitialAttitude {
+                (0.0, 1e-6 * b.singular_values[0], 1e-2)
+            } else {
+                (1e-9, 1e-9 * b.singular_values[0], 1e-9)
+            };
+            for k in 0..3 {
+                assert!(
+                    close(m.singular_values[k], b.singular_values[k], rel, 0.0)
+                        || (m.singular_values[k] - b.singular_values[k]).abs() <= abs,
+                    "{name}: {m:?}\nvs\n{b:?}"
+                );
+                assert!(
+                    close(m.axis_strength[k], b.axis_strength[k], strength, 0.0)
+                        || (m.axis_strength[k] - b.axis_strength[k]).abs() <= abs,
+                    "{name}: {m:?}\nvs\n{b:?}"
+                );
+            }
+        }
+        let v_ref = crate::verdict::verdicts(&segs, &metrics, &cfg);
+        for (v, b) in r.verdicts.iter().zip(&v_ref) {
+            assert_eq!(
+                (&v.state, v.observability),
+                (&b.state, b.observability),
+                "{name}"
+            );
+        }
+        let l = &r.local;
+        assert_eq!(
+            (l.pieces, l.start_s, &l.null_state),
+            (local.pieces, local.start_s, &local.null_state),
+            "{name}"
+        );
+        assert_eq!(l.notes, local.notes, "{name}");
+        for k in 0..NX {
+            assert!(
+                close(
+                    l.singular_values[k],
+                    local.singular_values[k],
+                    1e-6,
+                    1e-12 * local.singular_values[0]
+                ),
+                "{name}: {:?}\nvs\n{:?}",
+                l.singular_values,
+                local.singular_values
+            );
+            assert!(
+                (l.posterior_ratio[k] - local.posterior_ratio[k]).abs() <= 1e-6,
+                "{name}: {:?}\nvs\n{:?}",
+                l.posterior_ratio,
+                local.posterior_ratio
+            );
+        }
+        assert_eq!(
+            l.ranking_weakest_first, local.ranking_weakest_first,
+            "{name}"
+        );
+    }
+}

@@ -7,6 +7,7 @@
 //! relative accuracy of an SVD of `A` itself), and memory is `N²` whatever the
 //! number of rows.
 
+#[cfg(test)]
 use nalgebra::SMatrix;
 
 /// The triangular factor of a growing stack of `N`-column rows.
@@ -27,7 +28,6 @@ impl<const N: usize> Default for TriFactor<N> {
     }
 }
 
-#[cfg_attr(not(test), allow(dead_code))] // merge/rows/matrix: the streaming metrics (next step)
 impl<const N: usize> TriFactor<N> {
     /// Folds one row into the factor.
     pub fn fold_row(&mut self, mut row: [f64; N]) {
@@ -49,6 +49,7 @@ impl<const N: usize> TriFactor<N> {
         }
     }
 
+    #[cfg(test)]
     /// Folds every row of another factor into this one (the stack of both).
     pub fn merge(&mut self, other: &Self) {
         let rows = self.rows;
@@ -63,6 +64,7 @@ impl<const N: usize> TriFactor<N> {
         self.rows
     }
 
+    #[cfg(test)]
     /// `R` as a matrix.
     pub fn matrix(&self) -> SMatrix<f64, N, N> {
         SMatrix::<f64, N, N>::from_fn(|i, j| self.r[i][j])
