@@ -49,7 +49,7 @@ mod median;
 mod stream;
 
 pub use median::{MEDIAN_COLLECT_CAP, MEDIAN_DISTINCT_CAP};
-use stream::{CsvRows, FileRows, FileSource, MemSource, Rewind, RowSource, Which};
+use stream::{CsvRows, Fields, FileRows, FileSource, MemSource, Rewind, RowSource, Which};
 
 /// Largest plausible angular rate (rad/s); larger values usually mean deg/s given as rad/s.
 pub const MAX_RATE_RADPS: f64 = 10.0;
@@ -456,7 +456,7 @@ pub fn read_imu(
     columns: &Columns,
     axes: ImuAxes,
 ) -> Result<ImuLog, IoError> {
-    let mut rows = CsvRows::open(reader, path, columns, axes, Which::Imu, false)?;
+    let mut rows = CsvRows::open(reader, path, columns, axes, Which::Imu, Fields::All)?;
     let spec = rows.spec().clone();
     let mut log = ImuLog {
         path: path.to_owned(),
@@ -482,7 +482,7 @@ pub fn read_imu(
 /// The whole file is held in memory; [`DriveFiles`] reads a drive without that. Both
 /// run the same parsing and validation.
 pub fn read_odo(reader: impl Read, path: &str, columns: &Columns) -> Result<OdoLog, IoError> {
-    let mut rows = CsvRows::open(reader, path, columns, ImuAxes::RFU, Which::Odo, false)?;
+    let mut rows = CsvRows::open(reader, path, columns, ImuAxes::RFU, Which::Odo, Fields::All)?;
     let spec = rows.spec().clone();
     let mut log = OdoLog {
         path: path.to_owned(),
@@ -525,7 +525,7 @@ pub fn nominal_interval(t_s: &[f64]) -> f64 {
 pub fn synchronise(imu: &ImuLog, odo: &OdoLog) -> Result<Drive, IoError> {
     let (i, o) = (MemSource::imu(imu, None), MemSource::odo(odo, None));
     let layout = stream::scan_pair(&i, &o)?;
-    let samples = stream::SampleStream::new(&layout, i.rows(false)?, o.rows(false)?)?;
+    let samples = stream::SampleStream::new(&layout, i.rows(Fields::All)?, o.rows(Fields::All)?)?;
     layout.collect(samples)
 }
 
@@ -674,12 +674,24 @@ impl DriveFiles {
 
     /// Reads the files again and yields the samples of `layout` (from [`scan`](Self::scan)
     /// of these files): the IMU increment (RFU) and the mean odometer speed (m/s) of each
-    /// interval. A file that changed since the scan gives an error, never wrong samples
-    /// silently (as far as its rows show it).
+    /// interval. A file that changed since the scan (header, number of rows, a field
+    /// that no longer parses) gives [`IoError::Changed`] or the parse error, not a
+    /// panic. Rows used unchanged are read for their values only: the scan checked their
+    /// times, and a pass skips parsing them (a ninth of the floats of a pass).
     pub fn samples(&self, layout: &DriveLayout) -> Result<Samples, IoError> {
         let (i, o) = self.sources();
+        // Rows used unchanged need only their values (the scan checked their times).
+        let fields = |resampled| {
+            if resampled {
+                Fields::All
+            } else {
+                Fields::Values
+            }
+        };
+        let imu = i.rows(fields(layout.imu_resampled))?;
+        let odo = o.rows(fields(layout.odo_resampled))?;
         Ok(Samples {
-            inner: stream::SampleStream::new(layout, i.rows(false)?, o.rows(false)?)?,
+            inner: stream::SampleStream::new(layout, imu, odo)?,
         })
     }
 

@@ -195,6 +195,17 @@ impl Spec {
     }
 }
 
+/// Which fields a pass parses; the others read as NaN (time) or zero (values).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Fields {
+    /// Time and values (validation, resampling).
+    All,
+    /// The time column only (median narrowing, gap search, overlap rows).
+    Time,
+    /// The value columns only (rows used unchanged, whose times the scan checked).
+    Values,
+}
+
 /// A forward-only source of validated-number rows.
 pub(super) trait RowSource {
     /// The next row, `None` at the end.
@@ -207,9 +218,9 @@ pub(super) trait RowSource {
 pub(super) trait Rewind {
     /// The rows type of one pass.
     type Rows: RowSource;
-    /// Starts a pass; `time_only` parses just the time column (for passes after the
-    /// first, which already validated every field).
-    fn rows(&self, time_only: bool) -> Result<Self::Rows, IoError>;
+    /// Starts a pass parsing `fields` (passes after the first, which validated every
+    /// field, parse only what they use).
+    fn rows(&self, fields: Fields) -> Result<Self::Rows, IoError>;
 }
 
 fn csv_err(path: &str, e: csv::Error) -> IoError {
@@ -278,7 +289,7 @@ pub(super) struct CsvRows<R: Read> {
     rdr: csv::Reader<R>,
     rec: csv::ByteRecord,
     spec: Spec,
-    time_only: bool,
+    fields: Fields,
 }
 
 impl<R: Read> CsvRows<R> {
@@ -289,7 +300,7 @@ impl<R: Read> CsvRows<R> {
         columns: &Columns,
         axes: ImuAxes,
         which: Which,
-        time_only: bool,
+        fields: Fields,
     ) -> Result<Self, IoError> {
         // Fields are trimmed here, not by the reader (whose trimming copies every record);
         // the header is trimmed by the reader, once.
@@ -314,7 +325,7 @@ impl<R: Read> CsvRows<R> {
             rdr,
             rec: csv::ByteRecord::new(),
             spec,
-            time_only,
+            fields,
         })
     }
 }
@@ -347,9 +358,13 @@ impl<R: Read> RowSource for CsvRows<R> {
                     .map(str::trim_ascii);
                 number(&s.path, &s.names[j], line, bytes, text)
             };
-            let t = field(0)?;
+            let t = if self.fields == Fields::Values {
+                f64::NAN
+            } else {
+                field(0)?
+            };
             let mut v = [0.0; 6];
-            if !self.time_only {
+            if self.fields != Fields::Time {
                 for (j, x) in v.iter_mut().enumerate().take(s.width) {
                     *x = field(j + 1)?;
                 }
@@ -382,10 +397,10 @@ pub(super) type FileRows = CsvRows<std::fs::File>;
 impl Rewind for FileSource<'_> {
     type Rows = FileRows;
 
-    fn rows(&self, time_only: bool) -> Result<FileRows, IoError> {
+    fn rows(&self, fields: Fields) -> Result<FileRows, IoError> {
         let name = self.path.display().to_string();
         let file = std::fs::File::open(self.path).map_err(|e| IoError::file(&name, e))?;
-        CsvRows::open(file, &name, self.columns, self.axes, self.which, time_only)
+        CsvRows::open(file, &name, self.columns, self.axes, self.which, fields)
     }
 }
 
@@ -459,7 +474,7 @@ impl RowSource for MemRows<'_> {
 impl<'a> Rewind for MemSource<'a> {
     type Rows = MemRows<'a>;
 
-    fn rows(&self, _time_only: bool) -> Result<MemRows<'a>, IoError> {
+    fn rows(&self, _fields: Fields) -> Result<MemRows<'a>, IoError> {
         let n = self.t.len();
         let lengths_agree = match self.values {
             MemValues::Imu(g, a) => g.len() == n && a.len() == n,
@@ -651,7 +666,7 @@ impl LogScan {
         let median = self
             .median
             .finish(&spec.path, |f| {
-                let mut rows = src.rows(true)?;
+                let mut rows = src.rows(Fields::Time)?;
                 let mut prev: Option<f64> = None;
                 while let Some(r) = rows.next_row()? {
                     if let Some(p) = prev.filter(|&p| r.t > p) {
@@ -667,7 +682,7 @@ impl LogScan {
             })?;
         let nominal = snap_interval(median);
         if self.max_d > GAP_FACTOR * nominal {
-            let mut rows = src.rows(true)?;
+            let mut rows = src.rows(Fields::Time)?;
             let mut prev: Option<f64> = None;
             while let Some(r) = rows.next_row()? {
                 if let Some(p) = prev {
@@ -706,7 +721,7 @@ impl LogScan {
 
 /// Validates one log (every check of the module), reading it once, more if needed.
 pub(super) fn validate(src: &impl Rewind) -> Result<(Checked, Spec), IoError> {
-    let mut rows = src.rows(false)?;
+    let mut rows = src.rows(Fields::All)?;
     let spec = rows.spec().clone();
     let mut scan = LogScan::new();
     while let Some(r) = rows.next_row()? {
@@ -775,9 +790,9 @@ impl<R: RowSource> Side<R> {
 /// validates them (IMU errors before odometer errors, as the batch readers report
 /// them), and lays out the synchronised drive (the module's time-base rule).
 pub(super) fn scan_pair(imu: &impl Rewind, odo: &impl Rewind) -> Result<DriveLayout, IoError> {
-    let mut a = Side::new(imu.rows(false));
+    let mut a = Side::new(imu.rows(Fields::All));
     // The odometer is opened even when the IMU failed, but its errors come second.
-    let mut b = Side::new(odo.rows(false));
+    let mut b = Side::new(odo.rows(Fields::All));
     let mut max_stamp_diff = 0.0f64;
     loop {
         let (ra, rb) = (a.step(), b.step());
@@ -841,7 +856,7 @@ pub(super) fn scan_pair(imu: &impl Rewind, odo: &impl Rewind) -> Result<DriveLay
         let (first, t_first, rows_ending_in) = if starts_in(ic.t_first) && ends_in(ic.t_last) {
             (0, Some(ic.t_first), n)
         } else {
-            let mut rows = imu.rows(true)?;
+            let mut rows = imu.rows(Fields::Time)?;
             let (mut first, mut t_first, mut ending_in, mut k) = (None, None, 0usize, 0usize);
             while let Some(r) = rows.next_row()? {
                 if first.is_none() && starts_in(r.t) {
@@ -1342,7 +1357,7 @@ mod tests {
             value: vec![1.0, 1.0],
             line: vec![2, 3, 4],
         };
-        let r = MemSource::odo(&log, None).rows(false).map(|_| ());
+        let r = MemSource::odo(&log, None).rows(Fields::All).map(|_| ());
         assert!(matches!(r, Err(IoError::Changed { .. })), "{r:?}");
     }
 
@@ -1355,7 +1370,7 @@ mod tests {
             &Columns::default(),
             ImuAxes::RFU,
             Which::Odo,
-            false,
+            Fields::All,
         )
         .expect("header");
         let a = rows.next_row().expect("row").expect("some");
