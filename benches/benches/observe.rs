@@ -1,9 +1,13 @@
 //! Benchmarks: observe. Segment detection over the paper's 600 s drive, and
-//! the full analysis (metrics' SVDs and the PWCS observability SVD).
+//! the full analysis (metrics' SVDs and the PWCS observability SVD), which is
+//! the streaming analyser's push loop; and the pushes alone (everything but
+//! the final flush and SVDs).
 
 use criterion::Criterion;
 use odoins_attitude::{MountingAngles, Vec3};
-use odoins_observe::{ObserveConfig, SensorNoise, StatePrior, analyse, detect_segments};
+use odoins_observe::{
+    ObserveConfig, SensorNoise, StatePrior, StreamingAnalyser, analyse, detect_segments,
+};
 use odoins_odometer::OdometerModel;
 use odoins_sim::{Scenario, simulate};
 use odoins_strapdown::{Geodetic, ImuIncrement, SampleInterval};
@@ -43,6 +47,15 @@ pub fn register(c: &mut Criterion) {
     });
     g.bench_function("analyse_600s_with_pwcs_svd", |b| {
         b.iter(|| analyse(&imu, &odo, dt, &cfg).expect("valid input"))
+    });
+    g.bench_function("stream_push_600s", |b| {
+        b.iter(|| {
+            let mut a = StreamingAnalyser::new(dt, &cfg).expect("valid config");
+            for (inc, y) in imu.iter().zip(&odo) {
+                a.push(inc, *y).expect("finite");
+            }
+            a
+        })
     });
     g.finish();
 }

@@ -4,8 +4,8 @@
 
 use odoins_attitude::{MountingAngles, Vec3};
 use odoins_observe::{
-    Observability, ObservabilityReport, ObserveConfig, SegmentKind, SensorNoise, StateGroup,
-    StatePrior, analyse,
+    Observability, ObservabilityReport, ObserveConfig, ObserveError, SegmentKind, SensorNoise,
+    StateGroup, StatePrior, StreamingAnalyser, analyse,
 };
 use odoins_odometer::OdometerModel;
 use odoins_sim::{ManoeuvreKind, Scenario, SimOutput, simulate};
@@ -323,4 +323,99 @@ fn noise_free_loop_gives_the_same_segments() {
         );
     }
     assert_eq!(r.segments.len(), out.manoeuvres.len(), "{}", summary(&r));
+}
+
+/// The streaming analyser fed sample by sample gives the batch report (the
+/// batch form is its push loop; this checks the public streaming API end to
+/// end, including the report's serialised form).
+#[test]
+fn streaming_push_loop_gives_the_batch_report() {
+    for (sc, seed) in [(Scenario::paper_table1(), 7), (straight_flat(), 11)] {
+        let out = simulate(&sc, seed).expect("valid scenario");
+        let (imu, odo, dt) = sensor_data(&out);
+        let cfg = config(&sc);
+        let batch = analyse(&imu, &odo, dt, &cfg).expect("analysis runs");
+        let mut a = StreamingAnalyser::new(dt, &cfg).expect("valid config");
+        for (inc, y) in imu.iter().zip(&odo) {
+            a.push(inc, *y).expect("finite");
+        }
+        assert_eq!(a.samples(), imu.len());
+        let streamed = a.finish().expect("analysis runs");
+        assert_eq!(streamed, batch, "{}", sc.name);
+    }
+}
+
+#[test]
+fn streaming_rejects_non_finite_samples_and_short_streams() {
+    let sc = straight_flat();
+    let dt = SampleInterval::from_hz(100.0).expect("positive rate");
+    let mut a = StreamingAnalyser::new(dt, &config(&sc)).expect("valid config");
+    let inc = ImuIncrement::from_rates(Vec3::new(0.0, 0.0, 0.0), Vec3::new(0.0, 0.0, 9.8), dt);
+    for _ in 0..10 {
+        a.push(&inc, 0.0).expect("finite");
+    }
+    let err = a.push(&inc, f64::NAN).expect_err("NaN speed");
+    assert_eq!(err, ObserveError::NonFinite { index: 10 });
+    let mut bad = inc;
+    bad.dv_b = Vec3::new(0.0, f64::INFINITY, 0.0);
+    assert_eq!(
+        a.push(&bad, 0.0).expect_err("infinite Δv"),
+        ObserveError::NonFinite { index: 10 }
+    );
+    // The rejected samples were not taken.
+    assert_eq!(a.samples(), 10);
+    let err = a.finish().expect_err("10 samples");
+    assert!(
+        matches!(err, ObserveError::TooShort { samples: 10, needed } if needed > 10),
+        "{err:?}"
+    );
+    // The batch form reports the same index.
+    let mut imu = vec![inc; 500];
+    imu[321].dtheta_b = Vec3::new(f64::NAN, 0.0, 0.0);
+    let err = analyse(&imu, &[0.0; 500], dt, &config(&sc)).expect_err("NaN rate");
+    assert_eq!(err, ObserveError::NonFinite { index: 321 });
+}
+
+/// Memory: the analyser's buffers are sized by the configuration. Ten times
+/// the default drive (6000 s, 600 000 samples) leaves every internal buffer's
+/// capacity where 600 s left it; only the output list of segments grows.
+#[test]
+fn streaming_memory_does_not_grow_with_the_drive() {
+    let sc = Scenario::paper_table1();
+    let out = simulate(&sc, 7).expect("valid scenario");
+    let (imu, odo, dt) = sensor_data(&out);
+    let cfg = config(&sc);
+    let mut a = StreamingAnalyser::new(dt, &cfg).expect("valid config");
+    let at_start = a.buffered_samples();
+    let mut after_one = 0;
+    for lap in 0..10 {
+        for (inc, y) in imu.iter().zip(&odo) {
+            a.push(inc, *y).expect("finite");
+        }
+        if lap == 0 {
+            after_one = a.buffered_samples();
+        }
+    }
+    assert_eq!(a.samples(), 10 * imu.len());
+    let after_ten = a.buffered_samples();
+    assert_eq!(
+        after_one, after_ten,
+        "buffers grew: {after_one} -> {after_ten}"
+    );
+    // Bounded by the configuration, not the 60 000 samples of one lap: a few
+    // smoothing windows and merge gaps, one PWCS piece, the coarse-attitude wait.
+    let bound = 4 * 512 + 2 * 100 + 2 * (odoins_observe::COARSE_MAX_S / cfg.pwcs_piece_s) as usize;
+    assert!(
+        at_start <= after_one && after_one <= bound,
+        "{at_start} {after_one} > {bound}"
+    );
+    let r = a.finish().expect("analysis runs");
+    // The long drive is still analysed: ten laps of segments.
+    let one = analyse(&imu, &odo, dt, &cfg).expect("analysis runs");
+    assert!(
+        r.segments.len() >= 10 * one.segments.len() - 10,
+        "{} vs {}",
+        r.segments.len(),
+        one.segments.len()
+    );
 }

@@ -18,6 +18,11 @@
 //!   linearised error model (`odoins_strapdown::f_matrix` + the odometer
 //!   Jacobians) and its SVD; disagreements with the global verdict are
 //!   reported, not hidden.
+//! - [`stream`]: all of it as a stream — [`StreamingAnalyser`] takes one
+//!   sample at a time with memory bounded by the configuration (ring
+//!   buffers of a few smoothing windows, running segment sums, 3×3 and
+//!   19×19 triangular factors of the stacked matrices, never the rows);
+//!   [`analyse()`] is its push loop.
 //!
 //! ```
 //! use odoins_attitude::{MountingAngles, Vec3, frame::B};
@@ -42,6 +47,18 @@
 //! assert_eq!(report.segments_of(SegmentKind::Type3).count(), 0);
 //! assert!(!report.verdict("l_x").expect("reported").observability.is_observable());
 //! assert!(!report.verdict("k").expect("reported").observability.is_observable());
+//!
+//! // The same analysis as a stream, e.g. while reading a log: memory does not
+//! // grow with the number of samples.
+//! use odoins_observe::StreamingAnalyser;
+//! let mut stream = StreamingAnalyser::new(dt, &cfg)?;
+//! let buffers = stream.buffered_samples();
+//! for (inc, y) in imu.iter().zip(&odo) {
+//!     stream.push(inc, *y)?;
+//! }
+//! assert!(stream.buffered_samples() <= buffers + 300);
+//! assert_eq!(stream.finish()?, report);
+//! # Ok::<(), odoins_observe::ObserveError>(())
 //! ```
 
 pub mod analyse;

@@ -376,7 +376,6 @@ impl StreamingAnalyser {
     /// Total capacity, in elements, of every internal buffer except the
     /// output list of segments: constant for a configuration, whatever the
     /// number of samples pushed (the memory bound made measurable).
-    #[doc(hidden)]
     pub fn buffered_samples(&self) -> usize {
         let run = |r: &Option<PwcsRun>| {
             r.as_ref()
