@@ -775,31 +775,12 @@ impl Aligner {
         precal: &PreCalibration,
     ) -> Result<Self, FilterError> {
         validate(cfg)?;
-        let mounting = MountingAngles::new(
-            precal.mounting.alpha_x_rad,
-            cfg.odometer.alpha_y_rad,
-            precal.mounting.alpha_z_rad,
-        );
+        let mounting = mounting_of(cfg, precal);
         let phase = match cfg.start {
-            StartMode::SelfContained {
-                coarse_end_index, ..
-            } => {
-                let cc = CoarseConfig {
-                    location: cfg.location,
-                    end_index: coarse_end_index,
-                    epoch_every_samples: (1.0 / dt.seconds()).round().max(1.0) as usize,
-                    min_epoch_time_s: 10.0,
-                };
-                Phase::Coarse {
-                    coarse: Box::new(CoarseAligner::new(
-                        dt,
-                        precal.k,
-                        &mounting.forward_axis_b(),
-                        &cc,
-                    )?),
-                    prefix: Vec::new(),
-                }
-            }
+            StartMode::SelfContained { .. } => Phase::Coarse {
+                coarse: Box::new(coarse_aligner(dt, cfg, precal, &mounting)?),
+                prefix: Vec::new(),
+            },
             StartMode::GivenAttitude { .. } => Phase::Start,
         };
         Ok(Self {
@@ -996,6 +977,38 @@ impl Aligner {
     }
 }
 
+/// The mounting the alignment uses: the pre-calibrated `αx, αz`, the configured `αy`.
+fn mounting_of(cfg: &AlignConfig, precal: &PreCalibration) -> MountingAngles {
+    MountingAngles::new(
+        precal.mounting.alpha_x_rad,
+        cfg.odometer.alpha_y_rad,
+        precal.mounting.alpha_z_rad,
+    )
+}
+
+/// The coarse alignment of the self-contained start: 1 s epochs from 10 s on,
+/// up to `coarse_end_index`.
+fn coarse_aligner(
+    dt: SampleInterval,
+    cfg: &AlignConfig,
+    precal: &PreCalibration,
+    mounting: &MountingAngles,
+) -> Result<CoarseAligner, FilterError> {
+    let end_index = match cfg.start {
+        StartMode::SelfContained {
+            coarse_end_index, ..
+        } => coarse_end_index,
+        StartMode::GivenAttitude { .. } => None,
+    };
+    let cc = CoarseConfig {
+        location: cfg.location,
+        end_index,
+        epoch_every_samples: (1.0 / dt.seconds()).round().max(1.0) as usize,
+        min_epoch_time_s: 10.0,
+    };
+    CoarseAligner::new(dt, precal.k, &mounting.forward_axis_b(), &cc)
+}
+
 fn spent() -> FilterError {
     FilterError::Spent
 }
@@ -1020,7 +1033,23 @@ pub fn align(
         });
     }
     let precal = precalibrate(imu, odo_speed_mps, dt, windows)?;
-    let mut a = Aligner::new(dt, cfg, &precal)?;
+    let mut a = match cfg.start {
+        StartMode::SelfContained { .. } => {
+            // The data are at hand: the coarse alignment takes a pass of its
+            // own, so the EKF needs no replay buffer (same numbers: the EKF
+            // sees the same samples from the same start).
+            let mounting = mounting_of(cfg, &precal);
+            let mut c = coarse_aligner(dt, cfg, &precal, &mounting)?;
+            for (inc, &y) in imu.iter().zip(odo_speed_mps) {
+                if c.is_complete() {
+                    break;
+                }
+                c.push(inc, y)?;
+            }
+            Aligner::with_coarse(dt, cfg, &precal, &c.finish()?)?
+        }
+        StartMode::GivenAttitude { .. } => Aligner::new(dt, cfg, &precal)?,
+    };
     for (inc, &y) in imu.iter().zip(odo_speed_mps) {
         a.push(inc, y)?;
     }

@@ -36,7 +36,8 @@
 //! ## Update
 //! Joseph form written out, `P⁺ = P − KHP − (KHP)ᵀ + K S Kᵀ`, which equals
 //! `(I − KH) P (I − KH)ᵀ + K R Kᵀ` identically for any gain `K` and costs
-//! `O(n² m)` instead of `O(n³)`; then symmetrised.
+//! `O(n² m)` instead of `O(n³)`; grouped as `P − (K Mᵀ + M Kᵀ)` with
+//! `M = P Hᵀ − ½ K S`, only its upper triangle computed and mirrored.
 
 use core::ops::Range;
 
@@ -84,10 +85,6 @@ pub type Covariance = SMatrix<f64, NX, NX>;
 /// Measurement matrix.
 pub type MeasurementMatrix = SMatrix<f64, NZ, NX>;
 
-fn set3(m: &mut Covariance, r: Range<usize>, c: Range<usize>, b: &Matrix3<f64>) {
-    m.view_mut((r.start, c.start), (3, 3)).copy_from(b);
-}
-
 /// The point the error dynamics are linearised about.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LinearisationPoint {
@@ -104,18 +101,29 @@ pub struct LinearisationPoint {
 /// strapdown model's `b` is the residual bias the mechanization does not know.
 /// The position columns are dropped (position is not a state here).
 pub fn f_matrix(p: &LinearisationPoint) -> Covariance {
+    let mut f = Covariance::zeros();
+    f.fixed_view_mut::<6, 12>(0, 0).copy_from(&f_top(p));
+    f
+}
+
+/// The non-zero block of [`f_matrix`]: rows 0..6 (attitude, velocity),
+/// columns 0..12 (attitude, velocity, gyro bias, accelerometer bias).
+fn f_top(p: &LinearisationPoint) -> SMatrix<f64, 6, 12> {
     use odoins_strapdown::idx as s;
     let fs = odoins_strapdown::f_matrix(&p.nav, &p.f_b, DynamicsModel::Full);
     let block = |r: Range<usize>, c: Range<usize>| -> Matrix3<f64> {
         fs.fixed_view::<3, 3>(r.start, c.start).into_owned()
     };
-    let mut f = Covariance::zeros();
-    set3(&mut f, idx::ATT, idx::ATT, &block(s::ATT, s::ATT));
-    set3(&mut f, idx::ATT, idx::VEL, &block(s::ATT, s::VEL));
-    set3(&mut f, idx::ATT, idx::BG, &(-block(s::ATT, s::BG)));
-    set3(&mut f, idx::VEL, idx::ATT, &block(s::VEL, s::ATT));
-    set3(&mut f, idx::VEL, idx::VEL, &block(s::VEL, s::VEL));
-    set3(&mut f, idx::VEL, idx::BA, &(-block(s::VEL, s::BA)));
+    let mut f = SMatrix::<f64, 6, 12>::zeros();
+    let mut set = |r: Range<usize>, c: Range<usize>, b: &Matrix3<f64>| {
+        f.fixed_view_mut::<3, 3>(r.start, c.start).copy_from(b);
+    };
+    set(idx::ATT, idx::ATT, &block(s::ATT, s::ATT));
+    set(idx::ATT, idx::VEL, &block(s::ATT, s::VEL));
+    set(idx::ATT, idx::BG, &(-block(s::ATT, s::BG)));
+    set(idx::VEL, idx::ATT, &block(s::VEL, s::ATT));
+    set(idx::VEL, idx::VEL, &block(s::VEL, s::VEL));
+    set(idx::VEL, idx::BA, &(-block(s::VEL, s::BA)));
     f
 }
 
@@ -157,7 +165,8 @@ impl ErrorStateKf {
         Self { p: p0, q }
     }
 
-    /// Propagates the covariance over `t_s` with the dynamics at `lin`.
+    /// Propagates the covariance over `t_s` with the dynamics at `lin`
+    /// (`P` must be symmetric, as every method here leaves it).
     ///
     /// `F` is non-zero only in its first six rows (attitude, velocity) and
     /// first twelve columns, so `Φ = I + A` with `A` a 6×12 block and
@@ -165,28 +174,66 @@ impl ErrorStateKf {
     /// tenth of the dense 18×18 products, with identical results up to
     /// round-off (a unit test compares it with the dense form).
     pub fn predict(&mut self, lin: &LinearisationPoint, t_s: f64) {
-        let ft = f_matrix(lin) * t_s;
-        let top: SMatrix<f64, 6, 12> = ft.fixed_view::<6, 12>(0, 0).into_owned();
+        let top: SMatrix<f64, 6, 12> = f_top(lin) * t_s;
         // (F T)² has rows 0..6 only: top[:, 0..6] · top.
         let a: SMatrix<f64, 6, 12> = top + top.fixed_view::<6, 6>(0, 0) * top * 0.5;
         let p1: SMatrix<f64, 12, NX> = self.p.fixed_view::<12, NX>(0, 0).into_owned();
         let ap: SMatrix<f64, 6, NX> = a * p1;
         let apa: SMatrix<f64, 6, 6> = ap.fixed_view::<6, 12>(0, 0) * a.transpose();
-        let mut p = self.p;
-        {
-            let mut rows = p.fixed_view_mut::<6, NX>(0, 0);
-            rows += ap;
+        // In place: only rows and columns 0..6 change (and the diagonal's
+        // process noise). P is exactly symmetric on entry, so the rest is
+        // already symmetric; the 6×6 block is symmetrised as `(X + Xᵀ)/2`
+        // with each side summed in the order rows, columns, block, noise.
+        let q = self.noise_diagonal(t_s);
+        let p = &mut self.p;
+        for i in 0..6 {
+            for j in i..6 {
+                let mut x = p[(i, j)] + ap[(i, j)];
+                x += ap[(j, i)];
+                x += apa[(i, j)];
+                let mut y = p[(j, i)] + ap[(j, i)];
+                y += ap[(i, j)];
+                y += apa[(j, i)];
+                if i == j {
+                    x += q[i];
+                    y += q[i];
+                }
+                let v = (x + y) * 0.5;
+                p[(i, j)] = v;
+                p[(j, i)] = v;
+            }
+            for j in 6..NX {
+                let x = p[(i, j)] + ap[(i, j)];
+                let y = p[(j, i)] + ap[(i, j)];
+                let v = (x + y) * 0.5;
+                p[(i, j)] = v;
+                p[(j, i)] = v;
+            }
         }
-        {
-            let mut cols = p.fixed_view_mut::<NX, 6>(0, 0);
-            cols += ap.transpose();
+        for (i, &qi) in q.iter().enumerate().skip(6) {
+            if qi != 0.0 {
+                let d = p[(i, i)] + qi;
+                p[(i, i)] = (d + d) * 0.5;
+            }
         }
-        {
-            let mut blk = p.fixed_view_mut::<6, 6>(0, 0);
-            blk += apa;
+    }
+
+    /// `Q T` on the diagonal.
+    fn noise_diagonal(&self, t_s: f64) -> [f64; NX] {
+        let mut q = [0.0; NX];
+        for i in idx::ATT {
+            q[i] = self.q.att * t_s;
         }
-        self.add_process_noise(&mut p, t_s);
-        self.p = (p + p.transpose()) * 0.5;
+        for i in idx::VEL {
+            q[i] = self.q.vel * t_s;
+        }
+        for i in idx::BG {
+            q[i] = self.q.gyro_bias * t_s;
+        }
+        for i in idx::BA {
+            q[i] = self.q.accel_bias * t_s;
+        }
+        q
     }
 
     /// The dense reference form of [`ErrorStateKf::predict`]:
@@ -203,17 +250,8 @@ impl ErrorStateKf {
     }
 
     fn add_process_noise(&self, p: &mut Covariance, t_s: f64) {
-        for i in idx::ATT {
-            p[(i, i)] += self.q.att * t_s;
-        }
-        for i in idx::VEL {
-            p[(i, i)] += self.q.vel * t_s;
-        }
-        for i in idx::BG {
-            p[(i, i)] += self.q.gyro_bias * t_s;
-        }
-        for i in idx::BA {
-            p[(i, i)] += self.q.accel_bias * t_s;
+        for (i, q) in self.noise_diagonal(t_s).iter().enumerate() {
+            p[(i, i)] += q;
         }
     }
 
@@ -270,18 +308,31 @@ impl ErrorStateKf {
                 },
             );
         }
-        // K = P Hᵀ S⁻¹, via the Cholesky factor: Kᵀ = S⁻¹ H P.
-        let mut k_t = chol.solve(&ph_t.transpose());
+        // K = P Hᵀ S⁻¹ (S is 3×3: its inverse from the Cholesky factor).
+        let s_inv = chol.inverse();
+        let mut k = ph_t * s_inv;
         for (i, &c) in consider.iter().enumerate() {
             if c {
-                k_t.column_mut(i).fill(0.0);
+                k.row_mut(i).fill(0.0);
             }
         }
-        let k = k_t.transpose();
         let dx = k * z;
-        let khp = k * ph_t.transpose();
-        let p = self.p - khp - khp.transpose() + k * s * k_t;
-        self.p = (p + p.transpose()) * 0.5;
+        // P − K Gᵀ − G Kᵀ + K S Kᵀ (G = P Hᵀ) = P − (K Mᵀ + M Kᵀ) with
+        // M = G − ½ K S: the same expression grouped so that only the upper
+        // triangle is computed, then mirrored (exactly symmetric).
+        let m: SMatrix<f64, NX, NZ> = ph_t - k * s * 0.5;
+        let p = &mut self.p;
+        for j in 0..NX {
+            for i in 0..=j {
+                let mut acc = 0.0;
+                for c in 0..NZ {
+                    acc += k[(i, c)] * m[(j, c)] + m[(i, c)] * k[(j, c)];
+                }
+                let v = p[(i, j)] - acc;
+                p[(i, j)] = v;
+                p[(j, i)] = v;
+            }
+        }
         (
             dx,
             UpdateOutcome {

@@ -26,9 +26,9 @@
 //! The batch functions are loops over streaming objects that take one sample
 //! at a time (`push`, then `finish`), so a long log can be aligned in passes
 //! over a file without holding it:
-//! - [`PreCalibrator`] (pass 1, once the windows are known): holds the last
-//!   [`precal::MAX_PAD_S`] of samples and the open window, at most
-//!   [`PreCalibrator::max_buffered_samples`]; windows longer than
+//! - [`PreCalibrator`] (pass 1, once the windows are known): holds the samples
+//!   of the open window and [`precal::MAX_PAD_S`] on either side of it (nothing
+//!   between windows), at most [`PreCalibrator::max_buffered_samples`]; windows longer than
 //!   [`precal::MAX_WINDOW_S`] are fitted in pieces. Each fitted window is folded
 //!   into a fixed set of sums.
 //! - [`Aligner`] (pass 2): the EKF per sample; in self-contained mode it first

@@ -169,7 +169,22 @@ impl Padder {
         }
     }
 
+    /// The earliest sample a window not yet resolved can need: its
+    /// backward padding reaches at most `MAX_PAD_S` before its start (the
+    /// windows come sorted by start, so the next one bounds all later ones).
+    fn keep_from(&self) -> usize {
+        self.order.get(self.next).map_or(usize::MAX, |&j| {
+            self.windows[j].0.saturating_sub(self.max_pad)
+        })
+    }
+
     fn push(&mut self, inc: &ImuIncrement, y: f64) {
+        if self.buf.is_empty() && self.n < self.keep_from() {
+            // No window can need it (between windows nothing is held).
+            self.n += 1;
+            self.buf_start = self.n;
+            return;
+        }
         self.buf.push_back((*inc, y));
         self.n += 1;
     }
@@ -183,13 +198,9 @@ impl Padder {
         self.buf.range(lo - self.buf_start..hi - self.buf_start)
     }
 
-    /// Drops what no window can still need: the backward padding of a
-    /// window not yet resolved reaches at most `MAX_PAD_S` before its start.
+    /// Drops what no window can still need (see `keep_from`).
     fn trim(&mut self) {
-        let mut keep = self.n.saturating_sub(self.max_pad);
-        if let Some(&j) = self.order.get(self.next) {
-            keep = keep.min(self.windows[j].0.saturating_sub(self.max_pad));
-        }
+        let keep = self.keep_from();
         while self.buf_start < keep && !self.buf.is_empty() {
             self.buf.pop_front();
             self.buf_start += 1;
@@ -521,12 +532,11 @@ pub(crate) fn validate_inputs(
 /// its samples dropped; windows shorter than [`MIN_WINDOW_SAMPLES`] are
 /// skipped, windows longer than [`MAX_WINDOW_S`] are fitted in pieces.
 ///
-/// Memory: a buffer of the recent samples — the last [`MAX_PAD_S`] (a later
-/// window's backward padding) and, while a window is open, its data from
-/// `MAX_PAD_S` before its start — at most
-/// [`PreCalibrator::max_buffered_samples`] `= max_window + 2·max_pad + 1`
-/// samples ([`PreCalibrator::buffered_samples`]), whatever the drive's
-/// length; plus a fixed-size set of sums.
+/// Memory: the samples from [`MAX_PAD_S`] before the next window's start
+/// (its backward padding) until its padded end is known — nothing between
+/// windows — at most [`PreCalibrator::max_buffered_samples`]
+/// `= max_window + 2·max_pad + 1` samples ([`PreCalibrator::buffered_samples`]),
+/// whatever the drive's length; plus a fixed-size set of sums.
 #[derive(Debug, Clone)]
 pub struct PreCalibrator {
     h: f64,
