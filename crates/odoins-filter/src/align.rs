@@ -232,7 +232,8 @@ impl AlignResult {
     }
 }
 
-/// Running means over one update interval.
+/// Running sums over one update interval (`v_b`, `c_n_b`, `c_n_b_vx`: twice
+/// the trapezoid sums).
 #[derive(Debug, Clone, Copy)]
 struct IntervalMeans {
     n: usize,
@@ -503,9 +504,10 @@ impl FineAligner {
         let cur = epoch_terms(nav.state());
         let prev = &self.prev;
         acc.n += 1;
-        acc.v_b += 0.5 * (prev.v_b + cur.v_b);
-        acc.c_n_b += 0.5 * (prev.c_n_b + cur.c_n_b);
-        acc.c_n_b_vx += 0.5 * (prev.c_n_b_vx + cur.c_n_b_vx);
+        // Twice the trapezoid sums (halved when used: exact, a power of two).
+        acc.v_b += prev.v_b + cur.v_b;
+        acc.c_n_b += prev.c_n_b + cur.c_n_b;
+        acc.c_n_b_vx += prev.c_n_b_vx + cur.c_n_b_vx;
         acc.omega_nb_b += nav.omega_nb_b().as_vector();
         acc.f_n += nav.state().c_b_n.as_matrix() * nav.f_b().as_vector();
         acc.y += odo_speed_mps;
@@ -524,12 +526,17 @@ impl FineAligner {
 
             // Measurement: predicted mean output vs [0, ȳ, 0].
             let odo = p.odometer();
-            let v_b_mean = acc.v_b * inv_n;
+            let v_b_mean = (acc.v_b * 0.5) * inv_n;
             let omega_mean = Vec3::<B>::from_vector(acc.omega_nb_b * inv_n);
             let v_n_equiv: Vec3<N> = s.c_b_n * Vec3::<B>::from_vector(v_b_mean);
             let y_hat = odo.predict_y_m(&s.c_b_n, &v_n_equiv, &omega_mean);
             let jac = odo.jacobians(&s.c_b_n, &v_n_equiv, &omega_mean);
-            let hm = measurement_matrix(&odo, &jac, &(acc.c_n_b * inv_n), &(acc.c_n_b_vx * inv_n));
+            let hm = measurement_matrix(
+                &odo,
+                &jac,
+                &((acc.c_n_b * 0.5) * inv_n),
+                &((acc.c_n_b_vx * 0.5) * inv_n),
+            );
             let z = y_hat.as_vector() - Vector3::new(0.0, acc.y * inv_n, 0.0);
             let r = measurement_variances(&cfg.noise, acc.n);
             // After a run of rejections the filter, not the wheel, is the likely

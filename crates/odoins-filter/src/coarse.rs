@@ -239,12 +239,12 @@ impl CoarseAligner {
         self.int_f += self.c_b_b0 * (dv + 0.5 * dth.cross(&dv));
         self.a_acc += self.c_b_b0 * h;
         // Trapezoid over the interval of the b(0)-frame odometer velocity.
-        let v_b0_start = self.c_b_b0 * (u * (k * y));
+        let v_b = u * (k * y);
+        let c_start = self.c_b_b0;
         let coning = self.prev_dtheta.cross(&dth) / 12.0;
         self.c_b_b0 *= rotation_vector_to_matrix(&(dth + coning));
         self.prev_dtheta = dth;
-        let v_b0_end = self.c_b_b0 * (u * (k * y));
-        self.block_v_b0 += 0.5 * (v_b0_start + v_b0_end);
+        self.block_v_b0 += 0.5 * ((c_start + self.c_b_b0) * v_b);
         self.block_n += 1;
         let rate = inc.dtheta_b.norm() / h;
         let next_rate = next.map(|(m, _)| m.dtheta_b.norm() / h);
@@ -336,9 +336,12 @@ impl CoarseAligner {
                 None => (None, omega_ie_n),
             };
             let cor_n = v_n.map_or(Vector3::zeros(), |v| omega_ie_n.cross(v.as_vector()));
-            let c_mid = c_n_n0 * rotation_vector_to_matrix(&(omega_in_n * (0.5 * tb)));
+            // The n frame's turn over the block as two half turns: the mid-block
+            // attitude for the integrand, and the block's end.
+            let half = rotation_vector_to_matrix(&(omega_in_n * (0.5 * tb)));
+            let c_mid = c_n_n0 * half;
             int_rhs += c_mid * (cor_n - g_n) * tb;
-            c_n_n0 *= rotation_vector_to_matrix(&(omega_in_n * tb));
+            c_n_n0 = c_mid * half;
             if let Some(v) = v_n {
                 let rates = position_rates(&pos, &v);
                 pos.lat_rad += rates[0] * tb;

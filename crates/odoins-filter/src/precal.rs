@@ -103,8 +103,10 @@ pub fn pad_windows(
     let mut p = Padder::new(dt, windows.to_vec());
     for inc in imu {
         p.push(inc, 0.0);
-        while p.resolve(None).is_some() {}
-        p.trim();
+        if p.due() {
+            while p.resolve(None).is_some() {}
+            p.trim();
+        }
     }
     while p.resolve(Some(imu.len())).is_some() {}
     p.out
@@ -141,6 +143,10 @@ struct Padder {
     n: usize,
     /// Padded windows, in the order given (unresolved ones as given).
     out: Vec<(usize, usize)>,
+    /// [`Padder::resolve`] cannot succeed before this many samples.
+    wake: usize,
+    /// The earliest sample a window not yet resolved can need (see `keep_from`).
+    keep: usize,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -155,7 +161,7 @@ impl Padder {
     fn new(dt: SampleInterval, windows: Vec<(usize, usize)>) -> Self {
         let mut order: Vec<usize> = (0..windows.len()).collect();
         order.sort_by_key(|&i| windows[i].0);
-        Self {
+        let mut p = Self {
             max_pad: (MAX_PAD_S / dt.seconds()).round() as usize,
             out: windows.clone(),
             windows,
@@ -166,7 +172,24 @@ impl Padder {
             buf: VecDeque::new(),
             buf_start: 0,
             n: 0,
-        }
+            wake: 0,
+            keep: 0,
+        };
+        p.keep = p.keep_from();
+        p
+    }
+
+    /// Whether [`Padder::resolve`] may resolve a window now (it cannot
+    /// before the next window's end, or, while its forward padding is being
+    /// decided, before the next sample).
+    fn due(&self) -> bool {
+        self.n >= self.wake
+    }
+
+    fn advance(&mut self) {
+        self.next += 1;
+        self.keep = self.keep_from();
+        self.wake = 0;
     }
 
     /// The earliest sample a window not yet resolved can need: its
@@ -179,7 +202,7 @@ impl Padder {
     }
 
     fn push(&mut self, inc: &ImuIncrement, y: f64) {
-        if self.buf.is_empty() && self.n < self.keep_from() {
+        if self.buf.is_empty() && self.n < self.keep {
             // No window can need it (between windows nothing is held).
             self.n += 1;
             self.buf_start = self.n;
@@ -200,7 +223,7 @@ impl Padder {
 
     /// Drops what no window can still need (see `keep_from`).
     fn trim(&mut self) {
-        let keep = self.keep_from();
+        let keep = self.keep;
         while self.buf_start < keep && !self.buf.is_empty() {
             self.buf.pop_front();
             self.buf_start += 1;
@@ -214,20 +237,25 @@ impl Padder {
     /// wait for more samples or all are resolved.
     fn resolve(&mut self, len: Option<usize>) -> Option<(usize, usize, usize)> {
         loop {
-            let &wi = self.order.get(self.next)?;
+            let Some(&wi) = self.order.get(self.next) else {
+                self.wake = usize::MAX;
+                return None;
+            };
             let (start, end) = self.windows[wi];
             let known_len = len.unwrap_or(usize::MAX);
             if start >= end || end > known_len {
                 // No data to pad (or the data end first, which the caller
                 // reports): a barrier for its neighbours' padding.
                 if len.is_none() && self.n < end {
+                    self.wake = end;
                     return None;
                 }
                 self.prev_end = self.prev_end.max(end.min(known_len));
-                self.next += 1;
+                self.advance();
                 continue;
             }
             if self.n < end {
+                self.wake = end;
                 return None;
             }
             let mut pd = match self.pending {
@@ -273,12 +301,13 @@ impl Padder {
             }
             if !(done || pd.hi >= bound) {
                 self.pending = Some(pd);
+                self.wake = self.n + 1;
                 return None;
             }
             self.pending = None;
             self.out[wi] = (pd.lo, pd.hi);
             self.prev_end = pd.hi;
-            self.next += 1;
+            self.advance();
             return Some((wi, pd.lo, pd.hi));
         }
     }
@@ -629,8 +658,10 @@ impl PreCalibrator {
             });
         }
         self.padder.push(inc, odo_speed_mps);
-        self.fold_resolved(None);
-        self.padder.trim();
+        if self.padder.due() {
+            self.fold_resolved(None);
+            self.padder.trim();
+        }
         Ok(())
     }
 
