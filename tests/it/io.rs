@@ -239,6 +239,56 @@ fn distance_increment_odometer_and_jittered_imu_stream_bit_for_bit() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
+/// Files the CSV reader reads but that are not plain one-row-per-line text (CRLF line
+/// ends, quoted fields, blank lines, no final newline), and plain ones with extra
+/// columns, literal quotes inside a field and a row longer than the 64 KiB read buffer:
+/// the later passes (split directly where the scan found a file plain) give the samples
+/// of the batch readers bit for bit.
+#[test]
+fn unusual_but_valid_files_stream_bit_for_bit() {
+    let dir = scratch("unusual");
+    simulated(&dir, 2);
+    let imu_text = std::fs::read_to_string(dir.join("imu.csv")).expect("read");
+    let odo_text = std::fs::read_to_string(dir.join("odo.csv")).expect("read");
+    let variants: Vec<(&str, String, String)> = vec![
+        ("crlf", imu_text.replace('\n', "\r\n"), odo_text.clone()),
+        (
+            "quoted",
+            imu_text.replacen("\n0.5,", "\n\"0.5\",", 1),
+            odo_text.replace("\n1.0,", "\n1.0 , "),
+        ),
+        (
+            "blank-lines",
+            imu_text.replacen("\n0.3,", "\n\n0.3,", 1),
+            odo_text.trim_end().to_owned(),
+        ),
+        (
+            "extra-columns",
+            imu_text
+                .lines()
+                .enumerate()
+                .map(|(k, l)| match k {
+                    0 => format!("note,{l},more\n"),
+                    7 => format!("{},{l},x\n", "y".repeat(100_000)),
+                    _ => format!("say \"hi\",{l},{k}\n"),
+                })
+                .collect(),
+            odo_text.clone(),
+        ),
+    ];
+    for (name, imu, odo) in variants {
+        let (i, o) = (
+            dir.join(format!("{name}-imu.csv")),
+            dir.join(format!("{name}-odo.csv")),
+        );
+        std::fs::write(&i, imu).expect("write");
+        std::fs::write(&o, odo).expect("write");
+        let (ri, ro, n) = assert_stream_equals_batch(&i, &o, &Columns::default(), ImuAxes::RFU);
+        assert!(n > 1000, "{name}: {ri} {ro} {n}");
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
 /// A synthetic drive of `seconds` at 100 Hz with 1 ms timestamp jitter (every interval
 /// a distinct value, so the median takes its narrowing passes), constant rate and
 /// specific force, and a speed odometer at 83 Hz. Returns the paths and the IMU's

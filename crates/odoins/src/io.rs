@@ -561,6 +561,9 @@ pub struct DriveLayout {
     first_row: usize,
     /// The odometer's own nominal interval (s).
     odo_nominal_s: f64,
+    /// Where the data of each file starts if the scan found it plain.
+    imu_plain: Option<stream::PlainStart>,
+    odo_plain: Option<stream::PlainStart>,
 }
 
 impl DriveLayout {
@@ -688,8 +691,14 @@ impl DriveFiles {
                 Fields::Values
             }
         };
-        let imu = i.rows(fields(layout.imu_resampled))?;
-        let odo = o.rows(fields(layout.odo_resampled))?;
+        let imu = match layout.imu_plain {
+            Some(p) => i.plain_rows(fields(layout.imu_resampled), p)?,
+            None => i.rows(fields(layout.imu_resampled))?,
+        };
+        let odo = match layout.odo_plain {
+            Some(p) => o.plain_rows(fields(layout.odo_resampled), p)?,
+            None => o.rows(fields(layout.odo_resampled))?,
+        };
         Ok(Samples {
             inner: stream::SampleStream::new(layout, imu, odo)?,
         })

@@ -46,7 +46,7 @@ pub(super) enum Which {
 
 /// What the header of a log said: its kind, where its columns are, and the names
 /// the messages use.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub(super) struct Spec {
     pub(super) path: String,
     pub(super) kind: LogKind,
@@ -212,6 +212,27 @@ pub(super) trait RowSource {
     fn next_row(&mut self) -> Result<Option<Row>, IoError>;
     /// The header's reading.
     fn spec(&self) -> &Spec;
+    /// After the last row: where the data rows start, if every row was plain (see
+    /// [`PlainStart`]).
+    fn plain_start(&self) -> Option<PlainStart> {
+        None
+    }
+}
+
+/// Where the data of a *plain* CSV file starts: every data row one line of unquoted
+/// fields ending in one `\n` or `\r` (the last may lack it), no blank lines. The scan's
+/// CSV reader proves this (each record's bytes in the file are its fields, its commas
+/// and one newline); later passes then split such a file's lines themselves
+/// ([`PlainRows`]), which gives the same fields as the CSV reader at a tenth of its
+/// cost per byte.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct PlainStart {
+    /// Byte offset of the first data row.
+    byte: u64,
+    /// Its line.
+    line: u64,
+    /// Fields per row (the header's).
+    columns: usize,
 }
 
 /// A log that can be read from its beginning again (one pass per call).
@@ -283,6 +304,57 @@ fn not_a_number(path: &str, field: &str, line: u64, bytes: &[u8]) -> IoError {
     }
 }
 
+/// Parses the chosen fields of one record: `all` is the record's bytes, `slot(j)` the
+/// byte range in it of the time (`j = 0`) or value column `j`.
+#[inline]
+fn parse_row(
+    spec: &Spec,
+    fields: Fields,
+    line: u64,
+    all: &[u8],
+    slot: impl Fn(usize) -> Option<std::ops::Range<usize>>,
+) -> Result<Row, IoError> {
+    // One UTF-8 check of the record's bytes instead of one per field; a field whose
+    // range is not a boundary of that text is checked on its own.
+    let text = std::str::from_utf8(all).ok();
+    let field = |j: usize| {
+        let range = slot(j);
+        let bytes = range.clone().map_or(&b""[..], |r| &all[r]).trim_ascii();
+        let t = text
+            .zip(range)
+            .and_then(|(text, r)| text.get(r))
+            .map(str::trim_ascii);
+        number(&spec.path, &spec.names[j], line, bytes, t)
+    };
+    let t = if fields == Fields::Values {
+        f64::NAN
+    } else {
+        field(0)?
+    };
+    let mut v = [0.0; 6];
+    if fields != Fields::Time {
+        for (j, x) in v.iter_mut().enumerate().take(spec.width) {
+            *x = field(j + 1)?;
+        }
+        if spec.width == 6 {
+            let g = spec.axes.to_rfu([v[0], v[1], v[2]]);
+            let a = spec.axes.to_rfu([v[3], v[4], v[5]]);
+            v = [g[0], g[1], g[2], a[0], a[1], a[2]];
+        }
+    }
+    Ok(Row { line, t, v })
+}
+
+/// Tracks whether a CSV file's records are plain (see [`PlainStart`]).
+#[derive(Debug, Clone, Copy)]
+struct PlainTrack {
+    plain: bool,
+    first: Option<PlainStart>,
+    /// Start byte of the previous record and the bytes it spans if plain.
+    prev: Option<(u64, u64)>,
+    ended: bool,
+}
+
 /// The rows of a CSV file: one reused [`csv::ByteRecord`], fields trimmed in place and
 /// parsed from bytes, nothing allocated per row.
 pub(super) struct CsvRows<R: Read> {
@@ -290,6 +362,7 @@ pub(super) struct CsvRows<R: Read> {
     rec: csv::ByteRecord,
     spec: Spec,
     fields: Fields,
+    track: PlainTrack,
 }
 
 impl<R: Read> CsvRows<R> {
@@ -326,6 +399,12 @@ impl<R: Read> CsvRows<R> {
             rec: csv::ByteRecord::new(),
             spec,
             fields,
+            track: PlainTrack {
+                plain: true,
+                first: None,
+                prev: None,
+                ended: false,
+            },
         })
     }
 }
@@ -338,48 +417,210 @@ impl<R: Read> RowSource for CsvRows<R> {
                 .read_byte_record(&mut self.rec)
                 .map_err(|e| csv_err(&self.spec.path, e))?
             {
+                let end = self.rdr.position().byte();
+                let t = &mut self.track;
+                if let Some((start, span)) = t.prev {
+                    // The last row may lack its newline.
+                    t.plain &= end - start == span || end - start + 1 == span;
+                }
+                t.ended = true;
                 return Ok(None);
             }
-            let line = self.rec.position().map_or(0, csv::Position::line);
+            let (line, byte) = self.rec.position().map_or((0, 0), |p| (p.line(), p.byte()));
+            let t = &mut self.track;
+            if let Some((start, span)) = t.prev {
+                t.plain &= byte - start == span;
+            } else {
+                t.first = Some(PlainStart {
+                    byte,
+                    line,
+                    columns: self.rec.len(),
+                });
+            }
+            // Fields, the commas between them, one newline.
+            t.prev = Some((byte, (self.rec.as_slice().len() + self.rec.len()) as u64));
             if self.rec.len() == 1 && self.rec.get(0).is_some_and(|f| f.trim_ascii().is_empty()) {
+                t.plain = false;
                 continue;
             }
-            let s = &self.spec;
             let rec = &self.rec;
-            // One UTF-8 check of the record's bytes instead of one per field; a field
-            // whose range is not a boundary of that text is checked on its own.
-            let all = std::str::from_utf8(rec.as_slice()).ok();
-            let field = |j: usize| {
-                let i = s.idx[j];
-                let bytes = rec.get(i).unwrap_or(b"").trim_ascii();
-                let text = all
-                    .zip(rec.range(i))
-                    .and_then(|(all, r)| all.get(r))
-                    .map(str::trim_ascii);
-                number(&s.path, &s.names[j], line, bytes, text)
-            };
-            let t = if self.fields == Fields::Values {
-                f64::NAN
-            } else {
-                field(0)?
-            };
-            let mut v = [0.0; 6];
-            if self.fields != Fields::Time {
-                for (j, x) in v.iter_mut().enumerate().take(s.width) {
-                    *x = field(j + 1)?;
-                }
-                if s.width == 6 {
-                    let g = s.axes.to_rfu([v[0], v[1], v[2]]);
-                    let a = s.axes.to_rfu([v[3], v[4], v[5]]);
-                    v = [g[0], g[1], g[2], a[0], a[1], a[2]];
-                }
-            }
-            return Ok(Some(Row { line, t, v }));
+            let s = &self.spec;
+            return parse_row(s, self.fields, line, rec.as_slice(), |j| {
+                rec.range(s.idx[j])
+            })
+            .map(Some);
         }
     }
 
     fn spec(&self) -> &Spec {
         &self.spec
+    }
+
+    fn plain_start(&self) -> Option<PlainStart> {
+        let t = &self.track;
+        t.first.filter(|f| t.plain && t.ended && f.byte > 0)
+    }
+}
+
+/// The rows of a plain CSV file (see [`PlainStart`]), split into lines and fields here
+/// in one scan of each line's bytes: one reused buffer (64 KiB, grown only for a
+/// longer line).
+pub(super) struct PlainRows {
+    file: std::fs::File,
+    buf: Vec<u8>,
+    lo: usize,
+    hi: usize,
+    eof: bool,
+    line: u64,
+    columns: usize,
+    /// For each header column, the bit set of the slots (time, values) it fills.
+    slots_of: Vec<u8>,
+    spec: Spec,
+    fields: Fields,
+}
+
+type Slots = [Option<std::ops::Range<usize>>; 7];
+
+/// The bytes of `w` equal to `c`, as their high bits (exact: no borrow crosses bytes).
+#[inline]
+fn eq_mask(w: u64, c: u8) -> u64 {
+    const ONES: u64 = 0x0101_0101_0101_0101;
+    const LOW7: u64 = 0x7F7F_7F7F_7F7F_7F7F;
+    let x = w ^ (ONES * u64::from(c));
+    !(((x & LOW7) + LOW7) | x) & !LOW7
+}
+
+impl PlainRows {
+    fn new(file: std::fs::File, start: PlainStart, spec: Spec, fields: Fields) -> Self {
+        let mut slots_of = vec![0u8; start.columns];
+        for j in 0..=spec.width {
+            if let Some(m) = slots_of.get_mut(spec.idx[j]) {
+                *m |= 1 << j;
+            }
+        }
+        Self {
+            file,
+            buf: vec![0; 1 << 16],
+            lo: 0,
+            hi: 0,
+            eof: false,
+            line: start.line,
+            columns: start.columns,
+            slots_of,
+            spec,
+            fields,
+        }
+    }
+
+    fn put(&self, slots: &mut Slots, col: usize, r: std::ops::Range<usize>) {
+        let mut m = self.slots_of.get(col).copied().unwrap_or(0);
+        while m != 0 {
+            let j = m.trailing_zeros() as usize;
+            slots[j] = Some(r.clone());
+            m &= m - 1;
+        }
+    }
+}
+
+impl RowSource for PlainRows {
+    fn next_row(&mut self) -> Result<Option<Row>, IoError> {
+        loop {
+            let bytes = &self.buf[self.lo..self.hi];
+            let mut slots: Slots = Default::default();
+            let (mut col, mut from, mut end) = (0usize, 0usize, None);
+            // Eight bytes at a time: the delimiters of a word, lowest byte first.
+            let mut k = 0usize;
+            'line: while end.is_none() && k < bytes.len() {
+                let mut m = match bytes.get(k..k + 8) {
+                    Some(w) => {
+                        let w = u64::from_le_bytes(w.try_into().expect("eight bytes"));
+                        eq_mask(w, b',') | eq_mask(w, b'\n') | eq_mask(w, b'\r')
+                    }
+                    // The tail, byte by byte (as a mask of one byte).
+                    None => u64::from(matches!(bytes[k], b',' | b'\n' | b'\r')) << 7,
+                };
+                while m != 0 {
+                    let p = k + (m.trailing_zeros() / 8) as usize;
+                    m &= m - 1;
+                    if bytes[p] == b',' {
+                        self.put(&mut slots, col, from..p);
+                        col += 1;
+                        from = p + 1;
+                    } else {
+                        end = Some(p);
+                        break 'line;
+                    }
+                }
+                k += if bytes.len() - k >= 8 { 8 } else { 1 };
+            }
+            let end = match end {
+                Some(k) => k,
+                None if self.eof && bytes.is_empty() => return Ok(None),
+                None if self.eof => bytes.len(),
+                None => {
+                    // Refill (the partial line moves to the front) and scan it again.
+                    self.buf.copy_within(self.lo..self.hi, 0);
+                    self.hi -= self.lo;
+                    self.lo = 0;
+                    if self.hi == self.buf.len() {
+                        self.buf.resize(2 * self.buf.len(), 0);
+                    }
+                    let n = self
+                        .file
+                        .read(&mut self.buf[self.hi..])
+                        .map_err(|e| IoError::file(&self.spec.path, e))?;
+                    self.eof = n == 0;
+                    self.hi += n;
+                    continue;
+                }
+            };
+            self.put(&mut slots, col, from..end);
+            if col + 1 != self.columns {
+                return Err(IoError::Changed {
+                    path: self.spec.path.clone(),
+                });
+            }
+            let (line, a) = (self.line, self.lo);
+            self.line += 1;
+            self.lo = (a + end + 1).min(self.hi);
+            let row = &self.buf[a..a + end];
+            return parse_row(&self.spec, self.fields, line, row, |j| slots[j].clone()).map(Some);
+        }
+    }
+
+    fn spec(&self) -> &Spec {
+        &self.spec
+    }
+}
+
+/// The rows of a file on disk: read by the CSV reader, or, for a later pass over a
+/// file its scan found plain, split directly.
+pub(super) enum FileRows {
+    Csv(Box<CsvRows<std::fs::File>>),
+    Plain(Box<PlainRows>),
+}
+
+impl RowSource for FileRows {
+    #[inline]
+    fn next_row(&mut self) -> Result<Option<Row>, IoError> {
+        match self {
+            Self::Csv(r) => r.next_row(),
+            Self::Plain(r) => r.next_row(),
+        }
+    }
+
+    fn spec(&self) -> &Spec {
+        match self {
+            Self::Csv(r) => r.spec(),
+            Self::Plain(r) => r.spec(),
+        }
+    }
+
+    fn plain_start(&self) -> Option<PlainStart> {
+        match self {
+            Self::Csv(r) => r.plain_start(),
+            Self::Plain(_) => None,
+        }
     }
 }
 
@@ -391,9 +632,6 @@ pub(super) struct FileSource<'a> {
     pub(super) which: Which,
 }
 
-/// The rows of a file on disk.
-pub(super) type FileRows = CsvRows<std::fs::File>;
-
 impl Rewind for FileSource<'_> {
     type Rows = FileRows;
 
@@ -401,6 +639,32 @@ impl Rewind for FileSource<'_> {
         let name = self.path.display().to_string();
         let file = std::fs::File::open(self.path).map_err(|e| IoError::file(&name, e))?;
         CsvRows::open(file, &name, self.columns, self.axes, self.which, fields)
+            .map(|r| FileRows::Csv(Box::new(r)))
+    }
+}
+
+impl FileSource<'_> {
+    /// A pass over a file that `start` says is plain: the header is read again by the
+    /// CSV reader (the same columns must be found), the rows are split directly.
+    pub(super) fn plain_rows(
+        &self,
+        fields: Fields,
+        start: PlainStart,
+    ) -> Result<FileRows, IoError> {
+        use std::io::{Seek, SeekFrom};
+        let spec = self.rows(fields)?.spec().clone();
+        let err = |e| IoError::file(&spec.path, e);
+        let mut file = std::fs::File::open(self.path).map_err(err)?;
+        // The header's line must still end just before the data.
+        let mut before = [0u8; 1];
+        file.seek(SeekFrom::Start(start.byte - 1)).map_err(err)?;
+        file.read_exact(&mut before).map_err(err)?;
+        if before != *b"\n" && before != *b"\r" {
+            return Err(IoError::Changed { path: spec.path });
+        }
+        Ok(FileRows::Plain(Box::new(PlainRows::new(
+            file, start, spec, fields,
+        ))))
     }
 }
 
@@ -736,6 +1000,7 @@ struct Side<R> {
     spec: Option<Spec>,
     err: Option<IoError>,
     scan: LogScan,
+    plain: Option<PlainStart>,
 }
 
 impl<R: RowSource> Side<R> {
@@ -746,12 +1011,14 @@ impl<R: RowSource> Side<R> {
                 rows: Some(r),
                 err: None,
                 scan: LogScan::new(),
+                plain: None,
             },
             Err(e) => Self {
                 rows: None,
                 spec: None,
                 err: Some(e),
                 scan: LogScan::new(),
+                plain: None,
             },
         }
     }
@@ -766,6 +1033,7 @@ impl<R: RowSource> Side<R> {
                 Some(r)
             }
             Ok(None) => {
+                self.plain = rows.plain_start();
                 self.rows = None;
                 None
             }
@@ -777,12 +1045,12 @@ impl<R: RowSource> Side<R> {
         }
     }
 
-    fn finish(self, src: &impl Rewind) -> Result<(Checked, Spec), IoError> {
+    fn finish(self, src: &impl Rewind) -> Result<(Checked, Spec, Option<PlainStart>), IoError> {
         if let Some(e) = self.err {
             return Err(e);
         }
         let spec = self.spec.expect("a side without an error was opened");
-        Ok((self.scan.finish(&spec, src)?, spec))
+        Ok((self.scan.finish(&spec, src)?, spec, self.plain))
     }
 }
 
@@ -802,8 +1070,8 @@ pub(super) fn scan_pair(imu: &impl Rewind, odo: &impl Rewind) -> Result<DriveLay
             _ => {}
         }
     }
-    let (ic, ispec) = a.finish(imu)?;
-    let (oc, ospec) = b.finish(odo)?;
+    let (ic, ispec, imu_plain) = a.finish(imu)?;
+    let (oc, ospec, odo_plain) = b.finish(odo)?;
     let imu_kind = ispec.imu_kind().expect("the IMU side reads an IMU log");
     let odo_kind = ospec
         .odo_kind()
@@ -892,6 +1160,8 @@ pub(super) fn scan_pair(imu: &impl Rewind, odo: &impl Rewind) -> Result<DriveLay
         odo_rows: oc.n,
         first_row,
         odo_nominal_s: oc.nominal,
+        imu_plain,
+        odo_plain,
     })
 }
 
@@ -1345,6 +1615,27 @@ mod tests {
             let x = i as f64 * 0.05;
             let got = dist_at(&mut cursor, true, x).expect("in memory");
             assert!((got - integral(x)).abs() < 1e-12, "x {x}: {got}");
+        }
+    }
+
+    #[test]
+    fn eq_mask_finds_exactly_the_equal_bytes() {
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        for _ in 0..20_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let mut bytes = x.to_le_bytes();
+            // Plant delimiters and their neighbours (',' ^ 1 is '-').
+            bytes[(x >> 60) as usize % 8] = b',';
+            bytes[(x >> 56) as usize % 8] = b'-';
+            for c in [b',', b'\n', b'\r', 0u8, 0x80, 0xFF] {
+                let m = eq_mask(u64::from_le_bytes(bytes), c);
+                for (i, &b) in bytes.iter().enumerate() {
+                    assert_eq!((m >> (8 * i + 7)) & 1 == 1, b == c, "{bytes:?} {c}");
+                }
+                assert_eq!(m & 0x7F7F_7F7F_7F7F_7F7F, 0);
+            }
         }
     }
 
