@@ -1,14 +1,14 @@
 //! Benchmarks: pipeline. The whole `odoins run` on the default scenario (simulate +
 //! observe + pre-calibrate + coarse + EKF, 600 s at 100 Hz), the same without the
-//! simulation (the estimators alone), and `odoins align` reading the CSV files that
-//! `odoins simulate` writes (read + synchronise + estimate).
+//! simulation (the estimators alone), and `odoins align` streaming the CSV files that
+//! `odoins simulate` writes (scan, then each estimator's pass re-reads the files).
 
 use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::Criterion;
-use odoins::io::{Columns, ImuAxes, open, read_imu, read_odo, synchronise};
-use odoins::pipeline::{self, Settings, Start};
+use odoins::io::{Columns, DriveFiles, ImuAxes};
+use odoins::pipeline::{self, History, Settings, Start, StreamedDrive};
 use odoins_sim::Scenario;
 
 /// Adds this module's benchmarks.
@@ -29,6 +29,7 @@ pub fn register(c: &mut Criterion) {
                 black_box(&drive),
                 &settings,
                 Start::SelfContained,
+                History::Keep,
                 "run",
                 "bench",
             )
@@ -38,21 +39,24 @@ pub fn register(c: &mut Criterion) {
 
     let dir = std::env::temp_dir().join(format!("odoins-bench-{}", std::process::id()));
     odoins::cli::write_simulation(&dir, &sc, &sim).expect("temp dir is writable");
-    let cols = Columns::default();
+    let files = DriveFiles::new(
+        dir.join("imu.csv"),
+        dir.join("odo.csv"),
+        Columns::default(),
+        ImuAxes::RFU,
+    );
     g.bench_function("align_csv", |b| {
         b.iter(|| {
-            let imu = read_imu(
-                open(&dir.join("imu.csv")).expect("open"),
-                "imu.csv",
-                &cols,
-                ImuAxes::RFU,
+            let d = StreamedDrive::open(files.clone()).expect("valid, overlapping files");
+            pipeline::process(
+                &d,
+                &settings,
+                Start::SelfContained,
+                History::Drop,
+                "align",
+                "bench",
             )
-            .expect("valid imu.csv");
-            let odo = read_odo(open(&dir.join("odo.csv")).expect("open"), "odo.csv", &cols)
-                .expect("valid odo.csv");
-            let d = synchronise(&imu, &odo).expect("overlapping files");
-            pipeline::process(&d, &settings, Start::SelfContained, "align", "bench")
-                .expect("aligns")
+            .expect("aligns")
         })
     });
     g.finish();

@@ -13,7 +13,7 @@ use odoins_sim::{Scenario, SimError};
 
 use crate::io::{self, Columns, ImuAxes, IoError, SensorsFile, TruthRow};
 use crate::montecarlo;
-use crate::pipeline::{self, PipelineError, Settings, Start};
+use crate::pipeline::{self, History, PipelineError, Settings, Start, StreamedDrive};
 use crate::table;
 
 /// Exit code: success.
@@ -61,7 +61,9 @@ impl CliError {
     pub fn exit_code(&self) -> u8 {
         match self {
             Self::Input(_) | Self::Scenario { .. } | Self::BadArgument { .. } => EXIT_BAD_INPUT,
-            Self::Pipeline(PipelineError::Sim(_) | PipelineError::NeedsTruth) => EXIT_BAD_INPUT,
+            Self::Pipeline(
+                PipelineError::Sim(_) | PipelineError::NeedsTruth | PipelineError::Input(_),
+            ) => EXIT_BAD_INPUT,
             Self::Pipeline(_) | Self::ThreadPool(_) => EXIT_FAILED,
         }
     }
@@ -401,17 +403,16 @@ pub fn write_simulation(
     Ok(())
 }
 
-/// Reads and synchronises the input files of `align`/`observe`.
-fn read_inputs(a: &InputArgs) -> Result<(io::Drive, Settings, String), CliError> {
+/// Validates the input files of `align`/`observe` (a scan: the samples are read again
+/// in each pass of the pipeline, never held).
+fn read_inputs(a: &InputArgs) -> Result<(StreamedDrive, Settings, String), CliError> {
     let axes = ImuAxes::parse(&a.imu_axes)?;
     let cols = Columns {
         time: a.time_column.clone(),
         speed: a.odo_speed_column.clone(),
     };
     let (imu_name, odo_name) = (a.imu.display().to_string(), a.odo.display().to_string());
-    let imu = io::read_imu(io::open(&a.imu)?, &imu_name, &cols, axes)?;
-    let odo = io::read_odo(io::open(&a.odo)?, &odo_name, &cols)?;
-    let drive = io::synchronise(&imu, &odo)?;
+    let drive = StreamedDrive::open(io::DriveFiles::new(&a.imu, &a.odo, cols, axes))?;
     let sensors = match &a.sensors {
         None => SensorsFile::default(),
         Some(p) => {
@@ -454,7 +455,7 @@ fn cmd_align(a: AlignArgs, out: &mut dyn Write) -> Result<(), CliError> {
             Some(h) => pipeline::levelled_start(&drive, h, a.initial_heading_sigma_deg)?,
         };
         Ok((
-            pipeline::process(&drive, &settings, start, "align", &source)?,
+            pipeline::process(&drive, &settings, start, History::Drop, "align", &source)?,
             read_ms,
         ))
     });
@@ -478,8 +479,7 @@ fn cmd_observe(a: ObserveArgs, out: &mut dyn Write) -> Result<(), CliError> {
         let _ = writeln!(
             out,
             "odoins observe: {source}: {} samples at {} Hz",
-            drive.imu.len(),
-            drive.rate_hz
+            drive.layout.samples, drive.layout.rate_hz
         );
         let _ = writeln!(out, "segments:");
         for s in &obs.segments {

@@ -3,11 +3,10 @@
 use std::collections::BTreeMap;
 
 use odoins_attitude::{MountingAngles, RAD_PER_ARCMIN, Vec3};
-use odoins_observe::{ObserveConfig, SegmentKind, SensorNoise, StatePrior};
+use odoins_observe::{ObservabilityReport, ObserveConfig, SegmentKind, SensorNoise, StatePrior};
 use odoins_odometer::OdometerModel;
 
-use crate::io::Drive;
-use crate::pipeline::{Observed, PipelineError, Settings};
+use crate::pipeline::{Observed, Settings};
 use crate::report::{Segment, Triple, Verdict};
 
 /// The analysis configuration for a drive: the settings' noise, a nominal installation
@@ -36,15 +35,8 @@ pub fn observe_config(settings: &Settings) -> ObserveConfig {
     )
 }
 
-/// Runs the analysis and maps it.
-pub fn analyse_drive(drive: &Drive, settings: &Settings) -> Result<Observed, PipelineError> {
-    let dt = drive.interval();
-    let analysis = odoins_observe::analyse(
-        &drive.imu,
-        &drive.odo_speed_mps,
-        dt,
-        &observe_config(settings),
-    )?;
+/// The analysis in the report's terms, with the TYPE1 windows for the pre-calibration.
+pub fn map(analysis: ObservabilityReport) -> Observed {
     let segments = analysis
         .segments
         .iter()
@@ -87,11 +79,11 @@ pub fn analyse_drive(drive: &Drive, settings: &Settings) -> Result<Observed, Pip
             alpha_x_arcmin: t.alpha_x_rad / RAD_PER_ARCMIN,
         })
         .collect();
-    Ok(Observed {
+    Observed {
         analysis,
         segments,
         observability,
         indistinguishable_set,
         type1_windows,
-    })
+    }
 }

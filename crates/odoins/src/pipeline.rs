@@ -1,26 +1,38 @@
 //! The whole job: simulate (or read) → detect segments and judge observability →
 //! analytic pre-calibration → coarse alignment → EKF, and the report.
 //!
-//! The estimators see only a [`Drive`] (IMU increments and odometer speeds on one grid)
-//! and [`Settings`] (location, sensor noise, priors): the same code path serves `run`
-//! (simulated) and `align` (recorded), which is what makes `simulate` → `align`
+//! The estimators see only a [`DriveSource`] (IMU increments and odometer speeds on one
+//! grid, read in passes) and [`Settings`] (location, sensor noise, priors): the same
+//! code path serves `run` (a simulated [`Drive`] in memory) and `align` (a
+//! [`StreamedDrive`] read from its files), which is what makes `simulate` → `align`
 //! reproduce `run` bit for bit. Truth enters only [`Report::truth`] and
 //! [`Report::errors`], after the estimate is final.
+//!
+//! # Passes
+//! Each estimator streams, so a recorded drive is never held in memory: pass 1, the
+//! observability analysis (its TYPE1 segments are the pre-calibration's windows);
+//! pass 2, the analytic pre-calibration (eqs. 31–33); pass 3 (self-contained start
+//! only), the inertial-frame coarse alignment (eqs. 26–29), which needs `k` and the
+//! mounting angles; pass 4, the EKF (eqs. 8–11, 34) from t = 0. A file-backed drive
+//! re-reads its files for each pass (a few tens of ms per pass for 600 s at 100 Hz)
+//! in exchange for memory that does not grow with the drive.
 
 use std::collections::BTreeMap;
 use std::time::Instant;
 
 use nalgebra::{Matrix3, SMatrix};
+use odoins_attitude::MountingAngles;
 use odoins_attitude::frame::{B, N};
 use odoins_attitude::{Dcm, NavAttitude, RAD_PER_ARCMIN, skew};
 use odoins_filter::{
-    AlignConfig, AlignResult, FilterError, OdometerPrior, SensorNoise, StartMode, idx,
+    AlignConfig, AlignResult, Aligner, CoarseAligner, CoarseConfig, FilterError, OdometerPrior,
+    PreCalibrator, SensorNoise, StartMode, idx,
 };
-use odoins_observe::ObservabilityReport;
+use odoins_observe::{ObservabilityReport, StreamingAnalyser};
 use odoins_sim::{AlignmentMode, Scenario, SimError, SimOutput};
-use odoins_strapdown::{Geodetic, ImuIncrement};
+use odoins_strapdown::{Geodetic, ImuIncrement, SampleInterval};
 
-use crate::io::{Drive, LocationToml, NoiseToml, SensorsFile};
+use crate::io::{Drive, DriveFiles, DriveLayout, IoError, LocationToml, NoiseToml, SensorsFile};
 use crate::report::{
     ALPHA_Y_REASON, Attitude, Axes3, Estimates, FilterStats, InputInfo, Mounting, PreCal, Report,
     SCHEMA, Segment, Timings, Triple, Verdict,
@@ -55,6 +67,103 @@ pub enum PipelineError {
     /// Perturbed-truth start asked for on recorded data.
     #[error("alignment mode `perturbed_truth` needs the truth; recorded data has none")]
     NeedsTruth,
+    /// A file-backed drive could not be read again in a later pass.
+    #[error(transparent)]
+    Input(#[from] IoError),
+}
+
+/// What the pipeline needs to know of a drive besides its samples.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DriveInfo {
+    /// IMU rate (Hz).
+    pub rate_hz: f64,
+    /// The sample interval.
+    pub interval: SampleInterval,
+    /// Number of samples.
+    pub samples: usize,
+    /// Whether the IMU was resampled onto the grid.
+    pub imu_resampled: bool,
+    /// Whether the odometer was resampled onto the grid.
+    pub odo_resampled: bool,
+}
+
+/// A drive the estimators read in passes, each in order from the first sample: held
+/// in memory ([`Drive`]) or read from its files each time ([`StreamedDrive`]).
+pub trait DriveSource {
+    /// Rate, length and provenance.
+    fn info(&self) -> DriveInfo;
+    /// Calls `f` with each of the first `take` samples (all: `usize::MAX`) — the
+    /// increment and the odometer's mean speed over its interval — stopping at the
+    /// first error.
+    fn pass(
+        &self,
+        take: usize,
+        f: &mut dyn FnMut(&ImuIncrement, f64) -> Result<(), PipelineError>,
+    ) -> Result<(), PipelineError>;
+}
+
+impl DriveSource for Drive {
+    fn info(&self) -> DriveInfo {
+        DriveInfo {
+            rate_hz: self.rate_hz,
+            interval: self.interval(),
+            samples: self.imu.len(),
+            imu_resampled: self.imu_resampled,
+            odo_resampled: self.odo_resampled,
+        }
+    }
+
+    fn pass(
+        &self,
+        take: usize,
+        f: &mut dyn FnMut(&ImuIncrement, f64) -> Result<(), PipelineError>,
+    ) -> Result<(), PipelineError> {
+        for (inc, &y) in self.imu.iter().zip(&self.odo_speed_mps).take(take) {
+            f(inc, y)?;
+        }
+        Ok(())
+    }
+}
+
+/// A recorded drive read from its files on every pass: memory independent of its length.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StreamedDrive {
+    /// The files.
+    pub files: DriveFiles,
+    /// Their layout, from [`DriveFiles::scan`].
+    pub layout: DriveLayout,
+}
+
+impl StreamedDrive {
+    /// Scans (validates) the files.
+    pub fn open(files: DriveFiles) -> Result<Self, IoError> {
+        let layout = files.scan()?;
+        Ok(Self { files, layout })
+    }
+}
+
+impl DriveSource for StreamedDrive {
+    fn info(&self) -> DriveInfo {
+        DriveInfo {
+            rate_hz: self.layout.rate_hz,
+            interval: self.layout.interval(),
+            samples: self.layout.samples,
+            imu_resampled: self.layout.imu_resampled,
+            odo_resampled: self.layout.odo_resampled,
+        }
+    }
+
+    fn pass(
+        &self,
+        take: usize,
+        f: &mut dyn FnMut(&ImuIncrement, f64) -> Result<(), PipelineError>,
+    ) -> Result<(), PipelineError> {
+        for s in self.files.samples(&self.layout)?.take(take) {
+            let (inc, y) = s?;
+            f(&inc, y)?;
+        }
+        Ok(())
+    }
 }
 
 /// Priors of the paper-class laser-gyro SINS where a sensors file does not give them.
@@ -227,9 +336,47 @@ pub struct Observed {
     pub type1_windows: Vec<(usize, usize)>,
 }
 
-/// Segment detection and observability analysis.
-pub fn observe(drive: &Drive, settings: &Settings) -> Result<Observed, PipelineError> {
-    crate::observe_map::analyse_drive(drive, settings)
+/// Segment detection and observability analysis: one pass.
+pub fn observe(drive: &dyn DriveSource, settings: &Settings) -> Result<Observed, PipelineError> {
+    let cfg = crate::observe_map::observe_config(settings);
+    let mut analyser = StreamingAnalyser::new(drive.info().interval, &cfg)?;
+    drive.pass(usize::MAX, &mut |inc, y| Ok(analyser.push(inc, y)?))?;
+    Ok(crate::observe_map::map(analyser.finish()?))
+}
+
+/// The pre-calibration, coarse alignment (self-contained start) and EKF passes.
+fn estimate(
+    drive: &dyn DriveSource,
+    cfg: &AlignConfig,
+    windows: &[(usize, usize)],
+) -> Result<AlignResult, PipelineError> {
+    let dt = drive.info().interval;
+    let mut pre = PreCalibrator::new(dt, windows)?;
+    drive.pass(usize::MAX, &mut |inc, y| Ok(pre.push(inc, y)?))?;
+    let precal = pre.finish()?;
+    let mut aligner = match cfg.start {
+        StartMode::SelfContained {
+            coarse_end_index, ..
+        } => {
+            let mounting = MountingAngles::new(
+                precal.mounting.alpha_x_rad,
+                cfg.odometer.alpha_y_rad,
+                precal.mounting.alpha_z_rad,
+            );
+            let cc = CoarseConfig {
+                location: cfg.location,
+                end_index: coarse_end_index,
+                epoch_every_samples: (1.0 / dt.seconds()).round().max(1.0) as usize,
+                min_epoch_time_s: 10.0,
+            };
+            let mut coarse = CoarseAligner::new(dt, precal.k, &mounting.forward_axis_b(), &cc)?;
+            drive.pass(usize::MAX, &mut |inc, y| Ok(coarse.push(inc, y)?))?;
+            Aligner::with_coarse(dt, cfg, &precal, &coarse.finish()?)?
+        }
+        StartMode::GivenAttitude { .. } => Aligner::new(dt, cfg, &precal)?,
+    };
+    drive.pass(usize::MAX, &mut |inc, y| Ok(aligner.push(inc, y)?))?;
+    Ok(aligner.finish()?)
 }
 
 /// Everything one pipeline pass produces.
@@ -243,26 +390,35 @@ pub struct Outcome {
     pub observed: Observed,
 }
 
-/// Runs observe → pre-calibrate → coarse → EKF on a drive. `source` and `command`
-/// only label the report.
+/// Whether the EKF keeps its 1 Hz history (for the figures); without it nothing the
+/// alignment holds grows with the drive.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum History {
+    /// Keep one row per second in [`AlignResult::history`].
+    Keep,
+    /// Keep none.
+    Drop,
+}
+
+/// Runs observe → pre-calibrate → coarse → EKF on a drive, in passes (see the module
+/// doc). `source` and `command` only label the report.
 pub fn process(
-    drive: &Drive,
+    drive: &dyn DriveSource,
     settings: &Settings,
     start: Start,
+    history: History,
     command: &str,
     source: &str,
 ) -> Result<Outcome, PipelineError> {
+    let info = drive.info();
     let t0 = Instant::now();
     let observed = observe(drive, settings)?;
     let t1 = Instant::now();
-    let cfg = settings.align_config(start);
-    let align = odoins_filter::align(
-        &drive.imu,
-        &drive.odo_speed_mps,
-        drive.interval(),
-        &cfg,
-        &observed.type1_windows,
-    )?;
+    let mut cfg = settings.align_config(start);
+    if history == History::Drop {
+        cfg.history_every_samples = 0;
+    }
+    let align = estimate(drive, &cfg, &observed.type1_windows)?;
     let t2 = Instant::now();
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
     let report = Report {
@@ -270,11 +426,11 @@ pub fn process(
         command: command.to_owned(),
         input: InputInfo {
             source: source.to_owned(),
-            rate_hz: drive.rate_hz,
-            samples: drive.imu.len(),
-            duration_s: drive.imu.len() as f64 / drive.rate_hz,
-            imu_resampled: drive.imu_resampled,
-            odo_resampled: drive.odo_resampled,
+            rate_hz: info.rate_hz,
+            samples: info.samples,
+            duration_s: info.samples as f64 / info.rate_hz,
+            imu_resampled: info.imu_resampled,
+            odo_resampled: info.odo_resampled,
             start_mode: match start {
                 Start::SelfContained => "self_contained".to_owned(),
                 Start::Given { .. } => "given_attitude".to_owned(),
@@ -464,11 +620,12 @@ pub const LEVELLING_WINDOW_S: f64 = 2.0;
 /// pitch = asin u_y, roll = atan2(−u_x, u_z) (rows of `C_b^n = R_z(−H) R_x(θ) R_y(γ)`).
 /// Level 1σ 1°; the heading σ is the caller's.
 pub fn levelled_start(
-    drive: &Drive,
+    drive: &dyn DriveSource,
     heading_deg: f64,
     heading_sigma_deg: f64,
 ) -> Result<Start, PipelineError> {
-    let n = ((LEVELLING_WINDOW_S * drive.rate_hz).round() as usize).min(drive.imu.len());
+    let info = drive.info();
+    let n = ((LEVELLING_WINDOW_S * info.rate_hz).round() as usize).min(info.samples);
     let bad = |reason| PipelineError::Levelling {
         seconds: LEVELLING_WINDOW_S,
         reason,
@@ -478,10 +635,16 @@ pub fn levelled_start(
     {
         return Err(bad("too few samples or a non-finite heading"));
     }
-    let dt = 1.0 / drive.rate_hz;
-    let dv: nalgebra::Vector3<f64> = drive.imu[..n].iter().map(|s| *s.dv_b.as_vector()).sum();
+    let dt = 1.0 / info.rate_hz;
+    let (mut dv, mut y_first, mut y_last) = (nalgebra::Vector3::zeros(), None, 0.0);
+    drive.pass(n, &mut |inc, y| {
+        dv += inc.dv_b.as_vector();
+        y_first.get_or_insert(y);
+        y_last = y;
+        Ok(())
+    })?;
     let f_mean = dv / (n as f64 * dt);
-    let accel_fwd = (drive.odo_speed_mps[n - 1] - drive.odo_speed_mps[0]) / ((n - 1) as f64 * dt);
+    let accel_fwd = (y_last - y_first.unwrap_or(y_last)) / ((n - 1) as f64 * dt);
     let up = f_mean - nalgebra::Vector3::new(0.0, accel_fwd, 0.0);
     let norm = up.norm();
     if !(norm > 5.0 && norm < 15.0) {
@@ -508,6 +671,7 @@ pub fn run_scenario(sc: &Scenario, seed: u64) -> Result<(Outcome, SimOutput), Pi
         &drive,
         &settings,
         start_for(sc, &out),
+        History::Keep,
         "run",
         &format!("simulated `{}`, seed {seed}", sc.name),
     )?;
