@@ -87,7 +87,7 @@ fn epoch_ok(i: usize, rate: f64, next_rate: Option<f64>, h: f64, cfg: &CoarseCon
         && next_rate.unwrap_or(0.0) < MAX_EPOCH_RATE_RADPS
 }
 
-/// One block of samples (≤ [`COARSE_BLOCK_SAMPLES`], closed early at an
+/// One block of samples (≤ `COARSE_BLOCK_SAMPLES`, closed early at an
 /// epoch or at the end of the data): what the navigation-frame part of a
 /// pass needs. Everything here is independent of the pass's prior attitude,
 /// so the body-frame integration runs once, not once per pass.
@@ -97,7 +97,7 @@ struct Block {
     v_b0_sum: Vector3<f64>,
     /// Samples in the block.
     n: usize,
-    /// Whether the block ends at an epoch (then it owns the next [`Epoch`]).
+    /// Whether the block ends at an epoch (then it owns the next `Epoch`).
     epoch: bool,
 }
 
@@ -118,10 +118,10 @@ struct Epoch {
 /// The body-frame integration (`C_b^{b(0)}`, `∫ C_b^{b0} f`, the odometer
 /// velocity in b(0)) runs once per sample as the data arrive; what the three
 /// passes of the n-frame integration need is kept per block of
-/// [`COARSE_BLOCK_SAMPLES`] samples (one [`Block`] per block, one `Epoch`
-/// per vector pair), so [`CoarseAligner::finish`] solves the three passes
+/// 10 samples (one block record per block, one epoch record per vector
+/// pair), so [`CoarseAligner::finish`] solves the three passes
 /// from those summaries without the samples. Memory: about
-/// `end / COARSE_BLOCK_SAMPLES` blocks of 5 words plus `end / epoch_every_samples`
+/// `end / 10` blocks of 5 words plus `end / epoch_every_samples`
 /// epochs of 13 words — bounded by `end_index`; [`CoarseAligner::buffered_blocks`]
 /// reports it. Samples after `end_index` are ignored, except the one at
 /// `end_index` itself: an epoch's validity and its odometer speed look one

@@ -256,7 +256,7 @@ impl ErrorStateKf {
     }
 
     /// Measurement update with `z = H δx + noise` (`z` = prediction − measurement,
-    /// see [`crate::align`]), `R` diagonal with variances `r_diag`.
+    /// see [`crate::align`](mod@crate::align)), `R` diagonal with variances `r_diag`.
     /// Rejected (no change) when the NIS exceeds `gate`. Returns the error-state
     /// estimate (zero when rejected).
     pub fn update(

@@ -11,7 +11,7 @@
 //! 2. [`coarse`] — inertial-frame coarse alignment in motion with no prior
 //!    attitude (eqs. 24–29), odometer velocity compensating the vehicle's
 //!    acceleration, solved with Wahba's method (Lemma 1).
-//! 3. [`ekf`] and [`align`] — the error-state EKF fine alignment: full
+//! 3. [`ekf`] and [`align`](mod@align) — the error-state EKF fine alignment: full
 //!    mechanization from `odoins-strapdown` (eqs. 1–2), constant biases and
 //!    odometer parameters (eqs. 8–9), the eq. (34) odometer + non-holonomic
 //!    measurement with the Jacobians of `odoins-odometer`, Joseph-form update,
@@ -61,11 +61,13 @@
 //! level 0.08′, heading 5.8′ (≈ the 6.5′ gyrocompassing floor of 0.02 °/h).
 //! From the paper's `[1 1 10]°` start ([`StartMode::GivenAttitude`]) the same
 //! accuracies are reached. A 1 s wheel slip (odometer +30 %) is rejected by
-//! the NIS gate (ungated it costs 0.12 % of `k`). Time in release (criterion,
-//! group `filter`): one covariance prediction 1.05 µs (dense form 3.3 µs), one
-//! update 1.27 µs, the whole 600 s alignment 56 ms (coarse alignment ≈ 12 ms,
-//! the EKF with its 100 Hz mechanization the rest); up to ~3× that while the
-//! shared 2-core machine is busy.
+//! the NIS gate (ungated it costs 0.12 % of `k`). Time in release: the whole
+//! 600 s alignment (pre-calibration, coarse, EKF) ≈ 26 ms, from ≈ 36 ms before
+//! the in-place prediction, the regrouped update and the single body-frame
+//! pass of the coarse alignment (best of 30 runs each, interleaved, on the
+//! shared 2-core machine; criterion group `filter` for the per-step figures).
+//! The rest is mostly the 100 Hz mechanization (`odoins-strapdown`, ~18 %) and
+//! the 10 Hz prediction and update (~12 % and ~11 %).
 //!
 //! ## Example
 //! A stationary IMU, levelled and facing north, with a vehicle that then
