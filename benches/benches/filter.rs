@@ -1,6 +1,8 @@
 //! Benchmarks: filter. One EKF covariance prediction (block form, and the
-//! dense reference), one measurement update, and the whole alignment
-//! (pre-calibration, coarse alignment, EKF) on the default 600 s drive.
+//! dense reference), one measurement update, the pre-calibration alone, and
+//! the whole alignment (pre-calibration, coarse alignment, EKF) on the
+//! default 600 s drive — batch, and streamed sample by sample with the
+//! histories off (what `odoins align` on a long log does).
 
 use std::hint::black_box;
 
@@ -8,8 +10,8 @@ use criterion::Criterion;
 use nalgebra::Vector3;
 use odoins_attitude::{NavAttitude, RAD_PER_ARCMIN, Vec3};
 use odoins_filter::{
-    AlignConfig, Covariance, ErrorStateKf, LinearisationPoint, MeasurementMatrix, OdometerPrior,
-    ProcessNoise, SensorNoise, StartMode, align,
+    AlignConfig, Aligner, Covariance, ErrorStateKf, LinearisationPoint, MeasurementMatrix,
+    OdometerPrior, PreCalibrator, ProcessNoise, SensorNoise, StartMode, align, precalibrate,
 };
 use odoins_sim::{ManoeuvreKind, Scenario, simulate};
 use odoins_strapdown::{Geodetic, ImuIncrement, NavState, SampleInterval};
@@ -128,8 +130,27 @@ pub fn register(c: &mut Criterion) {
         },
     );
     g.sample_size(10);
+    g.bench_function("precalibrate_default_drive", |b| {
+        b.iter(|| black_box(precalibrate(&imu, &odo, dt, &windows).expect("calibrates")))
+    });
     g.bench_function("align_default_drive", |b| {
         b.iter(|| black_box(align(&imu, &odo, dt, &cfg, &windows).expect("aligns")))
+    });
+    let mut quiet = cfg;
+    quiet.history_every_samples = 0;
+    g.bench_function("align_streaming_default_drive", |b| {
+        b.iter(|| {
+            let mut pc = PreCalibrator::new(dt, &windows).expect("windows");
+            for (m, &y) in imu.iter().zip(&odo) {
+                pc.push(m, y).expect("finite");
+            }
+            let precal = pc.finish().expect("calibrates");
+            let mut a = Aligner::new(dt, &quiet, &precal).expect("configuration");
+            for (m, &y) in imu.iter().zip(&odo) {
+                a.push(m, y).expect("aligns");
+            }
+            black_box(a.finish().expect("aligns"))
+        })
     });
     g.finish();
 }
