@@ -326,7 +326,7 @@ impl PwcsStack {
     }
 
     /// The SVD of the stack and the per-state indices.
-    pub fn finish(self, start_s: f64, notes: Vec<String>) -> Result<LocalCheck, ObserveError> {
+    pub fn finish(mut self, start_s: f64, notes: Vec<String>) -> Result<LocalCheck, ObserveError> {
         let r = self.stack.rows_of_r();
         let a = faer::Mat::<f64>::from_fn(NX, NX, |i, j| r[i][j]);
         let svd = a.thin_svd().map_err(|_| ObserveError::Svd {

@@ -102,6 +102,26 @@ pub(crate) struct Record {
     near_rot: bool,
 }
 
+impl Record {
+    /// A field-by-field copy: a plain `*r` becomes a `memmove` whose byte
+    /// stores the following field loads cannot forward from (a stall that
+    /// was a fifth of the last stage's time).
+    #[inline(always)]
+    fn load(&self) -> Self {
+        Self {
+            omega: Vector3::new(self.omega.x, self.omega.y, self.omega.z),
+            f: Vector3::new(self.f.x, self.f.y, self.f.z),
+            y: self.y,
+            f_dot: Vector3::new(self.f_dot.x, self.f_dot.y, self.f_dot.z),
+            omega_dot: Vector3::new(self.omega_dot.x, self.omega_dot.y, self.omega_dot.z),
+            y_dot: self.y_dot,
+            dtheta: Vector3::new(self.dtheta.x, self.dtheta.y, self.dtheta.z),
+            rot: self.rot,
+            near_rot: self.near_rot,
+        }
+    }
+}
+
 /// Bridged runs of a mask (gaps of at most `gap` samples closed), kept when
 /// longer than `min_len_exclusive`.
 #[derive(Debug, Clone)]
@@ -504,7 +524,7 @@ impl StreamingAnalyser {
     }
 
     fn stage_c(&mut self, c: usize) {
-        let r = *self.rec.get(c); // (a copy: the borrow checker, and cheap next to the rest)
+        let r = self.rec.get(c).load();
         #[cfg(test)]
         self.tap.push(r);
         let in_t3 = self.rot_runs.contains(c);
@@ -749,7 +769,7 @@ impl StreamingAnalyser {
             if t.rows() == 0 {
                 Vec::new()
             } else {
-                t.rows_of_r().to_vec()
+                t.clone().rows_of_r().to_vec()
             }
         };
         let floor = ns * self.win.sigma_rate(n.accel_vrw_mps_per_sqrt_s) * self.t1.sqrt();
