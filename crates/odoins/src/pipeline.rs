@@ -344,6 +344,13 @@ pub fn observe(drive: &dyn DriveSource, settings: &Settings) -> Result<Observed,
     Ok(crate::observe_map::map(analyser.finish()?))
 }
 
+/// The self-contained coarse alignment uses at most the first this many seconds.
+/// Its solve (eqs. 26–29) keeps a summary per 10 samples until the end of its window,
+/// so an unbounded window would make `align`'s memory grow with the drive; ten
+/// minutes of inertial-frame gyrocompassing is far more than the EKF's start needs
+/// (and is the whole of the paper's drive).
+pub const COARSE_WINDOW_S: f64 = 600.0;
+
 /// The pre-calibration, coarse alignment (self-contained start) and EKF passes.
 fn estimate(
     drive: &dyn DriveSource,
@@ -363,14 +370,21 @@ fn estimate(
                 cfg.odometer.alpha_y_rad,
                 precal.mounting.alpha_z_rad,
             );
+            let window = (COARSE_WINDOW_S / dt.seconds()).round() as usize;
+            let end = coarse_end_index.map_or(window, |e| e.min(window));
             let cc = CoarseConfig {
                 location: cfg.location,
-                end_index: coarse_end_index,
+                // A window that covers the whole drive is the whole drive.
+                end_index: (end < drive.info().samples).then_some(end),
                 epoch_every_samples: (1.0 / dt.seconds()).round().max(1.0) as usize,
                 min_epoch_time_s: 10.0,
             };
             let mut coarse = CoarseAligner::new(dt, precal.k, &mounting.forward_axis_b(), &cc)?;
-            drive.pass(usize::MAX, &mut |inc, y| Ok(coarse.push(inc, y)?))?;
+            // The window's samples and the one the alignment looks ahead to.
+            drive.pass(
+                end.saturating_add(1),
+                &mut |inc, y| Ok(coarse.push(inc, y)?),
+            )?;
             Aligner::with_coarse(dt, cfg, &precal, &coarse.finish()?)?
         }
         StartMode::GivenAttitude { .. } => Aligner::new(dt, cfg, &precal)?,
