@@ -240,8 +240,9 @@ fn distance_increment_odometer_and_jittered_imu_stream_bit_for_bit() {
 }
 
 /// Files the CSV reader reads but that are not plain one-row-per-line text (CRLF line
-/// ends, quoted fields, blank lines, no final newline), and plain ones with extra
-/// columns, literal quotes inside a field and a row longer than the 64 KiB read buffer:
+/// ends, quoted fields, blank lines, no final newline), and plain ones with a byte-order
+/// mark, extra columns, literal quotes inside a field and a row longer than the 64 KiB
+/// read buffer:
 /// the later passes (split directly where the scan found a file plain) give the samples
 /// of the batch readers bit for bit.
 #[test]
@@ -252,6 +253,7 @@ fn unusual_but_valid_files_stream_bit_for_bit() {
     let odo_text = std::fs::read_to_string(dir.join("odo.csv")).expect("read");
     let variants: Vec<(&str, String, String)> = vec![
         ("crlf", imu_text.replace('\n', "\r\n"), odo_text.clone()),
+        ("bom", format!("\u{feff}{imu_text}"), odo_text.clone()),
         (
             "quoted",
             imu_text.replacen("\n0.5,", "\n\"0.5\",", 1),

@@ -601,14 +601,22 @@ impl DriveLayout {
 
 /// A recorded drive on disk, read as a stream: [`scan`](Self::scan) validates both
 /// files and lays out the drive, [`samples`](Self::samples) yields its samples. Memory
-/// does not grow with the length of the files: each pass holds one CSV record (and a
-/// 64 KiB read buffer) per file, the scan a bounded interval table (see
-/// [`MEDIAN_DISTINCT_CAP`]), the samples at most four rows per file
+/// does not grow with the length of the files: each pass holds one record and a 64 KiB
+/// read buffer per file (both grow only to the longest line), the scan a bounded
+/// interval table (see [`MEDIAN_DISTINCT_CAP`]), the samples at most four rows per file
 /// ([`Samples::buffered_rows`]).
 ///
 /// The checks, their messages and the samples are those of [`read_imu`], [`read_odo`]
 /// and [`synchronise`] (the same code): `samples` yields bit for bit the `imu` and
 /// `odo_speed_mps` of the batch [`Drive`].
+///
+/// Cost: the scan runs the CSV reader over every field. A samples pass parses only the
+/// fields it uses and, when the scan found a file *plain* (every data row one line of
+/// unquoted fields, as `odoins simulate` writes), splits its lines directly, eight bytes
+/// at a time, which the scan proved gives the CSV reader's fields. On the default
+/// 600 s drive (60 000 rows in each file, 10.9 MB) a scan is about 450 M instructions
+/// and a samples pass about 320 M (≈ 30 ms and ≈ 20 ms on the 2-core machine); half of
+/// a pass is the standard library's float parsing.
 ///
 /// ```no_run
 /// use odoins::io::{Columns, DriveFiles, ImuAxes};
