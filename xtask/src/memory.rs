@@ -17,9 +17,9 @@ use odoins::stack::sim::Scenario;
 /// How many times the default drive the long drive repeats.
 const REPEATS: usize = 10;
 /// The long drive may need at most this factor of the short one's peak memory.
-const MAX_GROWTH: f64 = 1.25;
+const MAX_GROWTH: f64 = 1.15;
 /// Allowance (KiB) on top: the segment list and report grow with the drive.
-const ALLOWANCE_KIB: f64 = 2048.0;
+const ALLOWANCE_KIB: f64 = 1024.0;
 
 struct Measured {
     duration_s: f64,
