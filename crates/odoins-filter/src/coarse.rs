@@ -321,10 +321,17 @@ impl CoarseAligner {
         let mut int_rhs = Vector3::zeros();
         let c_b0_n0 = c_n0_b0.map(|c| c.transpose());
         let mut epochs = self.epochs.iter();
+        // Earth rate and gravity at the current position (which only moves
+        // when the track is dead-reckoned, i.e. not in the first pass).
+        let earth = |pos: &Geodetic| {
+            (
+                *earth_rate_n(pos.lat_rad).as_vector(),
+                *gravity_n(pos).as_vector(),
+            )
+        };
+        let (mut omega_ie_n, mut g_n) = earth(&pos);
         for blk in &self.blocks {
             let tb = blk.n as f64 * h;
-            let omega_ie_n = *earth_rate_n(pos.lat_rad).as_vector();
-            let g_n = *gravity_n(&pos).as_vector();
             let (v_n, omega_in_n) = match c_b0_n0 {
                 Some(c_b0_n0) => {
                     let v_n = Vec3::<N>::from_vector(
@@ -347,6 +354,7 @@ impl CoarseAligner {
                 pos.lat_rad += rates[0] * tb;
                 pos.lon_rad += rates[1] * tb;
                 pos.height_m += rates[2] * tb;
+                (omega_ie_n, g_n) = earth(&pos);
             }
             if blk.epoch {
                 let e = epochs

@@ -177,8 +177,8 @@ impl ErrorStateKf {
         let top: SMatrix<f64, 6, 12> = f_top(lin) * t_s;
         // (F T)² has rows 0..6 only: top[:, 0..6] · top.
         let a: SMatrix<f64, 6, 12> = top + top.fixed_view::<6, 6>(0, 0) * top * 0.5;
-        let p1: SMatrix<f64, 12, NX> = self.p.fixed_view::<12, NX>(0, 0).into_owned();
-        let ap: SMatrix<f64, 6, NX> = a * p1;
+        // (A view, not a copy: nalgebra copies views element by element.)
+        let ap: SMatrix<f64, 6, NX> = a * self.p.fixed_view::<12, NX>(0, 0);
         let apa: SMatrix<f64, 6, 6> = ap.fixed_view::<6, 12>(0, 0) * a.transpose();
         // In place: only rows and columns 0..6 change (and the diagonal's
         // process noise). P is exactly symmetric on entry, so the rest is
