@@ -804,7 +804,8 @@ impl Aligner {
     /// A self-contained alignment whose coarse alignment was solved
     /// elsewhere (e.g. a [`CoarseAligner`] pass over a file before this one):
     /// the EKF starts at `coarse.c_b_n0` with the σ of `cfg`'s
-    /// [`StartMode::SelfContained`] and holds no samples.
+    /// [`StartMode::SelfContained`] and holds no samples. (With a
+    /// [`StartMode::GivenAttitude`] configuration `coarse` is not used.)
     pub fn with_coarse(
         dt: SampleInterval,
         cfg: &AlignConfig,
