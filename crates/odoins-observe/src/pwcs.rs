@@ -171,6 +171,11 @@ fn taylor_top<const C: usize>(top: &SMatrix<f64, DYN, C>, s: i32) -> SMatrix<f64
     for k in 2..=12 {
         term = a11 * term / k as f64;
         sum += term;
+        // The remaining terms (‖A‖ ≤ 0.5: each at most half the last) are
+        // below a tenth of the round-off of exp(A), whose diagonal is ≈ 1.
+        if term.amax() <= 1e-17 {
+            break;
+        }
     }
     // `sum` is exp(A) − [I 0]; square `[P Q; 0 I]` s times: `[P² PQ + Q; 0 I]`.
     for i in 0..DYN {

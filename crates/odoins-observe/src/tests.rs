@@ -52,7 +52,10 @@ proptest! {
     fn expm_top_matches_the_full_exponential(entries in proptest::collection::vec(-2.0f64..2.0, DYN * NX), scale in 0.001f64..3.0) {
         let mut a = SMatrix::<f64, NX, NX>::zeros();
         for (k, x) in entries.iter().enumerate() {
-            a[(k % DYN, k / DYN)] = *x * scale;
+            // Half the cases keep the parameter columns zero (the 12-column path).
+            if scale > 1.5 || k / DYN < crate::pwcs::DYN_COLS {
+                a[(k % DYN, k / DYN)] = *x * scale;
+            }
         }
         let full = expm(&a);
         let top = expm_top(&a).expect("lower rows are zero");
