@@ -61,13 +61,14 @@
 //! level 0.08′, heading 5.8′ (≈ the 6.5′ gyrocompassing floor of 0.02 °/h).
 //! From the paper's `[1 1 10]°` start ([`StartMode::GivenAttitude`]) the same
 //! accuracies are reached. A 1 s wheel slip (odometer +30 %) is rejected by
-//! the NIS gate (ungated it costs 0.12 % of `k`). Time in release: the whole
-//! 600 s alignment (pre-calibration, coarse, EKF) ≈ 26 ms, from ≈ 36 ms before
+//! the NIS gate (ungated it costs 0.12 % of `k`). Time in release (criterion,
+//! group `filter`, median): the whole 600 s alignment 24.7 ms (37 ms before
 //! the in-place prediction, the regrouped update and the single body-frame
-//! pass of the coarse alignment (best of 30 runs each, interleaved, on the
-//! shared 2-core machine; criterion group `filter` for the per-step figures).
-//! The rest is mostly the 100 Hz mechanization (`odoins-strapdown`, ~18 %) and
-//! the 10 Hz prediction and update (~12 % and ~11 %).
+//! pass of the coarse alignment), streamed sample by sample 25.8 ms, the
+//! pre-calibration alone 0.84 ms; one covariance prediction 0.56 µs (dense
+//! form 3.0 µs), one update 0.85 µs. The rest is mostly the 100 Hz
+//! mechanization (`odoins-strapdown`, ~18 %). Up to ~2× that while the shared
+//! 2-core machine is busy.
 //!
 //! ## Example
 //! A stationary IMU, levelled and facing north, with a vehicle that then
