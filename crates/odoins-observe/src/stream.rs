@@ -578,7 +578,7 @@ impl StreamingAnalyser {
                 None,
             );
         }
-        self.c_b_b0 *= rotation_vector_to_matrix(&r.dtheta);
+        times_exp_skew(&mut self.c_b_b0, &r.dtheta);
         if c % 1024 == 1023 {
             self.c_b_b0 = Dcm::<B, B0>::from_matrix_unchecked(self.c_b_b0)
                 .orthonormalized()
@@ -935,6 +935,31 @@ fn run_sample(
     }
     if run.averaging && run.n_avg >= coarse_max {
         fix_coarse(run, cfg);
+    }
+}
+
+/// `C ← C·exp([φ×])` without forming either matrix product: with Rodrigues'
+/// `exp([φ×]) = I + a[φ×] + b[φ×]²`, row `r` of `C` becomes
+/// `r + a(r × φ) + b((r × φ) × φ)` (since `r[φ×] = r × φ` for a row vector).
+/// Same coefficients as [`odoins_attitude::rotation_vector_to_matrix`].
+pub(crate) fn times_exp_skew(c: &mut Matrix3<f64>, phi: &Vector3<f64>) {
+    let t2 = phi.norm_squared();
+    let (a, b) = if t2 < 1e-8 {
+        (
+            1.0 - t2 / 6.0 + t2 * t2 / 120.0,
+            0.5 - t2 / 24.0 + t2 * t2 / 720.0,
+        )
+    } else {
+        let t = t2.sqrt();
+        (t.sin() / t, (1.0 - t.cos()) / t2)
+    };
+    for i in 0..3 {
+        let r = Vector3::new(c[(i, 0)], c[(i, 1)], c[(i, 2)]);
+        let rk = r.cross(phi);
+        let out = r + rk * a + rk.cross(phi) * b;
+        c[(i, 0)] = out.x;
+        c[(i, 1)] = out.y;
+        c[(i, 2)] = out.z;
     }
 }
 

@@ -104,6 +104,22 @@ proptest! {
     }
 }
 
+proptest! {
+    /// The row-wise attitude update against the matrix product it replaces.
+    #[test]
+    fn times_exp_skew_matches_the_matrix_product(
+        phi in (-1.0f64..1.0, -1.0f64..1.0, -1.0f64..1.0), scale in prop_oneof![Just(1e-7), Just(1e-3), Just(0.5)],
+        psi in (-3.0f64..3.0, -3.0f64..3.0, -3.0f64..3.0),
+    ) {
+        let phi = Vector3::new(phi.0, phi.1, phi.2) * scale;
+        let c0 = odoins_attitude::rotation_vector_to_matrix(&Vector3::new(psi.0, psi.1, psi.2));
+        let want = c0 * odoins_attitude::rotation_vector_to_matrix(&phi);
+        let mut got = c0;
+        crate::stream::times_exp_skew(&mut got, &phi);
+        prop_assert!((got - want).norm() <= 1e-15, "{got} vs {want}");
+    }
+}
+
 /// The noise rule's σ formulas (detect.rs) against Monte Carlo on white noise.
 #[test]
 fn noise_sigma_formulas_match_monte_carlo() {
