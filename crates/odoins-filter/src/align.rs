@@ -994,8 +994,21 @@ fn mounting_of(cfg: &AlignConfig, precal: &PreCalibration) -> MountingAngles {
     )
 }
 
-/// The coarse alignment of the self-contained start: 1 s epochs from 10 s on,
-/// up to `coarse_end_index`.
+impl CoarseAligner {
+    /// The coarse alignment an [`Aligner`] with `cfg` runs in its self-contained
+    /// start (1 s epochs from 10 s on, up to `coarse_end_index`, with the
+    /// pre-calibrated `k` and mounting): for a separate pass over the data before
+    /// [`Aligner::with_coarse`], which then holds no samples.
+    pub fn for_alignment(
+        dt: SampleInterval,
+        cfg: &AlignConfig,
+        precal: &PreCalibration,
+    ) -> Result<Self, FilterError> {
+        coarse_aligner(dt, cfg, precal, &mounting_of(cfg, precal))
+    }
+}
+
+/// [`CoarseAligner::for_alignment`] with the mounting already built.
 fn coarse_aligner(
     dt: SampleInterval,
     cfg: &AlignConfig,

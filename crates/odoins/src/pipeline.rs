@@ -21,12 +21,11 @@ use std::collections::BTreeMap;
 use std::time::Instant;
 
 use nalgebra::{Matrix3, SMatrix};
-use odoins_attitude::MountingAngles;
 use odoins_attitude::frame::{B, N};
 use odoins_attitude::{Dcm, NavAttitude, RAD_PER_ARCMIN, skew};
 use odoins_filter::{
-    AlignConfig, AlignResult, Aligner, CoarseAligner, CoarseConfig, FilterError, OdometerPrior,
-    PreCalibrator, SensorNoise, StartMode, idx,
+    AlignConfig, AlignResult, Aligner, CoarseAligner, FilterError, OdometerPrior, PreCalibrator,
+    SensorNoise, StartMode, idx,
 };
 use odoins_observe::{ObservabilityReport, StreamingAnalyser};
 use odoins_sim::{AlignmentMode, Scenario, SimError, SimOutput};
@@ -363,23 +362,20 @@ fn estimate(
     let precal = pre.finish()?;
     let mut aligner = match cfg.start {
         StartMode::SelfContained {
-            coarse_end_index, ..
+            coarse_end_index,
+            sigma_level_rad,
+            sigma_heading_rad,
         } => {
-            let mounting = MountingAngles::new(
-                precal.mounting.alpha_x_rad,
-                cfg.odometer.alpha_y_rad,
-                precal.mounting.alpha_z_rad,
-            );
             let window = (COARSE_WINDOW_S / dt.seconds()).round() as usize;
             let end = coarse_end_index.map_or(window, |e| e.min(window));
-            let cc = CoarseConfig {
-                location: cfg.location,
+            let mut bounded = *cfg;
+            bounded.start = StartMode::SelfContained {
                 // A window that covers the whole drive is the whole drive.
-                end_index: (end < drive.info().samples).then_some(end),
-                epoch_every_samples: (1.0 / dt.seconds()).round().max(1.0) as usize,
-                min_epoch_time_s: 10.0,
+                coarse_end_index: (end < drive.info().samples).then_some(end),
+                sigma_level_rad,
+                sigma_heading_rad,
             };
-            let mut coarse = CoarseAligner::new(dt, precal.k, &mounting.forward_axis_b(), &cc)?;
+            let mut coarse = CoarseAligner::for_alignment(dt, &bounded, &precal)?;
             // The window's samples and the one the alignment looks ahead to.
             drive.pass(
                 end.saturating_add(1),
