@@ -43,6 +43,23 @@ pub const ALLOWED: &[(&str, &[&str])] = &[
     ),
 ];
 
+/// Edges allowed only as `[dev-dependencies]`: an estimator's own unit tests may
+/// drive it with simulated data, but its library code cannot name the simulator
+/// (a dev-dependency is compiled for tests only), so no truth can leak in.
+pub const DEV_ONLY_ALLOWED: &[(&str, &[&str])] = &[
+    ("odoins-observe", &["odoins-sim"]),
+    ("odoins-filter", &["odoins-sim"]),
+];
+
+/// One workspace dependency of a crate.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Edge {
+    /// The package depended on.
+    pub to: String,
+    /// Whether it is only a `[dev-dependencies]` entry.
+    pub dev_only: bool,
+}
+
 /// Source patterns that mean file I/O; only the integration crate may do it.
 const IO_PATTERNS: &[&str] = &[
     "std::fs",
@@ -57,8 +74,9 @@ const IO_PATTERNS: &[&str] = &[
 pub struct Violation(pub String);
 
 /// Checks the edges of a set of manifests (`package name → workspace deps`).
-pub fn check_edges(deps: &BTreeMap<String, Vec<String>>) -> Vec<Violation> {
+pub fn check_edges(deps: &BTreeMap<String, Vec<Edge>>) -> Vec<Violation> {
     let allowed: BTreeMap<&str, &[&str]> = ALLOWED.iter().copied().collect();
+    let dev_allowed: BTreeMap<&str, &[&str]> = DEV_ONLY_ALLOWED.iter().copied().collect();
     let mut out = Vec::new();
     for (pkg, ds) in deps {
         let Some(ok) = allowed.get(pkg.as_str()) else {
@@ -67,12 +85,16 @@ pub fn check_edges(deps: &BTreeMap<String, Vec<String>>) -> Vec<Violation> {
             )));
             continue;
         };
+        let dev_ok = dev_allowed.get(pkg.as_str()).copied().unwrap_or(&[]);
         for d in ds {
-            if !ok.contains(&d.as_str()) {
-                out.push(Violation(format!(
-                    "{pkg} depends on {d}: not allowed (allowed: {ok:?}); see ARCHITECTURE.md"
-                )));
+            let to = d.to.as_str();
+            if ok.contains(&to) || (d.dev_only && dev_ok.contains(&to)) {
+                continue;
             }
+            let kind = if d.dev_only { " (dev)" } else { "" };
+            out.push(Violation(format!(
+                "{pkg} depends{kind} on {to}: not allowed (allowed: {ok:?}, dev-only: {dev_ok:?}); see ARCHITECTURE.md"
+            )));
         }
     }
     out
@@ -85,9 +107,9 @@ fn workspace_root() -> PathBuf {
         .to_path_buf()
 }
 
-fn workspace_deps(manifest: &toml::Table) -> Vec<String> {
-    let mut out = Vec::new();
-    for section in ["dependencies", "dev-dependencies", "build-dependencies"] {
+fn workspace_deps(manifest: &toml::Table) -> Vec<Edge> {
+    let mut out: Vec<Edge> = Vec::new();
+    for section in ["dependencies", "build-dependencies", "dev-dependencies"] {
         if let Some(t) = manifest.get(section).and_then(|v| v.as_table()) {
             for (name, spec) in t {
                 let pkg = spec
@@ -95,8 +117,12 @@ fn workspace_deps(manifest: &toml::Table) -> Vec<String> {
                     .and_then(|s| s.get("package"))
                     .and_then(|p| p.as_str())
                     .unwrap_or(name);
-                if pkg == "odoins" || pkg.starts_with("odoins-") {
-                    out.push(pkg.to_string());
+                let listed = out.iter().any(|e| e.to == pkg);
+                if (pkg == "odoins" || pkg.starts_with("odoins-")) && !listed {
+                    out.push(Edge {
+                        to: pkg.to_string(),
+                        dev_only: section == "dev-dependencies",
+                    });
                 }
             }
         }
@@ -174,16 +200,37 @@ pub fn run() -> Result<()> {
 mod tests {
     use super::*;
 
-    fn deps(pairs: &[(&str, &[&str])]) -> BTreeMap<String, Vec<String>> {
+    fn edges(pairs: &[(&str, &[&str])], dev_only: bool) -> BTreeMap<String, Vec<Edge>> {
         pairs
             .iter()
-            .map(|(p, d)| (p.to_string(), d.iter().map(|s| s.to_string()).collect()))
+            .map(|(p, d)| {
+                let e = d.iter().map(|s| Edge {
+                    to: s.to_string(),
+                    dev_only,
+                });
+                (p.to_string(), e.collect())
+            })
             .collect()
+    }
+
+    fn deps(pairs: &[(&str, &[&str])]) -> BTreeMap<String, Vec<Edge>> {
+        edges(pairs, false)
     }
 
     #[test]
     fn the_table_itself_passes() {
         assert!(check_edges(&deps(ALLOWED)).is_empty());
+        assert!(check_edges(&edges(DEV_ONLY_ALLOWED, true)).is_empty());
+    }
+
+    #[test]
+    fn a_dev_only_edge_is_refused_as_a_normal_dependency() {
+        let v = check_edges(&deps(DEV_ONLY_ALLOWED));
+        assert_eq!(v.len(), DEV_ONLY_ALLOWED.len(), "{v:?}");
+        assert!(v.iter().all(|x| x.0.contains("odoins-sim")));
+        // And the simulator may not even dev-depend on the mechanization.
+        let v = check_edges(&edges(&[("odoins-sim", &["odoins-strapdown"])], true));
+        assert_eq!(v.len(), 1);
     }
 
     #[test]
@@ -208,7 +255,17 @@ mod tests {
             "[dependencies]\nfoo = { package = \"odoins-sim\", path = \"x\" }\n[dev-dependencies]\nodoins-filter = \"1\"\nserde = \"1\"\n",
         )
         .unwrap();
-        assert_eq!(workspace_deps(&m), vec!["odoins-sim", "odoins-filter"]);
+        let e = workspace_deps(&m);
+        let got: Vec<(&str, bool)> = e.iter().map(|e| (e.to.as_str(), e.dev_only)).collect();
+        assert_eq!(got, vec![("odoins-sim", false), ("odoins-filter", true)]);
+        // A crate both in [dependencies] and [dev-dependencies] is a normal dependency.
+        let m: toml::Table = toml::from_str(
+            "[dev-dependencies]\nodoins-sim = \"1\"\n[dependencies]\nodoins-sim = \"1\"\n",
+        )
+        .unwrap();
+        let e = workspace_deps(&m);
+        assert_eq!(e.len(), 1);
+        assert!(!e[0].dev_only);
     }
 
     #[test]
