@@ -57,5 +57,19 @@ pub fn register(c: &mut Criterion) {
             a
         })
     });
+    // What `finish` adds to the pushes: the flush of the last segment, the
+    // remark-3 metrics' SVDs and the 19-state PWCS observability SVD (of the
+    // triangular factor the pushes folded the stacked rows into).
+    let mut pushed = StreamingAnalyser::new(dt, &cfg).expect("valid config");
+    for (inc, y) in imu.iter().zip(&odo) {
+        pushed.push(inc, *y).expect("finite");
+    }
+    g.bench_function("finish_observability_svds_600s", |b| {
+        b.iter_batched(
+            || pushed.clone(),
+            |a| a.finish().expect("valid drive"),
+            criterion::BatchSize::SmallInput,
+        )
+    });
     g.finish();
 }
