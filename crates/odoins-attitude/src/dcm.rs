@@ -145,11 +145,12 @@ impl<F: Frame, T: Frame> Mul<&Vec3<F>> for &Dcm<F, T> {
     }
 }
 
-/// `exp([phi×])` (Rodrigues), with series near zero so tiny increments keep
-/// full relative precision.
-pub fn rotation_vector_to_matrix(phi: &Vector3<f64>) -> Matrix3<f64> {
-    let t2 = phi.norm_squared();
-    let (a, b) = if t2 < 1e-8 {
+/// Rodrigues' coefficients `(sin t / t, (1 − cos t) / t²)` of
+/// `exp([φ×]) = I + a[φ×] + b[φ×]²` for `t² = |φ|²`, with series near zero so
+/// tiny increments keep full relative precision (for callers that apply the
+/// rotation without forming the matrix).
+pub fn rodrigues_coefficients(t2: f64) -> (f64, f64) {
+    if t2 < 1e-8 {
         // sin t / t and (1 - cos t) / t^2 to O(t^6): error < 1e-26 here.
         (
             1.0 - t2 / 6.0 + t2 * t2 / 120.0,
@@ -158,7 +159,12 @@ pub fn rotation_vector_to_matrix(phi: &Vector3<f64>) -> Matrix3<f64> {
     } else {
         let t = t2.sqrt();
         (t.sin() / t, (1.0 - t.cos()) / t2)
-    };
+    }
+}
+
+/// `exp([phi×])` (Rodrigues, [`rodrigues_coefficients`]).
+pub fn rotation_vector_to_matrix(phi: &Vector3<f64>) -> Matrix3<f64> {
+    let (a, b) = rodrigues_coefficients(phi.norm_squared());
     let k = skew(phi);
     Matrix3::identity() + k * a + k * k * b
 }

@@ -47,7 +47,10 @@ pub mod pairs;
 pub mod strategies;
 pub mod vector;
 
-pub use dcm::{Dcm, Quat, matrix_to_rotation_vector, nearest_rotation, rotation_vector_to_matrix};
+pub use dcm::{
+    Dcm, Quat, matrix_to_rotation_vector, nearest_rotation, rodrigues_coefficients,
+    rotation_vector_to_matrix,
+};
 pub use error::AttitudeError;
 pub use euler::{MountingAngles, NavAttitude};
 pub use pairs::{VectorPair, triad, wahba};

@@ -943,16 +943,7 @@ fn run_sample(
 /// `r + a(r × φ) + b((r × φ) × φ)` (since `r[φ×] = r × φ` for a row vector).
 /// Same coefficients as [`odoins_attitude::rotation_vector_to_matrix`].
 pub(crate) fn times_exp_skew(c: &mut Matrix3<f64>, phi: &Vector3<f64>) {
-    let t2 = phi.norm_squared();
-    let (a, b) = if t2 < 1e-8 {
-        (
-            1.0 - t2 / 6.0 + t2 * t2 / 120.0,
-            0.5 - t2 / 24.0 + t2 * t2 / 720.0,
-        )
-    } else {
-        let t = t2.sqrt();
-        (t.sin() / t, (1.0 - t.cos()) / t2)
-    };
+    let (a, b) = odoins_attitude::rodrigues_coefficients(phi.norm_squared());
     for i in 0..3 {
         let r = Vector3::new(c[(i, 0)], c[(i, 1)], c[(i, 2)]);
         let rk = r.cross(phi);
