@@ -814,31 +814,7 @@ fn random_corruptions_never_panic() {
         let (mut imu, mut odo) = (imu_rows(), odo_rows());
         let target_imu = rng.random_bool(0.5);
         let rows = if target_imu { &mut imu } else { &mut odo };
-        let i = rng.random_range(0..rows.len());
-        match rng.random_range(0..5) {
-            0 => {
-                let mut fields: Vec<String> = rows[i].split(',').map(str::to_owned).collect();
-                let f = rng.random_range(0..fields.len());
-                fields[f] = junk[rng.random_range(0..junk.len())].to_owned();
-                rows[i] = fields.join(",");
-            }
-            1 => {
-                rows.remove(i);
-            }
-            2 => {
-                let r = rows[i].clone();
-                rows.insert(i, r);
-            }
-            3 => {
-                let j = rng.random_range(0..rows.len());
-                rows.swap(i, j);
-            }
-            _ => {
-                rows.truncate(i + 1);
-                let cut = rng.random_range(0..rows[i].len());
-                rows[i].truncate(cut);
-            }
-        }
+        crate::support::corrupt_rows(rows, &mut rng, &junk);
         let imu_p = write(&dir, "imu.csv", IMU_HEADER, &imu);
         let odo_p = write(&dir, "odo.csv", "t_s,speed_mps,dist_m", &odo);
         let r = odoins(&["align", "--imu", &imu_p, "--odo", &odo_p, "--quiet"]);

@@ -566,31 +566,7 @@ fn streaming_errors_equal_batch_errors() {
             } else {
                 &mut odo
             };
-            let i = rng.random_range(0..rows.len());
-            match rng.random_range(0..5) {
-                0 => {
-                    let mut f: Vec<String> = rows[i].split(',').map(str::to_owned).collect();
-                    let j = rng.random_range(0..f.len());
-                    f[j] = junk[rng.random_range(0..junk.len())].to_owned();
-                    rows[i] = f.join(",");
-                }
-                1 => {
-                    rows.remove(i);
-                }
-                2 => {
-                    let r = rows[i].clone();
-                    rows.insert(i, r);
-                }
-                3 => {
-                    let j = rng.random_range(0..rows.len());
-                    rows.swap(i, j);
-                }
-                _ => {
-                    rows.truncate(i + 1);
-                    let cut = rng.random_range(0..rows[i].len());
-                    rows[i].truncate(cut);
-                }
-            }
+            crate::support::corrupt_rows(rows, &mut rng, &junk);
             if rows.is_empty() {
                 break;
             }

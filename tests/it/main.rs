@@ -7,3 +7,4 @@ mod observe;
 mod odometer;
 mod sim;
 mod strapdown;
+mod support;
