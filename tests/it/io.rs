@@ -590,13 +590,130 @@ fn a_file_changed_after_the_scan_is_an_error() {
         .take(layout.samples / 2)
         .map(|l| format!("{l}\n"))
         .collect();
-    std::fs::write(&imu, half).expect("write");
+    // Behind the size-and-time check, the pass itself sees the rows run out.
+    rewrite_keeping_stamp(&imu, &half);
     let errors: Vec<IoError> = files
         .samples(&layout)
-        .expect("the header is unchanged")
+        .expect("size and time unchanged")
         .filter_map(Result::err)
         .collect();
     assert_eq!(errors.len(), 1, "{errors:?}");
     assert!(errors[0].to_string().contains("imu.csv") && errors[0].to_string().contains("changed"));
+    // An ordinary edit is refused before the pass starts.
+    std::fs::write(&imu, &text).expect("write");
+    let e = files.samples(&layout).expect_err("edited since the scan");
+    assert!(
+        e.to_string().contains("imu.csv") && e.to_string().contains("changed"),
+        "{e}"
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// Rewrites `path` with `content` (ending in a newline) padded to the old length by
+/// spaces at the end of its last line (a number field may carry them), and gives it
+/// back its old modification time: a change the reader's size-and-time check cannot
+/// see, so only the pass itself can catch it.
+fn rewrite_keeping_stamp(path: &Path, content: &str) {
+    let meta = std::fs::metadata(path).expect("metadata");
+    let old_len = meta.len() as usize;
+    assert!(
+        content.len() <= old_len,
+        "the new content must not be longer"
+    );
+    let body = content.strip_suffix('\n').expect("ends in a newline");
+    let padded = format!("{body}{}\n", " ".repeat(old_len - content.len()));
+    std::fs::write(path, padded).expect("write");
+    let f = std::fs::File::options()
+        .write(true)
+        .open(path)
+        .expect("open");
+    f.set_modified(meta.modified().expect("mtime"))
+        .expect("set mtime");
+}
+
+/// The default simulation's odometer resampled to 83 Hz (so the reader resamples it
+/// back onto the IMU grid), as file lines with the header first.
+fn odometer_at_83_hz(dir: &std::path::Path) -> Vec<String> {
+    let odo = rows_of(&dir.join("odo.csv"));
+    let end = odo.last().expect("rows")[0];
+    let mut lines = vec![String::from("t_s,speed_mps")];
+    let mut j = 0usize;
+    for i in 40.. {
+        let t = f64::from(i) / 83.0;
+        if t > end - 0.7 {
+            break;
+        }
+        while odo[j + 1][0] < t {
+            j += 1;
+        }
+        let (a, b) = (&odo[j], &odo[j + 1]);
+        let v = a[1] + (t - a[0]) / (b[0] - a[0]) * (b[1] - a[1]);
+        lines.push(format!("{t:?},{v:?}"));
+    }
+    lines
+}
+
+/// A resampled file cut short after the scan: the pass that runs out of its rows
+/// says the file changed instead of holding its last value (found in review: the
+/// cursor clamped, and half the drive read as standing still).
+#[test]
+fn a_resampled_file_cut_after_the_scan_is_an_error() {
+    let dir = scratch("changed-resampled");
+    simulated(&dir, 3);
+    let lines = odometer_at_83_hz(&dir);
+    let p = dir.join("odo_83.csv");
+    std::fs::write(&p, lines.join("\n") + "\n").expect("write");
+    let files = DriveFiles::new(dir.join("imu.csv"), &p, Columns::default(), ImuAxes::RFU);
+    let layout = files.scan().expect("scan");
+    assert!(layout.odo_resampled);
+    rewrite_keeping_stamp(&p, &(lines[..lines.len() / 2].join("\n") + "\n"));
+    let all: Vec<_> = files
+        .samples(&layout)
+        .expect("size and time unchanged")
+        .collect();
+    let errors: Vec<&IoError> = all.iter().filter_map(|r| r.as_ref().err()).collect();
+    assert_eq!(errors.len(), 1, "{} samples, errors {errors:?}", all.len());
+    assert!(
+        errors[0].to_string().contains("odo_83.csv"),
+        "{}",
+        errors[0]
+    );
+    assert!(all.len() < layout.samples, "the pass stops at the error");
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// A timestamp duplicated after the scan (same row count) is caught by the pass that
+/// reads it, and the whole streamed pipeline fails with an input error.
+#[test]
+fn a_stamp_duplicated_after_the_scan_fails_the_pipeline() {
+    use odoins::pipeline::{self, History, PipelineError, Settings, Start, StreamedDrive};
+    let dir = scratch("changed-stamp");
+    simulated(&dir, 3);
+    let mut lines = odometer_at_83_hz(&dir);
+    let p = dir.join("odo_83.csv");
+    std::fs::write(&p, lines.join("\n") + "\n").expect("write");
+    let files = DriveFiles::new(dir.join("imu.csv"), &p, Columns::default(), ImuAxes::RFU);
+    let drive = StreamedDrive::open(files).expect("scan");
+    // A row near the middle whose time has as many characters as the one before.
+    let time = |l: &str| l.split(',').next().expect("time").to_owned();
+    let k = (lines.len() / 2..lines.len())
+        .find(|&k| time(&lines[k]).len() == time(&lines[k - 1]).len())
+        .expect("such a row");
+    let value = lines[k].split(',').nth(1).expect("speed").to_owned();
+    lines[k] = format!("{},{value}", time(&lines[k - 1]));
+    rewrite_keeping_stamp(&p, &(lines.join("\n") + "\n"));
+    let settings = Settings::from_sensors(&Default::default());
+    let r = pipeline::process(
+        &drive,
+        &settings,
+        Start::SelfContained,
+        History::Drop,
+        "align",
+        "test",
+    );
+    match r {
+        Err(PipelineError::Input(e)) => assert!(e.to_string().contains("odo_83.csv"), "{e}"),
+        other => panic!("expected an input error, got {:?}", other.map(|_| ())),
+    }
     let _ = std::fs::remove_dir_all(dir);
 }

@@ -561,6 +561,9 @@ pub struct DriveLayout {
     first_row: usize,
     /// The odometer's own nominal interval (s).
     odo_nominal_s: f64,
+    /// Size and modification time of the IMU and odometer files when they were
+    /// scanned (files only): a later pass over an edited file refuses to start.
+    stamps: Option<[FileStamp; 2]>,
     /// Where the data of each file starts if the scan found it plain.
     imu_plain: Option<stream::PlainStart>,
     odo_plain: Option<stream::PlainStart>,
@@ -595,6 +598,24 @@ impl DriveLayout {
             odo_speed_mps,
             imu_resampled: self.imu_resampled,
             odo_resampled: self.odo_resampled,
+        })
+    }
+}
+
+/// What identifies a file's contents between passes without reading it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct FileStamp {
+    len: u64,
+    modified: Option<std::time::SystemTime>,
+}
+
+impl FileStamp {
+    fn of(path: &std::path::Path) -> Result<Self, IoError> {
+        let meta =
+            std::fs::metadata(path).map_err(|e| IoError::file(&path.display().to_string(), e))?;
+        Ok(Self {
+            len: meta.len(),
+            modified: meta.modified().ok(),
         })
     }
 }
@@ -679,17 +700,31 @@ impl DriveFiles {
     /// error), one of the IMU file when the odometer starts later or ends earlier than
     /// an IMU used unchanged.
     pub fn scan(&self) -> Result<DriveLayout, IoError> {
+        // Stamped before reading: a file written during the scan fails the next pass.
+        let stamps = [FileStamp::of(&self.imu)?, FileStamp::of(&self.odo)?];
         let (i, o) = self.sources();
-        stream::scan_pair(&i, &o)
+        let mut layout = stream::scan_pair(&i, &o)?;
+        layout.stamps = Some(stamps);
+        Ok(layout)
     }
 
     /// Reads the files again and yields the samples of `layout` (from [`scan`](Self::scan)
     /// of these files): the IMU increment (RFU) and the mean odometer speed (m/s) of each
-    /// interval. A file that changed since the scan (header, number of rows, a field
-    /// that no longer parses) gives [`IoError::Changed`] or the parse error, not a
-    /// panic. Rows used unchanged are read for their values only: the scan checked their
+    /// interval. A file whose size or modification time differs from the scan's is
+    /// refused with [`IoError::Changed`] before anything is read; one changed within the
+    /// same size and clock tick is still caught where its rows show it (header, number
+    /// of rows, a time out of order, a field that no longer parses), never with a panic. Rows used unchanged are read for their values only: the scan checked their
     /// times, and a pass skips parsing them (a ninth of the floats of a pass).
     pub fn samples(&self, layout: &DriveLayout) -> Result<Samples, IoError> {
+        if let Some(then) = layout.stamps {
+            for (path, then) in [(&self.imu, then[0]), (&self.odo, then[1])] {
+                if FileStamp::of(path)? != then {
+                    return Err(IoError::Changed {
+                        path: path.display().to_string(),
+                    });
+                }
+            }
+        }
         let (i, o) = self.sources();
         // Rows used unchanged need only their values (the scan checked their times).
         let fields = |resampled| {

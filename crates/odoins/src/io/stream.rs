@@ -1162,6 +1162,7 @@ pub(super) fn scan_pair(imu: &impl Rewind, odo: &impl Rewind) -> Result<DriveLay
         odo_nominal_s: oc.nominal,
         imu_plain,
         odo_plain,
+        stamps: None,
     })
 }
 
@@ -1203,6 +1204,11 @@ impl<R: RowSource> KnotGen<R> {
                 None => return Ok(None),
             },
         };
+        // The scan proved the times strictly increasing; a later pass that sees
+        // otherwise reads a file that changed since.
+        if self.last.is_some_and(|p| row.t <= p.t) {
+            return Err(changed(&self.rows));
+        }
         let knot = match (self.mode, self.last) {
             (KnotMode::Increment { offset }, None) => {
                 self.pending = Some(row);
@@ -1279,6 +1285,11 @@ impl<R: RowSource> KnotCursor<R> {
                 Some(k) => {
                     self.a = self.b;
                     self.b = k;
+                }
+                // The scan put every grid point inside the file's time range (up to
+                // rounding); running out of knots before one means the file got shorter.
+                None if x > self.b.t + 1e-9 * (1.0 + x.abs()) => {
+                    return Err(changed(&self.knots.rows));
                 }
                 None => break,
             }
