@@ -607,6 +607,83 @@ fn simulate_then_align_equals_run_bit_for_bit() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
+/// A drive longer than the coarse alignment's window (the default loop twice, 1200 s):
+/// `align` streaming its files still equals `run` on the in-memory drive bit for bit,
+/// the coarse alignment stops at `COARSE_WINDOW_S`, and the estimates stay within 3σ.
+#[test]
+fn a_drive_longer_than_the_coarse_window_streams_bit_for_bit() {
+    let dir = scratch("long");
+    let p = |f: &str| dir.join(f).display().to_string();
+    let mut sc = odoins_sim::Scenario::paper_table1();
+    let one_loop = sc.segments.clone();
+    sc.segments.extend(one_loop);
+    sc.name = "paper_table1_x2".to_owned();
+    let duration_s: f64 = sc.segments.iter().map(|s| s.duration_s).sum();
+    assert!(
+        duration_s > 1.5 * odoins_filter::COARSE_WINDOW_S,
+        "{duration_s}"
+    );
+    std::fs::write(dir.join("long.toml"), sc.to_toml_string()).expect("write");
+    let d = dir.display().to_string();
+    let r = odoins(&[
+        "simulate",
+        "--config",
+        &p("long.toml"),
+        "--out",
+        &d,
+        "--quiet",
+    ]);
+    assert_eq!(r.code, EXIT_OK, "{}", r.err);
+    let (run_json, align_json) = (p("run.json"), p("align.json"));
+    let r = odoins(&[
+        "run",
+        "--config",
+        &p("long.toml"),
+        "--report",
+        &run_json,
+        "--quiet",
+    ]);
+    assert_eq!(r.code, EXIT_OK, "{}", r.err);
+    let r = odoins(&[
+        "align",
+        "--imu",
+        &p("imu.csv"),
+        "--odo",
+        &p("odo.csv"),
+        "--sensors",
+        &p("sensors.toml"),
+        "--report",
+        &align_json,
+        "--quiet",
+    ]);
+    assert_eq!(r.code, EXIT_OK, "{}", r.err);
+    let read = |f: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(f).expect("report")).expect("JSON")
+    };
+    let (run, align) = (read(&run_json), read(&align_json));
+    for key in ["estimates", "pre_calibration", "segments", "filter"] {
+        assert_eq!(run[key], align[key], "{key} differs between run and align");
+    }
+    // The coarse alignment used the first window only (the pipeline, in memory).
+    let (outcome, _) = odoins::pipeline::run_scenario(&sc, 1).expect("runs");
+    let coarse = outcome.align.coarse.expect("self-contained start");
+    assert!(
+        (coarse.duration_s - odoins_filter::COARSE_WINDOW_S).abs() <= 1.0,
+        "coarse alignment over {} s",
+        coarse.duration_s
+    );
+    let att = &run["errors"]["attitude_deg"];
+    let est = &run["estimates"]["attitude_deg"];
+    for a in ["pitch", "roll", "heading"] {
+        let (e, s) = (
+            att[a].as_f64().expect("error"),
+            est[&format!("sigma_{a}")].as_f64().expect("σ"),
+        );
+        assert!(e.abs() < 3.0 * s, "{a}: error {e}° vs σ {s}°");
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
 /// The files `simulate` writes read back to exactly the drive the simulator produced
 /// (the CSV floats round-trip; the odometer shares the IMU epochs, so nothing is resampled).
 #[test]

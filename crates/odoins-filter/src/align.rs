@@ -39,7 +39,7 @@ use crate::ekf::{
     idx,
 };
 use crate::error::FilterError;
-use crate::precal::{PreCalibration, precalibrate, validate_inputs};
+use crate::precal::{PreCalibration, PreCalibrator, check_windows, validate_inputs};
 
 /// Sensor noise and bias priors (the sensor's data sheet or the scenario's
 /// assumption). Units are in the names.
@@ -68,7 +68,8 @@ pub struct SensorNoise {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum StartMode {
     /// Self-contained: inertial-frame coarse alignment over the first
-    /// `coarse_end_index` samples (`None`: all) gives the initial attitude.
+    /// `coarse_end_index` samples (`None`: the first [`COARSE_WINDOW_S`], or
+    /// all of a shorter drive) gives the initial attitude.
     SelfContained {
         /// Use data up to this increment index (exclusive).
         coarse_end_index: Option<usize>,
@@ -996,7 +997,8 @@ fn mounting_of(cfg: &AlignConfig, precal: &PreCalibration) -> MountingAngles {
 
 impl CoarseAligner {
     /// The coarse alignment an [`Aligner`] with `cfg` runs in its self-contained
-    /// start (1 s epochs from 10 s on, up to `coarse_end_index`, with the
+    /// start (1 s epochs from 10 s on, up to `coarse_end_index` and at most
+    /// [`COARSE_WINDOW_S`], with the
     /// pre-calibrated `k` and mounting): for a separate pass over the data before
     /// [`Aligner::with_coarse`], which then holds no samples.
     pub fn for_alignment(
@@ -1015,10 +1017,11 @@ fn coarse_aligner(
     precal: &PreCalibration,
     mounting: &MountingAngles,
 ) -> Result<CoarseAligner, FilterError> {
+    let window = (COARSE_WINDOW_S / dt.seconds()).round() as usize;
     let end_index = match cfg.start {
         StartMode::SelfContained {
             coarse_end_index, ..
-        } => coarse_end_index,
+        } => Some(coarse_end_index.map_or(window, |e| e.min(window))),
         StartMode::GivenAttitude { .. } => None,
     };
     let cc = CoarseConfig {
@@ -1034,10 +1037,50 @@ fn spent() -> FilterError {
     FilterError::Spent
 }
 
-/// The whole alignment: pre-calibration over the TYPE1 `windows`
-/// (`[start, end)` increment indices, e.g. from `odoins-observe`), coarse
-/// alignment (self-contained mode), then the EKF over all data — a
-/// [`crate::PreCalibrator`] pass and an [`Aligner`] pass over the slices.
+/// The self-contained coarse alignment uses at most the first this many
+/// seconds. Its solve (eqs. 26–29) keeps a summary per 10 samples until the
+/// end of its window, so an unbounded window would make a streaming
+/// alignment's memory grow with the drive; ten minutes of inertial-frame
+/// gyrocompassing is far more than the EKF's start needs (and is the whole
+/// of the paper's drive, whose results are unchanged by the cap).
+pub const COARSE_WINDOW_S: f64 = 600.0;
+
+/// One pass over the data from its first sample: the closure given to
+/// [`align_in_passes`]' reader, fed with increments and mean odometer speeds.
+pub type Sink<'a> = dyn FnMut(&ImuIncrement, f64) -> Result<(), FilterError> + 'a;
+
+/// The whole alignment over data that can be read more than once, in order:
+/// a [`crate::PreCalibrator`] pass over the TYPE1 `windows` (`[start, end)`
+/// increment indices, e.g. from `odoins-observe`), in self-contained mode a
+/// [`CoarseAligner`] pass over the first [`COARSE_WINDOW_S`] (or
+/// `coarse_end_index`) samples, then an [`Aligner`] pass with the EKF over
+/// everything. `pass(take, sink)` must feed `sink` the first `take` samples
+/// (`usize::MAX`: all) and may fail with the caller's own error (a file that
+/// cannot be read again, say). Nothing here holds the data: memory is that of
+/// the three objects.
+pub fn align_in_passes<E: From<FilterError>>(
+    dt: SampleInterval,
+    cfg: &AlignConfig,
+    windows: &[(usize, usize)],
+    mut pass: impl FnMut(usize, &mut Sink<'_>) -> Result<(), E>,
+) -> Result<AlignResult, E> {
+    validate(cfg)?;
+    let mut pre = PreCalibrator::new(dt, windows)?;
+    pass(usize::MAX, &mut |inc, y| pre.push(inc, y))?;
+    let precal = pre.finish()?;
+    let mut a = match cfg.start {
+        StartMode::SelfContained { .. } => {
+            let mut c = CoarseAligner::for_alignment(dt, cfg, &precal)?;
+            pass(c.samples_needed(), &mut |inc, y| c.push(inc, y))?;
+            Aligner::with_coarse(dt, cfg, &precal, &c.finish()?)?
+        }
+        StartMode::GivenAttitude { .. } => Aligner::new(dt, cfg, &precal)?,
+    };
+    pass(usize::MAX, &mut |inc, y| a.push(inc, y))?;
+    Ok(a.finish()?)
+}
+
+/// [`align_in_passes`] over data in memory.
 pub fn align(
     imu: &[ImuIncrement],
     odo_speed_mps: &[f64],
@@ -1053,26 +1096,11 @@ pub fn align(
             got: imu.len(),
         });
     }
-    let precal = precalibrate(imu, odo_speed_mps, dt, windows)?;
-    let mut a = match cfg.start {
-        StartMode::SelfContained { .. } => {
-            // The data are at hand: the coarse alignment takes a pass of its
-            // own, so the EKF needs no replay buffer (same numbers: the EKF
-            // sees the same samples from the same start).
-            let mounting = mounting_of(cfg, &precal);
-            let mut c = coarse_aligner(dt, cfg, &precal, &mounting)?;
-            for (inc, &y) in imu.iter().zip(odo_speed_mps) {
-                if c.is_complete() {
-                    break;
-                }
-                c.push(inc, y)?;
-            }
-            Aligner::with_coarse(dt, cfg, &precal, &c.finish()?)?
+    check_windows(windows, imu.len())?;
+    align_in_passes(dt, cfg, windows, |take, sink| {
+        for (inc, &y) in imu.iter().zip(odo_speed_mps).take(take) {
+            sink(inc, y)?;
         }
-        StartMode::GivenAttitude { .. } => Aligner::new(dt, cfg, &precal)?,
-    };
-    for (inc, &y) in imu.iter().zip(odo_speed_mps) {
-        a.push(inc, y)?;
-    }
-    a.finish()
+        Ok::<(), FilterError>(())
+    })
 }

@@ -191,6 +191,14 @@ impl CoarseAligner {
         self.cfg.end_index.is_some_and(|e| self.pushed > e)
     }
 
+    /// How many samples from the start the alignment uses: up to `end_index`
+    /// and the one it looks ahead to (`usize::MAX` without an end).
+    pub fn samples_needed(&self) -> usize {
+        self.cfg
+            .end_index
+            .map_or(usize::MAX, |e| e.saturating_add(1))
+    }
+
     /// Blocks and epochs held (see the type's doc for the bound).
     pub fn buffered_blocks(&self) -> usize {
         self.blocks.len() + self.epochs.len()

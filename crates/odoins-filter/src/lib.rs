@@ -159,9 +159,10 @@ pub mod error;
 pub mod precal;
 
 pub use align::{
-    AlignConfig, AlignResult, Aligner, Estimate, FineAligner, FineResult, FineStart, HistoryRow,
-    OdometerPrior, SensorNoise, StartMode, UpdateStats, align, fine_align, initial_covariance,
-    measurement_matrix, measurement_variances, process_noise,
+    AlignConfig, AlignResult, Aligner, COARSE_WINDOW_S, Estimate, FineAligner, FineResult,
+    FineStart, HistoryRow, OdometerPrior, SensorNoise, Sink, StartMode, UpdateStats, align,
+    align_in_passes, fine_align, initial_covariance, measurement_matrix, measurement_variances,
+    process_noise,
 };
 pub use coarse::{CoarseAligner, CoarseAlignment, CoarseConfig, coarse_align};
 pub use ekf::{Covariance, ErrorStateKf, LinearisationPoint, MeasurementMatrix, ProcessNoise, idx};

@@ -740,6 +740,22 @@ fn solve(nm: &Normal) -> Result<PreCalibration, FilterError> {
     })
 }
 
+/// Every window `[start, end)` lies inside data of `len` samples (checked up front
+/// when the data are in memory; a stream finds out at its end).
+pub(crate) fn check_windows(windows: &[(usize, usize)], len: usize) -> Result<(), FilterError> {
+    for (window, &(start, end)) in windows.iter().enumerate() {
+        if start > end || end > len {
+            return Err(FilterError::WindowOutOfRange {
+                window,
+                start,
+                end,
+                len,
+            });
+        }
+    }
+    Ok(())
+}
+
 /// Solves for `k`, `αx`, `αz` from the TYPE1 windows (`[start, end)` ranges of
 /// IMU increment indices; increment `i` covers `(t_{i−1}, t_i]` and
 /// `odo_speed_mps[i]` is the mean odometer speed over that interval):
@@ -754,16 +770,7 @@ pub fn precalibrate(
     windows: &[(usize, usize)],
 ) -> Result<PreCalibration, FilterError> {
     validate_inputs(imu, odo_speed_mps)?;
-    for (window, &(start, end)) in windows.iter().enumerate() {
-        if start > end || end > imu.len() {
-            return Err(FilterError::WindowOutOfRange {
-                window,
-                start,
-                end,
-                len: imu.len(),
-            });
-        }
-    }
+    check_windows(windows, imu.len())?;
     let mut pc = PreCalibrator::new(dt, windows)?;
     for (inc, &y) in imu.iter().zip(odo_speed_mps) {
         pc.push(inc, y)?;

@@ -12,8 +12,9 @@
 //! Each estimator streams, so a recorded drive is never held in memory: pass 1, the
 //! observability analysis (its TYPE1 segments are the pre-calibration's windows);
 //! pass 2, the analytic pre-calibration (eqs. 31–33); pass 3 (self-contained start
-//! only), the inertial-frame coarse alignment (eqs. 26–29), which needs `k` and the
-//! mounting angles; pass 4, the EKF (eqs. 8–11, 34) from t = 0. A file-backed drive
+//! only), the inertial-frame coarse alignment (eqs. 26–29) over at most the first
+//! [`odoins_filter::COARSE_WINDOW_S`], which needs `k` and the mounting angles; pass 4,
+//! the EKF (eqs. 8–11, 34) from t = 0. A file-backed drive
 //! re-reads its files for each pass (a few tens of ms per pass for 600 s at 100 Hz)
 //! in exchange for memory that does not grow with the drive.
 
@@ -24,8 +25,7 @@ use nalgebra::{Matrix3, SMatrix};
 use odoins_attitude::frame::{B, N};
 use odoins_attitude::{Dcm, NavAttitude, RAD_PER_ARCMIN, skew};
 use odoins_filter::{
-    AlignConfig, AlignResult, Aligner, CoarseAligner, FilterError, OdometerPrior, PreCalibrator,
-    SensorNoise, StartMode, idx,
+    AlignConfig, AlignResult, FilterError, OdometerPrior, SensorNoise, StartMode, idx,
 };
 use odoins_observe::{ObservabilityReport, StreamingAnalyser};
 use odoins_sim::{AlignmentMode, Scenario, SimError, SimOutput};
@@ -343,50 +343,16 @@ pub fn observe(drive: &dyn DriveSource, settings: &Settings) -> Result<Observed,
     Ok(crate::observe_map::map(analyser.finish()?))
 }
 
-/// The self-contained coarse alignment uses at most the first this many seconds.
-/// Its solve (eqs. 26–29) keeps a summary per 10 samples until the end of its window,
-/// so an unbounded window would make `align`'s memory grow with the drive; ten
-/// minutes of inertial-frame gyrocompassing is far more than the EKF's start needs
-/// (and is the whole of the paper's drive).
-pub const COARSE_WINDOW_S: f64 = 600.0;
-
-/// The pre-calibration, coarse alignment (self-contained start) and EKF passes.
+/// The pre-calibration, coarse alignment (self-contained start) and EKF passes
+/// ([`odoins_filter::align_in_passes`], the batch `align`'s own code path).
 fn estimate(
     drive: &dyn DriveSource,
     cfg: &AlignConfig,
     windows: &[(usize, usize)],
 ) -> Result<AlignResult, PipelineError> {
-    let dt = drive.info().interval;
-    let mut pre = PreCalibrator::new(dt, windows)?;
-    drive.pass(usize::MAX, &mut |inc, y| Ok(pre.push(inc, y)?))?;
-    let precal = pre.finish()?;
-    let mut aligner = match cfg.start {
-        StartMode::SelfContained {
-            coarse_end_index,
-            sigma_level_rad,
-            sigma_heading_rad,
-        } => {
-            let window = (COARSE_WINDOW_S / dt.seconds()).round() as usize;
-            let end = coarse_end_index.map_or(window, |e| e.min(window));
-            let mut bounded = *cfg;
-            bounded.start = StartMode::SelfContained {
-                // A window that covers the whole drive is the whole drive.
-                coarse_end_index: (end < drive.info().samples).then_some(end),
-                sigma_level_rad,
-                sigma_heading_rad,
-            };
-            let mut coarse = CoarseAligner::for_alignment(dt, &bounded, &precal)?;
-            // The window's samples and the one the alignment looks ahead to.
-            drive.pass(
-                end.saturating_add(1),
-                &mut |inc, y| Ok(coarse.push(inc, y)?),
-            )?;
-            Aligner::with_coarse(dt, cfg, &precal, &coarse.finish()?)?
-        }
-        StartMode::GivenAttitude { .. } => Aligner::new(dt, cfg, &precal)?,
-    };
-    drive.pass(usize::MAX, &mut |inc, y| Ok(aligner.push(inc, y)?))?;
-    Ok(aligner.finish()?)
+    odoins_filter::align_in_passes(drive.info().interval, cfg, windows, |take, sink| {
+        drive.pass(take, &mut |inc, y| Ok(sink(inc, y)?))
+    })
 }
 
 /// Everything one pipeline pass produces.
