@@ -362,9 +362,23 @@ fn streaming_rejects_non_finite_samples_and_short_streams() {
         a.push(&bad, 0.0).expect_err("infinite Δv"),
         ObserveError::NonFinite { index: 10 }
     );
-    // The rejected samples were not taken.
+    // The rejected samples were not taken, and the analyser stays failed: a good
+    // sample after a bad one would shift every later index by one.
     assert_eq!(a.samples(), 10);
-    let err = a.finish().expect_err("10 samples");
+    assert_eq!(
+        a.push(&inc, 0.0).expect_err("failed before"),
+        ObserveError::NonFinite { index: 10 }
+    );
+    assert_eq!(a.samples(), 10);
+    assert_eq!(
+        a.finish().expect_err("failed before"),
+        ObserveError::NonFinite { index: 10 }
+    );
+    let mut short = StreamingAnalyser::new(dt, &config(&sc)).expect("valid config");
+    for _ in 0..10 {
+        short.push(&inc, 0.0).expect("finite");
+    }
+    let err = short.finish().expect_err("10 samples");
     assert!(
         matches!(err, ObserveError::TooShort { samples: 10, needed } if needed > 10),
         "{err:?}"

@@ -276,6 +276,9 @@ pub struct StreamingAnalyser {
     coarse_max: usize,
     u_k: Vector3<f64>,
     needed: usize,
+    /// The first non-finite sample: once one is refused, every later call
+    /// reports it again (taking more samples would shift every index after it).
+    failed: Option<usize>,
     // Stage 1.
     raw: Ring<Raw>,
     lo: usize,
@@ -352,6 +355,7 @@ impl StreamingAnalyser {
             coarse_max: ((COARSE_MAX_S / dts).round() as usize).max(1),
             u_k: *cfg.nominal.mounting.forward_axis_b().as_vector() * cfg.nominal.k,
             needed: (4.0 * cfg.smoothing_window_s / dts).ceil() as usize + 4,
+            failed: None,
             raw: Ring::new(2 * h + 2),
             lo: 0,
             n: 0,
@@ -413,7 +417,11 @@ impl StreamingAnalyser {
     /// Takes the next sample: the IMU increment over one interval and the
     /// odometer's mean speed over the same interval.
     pub fn push(&mut self, inc: &ImuIncrement, odo_speed_mps: f64) -> Result<(), ObserveError> {
+        if let Some(index) = self.failed {
+            return Err(ObserveError::NonFinite { index });
+        }
         if !(inc.dtheta_b.is_finite() && inc.dv_b.is_finite() && odo_speed_mps.is_finite()) {
+            self.failed = Some(self.n);
             return Err(ObserveError::NonFinite { index: self.n });
         }
         let dt = self.win.dt;
@@ -708,6 +716,9 @@ impl StreamingAnalyser {
 
     /// Flushes the tail and returns the segments (time order) and thresholds.
     pub(crate) fn flush(&mut self) -> Result<(), ObserveError> {
+        if let Some(index) = self.failed {
+            return Err(ObserveError::NonFinite { index });
+        }
         let n = self.n;
         if n < self.needed {
             return Err(ObserveError::TooShort {

@@ -319,6 +319,7 @@ fn streaming_reproduces_the_batch_reference() {
                 );
             }
         }
+        assert_eq!(r.metrics.len(), metrics.len(), "{name}");
         for (m, b) in r.metrics.iter().zip(&metrics) {
             assert_eq!((m.group, m.vectors), (b.group, b.vectors), "{name}");
             assert!(
@@ -346,6 +347,7 @@ fn streaming_reproduces_the_batch_reference() {
             }
         }
         let v_ref = crate::verdict::verdicts(&segs, &metrics, &cfg);
+        assert_eq!(r.verdicts.len(), v_ref.len(), "{name}");
         for (v, b) in r.verdicts.iter().zip(&v_ref) {
             assert_eq!(
                 (&v.state, v.observability),
