@@ -88,7 +88,9 @@ fn measure(dir: &Path, config: Option<&Path>) -> Result<Measured> {
 
 /// Runs the measurement; prints a Markdown table; `check` enforces the bound.
 pub fn run(root: &Path, check: bool) -> Result<()> {
-    let scratch: PathBuf = root.join("target").join("xtask-memory");
+    let target =
+        std::env::var_os("CARGO_TARGET_DIR").map_or_else(|| root.join("target"), PathBuf::from);
+    let scratch: PathBuf = target.join("xtask-memory");
     let (short_dir, long_dir) = (scratch.join("600s"), scratch.join("6000s"));
     for d in [&short_dir, &long_dir] {
         std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;

@@ -287,7 +287,6 @@ fn spinner(quiet: bool, msg: &'static str) -> indicatif::ProgressBar {
     bar
 }
 
-/// Writes the JSON report (atomically, if asked for) and then the table.
 /// Peak resident set size of this process (KiB), from Linux's `/proc/self/status`
 /// (`VmHWM`); `None` elsewhere. It is how `cargo xtask memory` shows that `align`
 /// streams: the figure must not grow with the length of the drive.
@@ -297,6 +296,8 @@ pub fn peak_rss_kib() -> Option<u64> {
     line.split_whitespace().nth(1)?.parse().ok()
 }
 
+/// Writes the JSON report (atomically, if asked for) and then the table, with the
+/// process's peak memory so far in the report's timings.
 fn emit(
     mut report: crate::report::Report,
     path: Option<&Path>,
