@@ -1583,9 +1583,10 @@ mod tests {
         })
         .expect("two knots");
         let mut j = 0usize;
+        let last = *t.last().expect("knots");
         for i in 0..500 {
-            // From before the first knot to past the last one (both clamp).
-            let x = -0.3 + i as f64 * 0.01;
+            // From before the first knot (clamps) to the last one.
+            let x = (-0.3 + i as f64 * 0.01).min(last);
             while j + 2 < t.len() && t[j + 1] < x {
                 j += 1;
             }
@@ -1596,6 +1597,11 @@ mod tests {
             assert_eq!(cursor.interp(w, 0).to_bits(), want.to_bits(), "x {x}");
             assert!(cursor.buffered() <= 4);
         }
+        // Past the last knot the rows have run out: the file shrank since its scan.
+        assert!(matches!(
+            cursor.locate(last + 0.05),
+            Err(IoError::Changed { .. })
+        ));
     }
 
     /// Trapezoid knots integrate a rate linear between samples exactly, and the
