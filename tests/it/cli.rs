@@ -539,33 +539,13 @@ fn default_run_prints_the_table_and_a_valid_report() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
-#[test]
-fn simulate_then_align_equals_run_bit_for_bit() {
-    let dir = scratch("roundtrip");
-    let d = dir.display().to_string();
-    let r = odoins(&["simulate", "--seed", "7", "--out", &d, "--quiet"]);
-    assert_eq!(r.code, EXIT_OK, "{}", r.err);
-    for f in [
-        "imu.csv",
-        "odo.csv",
-        "truth.csv",
-        "truth.json",
-        "scenario.toml",
-        "sensors.toml",
-    ] {
-        assert!(dir.join(f).exists(), "{f} written");
-    }
+/// `odoins run --config CONFIG --seed SEED` and `odoins align` on the files `simulate`
+/// wrote into `dir`, both with `--report`; returns the two reports.
+fn run_and_align(dir: &Path, config: &str, seed: &str) -> (serde_json::Value, serde_json::Value) {
     let p = |f: &str| dir.join(f).display().to_string();
     let (run_json, align_json) = (p("run.json"), p("align.json"));
     let r = odoins(&[
-        "run",
-        "--seed",
-        "7",
-        "--config",
-        &p("scenario.toml"),
-        "--report",
-        &run_json,
-        "--quiet",
+        "run", "--seed", seed, "--config", config, "--report", &run_json, "--quiet",
     ]);
     assert_eq!(r.code, EXIT_OK, "{}", r.err);
     let r = odoins(&[
@@ -584,7 +564,27 @@ fn simulate_then_align_equals_run_bit_for_bit() {
     let read = |f: &str| -> serde_json::Value {
         serde_json::from_str(&std::fs::read_to_string(f).expect("report")).expect("JSON")
     };
-    let (run, align) = (read(&run_json), read(&align_json));
+    (read(&run_json), read(&align_json))
+}
+
+#[test]
+fn simulate_then_align_equals_run_bit_for_bit() {
+    let dir = scratch("roundtrip");
+    let d = dir.display().to_string();
+    let r = odoins(&["simulate", "--seed", "7", "--out", &d, "--quiet"]);
+    assert_eq!(r.code, EXIT_OK, "{}", r.err);
+    for f in [
+        "imu.csv",
+        "odo.csv",
+        "truth.csv",
+        "truth.json",
+        "scenario.toml",
+        "sensors.toml",
+    ] {
+        assert!(dir.join(f).exists(), "{f} written");
+    }
+    let config = dir.join("scenario.toml").display().to_string();
+    let (run, align) = run_and_align(&dir, &config, "7");
     check_report_schema(&align, false);
     // Same estimates, σ, pre-calibration and segments: compared as JSON values, which hold
     // the shortest round-trip representation of every f64, so equality is bit equality.
@@ -634,33 +634,7 @@ fn a_drive_longer_than_the_coarse_window_streams_bit_for_bit() {
         "--quiet",
     ]);
     assert_eq!(r.code, EXIT_OK, "{}", r.err);
-    let (run_json, align_json) = (p("run.json"), p("align.json"));
-    let r = odoins(&[
-        "run",
-        "--config",
-        &p("long.toml"),
-        "--report",
-        &run_json,
-        "--quiet",
-    ]);
-    assert_eq!(r.code, EXIT_OK, "{}", r.err);
-    let r = odoins(&[
-        "align",
-        "--imu",
-        &p("imu.csv"),
-        "--odo",
-        &p("odo.csv"),
-        "--sensors",
-        &p("sensors.toml"),
-        "--report",
-        &align_json,
-        "--quiet",
-    ]);
-    assert_eq!(r.code, EXIT_OK, "{}", r.err);
-    let read = |f: &str| -> serde_json::Value {
-        serde_json::from_str(&std::fs::read_to_string(f).expect("report")).expect("JSON")
-    };
-    let (run, align) = (read(&run_json), read(&align_json));
+    let (run, align) = run_and_align(&dir, &p("long.toml"), "1");
     for key in ["estimates", "pre_calibration", "segments", "filter"] {
         assert_eq!(run[key], align[key], "{key} differs between run and align");
     }
