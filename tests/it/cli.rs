@@ -49,18 +49,9 @@ fn odo_rows() -> Vec<String> {
 }
 
 fn write(dir: &Path, name: &str, header: &str, rows: &[String]) -> String {
-    let mut s = String::new();
-    if !header.is_empty() {
-        s += header;
-        s.push('\n');
-    }
-    for r in rows {
-        s += r;
-        s.push('\n');
-    }
-    let p = dir.join(name);
-    std::fs::write(&p, s).expect("write test input");
-    p.display().to_string()
+    crate::support::write_csv(dir, name, header, rows)
+        .display()
+        .to_string()
 }
 
 /// Runs `align` on the given IMU rows (odometer valid) and checks exit code 2, that the
@@ -719,27 +710,7 @@ fn align_handles_rates_frd_axes_and_an_asynchronous_jittery_odometer() {
     let (_, odo) = read_columns(&dir.join("odo.csv"));
     let dt = 0.01;
     // Rates: each increment's mean rate, stamped at the middle of its interval.
-    let mut s = String::from(
-        "time,gyro_x_radps,gyro_y_radps,gyro_z_radps,acc_x_mps2,acc_y_mps2,acc_z_mps2\n",
-    );
-    for r in &imu {
-        let (w, f) = (
-            [r[1] / dt, r[2] / dt, r[3] / dt],
-            [r[4] / dt, r[5] / dt, r[6] / dt],
-        );
-        // RFU → FRD: x_frd = forward, y_frd = right, z_frd = down.
-        s += &format!(
-            "{:?},{:?},{:?},{:?},{:?},{:?},{:?}\n",
-            r[0] - 0.5 * dt,
-            w[1],
-            w[0],
-            -w[2],
-            f[1],
-            f[0],
-            -f[2]
-        );
-    }
-    std::fs::write(dir.join("imu_frd.csv"), s).expect("write");
+    crate::support::write_frd_rates(&dir, &imu, dt);
     // Odometer: cumulative distance (piecewise linear between IMU epochs) at 83 Hz ± 1.5 ms.
     let mut cum = vec![(0.0, 0.0)];
     for r in &odo {

@@ -118,27 +118,7 @@ fn rates_imu_and_jittery_distance_odometer_stream_bit_for_bit() {
     let imu = rows_of(&dir.join("imu.csv"));
     let odo = rows_of(&dir.join("odo.csv"));
     let dt = 0.01;
-    let mut s = String::from(
-        "time,gyro_x_radps,gyro_y_radps,gyro_z_radps,acc_x_mps2,acc_y_mps2,acc_z_mps2\n",
-    );
-    for r in &imu {
-        let (w, f) = (
-            [r[1] / dt, r[2] / dt, r[3] / dt],
-            [r[4] / dt, r[5] / dt, r[6] / dt],
-        );
-        let _ = writeln!(
-            s,
-            "{:?},{:?},{:?},{:?},{:?},{:?},{:?}",
-            r[0] - 0.5 * dt,
-            w[1],
-            w[0],
-            -w[2],
-            f[1],
-            f[0],
-            -f[2]
-        );
-    }
-    std::fs::write(dir.join("imu_frd.csv"), s).expect("write");
+    crate::support::write_frd_rates(&dir, &imu, dt);
     let mut s = String::from("time,cum_dist_m\n");
     let mut cum = 0.0;
     for (i, r) in odo.iter().enumerate().step_by(2) {
@@ -389,18 +369,7 @@ fn streaming_errors_equal_batch_errors() {
         .map(|k| format!("{:?},0.0,0.0", k as f64 / 100.0))
         .collect();
     let write = |name: &str, header: &str, rows: &[String]| {
-        let mut s = String::new();
-        if !header.is_empty() {
-            s += header;
-            s.push('\n');
-        }
-        for r in rows {
-            s += r;
-            s.push('\n');
-        }
-        let p = dir.join(name);
-        std::fs::write(&p, s).expect("write");
-        p
+        crate::support::write_csv(&dir, name, header, rows)
     };
     let compare = |imu: &[String], odo: &[String], imu_h: &str, odo_h: &str, needles: &[&str]| {
         let (i, o) = (write("imu.csv", imu_h, imu), write("odo.csv", odo_h, odo));
