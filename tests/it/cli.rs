@@ -530,6 +530,11 @@ fn default_run_prints_the_table_and_a_valid_report() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
+/// A JSON report written by the command line.
+fn read_report(path: &str) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).expect("report")).expect("JSON")
+}
+
 /// `odoins run --config CONFIG --seed SEED` and `odoins align` on the files `simulate`
 /// wrote into `dir`, both with `--report`; returns the two reports.
 fn run_and_align(dir: &Path, config: &str, seed: &str) -> (serde_json::Value, serde_json::Value) {
@@ -552,10 +557,7 @@ fn run_and_align(dir: &Path, config: &str, seed: &str) -> (serde_json::Value, se
         "--quiet",
     ]);
     assert_eq!(r.code, EXIT_OK, "{}", r.err);
-    let read = |f: &str| -> serde_json::Value {
-        serde_json::from_str(&std::fs::read_to_string(f).expect("report")).expect("JSON")
-    };
-    (read(&run_json), read(&align_json))
+    (read_report(&run_json), read_report(&align_json))
 }
 
 #[test]
@@ -758,10 +760,7 @@ fn align_handles_rates_frd_axes_and_an_asynchronous_jittery_odometer() {
         "--quiet",
     ]);
     assert_eq!(r.code, EXIT_OK, "{}", r.err);
-    let read = |f: &str| -> serde_json::Value {
-        serde_json::from_str(&std::fs::read_to_string(f).expect("report")).expect("JSON")
-    };
-    let (run, align) = (read(&run_json), read(&align_json));
+    let (run, align) = (read_report(&run_json), read_report(&align_json));
     check_report_schema(&align, false);
     assert_eq!(align["input"]["imu_resampled"], true);
     assert_eq!(align["input"]["odo_resampled"], true);

@@ -149,23 +149,11 @@ fn rates_imu_and_jittery_distance_odometer_stream_bit_for_bit() {
 fn odometer_at_other_stamps_streams_bit_for_bit() {
     let dir = scratch("other-stamps");
     simulated(&dir, 3);
-    let odo = rows_of(&dir.join("odo.csv"));
-    let end = odo.last().expect("rows")[0];
-    let mut s = String::from("t_s,speed_mps\n");
-    let mut j = 0usize;
-    for i in 40.. {
-        let t = f64::from(i) / 83.0;
-        if t > end - 0.7 {
-            break;
-        }
-        while odo[j + 1][0] < t {
-            j += 1;
-        }
-        let (a, b) = (&odo[j], &odo[j + 1]);
-        let v = a[1] + (t - a[0]) / (b[0] - a[0]) * (b[1] - a[1]);
-        let _ = writeln!(s, "{t:?},{v:?}");
-    }
-    std::fs::write(dir.join("odo_83.csv"), s).expect("write");
+    std::fs::write(
+        dir.join("odo_83.csv"),
+        odometer_at_83_hz(&dir).join("\n") + "\n",
+    )
+    .expect("write");
     let (ri, ro, n) = assert_stream_equals_batch(
         &dir.join("imu.csv"),
         &dir.join("odo_83.csv"),
