@@ -35,7 +35,7 @@ pub fn register(c: &mut Criterion) {
         SensorNoise::from_datasheet(0.001, 10.0, 0.02, 0.01, 0.1),
         OdometerModel {
             k: 1.0,
-            mounting: MountingAngles::new(0.0, 0.0, 0.0),
+            mounting: MountingAngles::ZERO,
             lever_arm_b: Vec3::new(2.1, 4.9, -0.4),
         },
         StatePrior::paper_table1(),

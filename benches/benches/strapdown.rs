@@ -14,7 +14,12 @@ use odoins_strapdown::{
 
 fn start() -> NavState {
     NavState {
-        c_b_n: NavAttitude::new(0.02, -0.01, 0.7).to_dcm(),
+        c_b_n: NavAttitude {
+            pitch_rad: 0.02,
+            roll_rad: -0.01,
+            heading_rad: 0.7,
+        }
+        .to_dcm(),
         v_n: Vec3::new(10.0, 5.0, 0.1),
         pos: Geodetic::from_degrees(45.75, 126.63, 150.0),
     }

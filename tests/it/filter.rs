@@ -590,11 +590,11 @@ fn given_attitude_start_with_paper_initial_error_converges() {
     let t0 = d.sim.truth[0].attitude;
     let [dp, dr, dh] = s.alignment.initial_attitude_error_deg;
     // The pipeline's job (perturbing the truth); the filter only sees the attitude.
-    let start = NavAttitude::new(
-        t0.pitch_rad + dp.to_radians(),
-        t0.roll_rad + dr.to_radians(),
-        t0.heading_rad + dh.to_radians(),
-    );
+    let start = NavAttitude {
+        pitch_rad: t0.pitch_rad + dp.to_radians(),
+        roll_rad: t0.roll_rad + dr.to_radians(),
+        heading_rad: t0.heading_rad + dh.to_radians(),
+    };
     let cfg = config(
         &d.scenario,
         StartMode::GivenAttitude {
@@ -636,12 +636,21 @@ fn measurement_matrix_matches_finite_differences() {
     use odoins_attitude::{MountingAngles, NavAttitude, Vec3, rotation_vector_to_matrix, skew};
     use odoins_filter::measurement_matrix;
     use odoins_odometer::OdometerModel;
-    let c_b_n = NavAttitude::new(0.05, -0.04, 2.3).to_dcm();
+    let c_b_n = NavAttitude {
+        pitch_rad: 0.05,
+        roll_rad: -0.04,
+        heading_rad: 2.3,
+    }
+    .to_dcm();
     let v_n = Vec3::<N>::new(6.0, -7.5, 0.4);
     let omega = Vec3::<B>::new(0.02, -0.01, 0.15);
     let model = OdometerModel {
         k: 1.002,
-        mounting: MountingAngles::from_arcmin(20.0, 10.0, 30.0),
+        mounting: MountingAngles {
+            alpha_x_rad: 20.0 * RAD_PER_ARCMIN,
+            alpha_y_rad: 10.0 * RAD_PER_ARCMIN,
+            alpha_z_rad: 30.0 * RAD_PER_ARCMIN,
+        },
         lever_arm_b: Vec3::new(2.0, 5.0, -0.5),
     };
     let jac = model.jacobians(&c_b_n, &v_n, &omega);
@@ -657,11 +666,11 @@ fn measurement_matrix_matches_finite_differences() {
         let w_est = omega - Vec3::new(dx[6], dx[7], dx[8]);
         let m = OdometerModel {
             k: model.k + dx[idx::K],
-            mounting: MountingAngles::new(
-                model.mounting.alpha_x_rad + dx[idx::AX],
-                model.mounting.alpha_y_rad,
-                model.mounting.alpha_z_rad + dx[idx::AZ],
-            ),
+            mounting: MountingAngles {
+                alpha_x_rad: model.mounting.alpha_x_rad + dx[idx::AX],
+                alpha_y_rad: model.mounting.alpha_y_rad,
+                alpha_z_rad: model.mounting.alpha_z_rad + dx[idx::AZ],
+            },
             lever_arm_b: model.lever_arm_b + Vec3::new(dx[12], dx[13], dx[14]),
         };
         *m.predict_y_m(&c_est, &v_est, &w_est).as_vector()
@@ -701,7 +710,12 @@ fn error_dynamics_match_mechanization_differences() {
     use odoins_strapdown::{MechanizationConfig, NavState, Strapdown};
     let dt = SampleInterval::from_hz(100.0).expect("rate");
     let truth0 = NavState {
-        c_b_n: NavAttitude::new(0.03, -0.02, 0.8).to_dcm(),
+        c_b_n: NavAttitude {
+            pitch_rad: 0.03,
+            roll_rad: -0.02,
+            heading_rad: 0.8,
+        }
+        .to_dcm(),
         v_n: Vec3::new(6.0, 8.0, 0.0),
         pos: Geodetic::from_degrees(45.75, 126.63, 150.0),
     };
@@ -927,7 +941,12 @@ fn streaming_equals_batch_bit_for_bit() {
     let d = drive(&Scenario::paper_table1(), 1);
     let windows = type1_windows(&d);
     let given = StartMode::GivenAttitude {
-        c_b_n: odoins_attitude::NavAttitude::new(0.01, 0.02, 0.3).to_dcm(),
+        c_b_n: odoins_attitude::NavAttitude {
+            pitch_rad: 0.01,
+            roll_rad: 0.02,
+            heading_rad: 0.3,
+        }
+        .to_dcm(),
         sigma_level_rad: 1.5f64.to_radians(),
         sigma_heading_rad: 15f64.to_radians(),
         heading_hold_s: 10.0,

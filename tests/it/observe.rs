@@ -44,7 +44,7 @@ fn config(sc: &Scenario) -> ObserveConfig {
     );
     let nominal = OdometerModel {
         k: 1.0,
-        mounting: MountingAngles::new(0.0, 0.0, 0.0),
+        mounting: MountingAngles::ZERO,
         lever_arm_b: Vec3::new(2.1, 4.9, -0.4),
     };
     ObserveConfig::new(pos, noise, nominal, StatePrior::paper_table1())

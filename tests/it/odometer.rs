@@ -2,6 +2,7 @@
 //! FULL measurement model of eq. (6).
 
 use core::f64::consts::PI;
+use odoins_attitude::RAD_PER_ARCMIN;
 
 use nalgebra::Vector3;
 use odoins_attitude::frame::{B, N};
@@ -46,7 +47,11 @@ fn arb_model() -> impl Strategy<Value = OdometerModel> {
     )
         .prop_map(|(k, ax, ay, az, l)| OdometerModel {
             k,
-            mounting: MountingAngles::new(ax, ay, az),
+            mounting: MountingAngles {
+                alpha_x_rad: ax,
+                alpha_y_rad: ay,
+                alpha_z_rad: az,
+            },
             lever_arm_b: l,
         })
 }
@@ -149,10 +154,19 @@ fn the_set_printed_after_eq23_does_not_reproduce_the_outputs() {
     // Table 1 values: k = 1.002, [αx αy αz] = [20 10 30]'.
     let model = OdometerModel {
         k: 1.002,
-        mounting: MountingAngles::from_arcmin(20.0, 10.0, 30.0),
+        mounting: MountingAngles {
+            alpha_x_rad: 20.0 * RAD_PER_ARCMIN,
+            alpha_y_rad: 10.0 * RAD_PER_ARCMIN,
+            alpha_z_rad: 30.0 * RAD_PER_ARCMIN,
+        },
         lever_arm_b: Vec3::new(2.0, 5.0, -0.5),
     };
-    let c_b_n = odoins_attitude::NavAttitude::new(0.05, -0.02, 1.0).to_dcm();
+    let c_b_n = odoins_attitude::NavAttitude {
+        pitch_rad: 0.05,
+        roll_rad: -0.02,
+        heading_rad: 1.0,
+    }
+    .to_dcm();
     let omega = Vec3::<B>::new(0.01, -0.02, 0.2);
     let v_n = nhc_velocity_n(&model, &c_b_n, &omega, 15.0);
     let y0 = model.predict_y_m(&c_b_n, &v_n, &omega).into_vector();
@@ -177,7 +191,11 @@ fn the_set_printed_after_eq23_does_not_reproduce_the_outputs() {
 
 #[test]
 fn small_angle_prior_recovers_the_truth_from_any_member() {
-    let truth = MountingAngles::from_arcmin(20.0, 10.0, 30.0);
+    let truth = MountingAngles {
+        alpha_x_rad: 20.0 * RAD_PER_ARCMIN,
+        alpha_y_rad: 10.0 * RAD_PER_ARCMIN,
+        alpha_z_rad: 30.0 * RAD_PER_ARCMIN,
+    };
     let set = indistinguishable_set(1.002, &truth);
     for start in set {
         // The set is the same whichever member one starts from.
@@ -194,14 +212,25 @@ fn small_angle_prior_recovers_the_truth_from_any_member() {
         );
     }
     // A backward-facing solution (k u with negative forward component) has no small-angle member with k > 0.
-    let backward = indistinguishable_set(1.0, &MountingAngles::new(0.1, 0.0, 3.0));
+    let backward = indistinguishable_set(
+        1.0,
+        &MountingAngles {
+            alpha_x_rad: 0.1,
+            alpha_y_rad: 0.0,
+            alpha_z_rad: 3.0,
+        },
+    );
     assert_eq!(
         resolve_by_small_angle_prior(&backward),
         Err(odoins_odometer::OdometerError::PriorNotUnique { matching: 0 })
     );
     let err = resolve_by_small_angle_prior(&indistinguishable_set(
         1.0,
-        &MountingAngles::new(0.1, 0.0, PI / 2.0),
+        &MountingAngles {
+            alpha_x_rad: 0.1,
+            alpha_y_rad: 0.0,
+            alpha_z_rad: PI / 2.0,
+        },
     ));
     assert!(err.is_err(), "αz = π/2 is ambiguous: {err:?}");
 }

@@ -168,15 +168,27 @@ fn stationary_one_hour_at_100_hz_stays_put() {
     let cases = [
         (
             Geodetic::from_degrees(45.75, 126.63, 150.0),
-            NavAttitude::new(0.02, -0.01, 0.7),
+            NavAttitude {
+                pitch_rad: 0.02,
+                roll_rad: -0.01,
+                heading_rad: 0.7,
+            },
         ),
         (
             Geodetic::from_degrees(-33.9, 18.4, 20.0),
-            NavAttitude::new(-0.3, 0.5, -2.5),
+            NavAttitude {
+                pitch_rad: -0.3,
+                roll_rad: 0.5,
+                heading_rad: -2.5,
+            },
         ),
         (
             Geodetic::from_degrees(78.0, 15.0, 1000.0),
-            NavAttitude::new(0.0, 0.0, 0.0),
+            NavAttitude {
+                pitch_rad: 0.0,
+                roll_rad: 0.0,
+                heading_rad: 0.0,
+            },
         ),
     ];
     for (pos, att) in cases {
@@ -223,7 +235,12 @@ fn stationary_one_hour_at_100_hz_stays_put() {
 fn rate_path_equals_increment_path() {
     let dt = SampleInterval::from_hz(200.0).expect("positive");
     let start = NavState {
-        c_b_n: NavAttitude::new(0.1, 0.2, 0.3).to_dcm(),
+        c_b_n: NavAttitude {
+            pitch_rad: 0.1,
+            roll_rad: 0.2,
+            heading_rad: 0.3,
+        }
+        .to_dcm(),
         v_n: Vec3::new(3.0, -2.0, 0.1),
         pos: Geodetic::from_degrees(30.0, 100.0, 50.0),
     };
@@ -465,7 +482,12 @@ fn coning_drift_rate(
     seconds: f64,
 ) -> f64 {
     let pos = Geodetic::from_degrees(40.0, 116.0, 50.0);
-    let c_b_n0 = NavAttitude::new(0.0, 0.0, 0.4).to_dcm();
+    let c_b_n0 = NavAttitude {
+        pitch_rad: 0.0,
+        roll_rad: 0.0,
+        heading_rad: 0.4,
+    }
+    .to_dcm();
     // R coincides with n(0) rotated so that body(0) = exp(φ(0)) in R.
     let m0 = Coning {
         alpha,
@@ -602,7 +624,12 @@ fn sculling_velocity_error(cfg: MechanizationConfig, seconds: f64) -> f64 {
     // (With gravity across the rocking axis the second-order rotation term
     // −(1/12) ω×(ω×f) T² ≈ 3e-7 m/s², which no two-sample sculling algorithm
     // models, would hide the sculling residual.)
-    let c_b_n0 = NavAttitude::new(0.0, core::f64::consts::FRAC_PI_2, 1.2).to_dcm();
+    let c_b_n0 = NavAttitude {
+        pitch_rad: 0.0,
+        roll_rad: core::f64::consts::FRAC_PI_2,
+        heading_rad: 1.2,
+    }
+    .to_dcm();
     let f_r = c_b_n0.as_matrix().transpose() * (-gravity_n(&pos).into_vector());
     // C_b^R(0) = I, R = b(0): f^R is the reaction to gravity resolved in b(0).
     let motion = Sculling {
@@ -657,7 +684,12 @@ fn schuler_period_from_initial_velocity_error() {
     let dt = SampleInterval::from_hz(10.0).expect("positive");
     let pos = Geodetic::from_degrees(0.0, 30.0, 0.0);
     let truth = NavState {
-        c_b_n: NavAttitude::new(0.0, 0.0, 0.3).to_dcm(),
+        c_b_n: NavAttitude {
+            pitch_rad: 0.0,
+            roll_rad: 0.0,
+            heading_rad: 0.3,
+        }
+        .to_dcm(),
         v_n: Vec3::zeros(),
         pos,
     };
@@ -714,7 +746,12 @@ fn simplified_model_error_is_measured() {
     let dt = SampleInterval::from_hz(100.0).expect("positive");
     let pos = Geodetic::from_degrees(45.0, 10.0, 100.0);
     let v = Vec3::<N>::new(20.0, 0.0, 0.0);
-    let c_b_n = NavAttitude::new(0.0, 0.0, core::f64::consts::FRAC_PI_2).to_dcm();
+    let c_b_n = NavAttitude {
+        pitch_rad: 0.0,
+        roll_rad: 0.0,
+        heading_rad: core::f64::consts::FRAC_PI_2,
+    }
+    .to_dcm();
     let c_n_b = c_b_n.transpose();
     let w_ie = earth_rate_n(pos.lat_rad);
     let w_en = transport_rate_n(&pos, &v);
@@ -852,7 +889,12 @@ fn general_motion_converges_at_second_order() {
     ];
     for (w_amp, w_freq, speed, heading, lat) in cases {
         let pos = Geodetic::from_degrees(lat, 10.0, 200.0);
-        let c_b_n = NavAttitude::new(0.05, -0.04, heading).to_dcm();
+        let c_b_n = NavAttitude {
+            pitch_rad: 0.05,
+            roll_rad: -0.04,
+            heading_rad: heading,
+        }
+        .to_dcm();
         let f0 = c_b_n.transpose().into_matrix() * (-gravity_n(&pos).into_vector());
         let motion = Wander {
             w_amp,
@@ -902,7 +944,12 @@ fn mechanization_config_round_trips_and_rejects_unknown_fields() {
 fn restart_mid_stream_with_seeded_previous_increment_is_seamless() {
     let dt = SampleInterval::from_hz(100.0).expect("positive");
     let start = NavState {
-        c_b_n: NavAttitude::new(0.1, -0.2, 2.0).to_dcm(),
+        c_b_n: NavAttitude {
+            pitch_rad: 0.1,
+            roll_rad: -0.2,
+            heading_rad: 2.0,
+        }
+        .to_dcm(),
         v_n: Vec3::new(1.0, 2.0, 0.0),
         pos: Geodetic::from_degrees(-10.0, 50.0, 10.0),
     };

@@ -13,7 +13,9 @@ use anyhow::{Context, Result, bail};
 pub const ALLOWED: &[(&str, &[&str])] = &[
     ("odoins-attitude", &[]),
     ("odoins-strapdown", &["odoins-attitude"]),
-    ("odoins-odometer", &["odoins-attitude"]),
+    // The odometer-aided INS vocabulary (Sample, SensorNoise, State) names the
+    // strapdown's increment type.
+    ("odoins-odometer", &["odoins-attitude", "odoins-strapdown"]),
     // Truth is generated independently of the mechanization and the filter.
     ("odoins-sim", &["odoins-attitude"]),
     (

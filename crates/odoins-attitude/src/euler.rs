@@ -59,11 +59,11 @@ pub struct NavAttitude {
 }
 
 impl NavAttitude {
-    /// From the three angles (rad).
-    pub const fn new(pitch_rad: f64, roll_rad: f64, heading_rad: f64) -> Self {
+    /// Level attitude with the given heading (rad, clockwise from north).
+    pub const fn level_with_heading(heading_rad: f64) -> Self {
         Self {
-            pitch_rad,
-            roll_rad,
+            pitch_rad: 0.0,
+            roll_rad: 0.0,
             heading_rad,
         }
     }
@@ -74,7 +74,11 @@ impl NavAttitude {
     /// The angles of `C_b^n` (valid away from pitch = ±90°).
     pub fn from_dcm(c_b_n: &Dcm<B, N>) -> Self {
         let (yaw, pitch, roll) = zxy_angles(c_b_n.as_matrix());
-        Self::new(pitch, roll, -yaw)
+        Self {
+            pitch_rad: pitch,
+            roll_rad: roll,
+            heading_rad: -yaw,
+        }
     }
     /// Heading in [0°, 360°), as reported to people.
     pub fn heading_deg_0_360(&self) -> f64 {
@@ -107,19 +111,12 @@ pub struct MountingAngles {
 }
 
 impl MountingAngles {
-    /// From `[αx, αy, αz]` in radians.
-    pub const fn new(alpha_x_rad: f64, alpha_y_rad: f64, alpha_z_rad: f64) -> Self {
-        Self {
-            alpha_x_rad,
-            alpha_y_rad,
-            alpha_z_rad,
-        }
-    }
-    /// From `[αx, αy, αz]` in arcminutes.
-    pub fn from_arcmin(x: f64, y: f64, z: f64) -> Self {
-        let a = core::f64::consts::PI / (180.0 * 60.0);
-        Self::new(x * a, y * a, z * a)
-    }
+    /// No mounting rotation: the odometer axes are the body axes.
+    pub const ZERO: Self = Self {
+        alpha_x_rad: 0.0,
+        alpha_y_rad: 0.0,
+        alpha_z_rad: 0.0,
+    };
     /// `C_m^b = R_z(αz) R_x(αx) R_y(αy)`.
     pub fn c_m_b(&self) -> Dcm<M, B> {
         Dcm::from_matrix_unchecked(zxy(self.alpha_z_rad, self.alpha_x_rad, self.alpha_y_rad))
@@ -131,7 +128,11 @@ impl MountingAngles {
     /// The angles of a mounting matrix (valid for |αx| < 90°).
     pub fn from_c_m_b(c_m_b: &Dcm<M, B>) -> Self {
         let (z, x, y) = zxy_angles(c_m_b.as_matrix());
-        Self::new(x, y, z)
+        Self {
+            alpha_x_rad: x,
+            alpha_y_rad: y,
+            alpha_z_rad: z,
+        }
     }
     /// The odometer forward axis in the body frame, `C_m^b e₂ =
     /// [−cos αx sin αz, cos αx cos αz, sin αx]` (eq. 7). It does not depend on αy.

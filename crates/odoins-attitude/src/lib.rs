@@ -29,7 +29,7 @@
 //! ```
 //! use odoins_attitude::{Dcm, NavAttitude, Vec3, frame::{B, N}};
 //!
-//! let att = NavAttitude::new(0.0, 0.0, 90f64.to_radians()); // facing east
+//! let att = NavAttitude::level_with_heading(90f64.to_radians()); // facing east
 //! let c_b_n: Dcm<B, N> = att.to_dcm();
 //! let forward_b = Vec3::<B>::new(0.0, 1.0, 0.0);
 //! let forward_n: Vec3<N> = c_b_n * forward_b;
@@ -45,6 +45,7 @@ pub mod frame;
 pub mod pairs;
 #[cfg(any(test, feature = "proptest"))]
 pub mod strategies;
+pub mod units;
 pub mod vector;
 
 pub use dcm::{
@@ -56,10 +57,7 @@ pub use euler::{MountingAngles, NavAttitude};
 pub use pairs::{VectorPair, triad, wahba};
 pub use vector::{Vec3, skew, unskew};
 
-/// Radians per arcminute.
-pub const RAD_PER_ARCMIN: f64 = core::f64::consts::PI / (180.0 * 60.0);
-/// Radians per arcsecond.
-pub const RAD_PER_ARCSEC: f64 = core::f64::consts::PI / (180.0 * 3600.0);
+pub use units::{RAD_PER_ARCMIN, RAD_PER_ARCSEC};
 
 #[cfg(test)]
 mod tests;

@@ -34,8 +34,13 @@ pub fn arb_rotation_vector(max_angle_rad: f64) -> impl Strategy<Value = Vector3<
 pub fn arb_nav_attitude() -> impl Strategy<Value = NavAttitude> {
     use core::f64::consts::PI;
     let lim = 80f64.to_radians();
-    (-lim..lim, -PI * 0.999..PI * 0.999, -PI * 0.999..PI * 0.999)
-        .prop_map(|(p, r, h)| NavAttitude::new(p, r, h))
+    (-lim..lim, -PI * 0.999..PI * 0.999, -PI * 0.999..PI * 0.999).prop_map(|(p, r, h)| {
+        NavAttitude {
+            pitch_rad: p,
+            roll_rad: r,
+            heading_rad: h,
+        }
+    })
 }
 
 /// Convenience: a random `C_b^n`.

@@ -32,7 +32,13 @@ fn mounting_matrix_matches_eq3_columns_element_by_element() {
         let c1 = [cy * cz - sy * sx * sz, -cx * sz, sy * cz + cy * sx * sz];
         let c2 = [cy * sz + sy * sx * cz, cx * cz, sy * sz - cy * sx * cz];
         let c3 = [-sy * cx, sx, cy * cx];
-        let m = MountingAngles::new(ax, ay, az).c_b_m().into_matrix();
+        let m = MountingAngles {
+            alpha_x_rad: ax,
+            alpha_y_rad: ay,
+            alpha_z_rad: az,
+        }
+        .c_b_m()
+        .into_matrix();
         for (j, col) in [c1, c2, c3].iter().enumerate() {
             for (i, want) in col.iter().enumerate() {
                 assert!(
@@ -63,19 +69,41 @@ fn printed_eq3_is_not_orthogonal() {
 fn nav_attitude_signs_match_the_convention() {
     let d = 10f64.to_radians();
     // Pitch up: the forward axis gains an Up component.
-    let f = NavAttitude::new(d, 0.0, 0.0).to_dcm() * Vec3::<B>::new(0.0, 1.0, 0.0);
+    let f = NavAttitude {
+        pitch_rad: d,
+        roll_rad: 0.0,
+        heading_rad: 0.0,
+    }
+    .to_dcm()
+        * Vec3::<B>::new(0.0, 1.0, 0.0);
     assert!(f.z() > 0.0);
     // Roll right-side-down: the right axis gains a Down component.
-    let r = NavAttitude::new(0.0, d, 0.0).to_dcm() * Vec3::<B>::new(1.0, 0.0, 0.0);
+    let r = NavAttitude {
+        pitch_rad: 0.0,
+        roll_rad: d,
+        heading_rad: 0.0,
+    }
+    .to_dcm()
+        * Vec3::<B>::new(1.0, 0.0, 0.0);
     assert!(r.z() < 0.0);
     // Heading 90° = east, clockwise from north.
-    let f = NavAttitude::new(0.0, 0.0, 90f64.to_radians()).to_dcm() * Vec3::<B>::new(0.0, 1.0, 0.0);
+    let f = NavAttitude {
+        pitch_rad: 0.0,
+        roll_rad: 0.0,
+        heading_rad: 90f64.to_radians(),
+    }
+    .to_dcm()
+        * Vec3::<B>::new(0.0, 1.0, 0.0);
     assert!((f.x() - 1.0).abs() < 1e-12 && f.y().abs() < 1e-12);
 }
 
 #[test]
 fn odometer_forward_axis_is_eq7_column() {
-    let m = MountingAngles::from_arcmin(20.0, 10.0, 30.0);
+    let m = MountingAngles {
+        alpha_x_rad: 20.0 * RAD_PER_ARCMIN,
+        alpha_y_rad: 10.0 * RAD_PER_ARCMIN,
+        alpha_z_rad: 30.0 * RAD_PER_ARCMIN,
+    };
     let col = m.c_m_b() * Vec3::<M>::new(0.0, 1.0, 0.0);
     assert!((col - m.forward_axis_b()).norm() < 1e-15);
 }
@@ -119,7 +147,7 @@ proptest! {
 
     #[test]
     fn mounting_roundtrip(x in -1.2f64..1.2, y in -3.0f64..3.0, z in -3.0f64..3.0) {
-        let m = MountingAngles::new(x, y, z);
+        let m = MountingAngles { alpha_x_rad: x, alpha_y_rad: y, alpha_z_rad: z };
         let back = MountingAngles::from_c_m_b(&m.c_m_b());
         prop_assert!((back.alpha_x_rad - x).abs() < 1e-12);
         prop_assert!((back.alpha_y_rad - y).abs() < 1e-12);
@@ -260,7 +288,12 @@ fn wahba_beats_triad_on_noisy_pairs() {
 
 #[test]
 fn angle_to_is_finite_for_nearly_identical_dcms() {
-    let c = NavAttitude::new(0.1, -0.2, 2.0).to_dcm();
+    let c = NavAttitude {
+        pitch_rad: 0.1,
+        roll_rad: -0.2,
+        heading_rad: 2.0,
+    }
+    .to_dcm();
     let tiny = Dcm::<N, N>::from_rotation_vector(&Vector3::new(1e-13, 0.0, 0.0));
     let d = tiny * c;
     assert!(c.angle_to(&c).is_finite() && c.angle_to(&c) < 1e-12);

@@ -294,7 +294,11 @@ impl Params {
     fn odometer(&self) -> OdometerModel {
         OdometerModel {
             k: self.k,
-            mounting: MountingAngles::new(self.alpha_x, self.alpha_y, self.alpha_z),
+            mounting: MountingAngles {
+                alpha_x_rad: self.alpha_x,
+                alpha_y_rad: self.alpha_y,
+                alpha_z_rad: self.alpha_z,
+            },
             lever_arm_b: Vec3::from_vector(self.l_b),
         }
     }
@@ -988,11 +992,11 @@ impl Aligner {
 
 /// The mounting the alignment uses: the pre-calibrated `αx, αz`, the configured `αy`.
 fn mounting_of(cfg: &AlignConfig, precal: &PreCalibration) -> MountingAngles {
-    MountingAngles::new(
-        precal.mounting.alpha_x_rad,
-        cfg.odometer.alpha_y_rad,
-        precal.mounting.alpha_z_rad,
-    )
+    MountingAngles {
+        alpha_x_rad: precal.mounting.alpha_x_rad,
+        alpha_y_rad: cfg.odometer.alpha_y_rad,
+        alpha_z_rad: precal.mounting.alpha_z_rad,
+    }
 }
 
 impl CoarseAligner {

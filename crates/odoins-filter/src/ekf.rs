@@ -364,7 +364,12 @@ mod tests {
     fn lin() -> LinearisationPoint {
         LinearisationPoint {
             nav: NavState {
-                c_b_n: NavAttitude::new(0.05, -0.03, 2.0).to_dcm(),
+                c_b_n: NavAttitude {
+                    pitch_rad: 0.05,
+                    roll_rad: -0.03,
+                    heading_rad: 2.0,
+                }
+                .to_dcm(),
                 v_n: Vec3::new(7.0, -6.0, 0.3),
                 pos: Geodetic::from_degrees(45.75, 126.63, 150.0),
             },

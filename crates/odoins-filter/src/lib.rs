@@ -115,7 +115,7 @@
 //!     velocity_sigma_mps: 0.1,
 //! };
 //! let start = StartMode::GivenAttitude {
-//!     c_b_n: NavAttitude::new(0.0, 0.0, 0.0).to_dcm(),
+//!     c_b_n: NavAttitude::level_with_heading(0.0).to_dcm(),
 //!     sigma_level_rad: 1e-3,
 //!     sigma_heading_rad: 1e-2,
 //!     heading_hold_s: 0.0,
@@ -125,7 +125,7 @@
 //! // A calibration from an earlier drive (normally a `PreCalibrator` pass).
 //! let precal = PreCalibration {
 //!     k: 1.0,
-//!     mounting: MountingAngles::new(0.0, 0.0, 0.0),
+//!     mounting: MountingAngles::ZERO,
 //!     w_b: Vec3::new(0.0, 1.0, 0.0),
 //!     formal_sigma_k: 1e-4,
 //!     formal_sigma_alpha_x_rad: 1e-4,

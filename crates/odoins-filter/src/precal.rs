@@ -729,7 +729,11 @@ fn solve(nm: &Normal) -> Result<PreCalibration, FilterError> {
     let sigma_w = (s2 / energy).sqrt();
     Ok(PreCalibration {
         k,
-        mounting: MountingAngles::new(alpha_x, 0.0, alpha_z),
+        mounting: MountingAngles {
+            alpha_x_rad: alpha_x,
+            alpha_y_rad: 0.0,
+            alpha_z_rad: alpha_z,
+        },
         w_b: wv,
         formal_sigma_k: sigma_w,
         formal_sigma_alpha_x_rad: sigma_w / k,

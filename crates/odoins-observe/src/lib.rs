@@ -40,7 +40,7 @@
 //! );
 //! let imu = vec![inc; 4000];
 //! let odo = vec![0.0; 4000];
-//! let nominal = OdometerModel { k: 1.0, mounting: MountingAngles::new(0.0, 0.0, 0.0), lever_arm_b: Vec3::zeros() };
+//! let nominal = OdometerModel { k: 1.0, mounting: MountingAngles::ZERO, lever_arm_b: Vec3::zeros() };
 //! let noise = SensorNoise::from_datasheet(0.001, 10.0, 0.02, 0.01, 0.1);
 //! let cfg = ObserveConfig::new(pos, noise, nominal, StatePrior::paper_table1());
 //! let report = analyse(&imu, &odo, dt, &cfg).expect("valid input");

@@ -196,7 +196,7 @@ fn drive(
     );
     let nominal = OdometerModel {
         k: 1.0,
-        mounting: MountingAngles::new(0.0, 0.0, 0.0),
+        mounting: MountingAngles::ZERO,
         lever_arm_b: Vec3::new(2.1, 4.9, -0.4),
     };
     let cfg = crate::ObserveConfig::new(pos, noise, nominal, crate::StatePrior::paper_table1());

@@ -13,4 +13,7 @@ pub enum OdometerError {
         /// How many members satisfy the prior.
         matching: usize,
     },
+    /// A sample with a NaN or infinite component.
+    #[error("non-finite sample (NaN or infinity in the IMU increment or odometer speed)")]
+    NonFiniteSample,
 }

@@ -62,7 +62,11 @@ pub struct OdometerTriple {
 impl OdometerTriple {
     /// The mounting angles of this triple with a given (unobservable) αy.
     pub fn mounting(&self, alpha_y_rad: f64) -> MountingAngles {
-        MountingAngles::new(self.alpha_x_rad, alpha_y_rad, self.alpha_z_rad)
+        MountingAngles {
+            alpha_x_rad: self.alpha_x_rad,
+            alpha_y_rad,
+            alpha_z_rad: self.alpha_z_rad,
+        }
     }
     /// True for `k > 0` and `|αx|, |αz| < π/2` (remark 2's prior).
     pub fn satisfies_small_angle_prior(&self) -> bool {

@@ -60,13 +60,31 @@ impl MeasurementJacobians {
 }
 
 fn r_x(a: f64) -> Matrix3<f64> {
-    *MountingAngles::new(a, 0.0, 0.0).c_m_b().as_matrix()
+    *MountingAngles {
+        alpha_x_rad: a,
+        alpha_y_rad: 0.0,
+        alpha_z_rad: 0.0,
+    }
+    .c_m_b()
+    .as_matrix()
 }
 fn r_y(a: f64) -> Matrix3<f64> {
-    *MountingAngles::new(0.0, a, 0.0).c_m_b().as_matrix()
+    *MountingAngles {
+        alpha_x_rad: 0.0,
+        alpha_y_rad: a,
+        alpha_z_rad: 0.0,
+    }
+    .c_m_b()
+    .as_matrix()
 }
 fn r_z(a: f64) -> Matrix3<f64> {
-    *MountingAngles::new(0.0, 0.0, a).c_m_b().as_matrix()
+    *MountingAngles {
+        alpha_x_rad: 0.0,
+        alpha_y_rad: 0.0,
+        alpha_z_rad: a,
+    }
+    .c_m_b()
+    .as_matrix()
 }
 
 impl OdometerModel {

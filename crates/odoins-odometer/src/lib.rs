@@ -15,13 +15,23 @@
 //!   derivation (the set printed after eq. 23 is wrong), and
 //!   [`resolve_by_small_angle_prior`] (remark 2).
 //!
+//! It also holds the vocabulary every estimator of an odometer-aided INS shares:
+//! [`Sample`] (an IMU increment and the odometer's mean speed over the same
+//! interval, checked finite once), [`SensorNoise`] (the one sensor
+//! specification, in SI, from a [`Datasheet`]) and [`State`] (the error states,
+//! named once, from which filter layouts and report names derive).
+//!
 //! ```
-//! use odoins_attitude::{Dcm, MountingAngles, Vec3, frame::{B, N}};
+//! use odoins_attitude::{Dcm, MountingAngles, RAD_PER_ARCMIN, Vec3, frame::{B, N}};
 //! use odoins_odometer::{OdometerModel, indistinguishable_set, resolve_by_small_angle_prior};
 //!
 //! let odo = OdometerModel {
 //!     k: 1.002,
-//!     mounting: MountingAngles::from_arcmin(20.0, 10.0, 30.0),
+//!     mounting: MountingAngles {
+//!         alpha_x_rad: 20.0 * RAD_PER_ARCMIN,
+//!         alpha_y_rad: 10.0 * RAD_PER_ARCMIN,
+//!         alpha_z_rad: 30.0 * RAD_PER_ARCMIN,
+//!     },
 //!     lever_arm_b: Vec3::new(2.0, 5.0, -0.5),
 //! };
 //! // Driving north at 10 m/s with the body aligned to the odometer axes... almost:
@@ -42,6 +52,9 @@ pub mod error;
 pub mod indistinguishable;
 pub mod jacobian;
 pub mod model;
+pub mod noise;
+pub mod sample;
+pub mod state;
 
 pub use error::OdometerError;
 pub use indistinguishable::{
@@ -49,6 +62,9 @@ pub use indistinguishable::{
 };
 pub use jacobian::MeasurementJacobians;
 pub use model::OdometerModel;
+pub use noise::{Datasheet, SensorNoise};
+pub use sample::Sample;
+pub use state::State;
 
 #[cfg(test)]
 mod tests;

@@ -20,7 +20,11 @@ fn arb_model() -> impl Strategy<Value = OdometerModel> {
     )
         .prop_map(|(k, ax, ay, az, l)| OdometerModel {
             k,
-            mounting: MountingAngles::new(ax, ay, az),
+            mounting: MountingAngles {
+                alpha_x_rad: ax,
+                alpha_y_rad: ay,
+                alpha_z_rad: az,
+            },
             lever_arm_b: l,
         })
 }
@@ -112,7 +116,11 @@ proptest! {
 fn alpha_y_jacobian_vanishes_only_on_the_nhc_manifold() {
     let m = OdometerModel {
         k: 1.002,
-        mounting: MountingAngles::new(0.1, 0.4, -0.2),
+        mounting: MountingAngles {
+            alpha_x_rad: 0.1,
+            alpha_y_rad: 0.4,
+            alpha_z_rad: -0.2,
+        },
         lever_arm_b: Vec3::new(2.0, 5.0, -0.5),
     };
     let c_b_n = Dcm::<B, N>::identity();

@@ -114,14 +114,19 @@ pub use simulate::simulate;
 #[cfg(test)]
 mod test_support {
     use nalgebra::Matrix3;
+    use odoins_attitude::RAD_PER_ARCMIN;
 
     use crate::Scenario;
 
     pub fn c_b_a(sc: &Scenario) -> Matrix3<f64> {
         let [x, y, z] = sc.odometer.mounting_arcmin;
-        *odoins_attitude::MountingAngles::from_arcmin(x, y, z)
-            .c_b_m()
-            .as_matrix()
+        *odoins_attitude::MountingAngles {
+            alpha_x_rad: x * RAD_PER_ARCMIN,
+            alpha_y_rad: y * RAD_PER_ARCMIN,
+            alpha_z_rad: z * RAD_PER_ARCMIN,
+        }
+        .c_b_m()
+        .as_matrix()
     }
 }
 

@@ -1,7 +1,7 @@
 //! The simulation run: truth integration, exact increments, sensor errors.
 
 use nalgebra::{Matrix3, Vector3};
-use odoins_attitude::{Dcm, MountingAngles, NavAttitude, RAD_PER_ARCSEC, Vec3};
+use odoins_attitude::{Dcm, MountingAngles, NavAttitude, RAD_PER_ARCMIN, RAD_PER_ARCSEC, Vec3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha12Rng;
 use rand_distr::StandardNormal;
@@ -327,7 +327,11 @@ pub fn simulate(s: &Scenario, seed: u64) -> Result<SimOutput, SimError> {
     let epoch = |k: usize| k as f64 / rate;
 
     let [mx, my, mz] = s.odometer.mounting_arcmin;
-    let mounting = MountingAngles::from_arcmin(mx, my, mz);
+    let mounting = MountingAngles {
+        alpha_x_rad: mx * RAD_PER_ARCMIN,
+        alpha_y_rad: my * RAD_PER_ARCMIN,
+        alpha_z_rad: mz * RAD_PER_ARCMIN,
+    };
     let c_b_a = *mounting.c_b_m().as_matrix();
     let c_a_b = c_b_a.transpose();
     let l_b = Vector3::from(s.odometer.lever_arm_m);

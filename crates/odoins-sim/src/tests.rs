@@ -1,6 +1,7 @@
 //! Unit tests of the simulator against independent computations.
 
 use nalgebra::{Matrix3, Vector3};
+use odoins_attitude::RAD_PER_ARCMIN;
 use odoins_attitude::unskew;
 
 use crate::earth::{self, Position};
@@ -679,11 +680,7 @@ mod properties {
         #[test]
         fn any_drive_satisfies_eqs_4_and_5(sc in arb_scenario()) {
             let out = simulate(&sc, 0).unwrap();
-            let c_b_m = odoins_attitude::MountingAngles::from_arcmin(
-                sc.odometer.mounting_arcmin[0],
-                sc.odometer.mounting_arcmin[1],
-                sc.odometer.mounting_arcmin[2],
-            ).c_b_m().into_matrix();
+            let c_b_m = odoins_attitude::MountingAngles { alpha_x_rad: (sc.odometer.mounting_arcmin[0]) * RAD_PER_ARCMIN, alpha_y_rad: (sc.odometer.mounting_arcmin[1]) * RAD_PER_ARCMIN, alpha_z_rad: (sc.odometer.mounting_arcmin[2]) * RAD_PER_ARCMIN }.c_b_m().into_matrix();
             let l_b = Vector3::from(sc.odometer.lever_arm_m);
             for (o, t) in out.odo.iter().zip(&out.truth[1..]) {
                 let v_q_b = t.c_b_n.transpose().into_matrix() * t.v_n.as_vector()

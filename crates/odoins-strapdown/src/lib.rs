@@ -32,7 +32,7 @@
 //! };
 //!
 //! let pos = Geodetic::from_degrees(45.75, 126.63, 150.0);
-//! let c_b_n = NavAttitude::new(0.0, 0.0, 30f64.to_radians()).to_dcm();
+//! let c_b_n = NavAttitude::level_with_heading(30f64.to_radians()).to_dcm();
 //! let dt = SampleInterval::from_hz(100.0).expect("positive rate");
 //! // A stationary IMU senses Earth rate and the reaction to gravity.
 //! let c_n_b = c_b_n.transpose();

@@ -13,7 +13,12 @@ use crate::types::NavState;
 
 #[test]
 fn attitude_error_is_precise_for_tiny_angles() {
-    let truth = odoins_attitude::NavAttitude::new(0.3, -0.2, 1.0).to_dcm();
+    let truth = odoins_attitude::NavAttitude {
+        pitch_rad: 0.3,
+        roll_rad: -0.2,
+        heading_rad: 1.0,
+    }
+    .to_dcm();
     for &a in &[1e-12, 1e-9, 1e-6, 1e-2, 1.0, 3.0] {
         let phi = nalgebra::Vector3::new(0.3, -0.5, 0.8).normalize() * a;
         let est: Dcm<B, N> =

@@ -24,7 +24,7 @@ pub fn observe_config(settings: &Settings) -> ObserveConfig {
     );
     let nominal = OdometerModel {
         k: 1.0,
-        mounting: MountingAngles::new(0.0, 0.0, 0.0),
+        mounting: MountingAngles::ZERO,
         lever_arm_b: Vec3::zeros(),
     };
     ObserveConfig::new(

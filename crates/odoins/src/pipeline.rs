@@ -574,8 +574,12 @@ pub fn start_for(sc: &Scenario, out: &SimOutput) -> Start {
         AlignmentMode::PerturbedTruth => {
             let [dp, dr, dh] = sc.alignment.initial_attitude_error_deg.map(f64::to_radians);
             let a = out.truth[0].attitude;
-            let c_b_n =
-                NavAttitude::new(a.pitch_rad + dp, a.roll_rad + dr, a.heading_rad + dh).to_dcm();
+            let c_b_n = NavAttitude {
+                pitch_rad: a.pitch_rad + dp,
+                roll_rad: a.roll_rad + dr,
+                heading_rad: a.heading_rad + dh,
+            }
+            .to_dcm();
             Start::Given {
                 c_b_n,
                 sigma_level_rad: dp.abs().max(dr.abs()).max(0.1f64.to_radians()),
@@ -630,7 +634,12 @@ pub fn levelled_start(
     let pitch = u.y.clamp(-1.0, 1.0).asin();
     let roll = (-u.x).atan2(u.z);
     Ok(Start::Given {
-        c_b_n: NavAttitude::new(pitch, roll, heading_deg.to_radians()).to_dcm(),
+        c_b_n: NavAttitude {
+            pitch_rad: pitch,
+            roll_rad: roll,
+            heading_rad: heading_deg.to_radians(),
+        }
+        .to_dcm(),
         sigma_level_rad: 1f64.to_radians(),
         sigma_heading_rad: heading_sigma_deg.to_radians(),
     })
@@ -667,7 +676,11 @@ mod tests {
 
     #[test]
     fn levelled_start_recovers_pitch_and_roll_of_a_still_imu() {
-        let att = NavAttitude::new(0.03, -0.02, 1.0);
+        let att = NavAttitude {
+            pitch_rad: 0.03,
+            roll_rad: -0.02,
+            heading_rad: 1.0,
+        };
         let c_n_b = att.to_dcm().transpose();
         let g = 9.8;
         // At rest f^b = C_n^b (0, 0, g): the accelerometer reads "up".
@@ -700,7 +713,14 @@ mod tests {
         // Level, any heading: tilt errors rotate between pitch and roll, and
         // (I − [φ×]) R_z(−H) ≈ R_z(−(H + φ_U)) makes the heading error +φ_U, so J Jᵀ = I.
         for h in [0.0f64, 0.7, 2.5] {
-            let j = euler_jacobian(&NavAttitude::new(0.0, 0.0, h).to_dcm());
+            let j = euler_jacobian(
+                &NavAttitude {
+                    pitch_rad: 0.0,
+                    roll_rad: 0.0,
+                    heading_rad: h,
+                }
+                .to_dcm(),
+            );
             let jjt = j * j.transpose();
             assert!((jjt - Matrix3::identity()).abs().max() < 1e-6, "{jjt}");
             assert!((j[(2, 2)] - 1.0).abs() < 1e-6, "heading = +φ_U: {j}");
