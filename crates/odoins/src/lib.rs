@@ -30,6 +30,7 @@
 //! ```
 
 pub mod cli;
+pub mod health;
 pub mod io;
 pub mod montecarlo;
 mod observe_map;

@@ -1,0 +1,489 @@
+//! The health verdict of a run: can its σ be trusted?
+//!
+//! Every report carries `health`: a `status` (`ok`, `degraded`, `failed`) and the
+//! `checks` behind it, each `{name, value, limit, passed, severity, explanation}`.
+//! A check that fails with severity `degraded` says "the numbers may be right but
+//! their σ is not to be trusted as it stands"; with severity `failed`, "these
+//! numbers are wrong or meaningless". The status is the worst failed severity.
+//! The checks and their thresholds are the table in README.md ("Health"), which
+//! a test keeps in step with [`CHECK_NAMES`].
+//!
+//! The thresholds are chosen so that a consistent filter on a clean drive passes
+//! with a wide margin (a false alarm rate far below 1 % per check on the default
+//! drive's Monte Carlo), while each fault class of the fault-injection tests
+//! trips at least one check.
+
+use odoins_filter::monitor::{COMPONENT_NAMES, COMPONENTS, MonitorSummary, chi2_mean_band};
+use serde::{Deserialize, Serialize};
+
+/// The verdict.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    /// Every check passed.
+    Ok,
+    /// A check of severity `degraded` failed: σ not to be trusted as given.
+    Degraded,
+    /// A check of severity `failed` failed: the estimates are not usable.
+    Failed,
+}
+
+impl Status {
+    /// As printed.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Status::Ok => "ok",
+            Status::Degraded => "degraded",
+            Status::Failed => "failed",
+        }
+    }
+}
+
+/// The accepted interval of a check's value (either bound may be open).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Limit {
+    /// Lowest accepted value.
+    pub min: Option<f64>,
+    /// Highest accepted value.
+    pub max: Option<f64>,
+}
+
+impl Limit {
+    /// At most `max`.
+    pub fn at_most(max: f64) -> Self {
+        Self {
+            min: None,
+            max: Some(max),
+        }
+    }
+    /// Within `[min, max]`.
+    pub fn within(min: f64, max: f64) -> Self {
+        Self {
+            min: Some(min),
+            max: Some(max),
+        }
+    }
+    /// A true value: pass when the value is 1.
+    pub fn is_true() -> Self {
+        Self::within(1.0, 1.0)
+    }
+    fn admits(&self, v: f64) -> bool {
+        v.is_finite() && self.min.is_none_or(|m| v >= m) && self.max.is_none_or(|m| v <= m)
+    }
+}
+
+/// One check.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Check {
+    /// Stable name (see [`CHECK_NAMES`]).
+    pub name: String,
+    /// The measured value (`null` in JSON when it could not be measured).
+    pub value: Option<f64>,
+    /// The accepted interval.
+    pub limit: Limit,
+    /// Whether the value lies in the limit (a check that could not be measured passes).
+    pub passed: bool,
+    /// What a failure of this check means for the status.
+    pub severity: Status,
+    /// What the check measures and, when it failed, what it points to.
+    pub explanation: String,
+}
+
+/// The health of a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Health {
+    /// The verdict: the worst severity among the failed checks.
+    pub status: Status,
+    /// Every check, passed or not.
+    pub checks: Vec<Check>,
+}
+
+impl Health {
+    /// From the checks.
+    pub fn from_checks(checks: Vec<Check>) -> Self {
+        let status = checks
+            .iter()
+            .filter(|c| !c.passed)
+            .map(|c| c.severity)
+            .max()
+            .unwrap_or(Status::Ok);
+        Self { status, checks }
+    }
+    /// The failed checks.
+    pub fn failed(&self) -> impl Iterator<Item = &Check> {
+        self.checks.iter().filter(|c| !c.passed)
+    }
+}
+
+/// The names of every check [`assess`] can produce, in order.
+pub const CHECK_NAMES: &[&str] = &[
+    "sensors_file_given",
+    "mean_nis_nhc_lateral",
+    "mean_nis_odometer",
+    "mean_nis_nhc_vertical",
+    "window_nis_nhc_lateral",
+    "window_nis_odometer",
+    "window_nis_nhc_vertical",
+    "innovation_bias_nhc_lateral",
+    "innovation_bias_odometer",
+    "innovation_bias_nhc_vertical",
+    "rejected_fraction",
+    "longest_rejection_run_s",
+    "precal_residual_ratio",
+    "scale_factor_plausible",
+    "mounting_angles_plausible",
+    "gyro_bias_vs_prior",
+    "accel_bias_vs_prior",
+    "standstill_gravity_ratio",
+];
+
+/// What the checks look at: the filter's innovation statistics and the inputs
+/// and estimates of the run, all in SI.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HealthInputs<'a> {
+    /// Whether a sensors file gave the noise and the location (else both assumed).
+    pub sensors_file_given: bool,
+    /// The EKF's innovation statistics.
+    pub monitor: &'a MonitorSummary,
+    /// Update interval of the filter (s), to turn a run of updates into seconds.
+    pub update_interval_s: f64,
+    /// RMS residual of the pre-calibration fit (m/s) and the level a consistent
+    /// fit reaches with the configured noise (m/s).
+    pub precal_residual: Option<(f64, f64)>,
+    /// Estimated scale factor `k`.
+    pub k: f64,
+    /// Estimated mounting angles αx, αz (rad).
+    pub alpha_x_rad: f64,
+    /// See `alpha_x_rad`.
+    pub alpha_z_rad: f64,
+    /// Estimated gyro bias (rad/s) and its prior 1σ (rad/s).
+    pub gyro_bias_radps: [f64; 3],
+    /// See `gyro_bias_radps`.
+    pub gyro_bias_prior_sigma_radps: f64,
+    /// Estimated accelerometer bias (m/s²) and its prior 1σ (m/s²).
+    pub accel_bias_mps2: [f64; 3],
+    /// See `accel_bias_mps2`.
+    pub accel_bias_prior_sigma_mps2: f64,
+    /// Mean specific-force magnitude sensed while standing still (m/s²), and
+    /// the normal gravity at the location (m/s²).
+    pub standstill_gravity: Option<(f64, f64)>,
+}
+
+/// Coverage of the χ² bands of the NIS checks. Wide on purpose: a band that
+/// excludes a consistent filter's mean NIS 1 time in 1000 per check.
+pub const NIS_BAND_COVERAGE: f64 = 0.999;
+/// A window's mean NIS may exceed its χ² band's upper edge by this factor
+/// before the check fails: successive 10 Hz innovations are correlated, which
+/// widens the spread of a window mean beyond the independent-sample band.
+pub const WINDOW_NIS_FACTOR: f64 = 3.0;
+/// Largest |window mean of the normalised innovation| (in σ).
+pub const MAX_INNOVATION_BIAS_SIGMA: f64 = 1.0;
+/// Largest fraction of updates the gate may reject.
+pub const MAX_REJECTED_FRACTION: f64 = 0.05;
+/// Longest run of rejected updates (s).
+pub const MAX_REJECTION_RUN_S: f64 = 5.0;
+/// Largest ratio of the pre-calibration residual to its expected level.
+pub const MAX_PRECAL_RESIDUAL_RATIO: f64 = 3.0;
+/// Plausible odometer scale factors (a tyre is not 30 % off its nominal size).
+pub const K_RANGE: (f64, f64) = (0.7, 1.3);
+/// Largest plausible mounting angle (rad): the odometer axes of a vehicle are
+/// its own; tens of degrees means an axis or sign mix-up.
+pub const MAX_MOUNTING_RAD: f64 = 0.35;
+/// Largest estimated bias in prior σ.
+pub const MAX_BIAS_PRIOR_SIGMAS: f64 = 5.0;
+/// Accepted ratio of the standstill specific force to normal gravity.
+pub const GRAVITY_RATIO_RANGE: (f64, f64) = (0.98, 1.02);
+
+/// Runs every check.
+pub fn assess(h: &HealthInputs<'_>) -> Health {
+    let mut checks = Vec::with_capacity(CHECK_NAMES.len());
+    checks.push(check(
+        "sensors_file_given",
+        Some(f64::from(u8::from(h.sensors_file_given))),
+        Limit::is_true(),
+        Status::Degraded,
+        "a sensors file gives the noise densities, bias priors and location; without one \
+         they are the shipped laser-gyro defaults and Harbin, and every σ rests on that guess",
+    ));
+    let m = h.monitor;
+    for i in 0..COMPONENTS {
+        let name = COMPONENT_NAMES[i];
+        let band = chi2_mean_band(1.0, m.accepted.max(1), NIS_BAND_COVERAGE);
+        checks.push(check(
+            &format!("mean_nis_{name}"),
+            m.mean_nis[i],
+            Limit::within(band.0, band.1),
+            Status::Degraded,
+            &format!(
+                "mean normalised innovation squared of the {name} component over the drive, \
+                 against the {:.1} % χ² band of {} accepted updates (1 when the noise model \
+                 is right; above: σ too small, noise or faults not modelled; below: noise overstated)",
+                NIS_BAND_COVERAGE * 100.0,
+                m.accepted
+            ),
+        ));
+    }
+    for i in 0..COMPONENTS {
+        let name = COMPONENT_NAMES[i];
+        let (value, limit) = match m.windows[i] {
+            Some(w) => {
+                let band = chi2_mean_band(1.0, w.updates_per_window, NIS_BAND_COVERAGE);
+                (
+                    Some(w.max_mean_nis),
+                    Limit::at_most(band.1 * WINDOW_NIS_FACTOR),
+                )
+            }
+            None => (None, Limit::at_most(f64::INFINITY)),
+        };
+        let at = m.windows[i].map_or(String::new(), |w| {
+            format!(" (worst window from t = {:.0} s)", w.max_mean_nis_at_s)
+        });
+        checks.push(check(
+            &format!("window_nis_{name}"),
+            value,
+            limit,
+            Status::Degraded,
+            &format!(
+                "largest mean NIS of the {name} component over {:.0} s windows{at}: a fault \
+                 confined to part of the drive (slip, stuck wheel, a bad stretch) shows here",
+                m.window_s
+            ),
+        ));
+    }
+    for i in 0..COMPONENTS {
+        let name = COMPONENT_NAMES[i];
+        let value = m.windows[i].map(|w| w.max_abs_mean_normalised);
+        let at = m.windows[i].map_or(String::new(), |w| {
+            format!(
+                " (worst window from t = {:.0} s)",
+                w.max_abs_mean_normalised_at_s
+            )
+        });
+        checks.push(check(
+            &format!("innovation_bias_{name}"),
+            value,
+            Limit::at_most(MAX_INNOVATION_BIAS_SIGMA),
+            Status::Degraded,
+            &format!(
+                "largest |mean normalised innovation| of the {name} component over a window, \
+                 in σ{at}: a persistent bias means a modelling error (scale factor, latency, \
+                 mounting) the filter is not absorbing"
+            ),
+        ));
+    }
+    checks.push(check(
+        "rejected_fraction",
+        Some(m.rejected_fraction()),
+        Limit::at_most(MAX_REJECTED_FRACTION),
+        Status::Degraded,
+        &format!(
+            "fraction of the {} updates the NIS gate rejected: a few are slips or spikes, \
+             many mean the filter and the data disagree",
+            m.updates
+        ),
+    ));
+    let run_s = m.longest_rejection_run as f64 * h.update_interval_s;
+    checks.push(check(
+        "longest_rejection_run_s",
+        Some(run_s),
+        Limit::at_most(MAX_REJECTION_RUN_S),
+        Status::Degraded,
+        &format!(
+            "longest run of consecutive rejected updates (s), from t = {:.1} s: the odometer \
+             was ignored that long, so the estimate coasted on the IMU",
+            m.longest_rejection_run_start_s
+        ),
+    ));
+    checks.push(check(
+        "precal_residual_ratio",
+        h.precal_residual
+            .map(|(rms, expected)| rms / expected.max(f64::MIN_POSITIVE)),
+        Limit::at_most(MAX_PRECAL_RESIDUAL_RATIO),
+        Status::Degraded,
+        "RMS residual of the analytic pre-calibration (eqs. 31-33) over the level the \
+         configured noise gives: above, the TYPE1 windows hold something the model lacks \
+         (a stuck or slipping odometer, attitude change, wrong units)",
+    ));
+    checks.push(check(
+        "scale_factor_plausible",
+        Some(h.k),
+        Limit::within(K_RANGE.0, K_RANGE.1),
+        Status::Failed,
+        "odometer scale factor k of y = v/k (eq. 4): far from 1 means the odometer is in \
+         other units (km/h gives k ≈ 0.28) or the accelerometer is (g·s gives k ≈ 0.1)",
+    ));
+    let alpha = h.alpha_x_rad.abs().max(h.alpha_z_rad.abs());
+    checks.push(check(
+        "mounting_angles_plausible",
+        Some(alpha),
+        Limit::at_most(MAX_MOUNTING_RAD),
+        Status::Failed,
+        "largest |mounting angle| αx, αz (rad): tens of degrees means the IMU axes are \
+         mis-declared (--imu-axes) or the fit is meaningless",
+    ));
+    let ratio = |b: &[f64; 3], s: f64| {
+        b.iter()
+            .map(|v| v.abs() / s.max(f64::MIN_POSITIVE))
+            .fold(0.0, f64::max)
+    };
+    checks.push(check(
+        "gyro_bias_vs_prior",
+        Some(ratio(&h.gyro_bias_radps, h.gyro_bias_prior_sigma_radps)),
+        Limit::at_most(MAX_BIAS_PRIOR_SIGMAS),
+        Status::Degraded,
+        "largest estimated gyro bias in prior σ: far outside its prior, the sensors file \
+         understates the IMU (a MEMS gyro declared as a laser gyro) or something else \
+         is being absorbed into the bias",
+    ));
+    checks.push(check(
+        "accel_bias_vs_prior",
+        Some(ratio(&h.accel_bias_mps2, h.accel_bias_prior_sigma_mps2)),
+        Limit::at_most(MAX_BIAS_PRIOR_SIGMAS),
+        Status::Degraded,
+        "largest estimated accelerometer bias in prior σ (see gyro_bias_vs_prior)",
+    ));
+    checks.push(check(
+        "standstill_gravity_ratio",
+        h.standstill_gravity
+            .map(|(f, g)| f / g.max(f64::MIN_POSITIVE)),
+        Limit::within(GRAVITY_RATIO_RANGE.0, GRAVITY_RATIO_RANGE.1),
+        Status::Failed,
+        "mean specific force sensed while standing still over normal gravity at the \
+         location: 1 for an accelerometer in m/s²; about 0.1 means it is in g",
+    ));
+    Health::from_checks(checks)
+}
+
+fn check(
+    name: &str,
+    value: Option<f64>,
+    limit: Limit,
+    severity: Status,
+    explanation: &str,
+) -> Check {
+    Check {
+        name: name.to_owned(),
+        passed: value.is_none_or(|v| limit.admits(v)),
+        value,
+        limit,
+        severity,
+        explanation: explanation.to_owned(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use odoins_filter::monitor::InnovationMonitor;
+
+    use super::*;
+
+    fn consistent_monitor() -> MonitorSummary {
+        let mut m = InnovationMonitor::new(60.0);
+        for k in 0..6000 {
+            let s = if k % 2 == 0 { 1.0 } else { -1.0 };
+            m.record(k as f64 * 0.125, &[s, s, s], &[1.0; 3], true);
+        }
+        m.summary()
+    }
+
+    fn inputs(m: &MonitorSummary) -> HealthInputs<'_> {
+        HealthInputs {
+            sensors_file_given: true,
+            monitor: m,
+            update_interval_s: 0.1,
+            precal_residual: Some((0.01, 0.01)),
+            k: 1.002,
+            alpha_x_rad: 0.005,
+            alpha_z_rad: -0.003,
+            gyro_bias_radps: [1e-7; 3],
+            gyro_bias_prior_sigma_radps: 2.4e-7,
+            accel_bias_mps2: [1e-4; 3],
+            accel_bias_prior_sigma_mps2: 2.5e-3,
+            standstill_gravity: Some((9.80, 9.806)),
+        }
+    }
+
+    #[test]
+    fn a_clean_run_is_ok_and_names_every_check() {
+        let m = consistent_monitor();
+        let h = assess(&inputs(&m));
+        assert_eq!(h.status, Status::Ok, "{:?}", h.failed().collect::<Vec<_>>());
+        let names: Vec<&str> = h.checks.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(names, CHECK_NAMES);
+    }
+
+    #[test]
+    fn each_fault_trips_its_check_with_its_severity() {
+        let m = consistent_monitor();
+        let cases: Vec<(&str, Box<dyn Fn(&mut HealthInputs<'_>)>, Status)> = vec![
+            (
+                "sensors_file_given",
+                Box::new(|h| h.sensors_file_given = false),
+                Status::Degraded,
+            ),
+            (
+                "scale_factor_plausible",
+                Box::new(|h| h.k = 1.0 / 3.6),
+                Status::Failed,
+            ),
+            (
+                "mounting_angles_plausible",
+                Box::new(|h| h.alpha_z_rad = 0.8),
+                Status::Failed,
+            ),
+            (
+                "gyro_bias_vs_prior",
+                Box::new(|h| h.gyro_bias_radps[2] = 2e-6),
+                Status::Degraded,
+            ),
+            (
+                "accel_bias_vs_prior",
+                Box::new(|h| h.accel_bias_mps2[0] = 0.02),
+                Status::Degraded,
+            ),
+            (
+                "precal_residual_ratio",
+                Box::new(|h| h.precal_residual = Some((0.2, 0.01))),
+                Status::Degraded,
+            ),
+            (
+                "standstill_gravity_ratio",
+                Box::new(|h| h.standstill_gravity = Some((1.0, 9.806))),
+                Status::Failed,
+            ),
+        ];
+        for (name, spoil, severity) in cases {
+            let mut i = inputs(&m);
+            spoil(&mut i);
+            let h = assess(&i);
+            let failed: Vec<&str> = h.failed().map(|c| c.name.as_str()).collect();
+            assert_eq!(failed, [name]);
+            assert_eq!(h.status, severity, "{name}");
+        }
+    }
+
+    #[test]
+    fn inconsistent_innovations_degrade() {
+        let mut mon = InnovationMonitor::new(60.0);
+        for k in 0..6000 {
+            let t = k as f64 * 0.125;
+            let s = if k % 2 == 0 { 1.0 } else { -1.0 };
+            // The odometer component is 3σ off for a minute, and 10 s are rejected.
+            let odo = if (300.0..360.0).contains(&t) { 3.0 } else { s };
+            mon.record(t, &[s, odo, s], &[1.0; 3], !(500.0..510.0).contains(&t));
+        }
+        let m = mon.summary();
+        let h = assess(&inputs(&m));
+        let failed: Vec<&str> = h.failed().map(|c| c.name.as_str()).collect();
+        assert_eq!(
+            failed,
+            [
+                "mean_nis_odometer",
+                "window_nis_odometer",
+                "innovation_bias_odometer",
+                "longest_rejection_run_s"
+            ]
+        );
+        assert_eq!(h.status, Status::Degraded);
+    }
+}
