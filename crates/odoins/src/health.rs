@@ -13,7 +13,7 @@
 //! drive's Monte Carlo), while each fault class of the fault-injection tests
 //! trips at least one check.
 
-use odoins_filter::monitor::{COMPONENT_NAMES, COMPONENTS, MonitorSummary, chi2_mean_band};
+use odoins_filter::monitor::{COMPONENT_NAMES, MonitorSummary, chi2_mean_band};
 use serde::{Deserialize, Serialize};
 
 /// The verdict.
@@ -206,8 +206,7 @@ pub fn assess(h: &HealthInputs<'_>) -> Health {
          they are the shipped laser-gyro defaults and Harbin, and every σ rests on that guess",
     ));
     let m = h.monitor;
-    for i in 0..COMPONENTS {
-        let name = COMPONENT_NAMES[i];
+    for (i, name) in COMPONENT_NAMES.iter().enumerate() {
         let band = chi2_mean_band(1.0, m.accepted.max(1), NIS_BAND_COVERAGE);
         checks.push(check(
             &format!("mean_nis_{name}"),
@@ -223,8 +222,7 @@ pub fn assess(h: &HealthInputs<'_>) -> Health {
             ),
         ));
     }
-    for i in 0..COMPONENTS {
-        let name = COMPONENT_NAMES[i];
+    for (i, name) in COMPONENT_NAMES.iter().enumerate() {
         let (value, limit) = match m.windows[i] {
             Some(w) => {
                 let band = chi2_mean_band(1.0, w.updates_per_window, NIS_BAND_COVERAGE);
@@ -250,8 +248,7 @@ pub fn assess(h: &HealthInputs<'_>) -> Health {
             ),
         ));
     }
-    for i in 0..COMPONENTS {
-        let name = COMPONENT_NAMES[i];
+    for (i, name) in COMPONENT_NAMES.iter().enumerate() {
         let value = m.windows[i].map(|w| w.max_abs_mean_normalised);
         let at = m.windows[i].map_or(String::new(), |w| {
             format!(
