@@ -412,7 +412,8 @@ mod tests {
     #[test]
     fn each_fault_trips_its_check_with_its_severity() {
         let m = consistent_monitor();
-        let cases: Vec<(&str, Box<dyn Fn(&mut HealthInputs<'_>)>, Status)> = vec![
+        type Spoil = Box<dyn Fn(&mut HealthInputs<'_>)>;
+        let cases: Vec<(&str, Spoil, Status)> = vec![
             (
                 "sensors_file_given",
                 Box::new(|h| h.sensors_file_given = false),
