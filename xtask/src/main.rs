@@ -1,8 +1,11 @@
 //! Project automation, run as `cargo xtask <task>`:
 //!
-//! - `tidy`: the layering check. Reads every crate manifest and fails on a
+//! - `tidy`: the structure checks. Reads every manifest and fails on a
 //!   dependency edge that points up the stack or breaks an invariant of
-//!   ARCHITECTURE.md, and on file I/O in any crate below `odoins`.
+//!   ARCHITECTURE.md, on a declared workspace dependency that no source of the
+//!   package uses, on file I/O in any crate below `odoins`, and on a row of
+//!   ARCHITECTURE.md's equation table whose file or item does not exist (or an
+//!   equation (1)–(34) without a row).
 //! - `figures [--check]`: regenerates the data and plots behind the paper's
 //!   Section 4 figures under `figures/`; `--check` fails if the committed files
 //!   are stale.
