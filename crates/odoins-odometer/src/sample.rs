@@ -9,29 +9,63 @@ use crate::error::OdometerError;
 /// `(t_{k−1}, t_k]` and the odometer's mean speed over the same interval
 /// (distance / time, m/s, signed: negative when reversing).
 ///
-/// Every field is finite: [`Sample::new`] is the only constructor, so an
-/// estimator that takes a `Sample` need not check again.
+/// Every field is finite: [`Sample::new`] and [`Sample::without_odometer`] are
+/// the only constructors, so an estimator that takes a `Sample` need not check
+/// again. A sample whose odometer reading was excluded (a dropout, a stuck or
+/// slipping wheel) carries no speed: [`Sample::odometer`] is `None` there.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sample {
     imu: ImuIncrement,
     odo_speed_mps: f64,
+    odo_valid: bool,
 }
 
 impl Sample {
     /// A sample, refused unless every component is finite.
     pub fn new(imu: ImuIncrement, odo_speed_mps: f64) -> Result<Self, OdometerError> {
         if imu.dtheta_b.is_finite() && imu.dv_b.is_finite() && odo_speed_mps.is_finite() {
-            Ok(Self { imu, odo_speed_mps })
+            Ok(Self {
+                imu,
+                odo_speed_mps,
+                odo_valid: true,
+            })
         } else {
             Err(OdometerError::NonFiniteSample)
         }
+    }
+    /// A sample with no usable odometer reading, refused unless the increment is finite.
+    pub fn without_odometer(imu: ImuIncrement) -> Result<Self, OdometerError> {
+        let mut s = Self::new(imu, 0.0)?;
+        s.odo_valid = false;
+        Ok(s)
+    }
+    /// The same IMU increment with the odometer reading excluded.
+    pub fn excluding_odometer(mut self) -> Self {
+        self.odo_valid = false;
+        self.odo_speed_mps = 0.0;
+        self
+    }
+    /// The same sample with another (finite) IMU increment, e.g. a spike bridged.
+    pub fn with_imu(self, imu: ImuIncrement) -> Result<Self, OdometerError> {
+        let s = Self::new(imu, self.odo_speed_mps)?;
+        Ok(Self {
+            odo_valid: self.odo_valid,
+            ..s
+        })
     }
     /// The IMU increment.
     #[inline]
     pub fn imu(&self) -> &ImuIncrement {
         &self.imu
     }
-    /// The odometer's mean speed over the interval (m/s).
+    /// The odometer's mean speed over the interval (m/s), `None` where it was excluded.
+    #[inline]
+    pub fn odometer(&self) -> Option<f64> {
+        self.odo_valid.then_some(self.odo_speed_mps)
+    }
+    /// The odometer's mean speed over the interval (m/s); 0 where it was
+    /// excluded, so an estimator that can use a sample without its odometer
+    /// must ask [`Sample::odometer`] instead.
     #[inline]
     pub fn odo_speed_mps(&self) -> f64 {
         self.odo_speed_mps
@@ -61,5 +95,26 @@ mod tests {
         let mut bad = good;
         bad.dtheta_b = Vec3::new(f64::NAN, 0.0, 0.0);
         assert_eq!(Sample::new(bad, 1.0), Err(OdometerError::NonFiniteSample));
+        assert!(Sample::without_odometer(bad).is_err());
+    }
+
+    #[test]
+    fn an_excluded_reading_is_absent() {
+        let imu = ImuIncrement::default();
+        let s = Sample::new(imu, 3.0).expect("finite");
+        assert_eq!(s.odometer(), Some(3.0));
+        let x = s.excluding_odometer();
+        assert_eq!(x.odometer(), None);
+        assert_eq!(x.odo_speed_mps(), 0.0);
+        assert_eq!(
+            Sample::without_odometer(imu).expect("finite").odometer(),
+            None
+        );
+        let spiked = ImuIncrement {
+            dtheta_b: Vec3::new(f64::NAN, 0.0, 0.0),
+            ..imu
+        };
+        assert!(s.with_imu(spiked).is_err());
+        assert_eq!(x.with_imu(imu).expect("finite").odometer(), None);
     }
 }
