@@ -10,8 +10,9 @@ use criterion::Criterion;
 use nalgebra::Vector3;
 use odoins_attitude::{NavAttitude, RAD_PER_ARCMIN, Vec3};
 use odoins_filter::{
-    AlignConfig, Aligner, Covariance, ErrorStateKf, LinearisationPoint, MeasurementMatrix,
-    OdometerPrior, PreCalibrator, ProcessNoise, SensorNoise, StartMode, align, precalibrate,
+    AlignConfig, Aligner, CoarseAligner, Covariance, ErrorStateKf, LinearisationPoint,
+    MeasurementMatrix, OdometerPrior, PreCalibrator, ProcessNoise, Sample, SensorNoise, StartMode,
+    align, precalibrate,
 };
 use odoins_sim::{ManoeuvreKind, Scenario, simulate};
 use odoins_strapdown::{Geodetic, ImuIncrement, NavState, SampleInterval};
@@ -91,6 +92,11 @@ pub fn register(c: &mut Criterion) {
         })
         .collect();
     let odo: Vec<f64> = sim.odo.iter().map(|o| o.dist_m / dt.seconds()).collect();
+    let samples: Vec<Sample> = imu
+        .iter()
+        .zip(&odo)
+        .map(|(inc, &y)| Sample::new(*inc, y).expect("a simulation is finite"))
+        .collect();
     let windows: Vec<(usize, usize)> = sim
         .manoeuvres
         .iter()
@@ -136,23 +142,28 @@ pub fn register(c: &mut Criterion) {
     );
     g.sample_size(10);
     g.bench_function("precalibrate_default_drive", |b| {
-        b.iter(|| black_box(precalibrate(&imu, &odo, dt, &windows).expect("calibrates")))
+        b.iter(|| black_box(precalibrate(&samples, dt, &windows).expect("calibrates")))
     });
     g.bench_function("align_default_drive", |b| {
-        b.iter(|| black_box(align(&imu, &odo, dt, &cfg, &windows).expect("aligns")))
+        b.iter(|| black_box(align(&samples, dt, &cfg, &windows).expect("aligns")))
     });
     let mut quiet = cfg;
     quiet.history_every_samples = 0;
     g.bench_function("align_streaming_default_drive", |b| {
         b.iter(|| {
             let mut pc = PreCalibrator::new(dt, &windows).expect("windows");
-            for (m, &y) in imu.iter().zip(&odo) {
-                pc.push(m, y).expect("finite");
+            for s in &samples {
+                pc.push(s).expect("windows in range");
             }
             let precal = pc.finish().expect("calibrates");
-            let mut a = Aligner::new(dt, &quiet, &precal).expect("configuration");
-            for (m, &y) in imu.iter().zip(&odo) {
-                a.push(m, y).expect("aligns");
+            let mut c = CoarseAligner::for_alignment(dt, &quiet, &precal).expect("configuration");
+            for s in samples.iter().take(c.samples_needed()) {
+                c.push(s).expect("coarse");
+            }
+            let coarse = c.finish().expect("coarse alignment");
+            let mut a = Aligner::with_coarse(dt, &quiet, &precal, &coarse).expect("configuration");
+            for s in &samples {
+                a.push(s).expect("aligns");
             }
             black_box(a.finish().expect("aligns"))
         })

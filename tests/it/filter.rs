@@ -3,8 +3,8 @@
 use odoins_attitude::frame::{B, N};
 use odoins_attitude::{Dcm, RAD_PER_ARCMIN};
 use odoins_filter::{
-    AlignConfig, AlignResult, Aligner, OdometerPrior, PreCalibrator, SensorNoise, StartMode, align,
-    idx, precalibrate,
+    AlignConfig, AlignResult, Aligner, CoarseAligner, OdometerPrior, PreCalibrator, Sample,
+    SensorNoise, StartMode, align, idx, precalibrate,
 };
 use odoins_sim::{ManoeuvreKind, Scenario, SimOutput, simulate};
 use odoins_strapdown::{Geodetic, ImuIncrement, SampleInterval};
@@ -19,6 +19,20 @@ struct Drive {
     dt: SampleInterval,
     sim: SimOutput,
     scenario: Scenario,
+}
+
+/// The estimators' samples of IMU increments and odometer speeds.
+fn samples_of(imu: &[ImuIncrement], odo: &[f64]) -> Vec<Sample> {
+    imu.iter()
+        .zip(odo)
+        .map(|(inc, &y)| Sample::new(*inc, y).expect("a simulation is finite"))
+        .collect()
+}
+
+impl Drive {
+    fn samples(&self) -> Vec<Sample> {
+        samples_of(&self.imu, &self.odo_speed_mps)
+    }
 }
 
 fn drive(s: &Scenario, seed: u64) -> Drive {
@@ -173,7 +187,7 @@ fn precalibration_alone_meets_k_and_mounting_targets() {
     let d = drive(&Scenario::paper_table1(), 1);
     let windows = type1_windows(&d);
     assert_eq!(windows.len(), 2, "{windows:?}");
-    let pc = precalibrate(&d.imu, &d.odo_speed_mps, d.dt, &windows).expect("precal");
+    let pc = precalibrate(&d.samples(), d.dt, &windows).expect("precal");
     let tp = &d.sim.truth_params;
     let k_err_pct = (pc.k - tp.odometer_k) / tp.odometer_k * 100.0;
     let ax_err = (pc.mounting.alpha_x_rad - tp.mounting.alpha_x_rad) / RAD_PER_ARCMIN;
@@ -193,7 +207,7 @@ fn precalibration_meets_targets_on_every_seed() {
     let mut worst = (0.0f64, 0.0f64);
     for seed in 1..=6 {
         let d = drive(&Scenario::paper_table1(), seed);
-        let pc = precalibrate(&d.imu, &d.odo_speed_mps, d.dt, &type1_windows(&d)).expect("precal");
+        let pc = precalibrate(&d.samples(), d.dt, &type1_windows(&d)).expect("precal");
         let tp = &d.sim.truth_params;
         let k_pct = ((pc.k - tp.odometer_k) / tp.odometer_k * 100.0).abs();
         let a = ((pc.mounting.alpha_x_rad - tp.mounting.alpha_x_rad).abs())
@@ -212,7 +226,7 @@ fn precalibration_meets_targets_on_every_seed() {
 fn padding_extends_type1_windows_only_over_constant_attitude() {
     let d = drive(&Scenario::paper_table1(), 1);
     let windows = type1_windows(&d);
-    let padded = odoins_filter::precal::pad_windows(&d.imu, d.dt, &windows);
+    let padded = odoins_filter::precal::pad_windows(&d.samples(), d.dt, &windows);
     let rate = d.sim.rate_hz;
     let turns = attitude_manoeuvres(&d);
     for (&(s0, e0), &(s1, e1)) in windows.iter().zip(&padded) {
@@ -234,7 +248,7 @@ fn padding_extends_type1_windows_only_over_constant_attitude() {
 fn reversed_odometer_sign_is_an_error_not_a_180_degree_mounting() {
     let d = drive(&Scenario::paper_table1(), 1);
     let negated: Vec<f64> = d.odo_speed_mps.iter().map(|y| -y).collect();
-    let err = precalibrate(&d.imu, &negated, d.dt, &type1_windows(&d)).unwrap_err();
+    let err = precalibrate(&samples_of(&d.imu, &negated), d.dt, &type1_windows(&d)).unwrap_err();
     assert!(
         matches!(err, odoins_filter::FilterError::ReversedOdometer { w_y_mps } if w_y_mps < -0.9),
         "{err:?}"
@@ -287,7 +301,7 @@ fn self_contained_default_scenario_meets_paper_accuracy() {
     let windows = type1_windows(&d);
     let cfg = config(&d.scenario, self_contained());
     let t0 = std::time::Instant::now();
-    let r = align(&d.imu, &d.odo_speed_mps, d.dt, &cfg, &windows).expect("align");
+    let r = align(&d.samples(), d.dt, &cfg, &windows).expect("align");
     let elapsed = t0.elapsed();
     let e = final_errors(&d, &r);
     let sigma = r.sigma();
@@ -326,7 +340,7 @@ fn self_contained_converges_from_any_initial_heading() {
         );
         let windows = type1_windows(&d);
         let cfg = config(&d.scenario, self_contained());
-        let r = align(&d.imu, &d.odo_speed_mps, d.dt, &cfg, &windows).expect("align");
+        let r = align(&d.samples(), d.dt, &cfg, &windows).expect("align");
         let e = final_errors(&d, &r);
         let sigma = r.sigma();
         eprintln!("heading {heading_deg}°:\n{}", report(&e, &sigma));
@@ -368,7 +382,7 @@ fn monte_carlo_rms_meets_targets_and_nees_is_consistent() {
         let d = drive(&s, 100 + run as u64);
         let windows = type1_windows(&d);
         let cfg = config(&d.scenario, self_contained());
-        let r = align(&d.imu, &d.odo_speed_mps, d.dt, &cfg, &windows).expect("align");
+        let r = align(&d.samples(), d.dt, &cfg, &windows).expect("align");
         let e = final_errors(&d, &r);
         let ev = nalgebra::SVector::<f64, { idx::N }>::from_row_slice(&e);
         let p_inv = r.covariance.try_inverse().expect("P invertible");
@@ -422,7 +436,7 @@ fn perfect_modelling_recovers_truth_and_covariance_shrinks() {
     cfg.noise.accel_vrw_mps_per_sqrt_s = 0.0;
     cfg.noise.odo_speed_sigma_mps = 1e-4;
     cfg.noise.nhc_sigma_mps = 1e-4;
-    let r = align(&d.imu, &d.odo_speed_mps, d.dt, &cfg, &windows).expect("align");
+    let r = align(&d.samples(), d.dt, &cfg, &windows).expect("align");
     let e = final_errors(&d, &r);
     let sigma = r.sigma();
     eprintln!("perfect modelling:\n{}", report(&e, &sigma));
@@ -553,7 +567,7 @@ fn heading_floor_from_truth_linearised_filter() {
     }
     let bound = kf.sigma();
     let windows = type1_windows(&d);
-    let r = align(&d.imu, &d.odo_speed_mps, d.dt, &cfg, &windows).expect("align");
+    let r = align(&d.samples(), d.dt, &cfg, &windows).expect("align");
     let ekf = r.sigma();
     eprintln!(
         "heading σ: truth-linearised bound {:.3}', EKF {:.3}'; level bound {:.4}', {:.4}'; \
@@ -605,7 +619,7 @@ fn given_attitude_start_with_paper_initial_error_converges() {
         },
     );
     let windows = type1_windows(&d);
-    let r = align(&d.imu, &d.odo_speed_mps, d.dt, &cfg, &windows).expect("align");
+    let r = align(&d.samples(), d.dt, &cfg, &windows).expect("align");
     let e = final_errors(&d, &r);
     let sigma = r.sigma();
     eprintln!("given attitude [1 1 10]°:\n{}", report(&e, &sigma));
@@ -790,7 +804,7 @@ fn update_rate_does_not_cost_accuracy() {
     let run = |every: usize| {
         let mut cfg = config(&d.scenario, self_contained());
         cfg.update_every_samples = every;
-        let r = align(&d.imu, &d.odo_speed_mps, d.dt, &cfg, &windows).expect("align");
+        let r = align(&d.samples(), d.dt, &cfg, &windows).expect("align");
         (final_errors(&d, &r), r.sigma())
     };
     let (e10, s10) = run(10);
@@ -830,7 +844,7 @@ fn nis_gate_rejects_wheel_slip() {
         *y *= 1.3;
     }
     let cfg = config(&d.scenario, self_contained());
-    let r = align(&d.imu, &d.odo_speed_mps, d.dt, &cfg, &windows).expect("align");
+    let r = align(&d.samples(), d.dt, &cfg, &windows).expect("align");
     let e = final_errors(&d, &r);
     eprintln!("slip, gated: {:?}\n{}", r.stats, report(&e, &r.sigma()));
     assert!(r.stats.rejected >= 10, "{:?}", r.stats);
@@ -838,7 +852,7 @@ fn nis_gate_rejects_wheel_slip() {
 
     let mut open = cfg;
     open.nis_gate = f64::INFINITY;
-    let r2 = align(&d.imu, &d.odo_speed_mps, d.dt, &open, &windows).expect("align");
+    let r2 = align(&d.samples(), d.dt, &open, &windows).expect("align");
     let e2 = final_errors(&d, &r2);
     eprintln!("slip, no gate:\n{}", report(&e2, &r2.sigma()));
     assert!(
@@ -858,7 +872,7 @@ fn noise_free_precalibration_and_coarse_alignment_recover_truth() {
     use odoins_filter::{CoarseConfig, coarse_align};
     let d = drive(&Scenario::paper_table1().noise_free(), 1);
     let windows = type1_windows(&d);
-    let pc = precalibrate(&d.imu, &d.odo_speed_mps, d.dt, &windows).expect("precal");
+    let pc = precalibrate(&d.samples(), d.dt, &windows).expect("precal");
     let tp = &d.sim.truth_params;
     let k_rel = (pc.k - tp.odometer_k) / tp.odometer_k;
     let ax = (pc.mounting.alpha_x_rad - tp.mounting.alpha_x_rad) / RAD_PER_ARCMIN;
@@ -872,15 +886,8 @@ fn noise_free_precalibration_and_coarse_alignment_recover_truth() {
         epoch_every_samples: 100,
         min_epoch_time_s: 10.0,
     };
-    let c = coarse_align(
-        &d.imu,
-        &d.odo_speed_mps,
-        d.dt,
-        pc.k,
-        &pc.mounting.forward_axis_b(),
-        &cc,
-    )
-    .expect("coarse");
+    let c =
+        coarse_align(&d.samples(), d.dt, pc.k, &pc.mounting.forward_axis_b(), &cc).expect("coarse");
     let phi =
         Dcm::<B, N>::attitude_error_phi(&c.c_b_n0, &d.sim.truth[0].c_b_n) * (1.0 / RAD_PER_ARCMIN);
     eprintln!(
@@ -896,41 +903,50 @@ fn noise_free_precalibration_and_coarse_alignment_recover_truth() {
     );
 }
 
-/// Streams one drive through [`PreCalibrator`] and [`Aligner`] sample by
-/// sample, taking the history rows as they fall due; returns the result with
-/// the taken rows put back, the peak buffered samples of both objects and
-/// the peak history rows held, as seen between two pushes.
+/// Streams one drive through [`PreCalibrator`], (self-contained start)
+/// [`CoarseAligner`] and [`Aligner`] sample by sample, taking the history rows
+/// as they fall due; returns the result with the taken rows put back, the peak
+/// buffered samples of the pre-calibrator, the peak block records of the
+/// coarse alignment and the peak history rows held, as seen between two pushes.
 fn stream(
-    imu: &[ImuIncrement],
-    odo: &[f64],
+    samples: &[Sample],
     dt: SampleInterval,
     cfg: &AlignConfig,
     windows: &[(usize, usize)],
 ) -> (AlignResult, usize, usize, usize) {
     let mut pc = PreCalibrator::new(dt, windows).expect("pre-calibrator");
     let mut peak_pc = 0;
-    for (inc, &y) in imu.iter().zip(odo) {
-        pc.push(inc, y).expect("push");
+    for s in samples {
+        pc.push(s).expect("push");
         peak_pc = peak_pc.max(pc.buffered_samples());
     }
     let bound = pc.max_buffered_samples();
     assert!(peak_pc <= bound, "pre-calibration held {peak_pc} > {bound}");
     let precal = pc.finish().expect("precal");
-    let mut a = Aligner::new(dt, cfg, &precal).expect("aligner");
-    let (mut peak_a, mut peak_rows) = (0, 0);
+    let mut peak_coarse = 0;
+    let mut a = match cfg.start {
+        StartMode::SelfContained { .. } => {
+            let mut c = CoarseAligner::for_alignment(dt, cfg, &precal).expect("coarse");
+            for s in samples.iter().take(c.samples_needed()) {
+                c.push(s).expect("push");
+                peak_coarse = peak_coarse.max(c.buffered_blocks());
+            }
+            let coarse = c.finish().expect("coarse alignment");
+            Aligner::with_coarse(dt, cfg, &precal, &coarse).expect("aligner")
+        }
+        StartMode::GivenAttitude { .. } => Aligner::new(dt, cfg, &precal).expect("aligner"),
+    };
+    let mut peak_rows = 0;
     let mut rows = Vec::new();
-    for (inc, &y) in imu.iter().zip(odo) {
-        a.push(inc, y).expect("push");
-        peak_a = peak_a.max(a.buffered_samples());
+    for s in samples {
+        a.push(s).expect("push");
         peak_rows = peak_rows.max(a.buffered_history_rows());
         rows.extend(a.drain_history());
     }
     let mut r = a.finish().expect("finish");
-    // Rows that fall due in `finish` (a coarse prefix that ends with the
-    // data is replayed there) come in the result.
     rows.append(&mut r.history);
     r.history = rows;
-    (r, peak_pc, peak_a, peak_rows)
+    (r, peak_pc, peak_coarse, peak_rows)
 }
 
 /// The streaming objects and the batch functions are one code path: the
@@ -958,39 +974,42 @@ fn streaming_equals_batch_bit_for_bit() {
     };
     for start in [self_contained(), prefix, given] {
         let cfg = config(&d.scenario, start);
-        let batch = align(&d.imu, &d.odo_speed_mps, d.dt, &cfg, &windows).expect("align");
-        let (streamed, _, peak_a, peak_rows) =
-            stream(&d.imu, &d.odo_speed_mps, d.dt, &cfg, &windows);
+        let batch = align(&d.samples(), d.dt, &cfg, &windows).expect("align");
+        let (streamed, _, peak_coarse, peak_rows) = stream(&d.samples(), d.dt, &cfg, &windows);
         assert!(streamed == batch, "{start:?}: streaming differs from batch");
         assert_eq!(batch.history.len(), 601);
+        // The aligner holds no samples: the rows fall due one per second.
+        assert!(peak_rows <= 2, "{peak_rows}");
+        // The coarse alignment holds a block record per 10 samples and an epoch
+        // record per vector pair (1 s) of its window, never samples.
+        let blocks_bound = |e: usize| e / 10 + e / 100 + 1;
         match start {
             StartMode::SelfContained {
                 coarse_end_index: Some(e),
                 ..
-            } => {
-                // The prefix; with the look-ahead sample the coarse alignment
-                // is solved and the prefix replayed within that push.
-                assert_eq!(peak_a, e);
-                // The replayed prefix's rows all fall due at once.
-                assert_eq!(peak_rows, e / 100 + 1);
+            } => assert!(
+                peak_coarse > 0 && peak_coarse <= blocks_bound(e),
+                "{peak_coarse}"
+            ),
+            StartMode::SelfContained { .. } => {
+                assert!(
+                    peak_coarse > 0 && peak_coarse <= blocks_bound(d.imu.len()),
+                    "{peak_coarse}"
+                )
             }
-            StartMode::SelfContained { .. } => assert_eq!(peak_a, d.imu.len()),
-            StartMode::GivenAttitude { .. } => {
-                assert_eq!(peak_a, 0);
-                assert!(peak_rows <= 2, "{peak_rows}");
-            }
+            StartMode::GivenAttitude { .. } => assert_eq!(peak_coarse, 0),
         }
         // Histories off: nothing held, no rows, the same estimates.
         let mut quiet = cfg;
         quiet.history_every_samples = 0;
-        let r = align(&d.imu, &d.odo_speed_mps, d.dt, &quiet, &windows).expect("align");
+        let r = align(&d.samples(), d.dt, &quiet, &windows).expect("align");
         assert!(r.history.is_empty());
         assert!(r.estimate == batch.estimate && r.covariance == batch.covariance);
     }
-    let pc = precalibrate(&d.imu, &d.odo_speed_mps, d.dt, &windows).expect("precal");
+    let pc = precalibrate(&d.samples(), d.dt, &windows).expect("precal");
     let mut s = PreCalibrator::new(d.dt, &windows).expect("pre-calibrator");
-    for (inc, y) in d.imu.iter().zip(&d.odo_speed_mps) {
-        s.push(inc, *y).expect("push");
+    for sample in &d.samples() {
+        s.push(sample).expect("push");
     }
     assert!(s.finish().expect("precal") == pc);
 }
@@ -1018,17 +1037,13 @@ fn streaming_memory_is_bounded_on_a_ten_times_longer_drive() {
     };
     let mut cfg = config(&d.scenario, start);
     cfg.history_every_samples = 0;
-    let (r, peak_pc, peak_a, peak_rows) = stream(&d.imu, &d.odo_speed_mps, d.dt, &cfg, &windows);
-    let (_, peak_pc_short, peak_a_short, _) = stream(
-        &short.imu,
-        &short.odo_speed_mps,
-        short.dt,
-        &cfg,
-        &type1_windows(&short),
-    );
+    let (r, peak_pc, peak_coarse, peak_rows) = stream(&d.samples(), d.dt, &cfg, &windows);
+    let (_, peak_pc_short, peak_coarse_short, _) =
+        stream(&short.samples(), short.dt, &cfg, &type1_windows(&short));
     eprintln!(
         "{} samples: pre-calibration held ≤ {peak_pc} samples (600 s drive: {peak_pc_short}), \
-         aligner ≤ {peak_a} ({peak_a_short}), history rows ≤ {peak_rows}",
+         coarse alignment ≤ {peak_coarse} block records ({peak_coarse_short}), \
+         history rows ≤ {peak_rows}",
         d.imu.len()
     );
     // The configuration's bound: the longest piece plus 30 s of padding on
@@ -1041,7 +1056,12 @@ fn streaming_memory_is_bounded_on_a_ten_times_longer_drive() {
         peak_pc <= config_bound && peak_pc_short <= config_bound,
         "{peak_pc}"
     );
-    assert!(peak_a == e && peak_a_short == e, "{peak_a}");
+    // The coarse alignment's window, not the drive, bounds its records.
+    let blocks_bound = e / 10 + e / 100 + 1;
+    assert!(
+        peak_coarse <= blocks_bound && peak_coarse_short <= blocks_bound,
+        "{peak_coarse}"
+    );
     assert_eq!(peak_rows, 0);
     assert!(r.history.is_empty());
     let err = final_errors(&d, &r);
@@ -1067,8 +1087,8 @@ fn splitting_windows_bounds_memory_at_a_measured_cost() {
             let mut pc =
                 PreCalibrator::with_max_window_s(d.dt, &windows, max_s).expect("pre-calibrator");
             let mut peak = 0;
-            for (inc, y) in d.imu.iter().zip(&d.odo_speed_mps) {
-                pc.push(inc, *y).expect("push");
+            for sample in &d.samples() {
+                pc.push(sample).expect("push");
                 peak = peak.max(pc.buffered_samples());
             }
             let bound = pc.max_buffered_samples();

@@ -21,7 +21,7 @@ use odoins::stack::strapdown as odoins_strapdown;
 /// The seed of the reference figures.
 pub const SEED: u64 = 1;
 const DEG_PER_H: f64 = 180.0 / core::f64::consts::PI * 3600.0;
-const UG: f64 = 1.0 / (pipeline::STANDARD_GRAVITY_MPS2 * 1e-6);
+const UG: f64 = 1.0 / odoins::stack::attitude::units::MPS2_PER_UG;
 
 struct Panel {
     y_label: String,

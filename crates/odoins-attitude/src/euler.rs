@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::dcm::Dcm;
 use crate::frame::{B, Frame, M, N};
+use crate::vector::skew;
 
 fn r_x(a: f64) -> Matrix3<f64> {
     let (s, c) = a.sin_cos();
@@ -147,4 +148,50 @@ impl MountingAngles {
 pub fn zxy_of<F: Frame, T: Frame>(c: &Dcm<F, T>) -> [f64; 3] {
     let (z, x, y) = zxy_angles(c.as_matrix());
     [z, x, y]
+}
+
+/// `∂(pitch, roll, heading)/∂φ` (rad/rad) at `c_b_n`, for an attitude error φ
+/// (ENU) with `C̃ = (I − [φ×]) C`, differentiated numerically: it carries a
+/// filter's φ covariance into Euler-angle σ.
+pub fn euler_jacobian(c_b_n: &Dcm<B, N>) -> Matrix3<f64> {
+    let base = NavAttitude::from_dcm(c_b_n);
+    let h = 1e-7;
+    let mut j = Matrix3::zeros();
+    for i in 0..3 {
+        let mut phi = nalgebra::Vector3::zeros();
+        phi[i] = h;
+        let m = (Matrix3::identity() - skew(&phi)) * c_b_n.as_matrix();
+        let a = NavAttitude::from_dcm(&Dcm::from_matrix_unchecked(m));
+        let mut dh = a.heading_rad - base.heading_rad;
+        dh = (dh + core::f64::consts::PI).rem_euclid(2.0 * core::f64::consts::PI)
+            - core::f64::consts::PI;
+        j[(0, i)] = (a.pitch_rad - base.pitch_rad) / h;
+        j[(1, i)] = (a.roll_rad - base.roll_rad) / h;
+        j[(2, i)] = dh / h;
+    }
+    j
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn euler_sigma_at_level_attitude_is_the_phi_sigma() {
+        // Level, any heading: tilt errors rotate between pitch and roll, and
+        // (I − [φ×]) R_z(−H) ≈ R_z(−(H + φ_U)) makes the heading error +φ_U, so J Jᵀ = I.
+        for h in [0.0f64, 0.7, 2.5] {
+            let j = euler_jacobian(
+                &NavAttitude {
+                    pitch_rad: 0.0,
+                    roll_rad: 0.0,
+                    heading_rad: h,
+                }
+                .to_dcm(),
+            );
+            let jjt = j * j.transpose();
+            assert!((jjt - Matrix3::identity()).abs().max() < 1e-6, "{jjt}");
+            assert!((j[(2, 2)] - 1.0).abs() < 1e-6, "heading = +φ_U: {j}");
+        }
+    }
 }

@@ -53,7 +53,7 @@ pub use dcm::{
     rotation_vector_to_matrix,
 };
 pub use error::AttitudeError;
-pub use euler::{MountingAngles, NavAttitude};
+pub use euler::{MountingAngles, NavAttitude, euler_jacobian};
 pub use pairs::{VectorPair, triad, wahba};
 pub use vector::{Vec3, skew, unskew};
 

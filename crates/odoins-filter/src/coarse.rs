@@ -42,12 +42,12 @@
 use nalgebra::{Matrix3, Vector3};
 use odoins_attitude::frame::{B, B0, N, N0};
 use odoins_attitude::{Dcm, NavAttitude, Vec3, VectorPair, rotation_vector_to_matrix, wahba};
+use odoins_odometer::Sample;
 use odoins_strapdown::earth::{earth_rate_n, gravity_n, position_rates, transport_rate_n};
 use odoins_strapdown::{Geodetic, ImuIncrement, SampleInterval};
 use serde::{Deserialize, Serialize};
 
 use crate::error::FilterError;
-use crate::precal::validate_inputs;
 
 /// Body rate (rad/s) above which an epoch is not used (lever-arm term not negligible).
 pub const MAX_EPOCH_RATE_RADPS: f64 = 2e-3;
@@ -135,7 +135,7 @@ pub struct CoarseAligner {
     /// Samples pushed (including ignored ones).
     pushed: usize,
     /// The last sample, waiting for its successor (the epoch test looks ahead).
-    pending: Option<(ImuIncrement, f64)>,
+    pending: Option<Sample>,
     blocks: Vec<Block>,
     epochs: Vec<Epoch>,
     a_acc: Matrix3<f64>,
@@ -206,38 +206,28 @@ impl CoarseAligner {
 
     /// The next sample (increment `i` covers `(t_{i−1}, t_i]`; the speed is
     /// its interval mean).
-    pub fn push(&mut self, inc: &ImuIncrement, odo_speed_mps: f64) -> Result<(), FilterError> {
+    pub fn push(&mut self, sample: &Sample) -> Result<(), FilterError> {
         let index = self.pushed;
-        if self.is_complete() {
-            self.pushed += 1;
+        self.pushed += 1;
+        if self.cfg.end_index.is_some_and(|e| index > e) {
             return Ok(());
         }
-        if !(inc.dtheta_b.is_finite() && inc.dv_b.is_finite() && odo_speed_mps.is_finite()) {
-            return Err(FilterError::NonFiniteInput { index });
-        }
-        self.pushed += 1;
         if index == 0 {
-            self.v_b_0 = self.u * (self.k * odo_speed_mps);
+            self.v_b_0 = self.u * (self.k * sample.odo_speed_mps());
         }
-        if let Some((prev, y_prev)) = self.pending.take() {
+        if let Some(prev) = self.pending.take() {
             let is_last = self.cfg.end_index == Some(index);
-            self.process(&prev, y_prev, Some((inc, odo_speed_mps)), is_last);
+            self.process(prev.imu(), prev.odo_speed_mps(), Some(sample), is_last);
         }
         if !self.is_complete() {
-            self.pending = Some((*inc, odo_speed_mps));
+            self.pending = Some(*sample);
         }
         Ok(())
     }
 
     /// One sample of the body-frame integration; `next` is the following
     /// sample if there is one, `is_last` whether this sample ends the data used.
-    fn process(
-        &mut self,
-        inc: &ImuIncrement,
-        y: f64,
-        next: Option<(&ImuIncrement, f64)>,
-        is_last: bool,
-    ) {
+    fn process(&mut self, inc: &ImuIncrement, y: f64, next: Option<&Sample>, is_last: bool) {
         let (h, k, u) = (self.h, self.k, self.u);
         let i = self.processed;
         self.processed += 1;
@@ -255,7 +245,7 @@ impl CoarseAligner {
         self.block_v_b0 += 0.5 * ((c_start + self.c_b_b0) * v_b);
         self.block_n += 1;
         let rate = inc.dtheta_b.norm() / h;
-        let next_rate = next.map(|(m, _)| m.dtheta_b.norm() / h);
+        let next_rate = next.map(|m| m.imu().dtheta_b.norm() / h);
         let epoch = epoch_ok(i, rate, next_rate, h, &self.cfg);
         if self.block_n == COARSE_BLOCK_SAMPLES || epoch || is_last {
             self.blocks.push(Block {
@@ -269,7 +259,7 @@ impl CoarseAligner {
         if epoch {
             let t = (i + 1) as f64 * h;
             // Odometer speed at the epoch: mean of the two adjacent intervals.
-            let y_next = next.map_or(y, |(_, y)| y);
+            let y_next = next.map_or(y, Sample::odo_speed_mps);
             let y_now = 0.5 * (y + y_next);
             let v_t_b0 = self.c_b_b0 * (u * (k * y_now));
             self.epochs.push(Epoch {
@@ -282,8 +272,8 @@ impl CoarseAligner {
 
     /// Solves the three passes (see [`coarse_align`]).
     pub fn finish(mut self) -> Result<CoarseAlignment, FilterError> {
-        if let Some((last, y)) = self.pending.take() {
-            self.process(&last, y, None, true);
+        if let Some(last) = self.pending.take() {
+            self.process(last.imu(), last.odo_speed_mps(), None, true);
         }
         let end = self.processed;
         if end < 2 {
@@ -420,20 +410,90 @@ const COARSE_BIAS_ITERATIONS: usize = 20;
 /// they turn the odometer speed into the body velocity that cancels the
 /// vehicle's acceleration.
 pub fn coarse_align(
-    imu: &[ImuIncrement],
-    odo_speed_mps: &[f64],
+    samples: &[Sample],
     dt: SampleInterval,
     k: f64,
     u_b: &Vec3<B>,
     cfg: &CoarseConfig,
 ) -> Result<CoarseAlignment, FilterError> {
-    validate_inputs(imu, odo_speed_mps)?;
     let mut c = CoarseAligner::new(dt, k, u_b, cfg)?;
-    for (inc, &y) in imu.iter().zip(odo_speed_mps) {
-        if c.is_complete() {
-            break;
-        }
-        c.push(inc, y)?;
+    for s in samples.iter().take(c.samples_needed()) {
+        c.push(s)?;
     }
     c.finish()
+}
+
+/// Length of the levelling window a known-heading start uses (s): the
+/// samples given to [`levelled_attitude`].
+pub const LEVELLING_WINDOW_S: f64 = 2.0;
+
+/// The attitude of a start from a known heading (rad, clockwise from north;
+/// e.g. a GNSS course), with pitch and roll from the mean specific force over
+/// `samples` (the first [`LEVELLING_WINDOW_S`] of the drive):
+/// `f^b = a^b + g C_n^b u`, with the vehicle's acceleration `a^b` taken along
+/// the body forward axis from the odometer's speed change (mounting angles and
+/// `k ≈ 1` neglected, a 1e-4 rad effect for 30′ at 0.2 m/s²). Then
+/// `u^b = C_n^b e_up ∝ f̄^b − ā^b`, pitch = asin u_y, roll = atan2(−u_x, u_z)
+/// (rows of `C_b^n = R_z(−H) R_x(θ) R_y(γ)`).
+pub fn levelled_attitude(
+    samples: &[Sample],
+    dt: SampleInterval,
+    heading_rad: f64,
+) -> Result<NavAttitude, FilterError> {
+    let n = samples.len();
+    if n < 2 || !heading_rad.is_finite() {
+        return Err(FilterError::Levelling {
+            reason: "too few samples or a non-finite heading",
+        });
+    }
+    let h = dt.seconds();
+    let dv: Vector3<f64> = samples.iter().map(|s| s.imu().dv_b.as_vector()).sum();
+    let (y_first, y_last) = (samples[0].odo_speed_mps(), samples[n - 1].odo_speed_mps());
+    let f_mean = dv / (n as f64 * h);
+    let accel_fwd = (y_last - y_first) / ((n - 1) as f64 * h);
+    let up = f_mean - Vector3::new(0.0, accel_fwd, 0.0);
+    let norm = up.norm();
+    if !(norm > 5.0 && norm < 15.0) {
+        return Err(FilterError::Levelling {
+            reason: "mean specific force is not near 1 g",
+        });
+    }
+    let u = up / norm;
+    Ok(NavAttitude {
+        pitch_rad: u.y.clamp(-1.0, 1.0).asin(),
+        roll_rad: (-u.x).atan2(u.z),
+        heading_rad,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use odoins_attitude::frame::N;
+
+    use super::*;
+
+    #[test]
+    fn levelling_recovers_pitch_and_roll_of_a_still_imu() {
+        let att = NavAttitude {
+            pitch_rad: 0.03,
+            roll_rad: -0.02,
+            heading_rad: 1.0,
+        };
+        let c_n_b = att.to_dcm().transpose();
+        // At rest f^b = C_n^b (0, 0, g): the accelerometer reads "up".
+        let f_b = c_n_b * Vec3::<N>::new(0.0, 0.0, 9.8);
+        let dt = SampleInterval::from_hz(100.0).expect("rate");
+        let inc = ImuIncrement {
+            dtheta_b: Vec3::zeros(),
+            dv_b: f_b * dt.seconds(),
+        };
+        let still = vec![Sample::new(inc, 0.0).expect("finite"); 200];
+        let heading = 57f64.to_radians();
+        let got = levelled_attitude(&still, dt, heading).expect("levels");
+        assert!((got.pitch_rad - att.pitch_rad).abs() < 1e-12, "{got:?}");
+        assert!((got.roll_rad - att.roll_rad).abs() < 1e-12, "{got:?}");
+        assert_eq!(got.heading_rad, heading);
+        assert!(levelled_attitude(&still, dt, f64::NAN).is_err());
+        assert!(levelled_attitude(&still[..1], dt, heading).is_err());
+    }
 }

@@ -42,36 +42,86 @@
 use core::ops::Range;
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
-use odoins_attitude::Vec3;
-use odoins_attitude::frame::B;
-use odoins_strapdown::{DynamicsModel, NavState};
+use odoins_attitude::frame::{B, N};
+use odoins_attitude::{MountingAngles, Vec3};
+use odoins_odometer::{MeasurementJacobians, OdometerModel, SensorNoise};
+use odoins_strapdown::{DynamicsModel, NavState, Strapdown};
 
-/// Named index ranges of the error state.
+use crate::config::AlignConfig;
+
+/// The error-state layout, derived from [`State`](odoins_odometer::State):
+/// every state of `State::ALL` except `αy` (see the module doc), in that order.
 pub mod idx {
     use core::ops::Range;
-    /// Attitude error φ (n-frame, rad).
-    pub const ATT: Range<usize> = 0..3;
-    /// Velocity error δv^n (m/s).
-    pub const VEL: Range<usize> = 3..6;
-    /// Gyro bias error δb_g (rad/s, body).
-    pub const BG: Range<usize> = 6..9;
-    /// Accelerometer bias error δb_a (m/s², body).
-    pub const BA: Range<usize> = 9..12;
-    /// Lever-arm error δl^b (m).
-    pub const LEVER: Range<usize> = 12..15;
-    /// Scale-factor error δk.
-    pub const K: usize = 15;
-    /// Mounting angle error δαx (rad).
-    pub const AX: usize = 16;
-    /// Mounting angle error δαz (rad).
-    pub const AZ: usize = 17;
+
+    use odoins_odometer::State;
+
     /// State dimension.
     pub const N: usize = 18;
-    /// Short names of the states, for histories and plots.
-    pub const NAMES: [&str; N] = [
-        "phi_e", "phi_n", "phi_u", "dv_e", "dv_n", "dv_u", "bg_x", "bg_y", "bg_z", "ba_x", "ba_y",
-        "ba_z", "l_x", "l_y", "l_z", "k", "alpha_x", "alpha_z",
-    ];
+    /// The filter's states, in layout order.
+    pub const STATES: [State; N] = {
+        let mut out = [State::PhiE; N];
+        let (mut i, mut j) = (0, 0);
+        while i < State::ALL.len() {
+            if !matches!(State::ALL[i], State::AlphaY) {
+                out[j] = State::ALL[i];
+                j += 1;
+            }
+            i += 1;
+        }
+        assert!(j == N, "every state but αy");
+        out
+    };
+    /// The position of `s` in the layout; `None` for the state the filter
+    /// does not carry (`αy`).
+    pub const fn of(s: State) -> Option<usize> {
+        let mut i = 0;
+        while i < N {
+            if STATES[i] as usize == s as usize {
+                return Some(i);
+            }
+            i += 1;
+        }
+        None
+    }
+    /// [`of`] for a state the filter carries; panics for `αy` (at compile
+    /// time where used in a constant).
+    pub const fn at(s: State) -> usize {
+        match of(s) {
+            Some(i) => i,
+            None => panic!("not a filter state"),
+        }
+    }
+    /// The three consecutive positions from `first`.
+    const fn three(first: State) -> Range<usize> {
+        at(first)..at(first) + 3
+    }
+    /// Attitude error φ (n-frame, rad).
+    pub const ATT: Range<usize> = three(State::PhiE);
+    /// Velocity error δv^n (m/s).
+    pub const VEL: Range<usize> = three(State::VelE);
+    /// Gyro bias error δb_g (rad/s, body).
+    pub const BG: Range<usize> = three(State::GyroBiasX);
+    /// Accelerometer bias error δb_a (m/s², body).
+    pub const BA: Range<usize> = three(State::AccelBiasX);
+    /// Lever-arm error δl^b (m).
+    pub const LEVER: Range<usize> = three(State::LeverX);
+    /// Scale-factor error δk.
+    pub const K: usize = at(State::ScaleK);
+    /// Mounting angle error δαx (rad).
+    pub const AX: usize = at(State::AlphaX);
+    /// Mounting angle error δαz (rad).
+    pub const AZ: usize = at(State::AlphaZ);
+    /// The states' names (`State::name`), for histories and plots.
+    pub const NAMES: [&str; N] = {
+        let mut out = [""; N];
+        let mut i = 0;
+        while i < N {
+            out[i] = STATES[i].name();
+            i += 1;
+        }
+        out
+    };
 }
 
 /// Error-state dimension.
@@ -256,7 +306,7 @@ impl ErrorStateKf {
     }
 
     /// Measurement update with `z = H δx + noise` (`z` = prediction − measurement,
-    /// see [`crate::align`](mod@crate::align)), `R` diagonal with variances `r_diag`.
+    /// see [`crate::fine`]), `R` diagonal with variances `r_diag`.
     /// Rejected (no change) when the NIS exceeds `gate`. Returns the error-state
     /// estimate (zero when rejected).
     pub fn update(
@@ -352,6 +402,144 @@ impl ErrorStateKf {
         (0..NX)
             .map(|i| (i, self.p[(i, i)]))
             .find(|(_, v)| v.is_nan() || *v <= 0.0)
+    }
+}
+
+/// The initial error covariance: attitude from the start mode's σ (level on
+/// the East/North axes, heading on Up), velocity, biases and odometer
+/// parameters from the configuration's priors; uncorrelated.
+pub fn initial_covariance(
+    cfg: &AlignConfig,
+    sigma_level_rad: f64,
+    sigma_heading_rad: f64,
+) -> Covariance {
+    let nz = &cfg.noise;
+    let o = &cfg.odometer;
+    let mut p0 = Covariance::zeros();
+    let sl2 = sigma_level_rad.powi(2);
+    // Level on East and North, heading on Up.
+    let up = idx::ATT.start + 2;
+    for i in idx::ATT {
+        p0[(i, i)] = if i == up {
+            sigma_heading_rad.powi(2)
+        } else {
+            sl2
+        };
+    }
+    for i in idx::VEL {
+        p0[(i, i)] = o.velocity_sigma_mps.powi(2);
+    }
+    for i in idx::BG {
+        p0[(i, i)] = nz.gyro_bias_sigma_radps.powi(2);
+    }
+    for i in idx::BA {
+        p0[(i, i)] = nz.accel_bias_sigma_mps2.powi(2);
+    }
+    for i in idx::LEVER {
+        p0[(i, i)] = o.lever_arm_sigma_m.powi(2);
+    }
+    p0[(idx::K, idx::K)] = o.k_sigma.powi(2);
+    p0[(idx::AX, idx::AX)] = o.alpha_sigma_rad.powi(2);
+    p0[(idx::AZ, idx::AZ)] = o.alpha_sigma_rad.powi(2);
+    p0
+}
+
+/// Continuous process noise from the sensor parameters: `ARW²`, `VRW²`, bias random walks².
+pub fn process_noise(n: &SensorNoise) -> ProcessNoise {
+    ProcessNoise {
+        att: n.gyro_arw_rad_per_sqrt_s.powi(2),
+        vel: n.accel_vrw_mps_per_sqrt_s.powi(2),
+        gyro_bias: n.gyro_bias_rw_radps_per_sqrt_s.powi(2),
+        accel_bias: n.accel_bias_rw_mps2_per_sqrt_s.powi(2),
+    }
+}
+
+/// Measurement variances of one update averaging `samples` odometer samples:
+/// `[σ_nhc², σ_y²/samples, σ_nhc²]`.
+pub fn measurement_variances(n: &SensorNoise, samples: usize) -> Vector3<f64> {
+    Vector3::new(
+        n.nhc_sigma_mps.powi(2),
+        n.odo_speed_sigma_mps.powi(2) / samples.max(1) as f64,
+        n.nhc_sigma_mps.powi(2),
+    )
+}
+
+/// `H = ∂ŷ/∂δx` of the interval-mean measurement: attitude and velocity
+/// columns from the interval means of `C_n^b` and `C_n^b [v^n×]` (the
+/// interval-mean forms of `MeasurementJacobians::d_phi_n`, `d_v_n`), the
+/// others from `odoins-odometer`'s Jacobians at the interval-mean motion.
+/// With `δb_g = b̂_g − b_g` the estimated `ω_nb^b` is short by `δb_g`, hence
+/// `∂ŷ/∂δb_g = MeasurementJacobians::d_gyro_bias`.
+pub fn measurement_matrix(
+    odo: &OdometerModel,
+    jac: &MeasurementJacobians,
+    mean_c_n_b: &Matrix3<f64>,
+    mean_c_n_b_vx: &Matrix3<f64>,
+) -> MeasurementMatrix {
+    let c_b_m = *odo.mounting.c_b_m().as_matrix();
+    let inv_k = 1.0 / odo.k;
+    let mut hm = MeasurementMatrix::zeros();
+    hm.fixed_view_mut::<3, 3>(0, idx::ATT.start)
+        .copy_from(&(-inv_k * c_b_m * mean_c_n_b_vx));
+    hm.fixed_view_mut::<3, 3>(0, idx::VEL.start)
+        .copy_from(&(inv_k * c_b_m * mean_c_n_b));
+    hm.fixed_view_mut::<3, 3>(0, idx::BG.start)
+        .copy_from(&jac.d_gyro_bias());
+    hm.fixed_view_mut::<3, 3>(0, idx::LEVER.start)
+        .copy_from(&jac.d_lever_arm_b);
+    hm.fixed_view_mut::<3, 1>(0, idx::K).copy_from(&jac.d_k);
+    hm.fixed_view_mut::<3, 1>(0, idx::AX)
+        .copy_from(&jac.d_alpha_x);
+    hm.fixed_view_mut::<3, 1>(0, idx::AZ)
+        .copy_from(&jac.d_alpha_z);
+    hm
+}
+
+/// Closed-loop feedback: every estimate minus its estimated error.
+pub(crate) fn apply_feedback(nav: &mut Strapdown, p: &mut Params, dx: &StateVector) {
+    let phi = Vec3::<N>::from_vector(dx.fixed_rows::<3>(idx::ATT.start).into_owned());
+    let dv: Vector3<f64> = dx.fixed_rows::<3>(idx::VEL.start).into_owned();
+    {
+        let s = nav.state_mut();
+        s.c_b_n = s.c_b_n.corrected_by_phi(&phi);
+        s.v_n = Vec3::from_vector(s.v_n.as_vector() - dv);
+    }
+    if dv.norm() > 0.05 {
+        nav.reset_velocity_history();
+    }
+    p.b_g -= dx.fixed_rows::<3>(idx::BG.start);
+    p.b_a -= dx.fixed_rows::<3>(idx::BA.start);
+    p.l_b -= dx.fixed_rows::<3>(idx::LEVER.start);
+    p.k -= dx[idx::K];
+    p.alpha_x -= dx[idx::AX];
+    p.alpha_z -= dx[idx::AZ];
+}
+
+/// The filter's total (non-error) estimates besides the navigation state:
+/// what the feedback corrects.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Params {
+    pub(crate) b_g: Vector3<f64>,
+    pub(crate) b_a: Vector3<f64>,
+    pub(crate) l_b: Vector3<f64>,
+    pub(crate) k: f64,
+    pub(crate) alpha_x: f64,
+    pub(crate) alpha_z: f64,
+    pub(crate) alpha_y: f64,
+}
+
+impl Params {
+    /// The odometer model of the current estimates.
+    pub(crate) fn odometer(&self) -> OdometerModel {
+        OdometerModel {
+            k: self.k,
+            mounting: MountingAngles {
+                alpha_x_rad: self.alpha_x,
+                alpha_y_rad: self.alpha_y,
+                alpha_z_rad: self.alpha_z,
+            },
+            lever_arm_b: Vec3::from_vector(self.l_b),
+        }
     }
 }
 

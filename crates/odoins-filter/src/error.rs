@@ -6,14 +6,6 @@ use odoins_attitude::AttitudeError;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum FilterError {
-    /// The IMU and odometer series must have one odometer speed per IMU increment.
-    #[error("{imu} IMU increments but {odo} odometer speeds (must be equal)")]
-    LengthMismatch {
-        /// Number of IMU increments.
-        imu: usize,
-        /// Number of odometer speeds.
-        odo: usize,
-    },
     /// Too few samples for the requested operation.
     #[error("need at least {needed} samples, got {got}")]
     TooFewSamples {
@@ -21,12 +13,6 @@ pub enum FilterError {
         needed: usize,
         /// Supplied.
         got: usize,
-    },
-    /// An input sample is NaN or infinite.
-    #[error("non-finite input at sample {index}")]
-    NonFiniteInput {
-        /// Sample index.
-        index: usize,
     },
     /// A calibration window does not lie inside the data.
     #[error("calibration window {window} = [{start}, {end}) invalid for {len} samples")]
@@ -89,6 +75,16 @@ pub enum FilterError {
         state: usize,
         /// Offending diagonal value.
         value: f64,
+    },
+    /// A self-contained start was asked for without its coarse alignment
+    /// (see [`crate::Aligner::with_coarse`]).
+    #[error("a self-contained start needs its coarse alignment (Aligner::with_coarse)")]
+    NeedsCoarseAlignment,
+    /// The levelling window of a known-heading start is unusable.
+    #[error("{reason}")]
+    Levelling {
+        /// Why.
+        reason: &'static str,
     },
     /// A streaming object was used after it had returned an error.
     #[error("used after an earlier error; start a new one")]

@@ -11,16 +11,24 @@
 //! 2. [`coarse`] — inertial-frame coarse alignment in motion with no prior
 //!    attitude (eqs. 24–29), odometer velocity compensating the vehicle's
 //!    acceleration, solved with Wahba's method (Lemma 1).
-//! 3. [`ekf`] and [`align`](mod@align) — the error-state EKF fine alignment: full
+//! 3. [`ekf`] and [`fine`] — the error-state EKF fine alignment: the state
+//!    layout ([`idx`], from `odoins_odometer::State`) and the filter model
+//!    (initial covariance, process noise, measurement matrix and variances,
+//!    feedback) beside the prediction and the Joseph-form update; full
 //!    mechanization from `odoins-strapdown` (eqs. 1–2), constant biases and
 //!    odometer parameters (eqs. 8–9), the eq. (34) odometer + non-holonomic
-//!    measurement with the Jacobians of `odoins-odometer`, Joseph-form update,
-//!    NIS gating, histories for the paper's Figs. 5–10.
+//!    measurement with the Jacobians of `odoins-odometer`, NIS gating,
+//!    histories for the paper's Figs. 5–10.
+//! 4. [`align`](mod@align) — the stages in order ([`Aligner`],
+//!    [`align_in_passes`], [`align()`]); [`config`] holds what they are told
+//!    besides the data.
 //!
 //! The entry point is [`align()`]; each stage is usable on its own
 //! ([`precalibrate`], [`coarse_align`], [`fine_align`], [`ErrorStateKf`]).
-//! The TYPE1 windows are plain `[start, end)` sample ranges, so the API does not
-//! depend on `odoins-observe`'s types.
+//! Every stage reads [`Sample`]s (an IMU increment and the odometer's mean
+//! speed over its interval, finite by construction) and the one sensor
+//! specification [`SensorNoise`]. The TYPE1 windows are plain `[start, end)`
+//! sample ranges, so the API does not depend on `odoins-observe`'s types.
 //!
 //! ## Streaming
 //! The batch functions are loops over streaming objects that take one sample
@@ -31,58 +39,33 @@
 //!   between windows), at most [`PreCalibrator::max_buffered_samples`]; windows longer than
 //!   [`precal::MAX_WINDOW_S`] are fitted in pieces. Each fitted window is folded
 //!   into a fixed set of sums.
-//! - [`Aligner`] (pass 2): the EKF per sample; in self-contained mode it first
-//!   holds the coarse-alignment prefix (`coarse_end_index + 1` samples; the
-//!   whole drive if `None`) and replays it. History rows are taken with
-//!   [`Aligner::drain_history`] as they fall due, or left for the result;
-//!   `history_every_samples = 0` turns them off. [`Aligner::with_coarse`]
-//!   starts from a coarse alignment solved in an earlier pass
-//!   ([`CoarseAligner`], which keeps 10 Hz block summaries instead of samples).
+//! - [`CoarseAligner`] (pass 2, self-contained start only): keeps 10 Hz block
+//!   summaries of the first [`COARSE_WINDOW_S`] at most, not samples.
+//! - [`Aligner`] (pass 3): the EKF per sample, from the given attitude
+//!   ([`Aligner::new`]) or the coarse alignment ([`Aligner::with_coarse`]).
+//!   History rows are taken with [`Aligner::drain_history`] as they fall due,
+//!   or left for the result; `history_every_samples = 0` turns them off.
 //! - [`FineAligner`]: the EKF alone, from a [`FineStart`].
 //!
 //! Streaming and batch give the same numbers bit for bit (one code path).
 //!
-//! ## Measured on the default drive (`Scenario::paper_table1()`, `tests/it/filter.rs`)
-//! | | paper | here (seed 1) | 20-run RMS | filter 1σ |
-//! | --- | --- | --- | --- | --- |
-//! | pre-calibration k / αx / αz | — | 0.015 % / 0.06′ / 0.04′ | (6 seeds) 0.019 % / 0.15′ / 0.09′ | formal 0.013 % |
-//! | k | 0.01 % | 0.0024 % | 0.0020 % | 0.0018 % |
-//! | αx, αz | 1′ | 0.02′, 0.03′ | 0.076′, 0.055′ | 0.10′, 0.05′ |
-//! | lever arm x, y, z | 0.1 m | 1.3, 0.04, 7 mm | 1.4, 0.5, 6 mm | 1.2, 0.6, 7 mm |
-//! | level | 0.1′ | 0.015′, 0.004′ | 0.008′, 0.006′ | 0.008′ |
-//! | heading | 0.5′ | 1.04′ | 0.77′ | 0.87′ |
-//!
-//! Mean NEES over the 20 runs (true biases drawn from the priors) 15.9, inside
-//! the 95 % interval [15.5, 20.7] for 18 states. The heading figure of the
-//! paper is **out of reach** with the assumed sensor: heading is only
-//! observable through gyrocompassing, `δψ ≈ ε_E/(ω_ie cos L)`, and a filter
-//! linearised about the truth (test-side, same priors and noise) reaches
-//! σ = 0.86′ — the bound; the EKF's own σ is 0.875′. Coarse alignment alone:
-//! level 0.08′, heading 5.8′ (≈ the 6.5′ gyrocompassing floor of 0.02 °/h).
-//! From the paper's `[1 1 10]°` start ([`StartMode::GivenAttitude`]) the same
-//! accuracies are reached. A 1 s wheel slip (odometer +30 %) is rejected by
-//! the NIS gate (ungated it costs 0.12 % of `k`). Time in release (criterion,
-//! group `filter`, median): the whole 600 s alignment 24.7 ms (37 ms before
-//! the in-place prediction, the regrouped update and the single body-frame
-//! pass of the coarse alignment), streamed sample by sample 25.8 ms, the
-//! pre-calibration alone 0.84 ms; one covariance prediction 0.56 µs (dense
-//! form 3.0 µs), one update 0.85 µs. The rest is mostly the 100 Hz
-//! mechanization (`odoins-strapdown`, ~18 %). Up to ~2× that while the shared
-//! 2-core machine is busy.
+//! The heading accuracy is bounded by gyrocompassing: heading is only
+//! observable through `δψ ≈ ε_E/(ω_ie cos L)`, so the paper's 0.5′ is out of
+//! reach with a 0.02 °/h gyro at 45.75° N (`tests/it/filter.rs` measures the
+//! accuracies on the default drive; `benches/README.md` the run times).
 //!
 //! ## Example
 //! A stationary IMU, levelled and facing north, with a vehicle that then
 //! does nothing: too little excitation to calibrate, which is reported as an error.
 //! ```
 //! use odoins_attitude::Vec3;
-//! use odoins_filter::{FilterError, precalibrate};
+//! use odoins_filter::{FilterError, Sample, precalibrate};
 //! use odoins_strapdown::{ImuIncrement, SampleInterval};
 //!
 //! let dt = SampleInterval::from_hz(100.0).unwrap();
 //! let still = ImuIncrement::from_rates(Vec3::zeros(), Vec3::new(0.0, 0.0, 9.8), dt);
-//! let imu = vec![still; 1000];
-//! let odo = vec![0.0; 1000];
-//! let err = precalibrate(&imu, &odo, dt, &[(0, 1000)]).unwrap_err();
+//! let samples = vec![Sample::new(still, 0.0).unwrap(); 1000];
+//! let err = precalibrate(&samples, dt, &[(0, 1000)]).unwrap_err();
 //! assert!(matches!(err, FilterError::DegenerateCalibration { .. }));
 //! ```
 
@@ -91,7 +74,7 @@
 //! ```
 //! use odoins_attitude::{MountingAngles, NavAttitude, Vec3};
 //! use odoins_filter::{
-//!     AlignConfig, Aligner, OdometerPrior, PreCalibration, SensorNoise, StartMode,
+//!     AlignConfig, Aligner, OdometerPrior, PreCalibration, Sample, SensorNoise, StartMode,
 //! };
 //! use odoins_strapdown::{Geodetic, ImuIncrement, SampleInterval};
 //!
@@ -139,13 +122,14 @@
 //! let g = odoins_strapdown::earth::gravity_n(&location).as_vector().norm();
 //! let w_b = Vec3::from_vector(*omega_ie.as_vector());
 //! let still = ImuIncrement::from_rates(w_b, Vec3::new(0.0, 0.0, g), dt);
+//! let still = Sample::new(still, 0.0).unwrap();
 //! let mut aligner = Aligner::new(dt, &cfg, &precal).unwrap();
 //! let mut rows = 0;
 //! for _ in 0..2000 {
-//!     aligner.push(&still, 0.0).unwrap();
+//!     aligner.push(&still).unwrap();
 //!     rows += aligner.drain_history().count(); // or write them out
 //! }
-//! assert_eq!(aligner.buffered_samples(), 0);
+//! assert_eq!(aligner.buffered_history_rows(), 0);
 //! let result = aligner.finish().unwrap();
 //! assert_eq!(rows, 21); // t = 0, 1, …, 20 s
 //! assert!(result.history.is_empty()); // all taken
@@ -154,17 +138,24 @@
 
 pub mod align;
 pub mod coarse;
+pub mod config;
 pub mod ekf;
 pub mod error;
+pub mod fine;
+pub mod pad;
 pub mod precal;
 
-pub use align::{
-    AlignConfig, AlignResult, Aligner, COARSE_WINDOW_S, Estimate, FineAligner, FineResult,
-    FineStart, HistoryRow, OdometerPrior, SensorNoise, Sink, StartMode, UpdateStats, align,
-    align_in_passes, fine_align, initial_covariance, measurement_matrix, measurement_variances,
-    process_noise,
+pub use align::{AlignResult, Aligner, Sink, align, align_in_passes};
+pub use coarse::{
+    CoarseAligner, CoarseAlignment, CoarseConfig, LEVELLING_WINDOW_S, coarse_align,
+    levelled_attitude,
 };
-pub use coarse::{CoarseAligner, CoarseAlignment, CoarseConfig, coarse_align};
-pub use ekf::{Covariance, ErrorStateKf, LinearisationPoint, MeasurementMatrix, ProcessNoise, idx};
+pub use config::{AlignConfig, CHI2_3_999, COARSE_WINDOW_S, OdometerPrior, StartMode};
+pub use ekf::{
+    Covariance, ErrorStateKf, LinearisationPoint, MeasurementMatrix, ProcessNoise, idx,
+    initial_covariance, measurement_matrix, measurement_variances, process_noise,
+};
 pub use error::FilterError;
+pub use fine::{Estimate, FineAligner, FineResult, FineStart, HistoryRow, UpdateStats, fine_align};
+pub use odoins_odometer::{Sample, SensorNoise};
 pub use precal::{PreCalibration, PreCalibrator, precalibrate};

@@ -38,12 +38,10 @@
 //! which shrinks the slope by `(n − 2) σ_y² / Σ ỹ²` (~1e-4 here). σ_y is
 //! estimated from the data (second differences of `y`: `6 σ_y²` for white
 //! noise) and its energy removed from `Σ ỹ²`. What remains is the odometer noise
-//! along the excitation, `σ_w ≈ σ_y / √(Σ ỹ²)`: 1.3e-4 (0.013 % of `k`) for the
-//! default drive's two 20 s windows, so the 0.02 % target is a ~1.5σ figure.
-//! This velocity form replaced the paper's double integral (eq. 31) after both
-//! were measured on the default drive: the double integral turns both noises
-//! into random walks that correlate with the smooth excitation, and its `k`
-//! error reached 0.06 % on one of three seeds (velocity form: ≤ 0.033 % on six).
+//! along the excitation, `σ_w ≈ σ_y / √(Σ ỹ²)`. The velocity form is used
+//! instead of the paper's double integral (eq. 31) because the double integral
+//! turns both noises into random walks that correlate with the smooth
+//! excitation.
 //!
 //! ## Indistinguishable set (Theorem 1, remark 2)
 //! Only `w = k u` is identified. `(−k, −u)` gives the same `w`, and `u` itself
@@ -61,56 +59,19 @@
 //!   gravity/bias constant by subtracting `f^b(t₀)(t − t₀)`, which holds only if
 //!   `f^b(t₀)` is noise-free); here all such constants are fitted, not assumed.
 
-use std::collections::VecDeque;
-
 use nalgebra::{Matrix3, Vector3};
 use odoins_attitude::frame::B;
 use odoins_attitude::{MountingAngles, Vec3, skew};
-use odoins_strapdown::{ImuIncrement, SampleInterval};
+use odoins_odometer::Sample;
+use odoins_strapdown::SampleInterval;
 use serde::{Deserialize, Serialize};
 
 use crate::error::FilterError;
+use crate::pad::Padder;
+pub use crate::pad::{MAX_PAD_S, PAD_ATTITUDE_TOL_RAD, pad_windows};
 
 /// Shortest window (samples) that is used; shorter ones are skipped.
 pub const MIN_WINDOW_SAMPLES: usize = 20;
-
-/// Longest extension (s) of a TYPE1 window, on each side, into the
-/// constant-attitude data around it (see [`pad_windows`]).
-pub const MAX_PAD_S: f64 = 30.0;
-
-/// Attitude change (rad, ≈ 4″) relative to the window's own mean rotation
-/// rate at which the padding stops: below it, gravity in the body frame moves
-/// by < 2e-4 m/s², far below what the fit resolves.
-pub const PAD_ATTITUDE_TOL_RAD: f64 = 2e-5;
-
-/// Extends each TYPE1 window into the constant-attitude stretches on either
-/// side (up to [`MAX_PAD_S`], never into a neighbouring window).
-///
-/// Why: the fit eliminates one straight line in time per window, and inside a
-/// bare 20 s speed ramp the speed profile is nearly such a line, so only its
-/// small curvature informs `w` (σ_k ≈ 0.013 % on the default drive). The
-/// stationary or cruising stretches around the ramp pin the line down, so the
-/// whole speed step informs `w` (measured on the default drive over three
-/// seeds: k error 0.015–0.026 % → 0.0004–0.009 % over six seeds). The
-/// attitude stays constant there, so eq. (20) still holds; the padding stops
-/// as soon as the integrated gyro output departs from the window's mean rate
-/// (Earth rate + drift, at constant attitude) by [`PAD_ATTITUDE_TOL_RAD`].
-pub fn pad_windows(
-    imu: &[ImuIncrement],
-    dt: SampleInterval,
-    windows: &[(usize, usize)],
-) -> Vec<(usize, usize)> {
-    let mut p = Padder::new(dt, windows.to_vec());
-    for inc in imu {
-        p.push(inc, 0.0);
-        if p.due() {
-            while p.resolve(None).is_some() {}
-            p.trim();
-        }
-    }
-    while p.resolve(Some(imu.len())).is_some() {}
-    p.out
-}
 
 /// Longest TYPE1 window (s) fitted as one piece: a longer one is split into
 /// consecutive pieces of equal length ≤ this, each padded (only at the
@@ -120,204 +81,6 @@ pub fn pad_windows(
 /// information the per-piece lines absorb at the cut; measured in
 /// `tests/it/filter.rs` (`long_window_split_costs_little`).
 pub const MAX_WINDOW_S: f64 = 120.0;
-
-/// The padding of [`pad_windows`] in streaming form: the windows are
-/// resolved one at a time in order of their start, each as soon as its
-/// padded end is known, from a buffer of the recent samples.
-#[derive(Debug, Clone)]
-struct Padder {
-    max_pad: usize,
-    windows: Vec<(usize, usize)>,
-    /// Window indices sorted by start (stable).
-    order: Vec<usize>,
-    /// Rank in `order` of the next window to resolve.
-    next: usize,
-    /// Padded end of the previously resolved window (padding never crosses it).
-    prev_end: usize,
-    /// The next window's drift, padded start and forward scan so far.
-    pending: Option<Pending>,
-    buf: VecDeque<(ImuIncrement, f64)>,
-    /// Sample index of `buf[0]`.
-    buf_start: usize,
-    /// Samples pushed.
-    n: usize,
-    /// Padded windows, in the order given (unresolved ones as given).
-    out: Vec<(usize, usize)>,
-    /// [`Padder::resolve`] cannot succeed before this many samples.
-    wake: usize,
-    /// The earliest sample a window not yet resolved can need (see `keep_from`).
-    keep: usize,
-}
-
-#[derive(Debug, Clone, Copy)]
-struct Pending {
-    drift_per_sample: Vector3<f64>,
-    lo: usize,
-    hi: usize,
-    acc: Vector3<f64>,
-}
-
-impl Padder {
-    fn new(dt: SampleInterval, windows: Vec<(usize, usize)>) -> Self {
-        let mut order: Vec<usize> = (0..windows.len()).collect();
-        order.sort_by_key(|&i| windows[i].0);
-        let mut p = Self {
-            max_pad: (MAX_PAD_S / dt.seconds()).round() as usize,
-            out: windows.clone(),
-            windows,
-            order,
-            next: 0,
-            prev_end: 0,
-            pending: None,
-            buf: VecDeque::new(),
-            buf_start: 0,
-            n: 0,
-            wake: 0,
-            keep: 0,
-        };
-        p.keep = p.keep_from();
-        p
-    }
-
-    /// Whether [`Padder::resolve`] may resolve a window now (it cannot
-    /// before the next window's end, or, while its forward padding is being
-    /// decided, before the next sample).
-    fn due(&self) -> bool {
-        self.n >= self.wake
-    }
-
-    fn advance(&mut self) {
-        self.next += 1;
-        self.keep = self.keep_from();
-        self.wake = 0;
-    }
-
-    /// The earliest sample a window not yet resolved can need: its
-    /// backward padding reaches at most `MAX_PAD_S` before its start (the
-    /// windows come sorted by start, so the next one bounds all later ones).
-    fn keep_from(&self) -> usize {
-        self.order.get(self.next).map_or(usize::MAX, |&j| {
-            self.windows[j].0.saturating_sub(self.max_pad)
-        })
-    }
-
-    fn push(&mut self, inc: &ImuIncrement, y: f64) {
-        if self.buf.is_empty() && self.n < self.keep {
-            // No window can need it (between windows nothing is held).
-            self.n += 1;
-            self.buf_start = self.n;
-            return;
-        }
-        self.buf.push_back((*inc, y));
-        self.n += 1;
-    }
-
-    fn dtheta(&self, i: usize) -> Vector3<f64> {
-        *self.buf[i - self.buf_start].0.dtheta_b.as_vector()
-    }
-
-    /// Samples `[lo, hi)`, which must still be buffered.
-    fn samples(&self, lo: usize, hi: usize) -> impl Iterator<Item = &(ImuIncrement, f64)> {
-        self.buf.range(lo - self.buf_start..hi - self.buf_start)
-    }
-
-    /// Drops what no window can still need (see `keep_from`).
-    fn trim(&mut self) {
-        let keep = self.keep;
-        while self.buf_start < keep && !self.buf.is_empty() {
-            self.buf.pop_front();
-            self.buf_start += 1;
-        }
-    }
-
-    /// Resolves the next window if its padding is decided by the samples so
-    /// far (`len`: the data have ended with this many samples). Returns
-    /// `(index, lo, hi)` of a resolved window with data, and skips (resolves
-    /// without returning) empty or out-of-range ones; `None` when it has to
-    /// wait for more samples or all are resolved.
-    fn resolve(&mut self, len: Option<usize>) -> Option<(usize, usize, usize)> {
-        loop {
-            let Some(&wi) = self.order.get(self.next) else {
-                self.wake = usize::MAX;
-                return None;
-            };
-            let (start, end) = self.windows[wi];
-            let known_len = len.unwrap_or(usize::MAX);
-            if start >= end || end > known_len {
-                // No data to pad (or the data end first, which the caller
-                // reports): a barrier for its neighbours' padding.
-                if len.is_none() && self.n < end {
-                    self.wake = end;
-                    return None;
-                }
-                self.prev_end = self.prev_end.max(end.min(known_len));
-                self.advance();
-                continue;
-            }
-            if self.n < end {
-                self.wake = end;
-                return None;
-            }
-            let mut pd = match self.pending {
-                Some(pd) => pd,
-                None => {
-                    let mut omega = Vector3::zeros();
-                    for i in start..end {
-                        omega += self.dtheta(i);
-                    }
-                    let drift_per_sample = omega / (end - start) as f64;
-                    let (mut lo, mut acc) = (start, Vector3::zeros());
-                    while lo > self.prev_end.max(start.saturating_sub(self.max_pad)) {
-                        acc += self.dtheta(lo - 1) - drift_per_sample;
-                        if departs(&acc) {
-                            break;
-                        }
-                        lo -= 1;
-                    }
-                    Pending {
-                        drift_per_sample,
-                        lo,
-                        hi: end,
-                        acc: Vector3::zeros(),
-                    }
-                }
-            };
-            let next_start = self
-                .order
-                .get(self.next + 1)
-                .map_or(known_len, |&j| self.windows[j].0.max(end));
-            let bound = next_start.min(end + self.max_pad).min(known_len);
-            let mut done = false;
-            while pd.hi < bound {
-                if pd.hi >= self.n {
-                    break;
-                }
-                pd.acc += self.dtheta(pd.hi) - pd.drift_per_sample;
-                if departs(&pd.acc) {
-                    done = true;
-                    break;
-                }
-                pd.hi += 1;
-            }
-            if !(done || pd.hi >= bound) {
-                self.pending = Some(pd);
-                self.wake = self.n + 1;
-                return None;
-            }
-            self.pending = None;
-            self.out[wi] = (pd.lo, pd.hi);
-            self.prev_end = pd.hi;
-            self.advance();
-            return Some((wi, pd.lo, pd.hi));
-        }
-    }
-}
-
-/// Whether the integrated gyro output, less the window's own mean rate, has
-/// left the constant attitude.
-fn departs(acc: &Vector3<f64>) -> bool {
-    acc.norm() > PAD_ATTITUDE_TOL_RAD
-}
 
 /// The pre-calibration result.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -330,7 +93,7 @@ pub struct PreCalibration {
     pub w_b: Vec3<B>,
     /// Formal 1σ of `k` from the fit residuals, treating them as white (the
     /// accelerometer part of the residual is a random walk, so this is
-    /// somewhat optimistic: ~1.5× over six seeds of the default drive).
+    /// somewhat optimistic).
     pub formal_sigma_k: f64,
     /// Formal 1σ of αx (rad), same caveat.
     pub formal_sigma_alpha_x_rad: f64,
@@ -420,7 +183,7 @@ impl Normal {
 /// window's opening epoch, projected onto the complement of `{1, t}`, and
 /// their sums. `None` for a window shorter than [`MIN_WINDOW_SAMPLES`].
 fn fit_window<'a>(
-    samples: impl Iterator<Item = &'a (ImuIncrement, f64)>,
+    samples: impl Iterator<Item = &'a Sample>,
     n: usize,
     h: f64,
 ) -> Option<WindowSums> {
@@ -432,9 +195,12 @@ fn fit_window<'a>(
     let mut p = Vec::with_capacity(n);
     let (mut v, mut dd) = ([0.0; 3], 0.0);
     let mut theta = [0.0; 3];
-    for (inc, y) in samples {
-        let dv = inc.dv_b.to_array();
-        let dth = inc.dtheta_b.to_array();
+    for s in samples {
+        let (dv, dth, y) = (
+            s.imu().dv_b.to_array(),
+            s.imu().dtheta_b.to_array(),
+            s.odo_speed_mps(),
+        );
         let mut v_mean = [0.0; 3];
         for a in 0..3 {
             let v_new = v[a] + dv[a];
@@ -447,7 +213,7 @@ fn fit_window<'a>(
         let d_new = dd + y * h;
         e.push(0.5 * (dd + d_new));
         dd = d_new;
-        d.push(*y);
+        d.push(y);
         p.push(v_mean);
     }
     debug_assert_eq!(d.len(), n);
@@ -531,24 +297,6 @@ fn project_out(basis: &[Vec<f64>], x: &mut [f64]) {
             *xi -= dot * qi;
         }
     }
-}
-
-pub(crate) fn validate_inputs(
-    imu: &[ImuIncrement],
-    odo_speed_mps: &[f64],
-) -> Result<(), FilterError> {
-    if imu.len() != odo_speed_mps.len() {
-        return Err(FilterError::LengthMismatch {
-            imu: imu.len(),
-            odo: odo_speed_mps.len(),
-        });
-    }
-    for (index, (m, y)) in imu.iter().zip(odo_speed_mps).enumerate() {
-        if !(m.dtheta_b.is_finite() && m.dv_b.is_finite() && y.is_finite()) {
-            return Err(FilterError::NonFiniteInput { index });
-        }
-    }
-    Ok(())
 }
 
 /// The streaming pre-calibration: push every sample of the drive in order
@@ -647,17 +395,11 @@ impl PreCalibrator {
     }
 
     /// The next sample.
-    pub fn push(&mut self, inc: &ImuIncrement, odo_speed_mps: f64) -> Result<(), FilterError> {
+    pub fn push(&mut self, sample: &Sample) -> Result<(), FilterError> {
         if self.spent {
             return Err(FilterError::Spent);
         }
-        if !(inc.dtheta_b.is_finite() && inc.dv_b.is_finite() && odo_speed_mps.is_finite()) {
-            self.spent = true;
-            return Err(FilterError::NonFiniteInput {
-                index: self.padder.n,
-            });
-        }
-        self.padder.push(inc, odo_speed_mps);
+        self.padder.push(sample);
         if self.padder.due() {
             self.fold_resolved(None);
             self.padder.trim();
@@ -679,16 +421,7 @@ impl PreCalibrator {
             return Err(FilterError::Spent);
         }
         let len = self.padder.n;
-        for (window, &(start, end)) in self.given.iter().enumerate() {
-            if start > end || end > len {
-                return Err(FilterError::WindowOutOfRange {
-                    window,
-                    start,
-                    end,
-                    len,
-                });
-            }
-        }
+        check_windows(&self.given, len)?;
         self.fold_resolved(Some(len));
         solve(&self.normal)
     }
@@ -768,115 +501,27 @@ pub(crate) fn check_windows(windows: &[(usize, usize)], len: usize) -> Result<()
 /// Each window is first widened by [`pad_windows`]. Windows shorter than
 /// [`MIN_WINDOW_SAMPLES`] are skipped; longer than [`MAX_WINDOW_S`], split.
 pub fn precalibrate(
-    imu: &[ImuIncrement],
-    odo_speed_mps: &[f64],
+    samples: &[Sample],
     dt: SampleInterval,
     windows: &[(usize, usize)],
 ) -> Result<PreCalibration, FilterError> {
-    validate_inputs(imu, odo_speed_mps)?;
-    check_windows(windows, imu.len())?;
+    check_windows(windows, samples.len())?;
     let mut pc = PreCalibrator::new(dt, windows)?;
-    for (inc, &y) in imu.iter().zip(odo_speed_mps) {
-        pc.push(inc, y)?;
+    for s in samples {
+        pc.push(s)?;
     }
     pc.finish()
 }
 
 #[cfg(test)]
 mod tests {
-    use super::*;
     use proptest::prelude::*;
 
-    /// The padding as one loop over the whole series (the form the streaming
-    /// [`Padder`] replaced), kept as the oracle.
-    fn pad_windows_reference(
-        imu: &[ImuIncrement],
-        dt: SampleInterval,
-        windows: &[(usize, usize)],
-    ) -> Vec<(usize, usize)> {
-        let max_pad = (MAX_PAD_S / dt.seconds()).round() as usize;
-        let mut order: Vec<usize> = (0..windows.len()).collect();
-        order.sort_by_key(|&i| windows[i].0);
-        let mut out = windows.to_vec();
-        let mut prev_end = 0usize;
-        for (rank, &wi) in order.iter().enumerate() {
-            let (start, end) = windows[wi];
-            if start >= end || end > imu.len() {
-                prev_end = prev_end.max(end.min(imu.len()));
-                continue;
-            }
-            let next_start = order
-                .get(rank + 1)
-                .map_or(imu.len(), |&j| windows[j].0.max(end));
-            let mut omega = Vector3::zeros();
-            for m in &imu[start..end] {
-                omega += m.dtheta_b.as_vector();
-            }
-            let drift = omega / (end - start) as f64;
-            let (mut lo, mut acc) = (start, Vector3::zeros());
-            while lo > prev_end.max(start.saturating_sub(max_pad)) {
-                acc += imu[lo - 1].dtheta_b.as_vector() - drift;
-                if departs(&acc) {
-                    break;
-                }
-                lo -= 1;
-            }
-            let (mut hi, mut acc) = (end, Vector3::zeros());
-            while hi < next_start.min(end + max_pad) {
-                acc += imu[hi].dtheta_b.as_vector() - drift;
-                if departs(&acc) {
-                    break;
-                }
-                hi += 1;
-            }
-            out[wi] = (lo, hi);
-            prev_end = hi;
-        }
-        out
-    }
-
-    /// A still IMU (20 Hz, so the 30 s padding is 600 samples) with turns
-    /// (bursts of rotation) at the given samples.
-    fn imu_with_turns(len: usize, turns: &[usize]) -> (Vec<ImuIncrement>, SampleInterval) {
-        let dt = SampleInterval::from_hz(20.0).expect("rate");
-        let mut imu =
-            vec![
-                ImuIncrement::from_rates(Vec3::new(1e-6, 2e-6, 3e-6), Vec3::new(0.0, 0.0, 9.8), dt);
-                len
-            ];
-        for &t in turns {
-            for m in imu.iter_mut().skip(t).take(5) {
-                *m = ImuIncrement::from_rates(
-                    Vec3::new(0.0, 0.0, 0.05),
-                    Vec3::new(0.0, 0.0, 9.8),
-                    dt,
-                );
-            }
-        }
-        (imu, dt)
-    }
+    use super::*;
+    use crate::pad::tests::imu_with_turns;
 
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(200))]
-        /// Any windows — unsorted, overlapping, nested, empty, reversed —
-        /// are padded exactly as the whole-series loop does.
-        #[test]
-        fn streaming_padding_equals_the_whole_series_loop(
-            raw in proptest::collection::vec((0usize..3000, 0usize..1500), 0..6),
-            turns in proptest::collection::vec(0usize..3000, 0..6),
-        ) {
-            let len = 3000;
-            let (imu, dt) = imu_with_turns(len, &turns);
-            let windows: Vec<(usize, usize)> = raw
-                .iter()
-                .map(|&(s, l)| if l % 7 == 0 { (s, s.saturating_sub(l)) } else { (s, (s + l).min(len)) })
-                .collect();
-            prop_assert_eq!(
-                pad_windows(&imu, dt, &windows),
-                pad_windows_reference(&imu, dt, &windows)
-            );
-        }
-
         /// What the pre-calibrator holds stays within its bound for any windows.
         #[test]
         fn buffer_stays_within_its_bound(
@@ -891,7 +536,7 @@ mod tests {
             let bound = pc.max_buffered_samples();
             prop_assert!(bound <= 1200 + 2 * 600 + 1);
             for m in &imu {
-                pc.push(m, 1.0).expect("finite");
+                pc.push(m).expect("finite");
                 prop_assert!(pc.buffered_samples() <= bound, "{} > {}", pc.buffered_samples(), bound);
             }
         }

@@ -10,6 +10,8 @@
 //! - [`pipeline`]: simulate or read → segments and verdicts (Theorem 1) → analytic
 //!   pre-calibration of `k, αx, αz` (eqs. 31–33) → coarse alignment (eqs. 24–29) → EKF with
 //!   the eq. (34) measurement; the same path for simulated and recorded data.
+//! - [`settings`]: the location and the one sensor specification, resolved once from a
+//!   sensors file, and the filter configuration built from them.
 //! - [`report`] and [`table`]: the JSON report (schema `odoins-report/1`) and the human
 //!   table beside the paper's accuracies; `αy` is reported as null with the reason of
 //!   eq. (7). `k` follows eq. (4): the odometer reads `v/k`.
@@ -35,6 +37,7 @@ pub mod montecarlo;
 mod observe_map;
 pub mod pipeline;
 pub mod report;
+pub mod settings;
 pub mod table;
 
 /// The workspace crates, re-exported for tools built on this one (the xtask's figures).

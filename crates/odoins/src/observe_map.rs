@@ -13,14 +13,13 @@ use crate::report::{Segment, Triple, Verdict};
 /// of `k = 1` with zero mounting angles and lever arm (nothing is known from a drawing),
 /// and the paper's Table 1 priors for the local cross-check's scaling.
 pub fn observe_config(settings: &Settings) -> ObserveConfig {
-    let n = &settings.noise;
-    let get = |v: Option<f64>| v.expect("Settings::from_sensors fills every field");
+    let n = settings.datasheet();
     let noise = SensorNoise::from_datasheet(
-        get(n.gyro_arw_deg_per_sqrt_h),
-        get(n.accel_vrw_ug_per_sqrt_hz),
-        get(n.gyro_bias_sigma_deg_per_h),
-        get(n.odo_speed_sigma_mps),
-        crate::pipeline::NHC_SIGMA_MPS,
+        n.gyro_arw_deg_per_sqrt_h,
+        n.accel_vrw_ug_per_sqrt_hz,
+        n.gyro_bias_sigma_deg_per_h,
+        n.odo_speed_sigma_mps,
+        n.nhc_sigma_mps,
     );
     let nominal = OdometerModel {
         k: 1.0,

@@ -21,26 +21,15 @@
 use std::collections::BTreeMap;
 use std::time::Instant;
 
-use nalgebra::{Matrix3, SMatrix};
-use odoins_attitude::frame::{B, N};
-use odoins_attitude::{Dcm, NavAttitude, RAD_PER_ARCMIN, skew};
-use odoins_filter::{
-    AlignConfig, AlignResult, FilterError, OdometerPrior, SensorNoise, StartMode, idx,
-};
+use odoins_attitude::NavAttitude;
+use odoins_filter::{AlignConfig, AlignResult, FilterError, LEVELLING_WINDOW_S, Sample};
 use odoins_observe::{ObservabilityReport, StreamingAnalyser};
 use odoins_sim::{AlignmentMode, Scenario, SimError, SimOutput};
-use odoins_strapdown::{Geodetic, ImuIncrement, SampleInterval};
+use odoins_strapdown::{ImuIncrement, SampleInterval};
 
-use crate::io::{Drive, DriveFiles, DriveLayout, IoError, LocationToml, NoiseToml, SensorsFile};
-use crate::report::{
-    ALPHA_Y_REASON, Attitude, Axes3, Estimates, FilterStats, InputInfo, Mounting, PreCal, Report,
-    SCHEMA, Segment, Timings, Triple, Verdict,
-};
-
-/// Standard gravity (m/s²) for µg conversions (CGPM 1901).
-pub const STANDARD_GRAVITY_MPS2: f64 = 9.806_65;
-const RADPS_PER_DEG_PER_H: f64 = core::f64::consts::PI / 180.0 / 3600.0;
-const MPS2_PER_UG: f64 = STANDARD_GRAVITY_MPS2 * 1e-6;
+use crate::io::{Drive, DriveFiles, DriveLayout, IoError};
+use crate::report::{InputInfo, Report, Segment, Timings, Triple, Verdict, truth_of};
+pub use crate::settings::{DEFAULT_NOISE, NHC_SIGMA_MPS, Settings, Start, sensors_for_scenario};
 
 /// A failure of the pipeline (not of the input files).
 #[derive(Debug, thiserror::Error)]
@@ -69,6 +58,9 @@ pub enum PipelineError {
     /// A file-backed drive could not be read again in a later pass.
     #[error(transparent)]
     Input(#[from] IoError),
+    /// A sample of the drive is not finite.
+    #[error("input sample: {0}")]
+    Sample(#[from] odoins_odometer::OdometerError),
 }
 
 /// What the pipeline needs to know of a drive besides its samples.
@@ -97,7 +89,7 @@ pub trait DriveSource {
     fn pass(
         &self,
         take: usize,
-        f: &mut dyn FnMut(&ImuIncrement, f64) -> Result<(), PipelineError>,
+        f: &mut dyn FnMut(&Sample) -> Result<(), PipelineError>,
     ) -> Result<(), PipelineError>;
 }
 
@@ -115,10 +107,10 @@ impl DriveSource for Drive {
     fn pass(
         &self,
         take: usize,
-        f: &mut dyn FnMut(&ImuIncrement, f64) -> Result<(), PipelineError>,
+        f: &mut dyn FnMut(&Sample) -> Result<(), PipelineError>,
     ) -> Result<(), PipelineError> {
         for (inc, &y) in self.imu.iter().zip(&self.odo_speed_mps).take(take) {
-            f(inc, y)?;
+            f(&Sample::new(*inc, y)?)?;
         }
         Ok(())
     }
@@ -155,149 +147,13 @@ impl DriveSource for StreamedDrive {
     fn pass(
         &self,
         take: usize,
-        f: &mut dyn FnMut(&ImuIncrement, f64) -> Result<(), PipelineError>,
+        f: &mut dyn FnMut(&Sample) -> Result<(), PipelineError>,
     ) -> Result<(), PipelineError> {
         for s in self.files.samples(&self.layout)?.take(take) {
             let (inc, y) = s?;
-            f(&inc, y)?;
+            f(&Sample::new(inc, y)?)?;
         }
         Ok(())
-    }
-}
-
-/// Priors of the paper-class laser-gyro SINS where a sensors file does not give them.
-/// PROJECT ASSUMPTIONS (the paper gives no filter tuning): bias priors 2.5× the
-/// Table 1 magnitudes (0.02 °/h, 100 µg), lever arm unknown within 5 m, `k` and the
-/// mounting angles as the pre-calibration's result within 1e-3 and 5′.
-pub const DEFAULT_NOISE: NoiseToml = NoiseToml {
-    gyro_arw_deg_per_sqrt_h: Some(0.001),
-    accel_vrw_ug_per_sqrt_hz: Some(10.0),
-    gyro_bias_sigma_deg_per_h: Some(0.05),
-    accel_bias_sigma_ug: Some(250.0),
-    odo_speed_sigma_mps: Some(0.01),
-};
-
-/// 1σ of the non-holonomic constraint (eq. 5): the vehicle neither slides nor jumps,
-/// up to road roughness (project assumption).
-pub const NHC_SIGMA_MPS: f64 = 0.02;
-
-/// How the fine alignment starts.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Start {
-    /// From the data alone (inertial-frame coarse alignment).
-    SelfContained,
-    /// From a given attitude at t = 0 with 1σ (level, heading) in rad.
-    Given {
-        /// `C_b^n` at t = 0.
-        c_b_n: Dcm<B, N>,
-        /// 1σ level (rad).
-        sigma_level_rad: f64,
-        /// 1σ heading (rad).
-        sigma_heading_rad: f64,
-    },
-}
-
-/// What the estimators are told besides the data.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Settings {
-    /// Where the drive starts.
-    pub location: Geodetic,
-    /// Noise and priors, all present.
-    pub noise: NoiseToml,
-}
-
-impl Settings {
-    /// From a sensors file; absent noise fields take [`DEFAULT_NOISE`], an absent
-    /// location is the paper's (Harbin, 45.75° N, 126.63° E, 150 m).
-    pub fn from_sensors(s: &SensorsFile) -> Self {
-        let loc = s.location.unwrap_or(LocationToml {
-            lat_deg: 45.75,
-            lon_deg: 126.63,
-            height_m: 150.0,
-        });
-        let d = DEFAULT_NOISE;
-        let n = s.noise;
-        Self {
-            location: Geodetic::from_degrees(loc.lat_deg, loc.lon_deg, loc.height_m),
-            noise: NoiseToml {
-                gyro_arw_deg_per_sqrt_h: n.gyro_arw_deg_per_sqrt_h.or(d.gyro_arw_deg_per_sqrt_h),
-                accel_vrw_ug_per_sqrt_hz: n.accel_vrw_ug_per_sqrt_hz.or(d.accel_vrw_ug_per_sqrt_hz),
-                gyro_bias_sigma_deg_per_h: n
-                    .gyro_bias_sigma_deg_per_h
-                    .or(d.gyro_bias_sigma_deg_per_h),
-                accel_bias_sigma_ug: n.accel_bias_sigma_ug.or(d.accel_bias_sigma_ug),
-                odo_speed_sigma_mps: n.odo_speed_sigma_mps.or(d.odo_speed_sigma_mps),
-            },
-        }
-    }
-
-    /// The filter configuration.
-    pub fn align_config(&self, start: Start) -> AlignConfig {
-        let n = &self.noise;
-        let get = |v: Option<f64>| v.expect("Settings::from_sensors fills every field");
-        let noise = SensorNoise {
-            gyro_arw_rad_per_sqrt_s: get(n.gyro_arw_deg_per_sqrt_h).to_radians() / 60.0,
-            accel_vrw_mps_per_sqrt_s: get(n.accel_vrw_ug_per_sqrt_hz) * MPS2_PER_UG,
-            odo_speed_sigma_mps: get(n.odo_speed_sigma_mps),
-            nhc_sigma_mps: NHC_SIGMA_MPS,
-            gyro_bias_sigma_radps: get(n.gyro_bias_sigma_deg_per_h) * RADPS_PER_DEG_PER_H,
-            accel_bias_sigma_mps2: get(n.accel_bias_sigma_ug) * MPS2_PER_UG,
-            gyro_bias_rw_radps_per_sqrt_s: 0.0,
-            accel_bias_rw_mps2_per_sqrt_s: 0.0,
-        };
-        let odometer = OdometerPrior {
-            lever_arm_b_m: [0.0; 3],
-            lever_arm_sigma_m: 5.0,
-            k_sigma: 1e-3,
-            alpha_sigma_rad: 5.0 * RAD_PER_ARCMIN,
-            alpha_y_rad: 0.0,
-            velocity_sigma_mps: 0.1,
-        };
-        let start = match start {
-            Start::SelfContained => StartMode::SelfContained {
-                coarse_end_index: None,
-                sigma_level_rad: 1f64.to_radians(),
-                sigma_heading_rad: 10f64.to_radians(),
-            },
-            Start::Given {
-                c_b_n,
-                sigma_level_rad,
-                sigma_heading_rad,
-            } => StartMode::GivenAttitude {
-                c_b_n,
-                sigma_level_rad,
-                sigma_heading_rad,
-                // Hold a large heading error as a consider state while the tilt settles
-                // (see `odoins_filter::FineStart::heading_hold_s`); 10 s as in its tests.
-                heading_hold_s: if sigma_heading_rad > 2f64.to_radians() {
-                    10.0
-                } else {
-                    0.0
-                },
-            },
-        };
-        AlignConfig::new(self.location, noise, odometer, start)
-    }
-}
-
-/// The data sheet of a scenario's simulated sensors (what `odoins simulate` writes as
-/// `sensors.toml`): location and noise densities; bias priors stay [`DEFAULT_NOISE`]'s.
-pub fn sensors_for_scenario(sc: &Scenario) -> SensorsFile {
-    let positive_or = |v: f64, floor: f64| if v > 0.0 { v } else { floor };
-    SensorsFile {
-        location: Some(LocationToml {
-            lat_deg: sc.location.lat_deg,
-            lon_deg: sc.location.lon_deg,
-            height_m: sc.location.height_m,
-        }),
-        noise: NoiseToml {
-            gyro_arw_deg_per_sqrt_h: Some(positive_or(sc.imu.gyro_arw_deg_per_sqrt_h, 1e-4)),
-            accel_vrw_ug_per_sqrt_hz: Some(positive_or(sc.imu.accel_vrw_ug_per_sqrt_hz, 1.0)),
-            gyro_bias_sigma_deg_per_h: DEFAULT_NOISE.gyro_bias_sigma_deg_per_h,
-            accel_bias_sigma_ug: DEFAULT_NOISE.accel_bias_sigma_ug,
-            // The filter needs a positive measurement noise even for a noise-free drive.
-            odo_speed_sigma_mps: Some(positive_or(sc.odometer.speed_noise_mps, 1e-3)),
-        },
     }
 }
 
@@ -339,7 +195,9 @@ pub struct Observed {
 pub fn observe(drive: &dyn DriveSource, settings: &Settings) -> Result<Observed, PipelineError> {
     let cfg = crate::observe_map::observe_config(settings);
     let mut analyser = StreamingAnalyser::new(drive.info().interval, &cfg)?;
-    drive.pass(usize::MAX, &mut |inc, y| Ok(analyser.push(inc, y)?))?;
+    drive.pass(usize::MAX, &mut |s| {
+        Ok(analyser.push(s.imu(), s.odo_speed_mps())?)
+    })?;
     Ok(crate::observe_map::map(analyser.finish()?))
 }
 
@@ -351,7 +209,7 @@ fn estimate(
     windows: &[(usize, usize)],
 ) -> Result<AlignResult, PipelineError> {
     odoins_filter::align_in_passes(drive.info().interval, cfg, windows, |take, sink| {
-        drive.pass(take, &mut |inc, y| Ok(sink(inc, y)?))
+        drive.pass(take, &mut |s| Ok(sink(s)?))
     })
 }
 
@@ -397,172 +255,37 @@ pub fn process(
     let align = estimate(drive, &cfg, &observed.type1_windows)?;
     let t2 = Instant::now();
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
-    let report = Report {
-        schema: SCHEMA.to_owned(),
-        command: command.to_owned(),
-        input: InputInfo {
-            source: source.to_owned(),
-            rate_hz: info.rate_hz,
-            samples: info.samples,
-            duration_s: info.samples as f64 / info.rate_hz,
-            imu_resampled: info.imu_resampled,
-            odo_resampled: info.odo_resampled,
-            start_mode: match start {
-                Start::SelfContained => "self_contained".to_owned(),
-                Start::Given { .. } => "given_attitude".to_owned(),
-            },
+    let input = InputInfo {
+        source: source.to_owned(),
+        rate_hz: info.rate_hz,
+        samples: info.samples,
+        duration_s: info.samples as f64 / info.rate_hz,
+        imu_resampled: info.imu_resampled,
+        odo_resampled: info.odo_resampled,
+        start_mode: match start {
+            Start::SelfContained => "self_contained".to_owned(),
+            Start::Given { .. } => "given_attitude".to_owned(),
         },
-        estimates: estimates_of(&align),
-        pre_calibration: PreCal {
-            odometer_scale_k: align.precal.k,
-            sigma_odometer_scale_k: align.precal.formal_sigma_k,
-            alpha_x_arcmin: align.precal.mounting.alpha_x_rad / RAD_PER_ARCMIN,
-            sigma_alpha_x_arcmin: align.precal.formal_sigma_alpha_x_rad / RAD_PER_ARCMIN,
-            alpha_z_arcmin: align.precal.mounting.alpha_z_rad / RAD_PER_ARCMIN,
-            sigma_alpha_z_arcmin: align.precal.formal_sigma_alpha_z_rad / RAD_PER_ARCMIN,
-            windows_used: align.precal.windows_used,
-            rms_residual_mps: align.precal.rms_residual_mps,
-        },
-        segments: observed.segments.clone(),
-        observability: observed.observability.clone(),
-        // Theorem 1's set around what was estimated: the triples this drive
-        // cannot tell from the estimate (the observe-only command, which has
-        // no estimate, reports it around the nominal installation).
-        indistinguishable_set: odoins_odometer::indistinguishable_set(
-            align.estimate.odometer.k,
-            &align.estimate.odometer.mounting,
-        )
-        .iter()
-        .map(|t| Triple {
-            k: t.k,
-            alpha_z_arcmin: t.alpha_z_rad / RAD_PER_ARCMIN,
-            alpha_x_arcmin: t.alpha_x_rad / RAD_PER_ARCMIN,
-        })
-        .collect(),
-        filter: FilterStats {
-            accepted_updates: align.stats.accepted,
-            rejected_updates: align.stats.rejected,
-            mean_nis: align.stats.mean_nis,
-        },
-        timings: Timings {
-            observe_ms: ms(t0, t1),
-            align_ms: ms(t1, t2),
-            total_ms: ms(t0, t2),
-            ..Timings::default()
-        },
-        truth: None,
-        errors: None,
     };
+    let timings = Timings {
+        observe_ms: ms(t0, t1),
+        align_ms: ms(t1, t2),
+        total_ms: ms(t0, t2),
+        ..Timings::default()
+    };
+    let report = Report::assemble(
+        command,
+        input,
+        &align,
+        observed.segments.clone(),
+        observed.observability.clone(),
+        timings,
+    );
     Ok(Outcome {
         report,
         align,
         observed,
     })
-}
-
-/// Pitch, roll, heading (rad) as a function of the attitude error φ (ENU) with
-/// `C̃ = (I − [φ×]) C`, differentiated numerically, for propagating the filter's
-/// φ covariance into Euler-angle σ.
-fn euler_jacobian(c_b_n: &Dcm<B, N>) -> Matrix3<f64> {
-    let base = NavAttitude::from_dcm(c_b_n);
-    let h = 1e-7;
-    let mut j = Matrix3::zeros();
-    for i in 0..3 {
-        let mut phi = nalgebra::Vector3::zeros();
-        phi[i] = h;
-        let m = (Matrix3::identity() - skew(&phi)) * c_b_n.as_matrix();
-        let a = NavAttitude::from_dcm(&Dcm::from_matrix_unchecked(m));
-        let mut dh = a.heading_rad - base.heading_rad;
-        dh = (dh + core::f64::consts::PI).rem_euclid(2.0 * core::f64::consts::PI)
-            - core::f64::consts::PI;
-        j[(0, i)] = (a.pitch_rad - base.pitch_rad) / h;
-        j[(1, i)] = (a.roll_rad - base.roll_rad) / h;
-        j[(2, i)] = dh / h;
-    }
-    j
-}
-
-/// The report's `estimates` from a filter result.
-pub fn estimates_of(r: &AlignResult) -> Estimates {
-    let s = r.sigma();
-    let e = &r.estimate;
-    let p: SMatrix<f64, 3, 3> = r
-        .covariance
-        .fixed_view::<3, 3>(idx::ATT.start, idx::ATT.start)
-        .into_owned();
-    let j = euler_jacobian(&e.nav.c_b_n);
-    let pe = j * p * j.transpose();
-    let sd = |i: usize| pe[(i, i)].max(0.0).sqrt().to_degrees();
-    let r3 = |range: std::ops::Range<usize>, scale: f64| {
-        [
-            s[range.start] * scale,
-            s[range.start + 1] * scale,
-            s[range.start + 2] * scale,
-        ]
-    };
-    let to_deg_h = 1.0 / RADPS_PER_DEG_PER_H;
-    let to_ug = 1.0 / MPS2_PER_UG;
-    let bg = e.gyro_bias_b.to_array().map(|v| v * to_deg_h);
-    let ba = e.accel_bias_b.to_array().map(|v| v * to_ug);
-    Estimates {
-        odometer_scale_k: e.odometer.k,
-        sigma_odometer_scale_k: Some(s[idx::K]),
-        mounting_arcmin: Mounting {
-            alpha_x: e.odometer.mounting.alpha_x_rad / RAD_PER_ARCMIN,
-            alpha_z: e.odometer.mounting.alpha_z_rad / RAD_PER_ARCMIN,
-            alpha_y: None,
-            alpha_y_reason: ALPHA_Y_REASON.to_owned(),
-            sigma_alpha_x: Some(s[idx::AX] / RAD_PER_ARCMIN),
-            sigma_alpha_z: Some(s[idx::AZ] / RAD_PER_ARCMIN),
-        },
-        lever_arm_m: Axes3::with_sigma(e.odometer.lever_arm_b.to_array(), r3(idx::LEVER, 1.0)),
-        gyro_bias_deg_per_h: Axes3::with_sigma(bg, r3(idx::BG, to_deg_h)),
-        accel_bias_ug: Axes3::with_sigma(ba, r3(idx::BA, to_ug)),
-        attitude_deg: Attitude {
-            pitch: e.attitude.pitch_rad.to_degrees(),
-            roll: e.attitude.roll_rad.to_degrees(),
-            heading: e.attitude.heading_deg_0_360(),
-            sigma_pitch: Some(sd(0)),
-            sigma_roll: Some(sd(1)),
-            sigma_heading: Some(sd(2)),
-        },
-    }
-}
-
-/// The truth of a simulation in the report's shape (attitude at the last epoch).
-pub fn truth_of(out: &SimOutput) -> Estimates {
-    let t = &out.truth_params;
-    let last = out
-        .truth
-        .last()
-        .expect("a simulation has at least the t = 0 truth sample");
-    Estimates {
-        odometer_scale_k: t.odometer_k,
-        sigma_odometer_scale_k: None,
-        mounting_arcmin: Mounting {
-            alpha_x: t.mounting.alpha_x_rad / RAD_PER_ARCMIN,
-            alpha_z: t.mounting.alpha_z_rad / RAD_PER_ARCMIN,
-            alpha_y: None,
-            alpha_y_reason: ALPHA_Y_REASON.to_owned(),
-            sigma_alpha_x: None,
-            sigma_alpha_z: None,
-        },
-        lever_arm_m: Axes3::new(t.lever_arm_b_m.to_array()),
-        gyro_bias_deg_per_h: Axes3::new(
-            t.gyro_bias_b_radps
-                .to_array()
-                .map(|v| v / RADPS_PER_DEG_PER_H),
-        ),
-        accel_bias_ug: Axes3::new(t.accel_bias_b_mps2.to_array().map(|v| v / MPS2_PER_UG)),
-        attitude_deg: Attitude {
-            pitch: last.attitude.pitch_rad.to_degrees(),
-            roll: last.attitude.roll_rad.to_degrees(),
-            heading: last.attitude.heading_deg_0_360(),
-            sigma_pitch: None,
-            sigma_roll: None,
-            sigma_heading: None,
-        },
-    }
 }
 
 /// The start of the fine alignment a scenario asks for. `perturbed_truth` (the paper's
@@ -589,16 +312,9 @@ pub fn start_for(sc: &Scenario, out: &SimOutput) -> Start {
     }
 }
 
-/// Length of the levelling window of [`levelled_start`] (s).
-pub const LEVELLING_WINDOW_S: f64 = 2.0;
-
 /// A start from a known heading (deg, clockwise from north; e.g. a GNSS course) with
-/// pitch and roll from the mean specific force of the first [`LEVELLING_WINDOW_S`]:
-/// `f^b = a^b + g C_n^b u`, with the vehicle's acceleration `a^b` taken along the body
-/// forward axis from the odometer's speed change (mounting angles and `k` ≈ 1 neglected,
-/// a 1e-4 rad effect for 30′ at 0.2 m/s²). Then `u^b = C_n^b e_up ∝ f̄^b − ā^b`,
-/// pitch = asin u_y, roll = atan2(−u_x, u_z) (rows of `C_b^n = R_z(−H) R_x(θ) R_y(γ)`).
-/// Level 1σ 1°; the heading σ is the caller's.
+/// pitch and roll levelled from the first [`LEVELLING_WINDOW_S`] of the drive
+/// ([`odoins_filter::levelled_attitude`]). Level 1σ 1°; the heading σ is the caller's.
 pub fn levelled_start(
     drive: &dyn DriveSource,
     heading_deg: f64,
@@ -615,31 +331,19 @@ pub fn levelled_start(
     {
         return Err(bad("too few samples or a non-finite heading"));
     }
-    let dt = 1.0 / info.rate_hz;
-    let (mut dv, mut y_first, mut y_last) = (nalgebra::Vector3::zeros(), None, 0.0);
-    drive.pass(n, &mut |inc, y| {
-        dv += inc.dv_b.as_vector();
-        y_first.get_or_insert(y);
-        y_last = y;
+    let mut window = Vec::with_capacity(n);
+    drive.pass(n, &mut |s| {
+        window.push(*s);
         Ok(())
     })?;
-    let f_mean = dv / (n as f64 * dt);
-    let accel_fwd = (y_last - y_first.unwrap_or(y_last)) / ((n - 1) as f64 * dt);
-    let up = f_mean - nalgebra::Vector3::new(0.0, accel_fwd, 0.0);
-    let norm = up.norm();
-    if !(norm > 5.0 && norm < 15.0) {
-        return Err(bad("mean specific force is not near 1 g"));
-    }
-    let u = up / norm;
-    let pitch = u.y.clamp(-1.0, 1.0).asin();
-    let roll = (-u.x).atan2(u.z);
+    let attitude =
+        odoins_filter::levelled_attitude(&window, info.interval, heading_deg.to_radians())
+            .map_err(|e| match e {
+                FilterError::Levelling { reason } => bad(reason),
+                other => other.into(),
+            })?;
     Ok(Start::Given {
-        c_b_n: NavAttitude {
-            pitch_rad: pitch,
-            roll_rad: roll,
-            heading_rad: heading_deg.to_radians(),
-        }
-        .to_dcm(),
+        c_b_n: attitude.to_dcm(),
         sigma_level_rad: 1f64.to_radians(),
         sigma_heading_rad: heading_sigma_deg.to_radians(),
     })
@@ -673,22 +377,21 @@ pub fn run_scenario(sc: &Scenario, seed: u64) -> Result<(Outcome, SimOutput), Pi
 mod tests {
     use super::*;
     use odoins_attitude::Vec3;
+    use odoins_attitude::frame::N;
 
     #[test]
-    fn levelled_start_recovers_pitch_and_roll_of_a_still_imu() {
+    fn levelled_start_levels_a_still_drive_with_the_given_heading() {
         let att = NavAttitude {
             pitch_rad: 0.03,
             roll_rad: -0.02,
             heading_rad: 1.0,
         };
         let c_n_b = att.to_dcm().transpose();
-        let g = 9.8;
         // At rest f^b = C_n^b (0, 0, g): the accelerometer reads "up".
-        let f_b = c_n_b * Vec3::<N>::new(0.0, 0.0, g);
-        let dt = 0.01;
+        let f_b = c_n_b * Vec3::<N>::new(0.0, 0.0, 9.8);
         let inc = ImuIncrement {
             dtheta_b: Vec3::zeros(),
-            dv_b: f_b * dt,
+            dv_b: f_b * 0.01,
         };
         let drive = Drive {
             rate_hz: 100.0,
@@ -706,24 +409,5 @@ mod tests {
         assert!((got.roll_rad - att.roll_rad).abs() < 1e-12, "{got:?}");
         assert!((got.heading_rad - 57f64.to_radians()).abs() < 1e-12);
         assert!(levelled_start(&drive, f64::NAN, 2.0).is_err());
-    }
-
-    #[test]
-    fn euler_sigma_at_level_attitude_is_the_phi_sigma() {
-        // Level, any heading: tilt errors rotate between pitch and roll, and
-        // (I − [φ×]) R_z(−H) ≈ R_z(−(H + φ_U)) makes the heading error +φ_U, so J Jᵀ = I.
-        for h in [0.0f64, 0.7, 2.5] {
-            let j = euler_jacobian(
-                &NavAttitude {
-                    pitch_rad: 0.0,
-                    roll_rad: 0.0,
-                    heading_rad: h,
-                }
-                .to_dcm(),
-            );
-            let jjt = j * j.transpose();
-            assert!((jjt - Matrix3::identity()).abs().max() < 1e-6, "{jjt}");
-            assert!((j[(2, 2)] - 1.0).abs() < 1e-6, "heading = +φ_U: {j}");
-        }
     }
 }

@@ -7,6 +7,11 @@
 
 use std::collections::BTreeMap;
 
+use odoins_attitude::units::{MPS2_PER_UG, RADPS_PER_DEG_PER_H};
+use odoins_attitude::{RAD_PER_ARCMIN, euler_jacobian};
+use odoins_filter::{AlignResult, idx};
+use odoins_odometer::State;
+use odoins_sim::SimOutput;
 use serde::{Deserialize, Serialize};
 
 /// Schema identifier written into every report.
@@ -293,8 +298,142 @@ pub struct Report {
 }
 
 impl Report {
+    /// The report of one pipeline pass: the filter's result in the report's
+    /// units beside what was processed, the observability analysis's segments and
+    /// verdicts, and the timings; no truth (see [`truth_of`]).
+    pub fn assemble(
+        command: &str,
+        input: InputInfo,
+        align: &AlignResult,
+        segments: Vec<Segment>,
+        observability: BTreeMap<String, Verdict>,
+        timings: Timings,
+    ) -> Self {
+        let pc = &align.precal;
+        Self {
+            schema: SCHEMA.to_owned(),
+            command: command.to_owned(),
+            input,
+            estimates: estimates_of(align),
+            pre_calibration: PreCal {
+                odometer_scale_k: pc.k,
+                sigma_odometer_scale_k: pc.formal_sigma_k,
+                alpha_x_arcmin: pc.mounting.alpha_x_rad / RAD_PER_ARCMIN,
+                sigma_alpha_x_arcmin: pc.formal_sigma_alpha_x_rad / RAD_PER_ARCMIN,
+                alpha_z_arcmin: pc.mounting.alpha_z_rad / RAD_PER_ARCMIN,
+                sigma_alpha_z_arcmin: pc.formal_sigma_alpha_z_rad / RAD_PER_ARCMIN,
+                windows_used: pc.windows_used,
+                rms_residual_mps: pc.rms_residual_mps,
+            },
+            segments,
+            observability,
+            // Theorem 1's set around what was estimated: the triples this drive
+            // cannot tell from the estimate (the observe-only command, which has
+            // no estimate, reports it around the nominal installation).
+            indistinguishable_set: odoins_odometer::indistinguishable_set(
+                align.estimate.odometer.k,
+                &align.estimate.odometer.mounting,
+            )
+            .iter()
+            .map(|t| Triple {
+                k: t.k,
+                alpha_z_arcmin: t.alpha_z_rad / RAD_PER_ARCMIN,
+                alpha_x_arcmin: t.alpha_x_rad / RAD_PER_ARCMIN,
+            })
+            .collect(),
+            filter: FilterStats {
+                accepted_updates: align.stats.accepted,
+                rejected_updates: align.stats.rejected,
+                mean_nis: align.stats.mean_nis,
+            },
+            timings,
+            truth: None,
+            errors: None,
+        }
+    }
+
     /// Pretty JSON.
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).expect("the report holds only serialisable plain data")
+    }
+}
+
+/// The report's `estimates` from a filter result: the states by name through the
+/// filter's layout ([`idx`]), the attitude σ through [`euler_jacobian`].
+pub fn estimates_of(r: &AlignResult) -> Estimates {
+    const ATT: usize = idx::at(State::PhiE);
+    let s = r.sigma();
+    let sigma = |st: State| idx::of(st).map_or(f64::NAN, |i| s[i]);
+    let sigma3 = |states: [State; 3], scale: f64| states.map(|st| sigma(st) * scale);
+    let e = &r.estimate;
+    let p: nalgebra::Matrix3<f64> = r.covariance.fixed_view::<3, 3>(ATT, ATT).into_owned();
+    let j = euler_jacobian(&e.nav.c_b_n);
+    let pe = j * p * j.transpose();
+    let sd = |i: usize| pe[(i, i)].max(0.0).sqrt().to_degrees();
+    let to_deg_h = 1.0 / RADPS_PER_DEG_PER_H;
+    let to_ug = 1.0 / MPS2_PER_UG;
+    let bg = e.gyro_bias_b.to_array().map(|v| v * to_deg_h);
+    let ba = e.accel_bias_b.to_array().map(|v| v * to_ug);
+    Estimates {
+        odometer_scale_k: e.odometer.k,
+        sigma_odometer_scale_k: Some(sigma(State::ScaleK)),
+        mounting_arcmin: Mounting {
+            alpha_x: e.odometer.mounting.alpha_x_rad / RAD_PER_ARCMIN,
+            alpha_z: e.odometer.mounting.alpha_z_rad / RAD_PER_ARCMIN,
+            alpha_y: None,
+            alpha_y_reason: ALPHA_Y_REASON.to_owned(),
+            sigma_alpha_x: Some(sigma(State::AlphaX) / RAD_PER_ARCMIN),
+            sigma_alpha_z: Some(sigma(State::AlphaZ) / RAD_PER_ARCMIN),
+        },
+        lever_arm_m: Axes3::with_sigma(
+            e.odometer.lever_arm_b.to_array(),
+            sigma3(State::LEVER_ARM, 1.0),
+        ),
+        gyro_bias_deg_per_h: Axes3::with_sigma(bg, sigma3(State::GYRO_BIAS, to_deg_h)),
+        accel_bias_ug: Axes3::with_sigma(ba, sigma3(State::ACCEL_BIAS, to_ug)),
+        attitude_deg: Attitude {
+            pitch: e.attitude.pitch_rad.to_degrees(),
+            roll: e.attitude.roll_rad.to_degrees(),
+            heading: e.attitude.heading_deg_0_360(),
+            sigma_pitch: Some(sd(0)),
+            sigma_roll: Some(sd(1)),
+            sigma_heading: Some(sd(2)),
+        },
+    }
+}
+
+/// The truth of a simulation in the report's shape (attitude at the last epoch).
+pub fn truth_of(out: &SimOutput) -> Estimates {
+    let t = &out.truth_params;
+    let last = out
+        .truth
+        .last()
+        .expect("a simulation has at least the t = 0 truth sample");
+    Estimates {
+        odometer_scale_k: t.odometer_k,
+        sigma_odometer_scale_k: None,
+        mounting_arcmin: Mounting {
+            alpha_x: t.mounting.alpha_x_rad / RAD_PER_ARCMIN,
+            alpha_z: t.mounting.alpha_z_rad / RAD_PER_ARCMIN,
+            alpha_y: None,
+            alpha_y_reason: ALPHA_Y_REASON.to_owned(),
+            sigma_alpha_x: None,
+            sigma_alpha_z: None,
+        },
+        lever_arm_m: Axes3::new(t.lever_arm_b_m.to_array()),
+        gyro_bias_deg_per_h: Axes3::new(
+            t.gyro_bias_b_radps
+                .to_array()
+                .map(|v| v / RADPS_PER_DEG_PER_H),
+        ),
+        accel_bias_ug: Axes3::new(t.accel_bias_b_mps2.to_array().map(|v| v / MPS2_PER_UG)),
+        attitude_deg: Attitude {
+            pitch: last.attitude.pitch_rad.to_degrees(),
+            roll: last.attitude.roll_rad.to_degrees(),
+            heading: last.attitude.heading_deg_0_360(),
+            sigma_pitch: None,
+            sigma_roll: None,
+            sigma_heading: None,
+        },
     }
 }

@@ -1,0 +1,166 @@
+//! What the alignment is told besides the data: the start mode, the odometer
+//! priors and the filter's own choices ([`AlignConfig`]), checked once by
+//! `validate`. The sensor specification is `odoins_odometer::SensorNoise`.
+
+use odoins_attitude::Dcm;
+use odoins_attitude::frame::{B, N};
+use odoins_odometer::SensorNoise;
+use odoins_strapdown::Geodetic;
+use serde::{Deserialize, Serialize};
+
+use crate::error::FilterError;
+
+/// How the EKF gets its initial attitude.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StartMode {
+    /// Self-contained: inertial-frame coarse alignment over the first
+    /// `coarse_end_index` samples (`None`: the first [`COARSE_WINDOW_S`], or
+    /// all of a shorter drive) gives the initial attitude.
+    SelfContained {
+        /// Use data up to this increment index (exclusive).
+        coarse_end_index: Option<usize>,
+        /// Prior 1σ of the coarse level attitude (rad).
+        sigma_level_rad: f64,
+        /// Prior 1σ of the coarse heading (rad).
+        sigma_heading_rad: f64,
+    },
+    /// Given initial attitude (the paper's experiment passes the truth perturbed by [1 1 10]°).
+    GivenAttitude {
+        /// Initial `C_b^n`.
+        c_b_n: Dcm<B, N>,
+        /// Prior 1σ of the level attitude (rad).
+        sigma_level_rad: f64,
+        /// Prior 1σ of the heading (rad).
+        sigma_heading_rad: f64,
+        /// Heading held as a consider state for this long (s); see [`FineStart::heading_hold_s`].
+        heading_hold_s: f64,
+    },
+}
+
+/// Priors of the odometer parameters (centred on the pre-calibration for `k`, `αx`, `αz`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OdometerPrior {
+    /// Lever arm prior (m), body frame.
+    pub lever_arm_b_m: [f64; 3],
+    /// Lever arm prior 1σ per axis (m).
+    pub lever_arm_sigma_m: f64,
+    /// 1σ of the pre-calibrated `k` (its formal σ is optimistic; give a margin).
+    pub k_sigma: f64,
+    /// 1σ of the pre-calibrated `αx`, `αz` (rad).
+    pub alpha_sigma_rad: f64,
+    /// `αy` (unobservable; taken as known, rad).
+    pub alpha_y_rad: f64,
+    /// 1σ of the initial velocity (m/s).
+    pub velocity_sigma_mps: f64,
+}
+
+/// Configuration of [`align`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AlignConfig {
+    /// Known location at the start (latitude and height matter).
+    pub location: Geodetic,
+    /// Sensor noise parameters.
+    pub noise: SensorNoise,
+    /// Odometer priors.
+    pub odometer: OdometerPrior,
+    /// Start mode.
+    pub start: StartMode,
+    /// Covariance propagation and measurement update every this many samples.
+    pub update_every_samples: usize,
+    /// History row every this many samples (and one at t = 0); 0 = no
+    /// history at all (what a streaming caller that keeps no histories wants:
+    /// then [`AlignResult::history`] is empty and nothing is held per row).
+    pub history_every_samples: usize,
+    /// NIS gate (χ²(3) quantile); `f64::INFINITY` switches gating off.
+    pub nis_gate: f64,
+    /// After this many consecutive rejected updates the next one is accepted
+    /// whatever its NIS (a slip is short; a long run means the filter is off).
+    pub max_consecutive_rejections: usize,
+}
+
+/// χ²(3) 99.9 % quantile: the default NIS gate.
+pub const CHI2_3_999: f64 = 16.266;
+
+impl AlignConfig {
+    /// A configuration with the algorithm's own choices — 10 Hz updates,
+    /// 1 Hz histories, 99.9 % NIS gate — and the given sensor data, priors and start.
+    pub fn new(
+        location: Geodetic,
+        noise: SensorNoise,
+        odometer: OdometerPrior,
+        start: StartMode,
+    ) -> Self {
+        Self {
+            location,
+            noise,
+            odometer,
+            start,
+            update_every_samples: 10,
+            history_every_samples: 100,
+            nis_gate: CHI2_3_999,
+            max_consecutive_rejections: 50,
+        }
+    }
+}
+
+/// The self-contained coarse alignment uses at most the first this many
+/// seconds. Its solve (eqs. 26–29) keeps a summary per 10 samples until the
+/// end of its window, so an unbounded window would make a streaming
+/// alignment's memory grow with the drive; ten minutes of inertial-frame
+/// gyrocompassing is far more than the EKF's start needs (and is the whole
+/// of the paper's drive, whose results are unchanged by the cap).
+pub const COARSE_WINDOW_S: f64 = 600.0;
+
+fn positive(field: &'static str, value: f64) -> Result<(), FilterError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(FilterError::InvalidConfig { field, value })
+    }
+}
+
+fn non_negative(field: &'static str, value: f64) -> Result<(), FilterError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(FilterError::InvalidConfig { field, value })
+    }
+}
+
+pub(crate) fn validate(cfg: &AlignConfig) -> Result<(), FilterError> {
+    let n = &cfg.noise;
+    non_negative("gyro_arw_rad_per_sqrt_s", n.gyro_arw_rad_per_sqrt_s)?;
+    non_negative("accel_vrw_mps_per_sqrt_s", n.accel_vrw_mps_per_sqrt_s)?;
+    positive("odo_speed_sigma_mps", n.odo_speed_sigma_mps)?;
+    positive("nhc_sigma_mps", n.nhc_sigma_mps)?;
+    positive("gyro_bias_sigma_radps", n.gyro_bias_sigma_radps)?;
+    positive("accel_bias_sigma_mps2", n.accel_bias_sigma_mps2)?;
+    non_negative(
+        "gyro_bias_rw_radps_per_sqrt_s",
+        n.gyro_bias_rw_radps_per_sqrt_s,
+    )?;
+    non_negative(
+        "accel_bias_rw_mps2_per_sqrt_s",
+        n.accel_bias_rw_mps2_per_sqrt_s,
+    )?;
+    let o = &cfg.odometer;
+    positive("lever_arm_sigma_m", o.lever_arm_sigma_m)?;
+    positive("k_sigma", o.k_sigma)?;
+    positive("alpha_sigma_rad", o.alpha_sigma_rad)?;
+    positive("velocity_sigma_mps", o.velocity_sigma_mps)?;
+    // An infinite gate (no gating) is allowed.
+    if cfg.nis_gate.is_nan() || cfg.nis_gate <= 0.0 {
+        return Err(FilterError::InvalidConfig {
+            field: "nis_gate",
+            value: cfg.nis_gate,
+        });
+    }
+    if cfg.update_every_samples == 0 {
+        return Err(FilterError::InvalidConfig {
+            field: "update_every_samples",
+            value: 0.0,
+        });
+    }
+    Ok(())
+}

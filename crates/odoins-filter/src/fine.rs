@@ -1,0 +1,402 @@
+//! The EKF fine alignment from a given start ([`FineAligner`]): the strapdown
+//! mechanization per sample, and every `update_every_samples` a covariance
+//! prediction and the eq. (34) measurement update with feedback, with histories.
+//!
+//! ## Measurement (eq. 34), averaged over the update interval
+//! Every `update_every_samples` IMU samples the filter compares the mean
+//! odometer speed over the interval (distance / time) with the mean of the
+//! predicted output `ŷ = (1/k̂) C_b^m(α̂) (C̃_n^b ṽ^n + ω̃_nb^b × l̂^b)` over the same
+//! interval. The body velocity `C̃_n^b ṽ^n` is averaged with the trapezoid rule
+//! over the sample epochs, so it matches the odometer's interval mean to
+//! `O(T² v̈)` (averaging end-of-interval values instead would lag by half a
+//! sample: ½ · 0.01 s · 1 m/s² = 5 mm/s, more than the odometer noise of the mean).
+//! The measurement is the 3-vector `[0, ȳ, 0]`: the odometer (forward) and the
+//! two non-holonomic pseudo-measurements (lateral and vertical speed of Q zero).
+//! `H` comes from [`odoins_odometer::OdometerModel::jacobians`] for the
+//! calibration and lever-arm columns and from the interval means of
+//! `C_n^b` and `C_n^b [v^n×]` for the attitude and velocity columns.
+//!
+//! ## Noise (derived from the sensor parameters)
+//! - Process: `Q_φ = ARW²`, `Q_v = VRW²` (isotropic), bias random walks as configured.
+//! - Odometer: white per sample with σ_y, so the mean over `N` samples has
+//!   variance `σ_y²/N`; NHC: `σ_nhc²` per update (a property of the vehicle,
+//!   not averaged away).
+//! - Gate: NIS against the χ²(3) quantile given in the configuration
+//!   (16.27 = 99.9 %): an update whose innovation is inconsistent with its own
+//!   covariance (wheel slip, skid) is skipped, not absorbed.
+
+use nalgebra::{Matrix3, Vector3};
+use odoins_attitude::frame::{B, N};
+use odoins_attitude::{NavAttitude, Vec3, skew};
+use odoins_odometer::{OdometerModel, Sample};
+use odoins_strapdown::{ImuIncrement, MechanizationConfig, NavState, SampleInterval, Strapdown};
+use serde::{Deserialize, Serialize};
+
+use crate::config::{AlignConfig, validate};
+use crate::ekf::{
+    Covariance, ErrorStateKf, LinearisationPoint, NX, Params, apply_feedback, idx,
+    initial_covariance, measurement_matrix, measurement_variances, process_noise,
+};
+use crate::error::FilterError;
+
+/// One row of the estimate history (for the paper's Figs. 5–10).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HistoryRow {
+    /// Time (s).
+    pub t_s: f64,
+    /// Attitude of the IMU body.
+    pub attitude: NavAttitude,
+    /// Velocity ENU (m/s).
+    pub v_n_mps: [f64; 3],
+    /// Gyro bias (rad/s).
+    pub gyro_bias_b_radps: [f64; 3],
+    /// Accelerometer bias (m/s²).
+    pub accel_bias_b_mps2: [f64; 3],
+    /// Lever arm (m).
+    pub lever_arm_b_m: [f64; 3],
+    /// Scale factor.
+    pub k: f64,
+    /// αx (rad).
+    pub alpha_x_rad: f64,
+    /// αz (rad).
+    pub alpha_z_rad: f64,
+    /// 1σ of every error state, in the order of [`idx::NAMES`].
+    pub sigma: [f64; NX],
+}
+
+/// Final estimates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Estimate {
+    /// Navigation state (attitude `C_b^n`, velocity, position).
+    pub nav: NavState,
+    /// Attitude as angles.
+    pub attitude: NavAttitude,
+    /// Gyro bias (rad/s).
+    pub gyro_bias_b: Vec3<B>,
+    /// Accelerometer bias (m/s²).
+    pub accel_bias_b: Vec3<B>,
+    /// Odometer model: `k`, mounting (αy as configured), lever arm.
+    pub odometer: OdometerModel,
+}
+
+/// Update statistics.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct UpdateStats {
+    /// Updates applied.
+    pub accepted: usize,
+    /// Updates rejected by the NIS gate.
+    pub rejected: usize,
+    /// Mean NIS of the accepted updates (≈ 3 when consistent).
+    pub mean_nis: f64,
+}
+
+/// Running sums over one update interval (`v_b`, `c_n_b`, `c_n_b_vx`: twice
+/// the trapezoid sums).
+#[derive(Debug, Clone, Copy)]
+struct IntervalMeans {
+    n: usize,
+    v_b: Vector3<f64>,
+    c_n_b: Matrix3<f64>,
+    c_n_b_vx: Matrix3<f64>,
+    omega_nb_b: Vector3<f64>,
+    f_n: Vector3<f64>,
+    y: f64,
+}
+
+impl IntervalMeans {
+    fn zero() -> Self {
+        Self {
+            n: 0,
+            v_b: Vector3::zeros(),
+            c_n_b: Matrix3::zeros(),
+            c_n_b_vx: Matrix3::zeros(),
+            omega_nb_b: Vector3::zeros(),
+            f_n: Vector3::zeros(),
+            y: 0.0,
+        }
+    }
+}
+
+/// Epoch quantities of the body velocity used by the trapezoid means.
+#[derive(Debug, Clone, Copy)]
+struct EpochTerms {
+    v_b: Vector3<f64>,
+    c_n_b: Matrix3<f64>,
+    c_n_b_vx: Matrix3<f64>,
+}
+
+fn epoch_terms(s: &NavState) -> EpochTerms {
+    let c_n_b = s.c_b_n.as_matrix().transpose();
+    let v = *s.v_n.as_vector();
+    EpochTerms {
+        v_b: c_n_b * v,
+        c_n_b,
+        c_n_b_vx: c_n_b * skew(&v),
+    }
+}
+
+fn history_row(t_s: f64, s: &NavState, p: &Params, kf: &ErrorStateKf) -> HistoryRow {
+    HistoryRow {
+        t_s,
+        attitude: NavAttitude::from_dcm(&s.c_b_n),
+        v_n_mps: s.v_n.to_array(),
+        gyro_bias_b_radps: p.b_g.into(),
+        accel_bias_b_mps2: p.b_a.into(),
+        lever_arm_b_m: p.l_b.into(),
+        k: p.k,
+        alpha_x_rad: p.alpha_x,
+        alpha_z_rad: p.alpha_z,
+        sigma: kf.sigma(),
+    }
+}
+
+/// Initial state and covariance of the fine alignment.
+#[derive(Debug, Clone, Copy)]
+pub struct FineStart {
+    /// Initial navigation state.
+    pub nav: NavState,
+    /// Pre-calibrated (or otherwise known) odometer model: `k`, mounting, lever-arm prior.
+    pub odometer: OdometerModel,
+    /// Initial level and heading 1σ (rad).
+    pub sigma_level_rad: f64,
+    /// Initial heading 1σ (rad).
+    pub sigma_heading_rad: f64,
+    /// For this long (s) the heading is a *consider* state (no corrections):
+    /// with a large initial heading error the first levelling updates are
+    /// nonlinear (the tilt-induced velocity error is rotated by ≈ ψ/2, 5° for
+    /// ψ = 10°) and the linear filter would read the residual as a tilt *rate*,
+    /// i.e. as a heading error of the wrong size. Once level, gyrocompassing
+    /// from 10° is linear to 1 %. 0 = off.
+    pub heading_hold_s: f64,
+}
+
+/// Output of [`fine_align`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct FineResult {
+    /// Final estimates.
+    pub estimate: Estimate,
+    /// Final covariance.
+    pub covariance: Covariance,
+    /// History.
+    pub history: Vec<HistoryRow>,
+    /// Statistics.
+    pub stats: UpdateStats,
+}
+
+/// The streaming EKF fine alignment from a given start: push the samples one
+/// at a time ([`FineAligner::push`]), take the history rows as they fall due
+/// ([`FineAligner::drain_history`]) or leave them for the result, then
+/// [`FineAligner::finish`]. It holds no samples: its memory is constant apart
+/// from the history rows not yet taken.
+#[derive(Debug, Clone)]
+pub struct FineAligner {
+    dt: SampleInterval,
+    cfg: AlignConfig,
+    kf: ErrorStateKf,
+    p: Params,
+    nav: Strapdown,
+    acc: IntervalMeans,
+    prev: EpochTerms,
+    stats: UpdateStats,
+    nis_sum: f64,
+    consecutive_rejections: usize,
+    heading_hold_samples: usize,
+    samples: usize,
+    history: Vec<HistoryRow>,
+}
+
+impl FineAligner {
+    /// The filter at `start` (t = 0, before increment 0). With histories on,
+    /// the t = 0 row is the first one due.
+    pub fn new(
+        dt: SampleInterval,
+        cfg: &AlignConfig,
+        start: &FineStart,
+    ) -> Result<Self, FilterError> {
+        validate(cfg)?;
+        let h = dt.seconds();
+        let kf = ErrorStateKf::new(
+            initial_covariance(cfg, start.sigma_level_rad, start.sigma_heading_rad),
+            process_noise(&cfg.noise),
+        );
+        let p = Params {
+            b_g: Vector3::zeros(),
+            b_a: Vector3::zeros(),
+            l_b: *start.odometer.lever_arm_b.as_vector(),
+            k: start.odometer.k,
+            alpha_x: start.odometer.mounting.alpha_x_rad,
+            alpha_z: start.odometer.mounting.alpha_z_rad,
+            alpha_y: start.odometer.mounting.alpha_y_rad,
+        };
+        let nav = Strapdown::new(start.nav, dt, MechanizationConfig::full());
+        let mut history = Vec::new();
+        if cfg.history_every_samples > 0 {
+            history.push(history_row(0.0, nav.state(), &p, &kf));
+        }
+        let prev = epoch_terms(nav.state());
+        Ok(Self {
+            dt,
+            cfg: *cfg,
+            kf,
+            p,
+            nav,
+            acc: IntervalMeans::zero(),
+            prev,
+            stats: UpdateStats::default(),
+            nis_sum: 0.0,
+            consecutive_rejections: 0,
+            heading_hold_samples: (start.heading_hold_s / h).round().max(0.0) as usize,
+            samples: 0,
+            history,
+        })
+    }
+
+    /// Samples pushed so far.
+    pub fn samples(&self) -> usize {
+        self.samples
+    }
+
+    /// The history rows due since the last call, oldest first (at most two
+    /// between two pushes). Rows never taken end up in [`FineResult::history`].
+    pub fn drain_history(&mut self) -> std::vec::Drain<'_, HistoryRow> {
+        self.history.drain(..)
+    }
+
+    /// History rows held (due but not taken).
+    pub fn buffered_history_rows(&self) -> usize {
+        self.history.len()
+    }
+
+    /// The next sample (IMU increment and the odometer's mean speed over its interval):
+    /// mechanization, and every `update_every_samples` a covariance
+    /// prediction and a measurement update with feedback.
+    pub fn push(&mut self, sample: &Sample) -> Result<(), FilterError> {
+        let i = self.samples;
+        let (inc, odo_speed_mps) = (sample.imu(), sample.odo_speed_mps());
+        self.samples += 1;
+        let h = self.dt.seconds();
+        let cfg = &self.cfg;
+        let (nav, p, kf, acc) = (&mut self.nav, &mut self.p, &mut self.kf, &mut self.acc);
+        let corrected = ImuIncrement {
+            dtheta_b: Vec3::from_vector(inc.dtheta_b.as_vector() - p.b_g * h),
+            dv_b: Vec3::from_vector(inc.dv_b.as_vector() - p.b_a * h),
+        };
+        nav.step(&corrected);
+        let cur = epoch_terms(nav.state());
+        let prev = &self.prev;
+        acc.n += 1;
+        // Twice the trapezoid sums (halved when used: exact, a power of two).
+        acc.v_b += prev.v_b + cur.v_b;
+        acc.c_n_b += prev.c_n_b + cur.c_n_b;
+        acc.c_n_b_vx += prev.c_n_b_vx + cur.c_n_b_vx;
+        acc.omega_nb_b += nav.omega_nb_b().as_vector();
+        acc.f_n += nav.state().c_b_n.as_matrix() * nav.f_b().as_vector();
+        acc.y += odo_speed_mps;
+        self.prev = cur;
+
+        if acc.n == cfg.update_every_samples {
+            let inv_n = 1.0 / acc.n as f64;
+            let s = *nav.state();
+            let t_int = acc.n as f64 * h;
+            // Covariance propagation over the interval.
+            let lin = LinearisationPoint {
+                nav: s,
+                f_b: s.c_b_n.transpose() * Vec3::<N>::from_vector(acc.f_n * inv_n),
+            };
+            kf.predict(&lin, t_int);
+
+            // Measurement: predicted mean output vs [0, ȳ, 0].
+            let odo = p.odometer();
+            let v_b_mean = (acc.v_b * 0.5) * inv_n;
+            let omega_mean = Vec3::<B>::from_vector(acc.omega_nb_b * inv_n);
+            let v_n_equiv: Vec3<N> = s.c_b_n * Vec3::<B>::from_vector(v_b_mean);
+            let y_hat = odo.predict_y_m(&s.c_b_n, &v_n_equiv, &omega_mean);
+            let jac = odo.jacobians(&s.c_b_n, &v_n_equiv, &omega_mean);
+            let hm = measurement_matrix(
+                &odo,
+                &jac,
+                &((acc.c_n_b * 0.5) * inv_n),
+                &((acc.c_n_b_vx * 0.5) * inv_n),
+            );
+            let z = y_hat.as_vector() - Vector3::new(0.0, acc.y * inv_n, 0.0);
+            let r = measurement_variances(&cfg.noise, acc.n);
+            // After a run of rejections the filter, not the wheel, is the likely
+            // culprit: accept the next update rather than freeze for good.
+            let gate = if self.consecutive_rejections >= cfg.max_consecutive_rejections {
+                f64::INFINITY
+            } else {
+                cfg.nis_gate
+            };
+            let mut consider = [false; NX];
+            consider[idx::ATT.start + 2] = i < self.heading_hold_samples;
+            let (dx, outcome) = kf.update_considering(&z, &hm, &r, gate, &consider);
+            if outcome.accepted {
+                self.consecutive_rejections = 0;
+                self.stats.accepted += 1;
+                self.nis_sum += outcome.nis;
+                apply_feedback(nav, p, &dx);
+                self.prev = epoch_terms(nav.state());
+            } else {
+                self.stats.rejected += 1;
+                self.consecutive_rejections += 1;
+            }
+            if let Some((state, value)) = kf.first_non_positive() {
+                return Err(FilterError::NotPositiveDefinite {
+                    sample: i,
+                    state,
+                    value,
+                });
+            }
+            *acc = IntervalMeans::zero();
+        }
+        let every = cfg.history_every_samples;
+        if every > 0 && (i + 1) % every == 0 {
+            self.history.push(history_row(
+                self.dt.time_of((i + 1) as u64),
+                self.nav.state(),
+                &self.p,
+                &self.kf,
+            ));
+        }
+        Ok(())
+    }
+
+    /// The final estimates, covariance, statistics and the history rows not taken.
+    pub fn finish(self) -> FineResult {
+        let mut stats = self.stats;
+        stats.mean_nis = if stats.accepted > 0 {
+            self.nis_sum / stats.accepted as f64
+        } else {
+            0.0
+        };
+        let s = *self.nav.state();
+        FineResult {
+            estimate: Estimate {
+                nav: s,
+                attitude: NavAttitude::from_dcm(&s.c_b_n),
+                gyro_bias_b: Vec3::from_vector(self.p.b_g),
+                accel_bias_b: Vec3::from_vector(self.p.b_a),
+                odometer: self.p.odometer(),
+            },
+            covariance: self.kf.p,
+            history: self.history,
+            stats,
+        }
+    }
+}
+
+/// The EKF fine alignment alone, from a given start (usable on its own: e.g. with
+/// a known calibration, or to re-run with other settings): [`FineAligner`]
+/// over the slices.
+pub fn fine_align(
+    samples: &[Sample],
+    dt: SampleInterval,
+    cfg: &AlignConfig,
+    start: &FineStart,
+) -> Result<FineResult, FilterError> {
+    let mut f = FineAligner::new(dt, cfg, start)?;
+    for s in samples {
+        f.push(s)?;
+    }
+    Ok(f.finish())
+}

@@ -1,0 +1,179 @@
+//! What the estimators are told besides the data: the location and the one
+//! sensor specification ([`Settings`], resolved once from a sensors file), and
+//! how the fine alignment starts ([`Start`]).
+
+use odoins_attitude::frame::{B, N};
+use odoins_attitude::{Dcm, RAD_PER_ARCMIN};
+use odoins_filter::{AlignConfig, OdometerPrior, StartMode};
+use odoins_odometer::{Datasheet, SensorNoise};
+use odoins_sim::Scenario;
+use odoins_strapdown::Geodetic;
+
+use crate::io::{LocationToml, NoiseToml, SensorsFile};
+
+/// 1σ of the non-holonomic constraint (eq. 5): the vehicle neither slides nor jumps,
+/// up to road roughness (project assumption).
+pub const NHC_SIGMA_MPS: f64 = 0.02;
+
+/// The data sheet of the paper-class laser-gyro SINS, taken where a sensors file does
+/// not give a value. PROJECT ASSUMPTIONS (the paper gives no filter tuning): bias
+/// priors 2.5× the Table 1 magnitudes (0.02 °/h, 100 µg).
+pub const DEFAULT_NOISE: Datasheet = Datasheet {
+    gyro_arw_deg_per_sqrt_h: 0.001,
+    accel_vrw_ug_per_sqrt_hz: 10.0,
+    gyro_bias_sigma_deg_per_h: 0.05,
+    accel_bias_sigma_ug: 250.0,
+    odo_speed_sigma_mps: 0.01,
+    nhc_sigma_mps: NHC_SIGMA_MPS,
+};
+
+/// Where a sensors file gives no location: the paper's (Harbin, 45.75° N, 126.63° E, 150 m).
+pub const DEFAULT_LOCATION: LocationToml = LocationToml {
+    lat_deg: 45.75,
+    lon_deg: 126.63,
+    height_m: 150.0,
+};
+
+/// How the fine alignment starts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Start {
+    /// From the data alone (inertial-frame coarse alignment).
+    SelfContained,
+    /// From a given attitude at t = 0 with 1σ (level, heading) in rad.
+    Given {
+        /// `C_b^n` at t = 0.
+        c_b_n: Dcm<B, N>,
+        /// 1σ level (rad).
+        sigma_level_rad: f64,
+        /// 1σ heading (rad).
+        sigma_heading_rad: f64,
+    },
+}
+
+/// What the estimators are told besides the data, resolved: nothing optional.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Settings {
+    /// Where the drive starts.
+    pub location: Geodetic,
+    /// The sensor specification (SI).
+    pub noise: SensorNoise,
+    /// The same in data-sheet units, as resolved (what the observability
+    /// analysis's configuration is built from).
+    datasheet: Datasheet,
+}
+
+impl Settings {
+    /// From a sensors file; absent noise fields take [`DEFAULT_NOISE`]'s, an absent
+    /// location is [`DEFAULT_LOCATION`]. The one place `NoiseToml` becomes a
+    /// [`SensorNoise`].
+    pub fn from_sensors(s: &SensorsFile) -> Self {
+        let loc = s.location.unwrap_or(DEFAULT_LOCATION);
+        let datasheet = resolve(&s.noise);
+        Self {
+            location: Geodetic::from_degrees(loc.lat_deg, loc.lon_deg, loc.height_m),
+            noise: SensorNoise::from(datasheet),
+            datasheet,
+        }
+    }
+
+    /// The resolved data sheet the noise was converted from.
+    pub fn datasheet(&self) -> &Datasheet {
+        &self.datasheet
+    }
+
+    /// The filter configuration.
+    pub fn align_config(&self, start: Start) -> AlignConfig {
+        let odometer = OdometerPrior {
+            lever_arm_b_m: [0.0; 3],
+            lever_arm_sigma_m: 5.0,
+            k_sigma: 1e-3,
+            alpha_sigma_rad: 5.0 * RAD_PER_ARCMIN,
+            alpha_y_rad: 0.0,
+            velocity_sigma_mps: 0.1,
+        };
+        let start = match start {
+            Start::SelfContained => StartMode::SelfContained {
+                coarse_end_index: None,
+                sigma_level_rad: 1f64.to_radians(),
+                sigma_heading_rad: 10f64.to_radians(),
+            },
+            Start::Given {
+                c_b_n,
+                sigma_level_rad,
+                sigma_heading_rad,
+            } => StartMode::GivenAttitude {
+                c_b_n,
+                sigma_level_rad,
+                sigma_heading_rad,
+                // Hold a large heading error as a consider state while the tilt settles
+                // (see `odoins_filter::FineStart::heading_hold_s`); 10 s as in its tests.
+                heading_hold_s: if sigma_heading_rad > 2f64.to_radians() {
+                    10.0
+                } else {
+                    0.0
+                },
+            },
+        };
+        AlignConfig::new(self.location, self.noise, odometer, start)
+    }
+}
+
+/// A sensors file's `[noise]` with every absent field taken from [`DEFAULT_NOISE`].
+fn resolve(n: &NoiseToml) -> Datasheet {
+    let d = DEFAULT_NOISE;
+    Datasheet {
+        gyro_arw_deg_per_sqrt_h: n
+            .gyro_arw_deg_per_sqrt_h
+            .unwrap_or(d.gyro_arw_deg_per_sqrt_h),
+        accel_vrw_ug_per_sqrt_hz: n
+            .accel_vrw_ug_per_sqrt_hz
+            .unwrap_or(d.accel_vrw_ug_per_sqrt_hz),
+        gyro_bias_sigma_deg_per_h: n
+            .gyro_bias_sigma_deg_per_h
+            .unwrap_or(d.gyro_bias_sigma_deg_per_h),
+        accel_bias_sigma_ug: n.accel_bias_sigma_ug.unwrap_or(d.accel_bias_sigma_ug),
+        odo_speed_sigma_mps: n.odo_speed_sigma_mps.unwrap_or(d.odo_speed_sigma_mps),
+        nhc_sigma_mps: d.nhc_sigma_mps,
+    }
+}
+
+/// The data sheet of a scenario's simulated sensors (what `odoins simulate` writes as
+/// `sensors.toml`): location and noise densities; bias priors stay [`DEFAULT_NOISE`]'s.
+pub fn sensors_for_scenario(sc: &Scenario) -> SensorsFile {
+    let positive_or = |v: f64, floor: f64| if v > 0.0 { v } else { floor };
+    SensorsFile {
+        location: Some(LocationToml {
+            lat_deg: sc.location.lat_deg,
+            lon_deg: sc.location.lon_deg,
+            height_m: sc.location.height_m,
+        }),
+        noise: NoiseToml {
+            gyro_arw_deg_per_sqrt_h: Some(positive_or(sc.imu.gyro_arw_deg_per_sqrt_h, 1e-4)),
+            accel_vrw_ug_per_sqrt_hz: Some(positive_or(sc.imu.accel_vrw_ug_per_sqrt_hz, 1.0)),
+            gyro_bias_sigma_deg_per_h: Some(DEFAULT_NOISE.gyro_bias_sigma_deg_per_h),
+            accel_bias_sigma_ug: Some(DEFAULT_NOISE.accel_bias_sigma_ug),
+            // The filter needs a positive measurement noise even for a noise-free drive.
+            odo_speed_sigma_mps: Some(positive_or(sc.odometer.speed_noise_mps, 1e-3)),
+        },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn absent_fields_take_the_defaults_and_given_ones_win() {
+        let mut file = SensorsFile::default();
+        file.noise.accel_bias_sigma_ug = Some(40.0);
+        let s = Settings::from_sensors(&file);
+        let expected = SensorNoise::from(Datasheet {
+            accel_bias_sigma_ug: 40.0,
+            ..DEFAULT_NOISE
+        });
+        assert_eq!(s.noise, expected);
+        assert_eq!(s.datasheet().accel_bias_sigma_ug, 40.0);
+        assert_eq!(s.noise.nhc_sigma_mps, NHC_SIGMA_MPS);
+        assert_eq!(s.location, Geodetic::from_degrees(45.75, 126.63, 150.0));
+    }
+}
