@@ -5,10 +5,8 @@
 
 use criterion::Criterion;
 use odoins_attitude::{MountingAngles, Vec3};
-use odoins_observe::{
-    ObserveConfig, SensorNoise, StatePrior, StreamingAnalyser, analyse, detect_segments,
-};
-use odoins_odometer::OdometerModel;
+use odoins_observe::{ObserveConfig, StatePrior, StreamingAnalyser, analyse, detect_segments};
+use odoins_odometer::{Datasheet, OdometerModel, Sample, SensorNoise};
 use odoins_sim::{Scenario, simulate};
 use odoins_strapdown::{Geodetic, ImuIncrement, SampleInterval};
 
@@ -17,22 +15,32 @@ pub fn register(c: &mut Criterion) {
     let sc = Scenario::paper_table1();
     let out = simulate(&sc, 1).expect("the paper's scenario is valid");
     let dt = SampleInterval::from_hz(out.rate_hz).expect("positive rate");
-    let imu: Vec<ImuIncrement> = out
+    let samples: Vec<Sample> = out
         .imu
         .iter()
-        .map(|s| ImuIncrement {
-            dtheta_b: s.dtheta_b,
-            dv_b: s.dv_b,
+        .zip(&out.odo)
+        .map(|(s, o)| {
+            let inc = ImuIncrement {
+                dtheta_b: s.dtheta_b,
+                dv_b: s.dv_b,
+            };
+            Sample::new(inc, o.dist_m / dt.seconds()).expect("simulated data are finite")
         })
         .collect();
-    let odo: Vec<f64> = out.odo.iter().map(|o| o.dist_m / dt.seconds()).collect();
     let cfg = ObserveConfig::new(
         Geodetic::from_degrees(
             sc.location.lat_deg,
             sc.location.lon_deg,
             sc.location.height_m,
         ),
-        SensorNoise::from_datasheet(0.001, 10.0, 0.02, 0.01, 0.1),
+        SensorNoise::from(Datasheet {
+            gyro_arw_deg_per_sqrt_h: 0.001,
+            accel_vrw_ug_per_sqrt_hz: 10.0,
+            gyro_bias_sigma_deg_per_h: 0.02,
+            accel_bias_sigma_ug: 100.0,
+            odo_speed_sigma_mps: 0.01,
+            nhc_sigma_mps: 0.1,
+        }),
         OdometerModel {
             k: 1.0,
             mounting: MountingAngles::ZERO,
@@ -43,16 +51,16 @@ pub fn register(c: &mut Criterion) {
     let mut g = c.benchmark_group("observe");
     g.sample_size(10);
     g.bench_function("detect_segments_600s", |b| {
-        b.iter(|| detect_segments(&imu, &odo, dt, &cfg).expect("valid input"))
+        b.iter(|| detect_segments(&samples, dt, &cfg).expect("valid input"))
     });
     g.bench_function("analyse_600s_with_pwcs_svd", |b| {
-        b.iter(|| analyse(&imu, &odo, dt, &cfg).expect("valid input"))
+        b.iter(|| analyse(&samples, dt, &cfg).expect("valid input"))
     });
     g.bench_function("stream_push_600s", |b| {
         b.iter(|| {
             let mut a = StreamingAnalyser::new(dt, &cfg).expect("valid config");
-            for (inc, y) in imu.iter().zip(&odo) {
-                a.push(inc, *y).expect("finite");
+            for s in &samples {
+                a.push(s);
             }
             a
         })
@@ -61,8 +69,8 @@ pub fn register(c: &mut Criterion) {
     // remark-3 metrics' SVDs and the 19-state PWCS observability SVD (of the
     // triangular factor the pushes folded the stacked rows into).
     let mut pushed = StreamingAnalyser::new(dt, &cfg).expect("valid config");
-    for (inc, y) in imu.iter().zip(&odo) {
-        pushed.push(inc, *y).expect("finite");
+    for s in &samples {
+        pushed.push(s);
     }
     g.bench_function("finish_observability_svds_600s", |b| {
         b.iter_batched(

@@ -4,26 +4,33 @@
 
 use odoins_attitude::{MountingAngles, Vec3};
 use odoins_observe::{
-    Observability, ObservabilityReport, ObserveConfig, ObserveError, SegmentKind, SensorNoise,
-    StateGroup, StatePrior, StreamingAnalyser, analyse,
+    Observability, ObservabilityReport, ObserveConfig, ObserveError, SegmentKind, StateGroup,
+    StatePrior, StreamingAnalyser, analyse,
 };
-use odoins_odometer::OdometerModel;
+use odoins_odometer::{Datasheet, OdometerModel, Sample, SensorNoise, State};
 use odoins_sim::{ManoeuvreKind, Scenario, SimOutput, simulate};
 use odoins_strapdown::{Geodetic, ImuIncrement, SampleInterval};
 
-fn sensor_data(out: &SimOutput) -> (Vec<ImuIncrement>, Vec<f64>, SampleInterval) {
+fn sensor_data(out: &SimOutput) -> (Vec<Sample>, SampleInterval) {
     let dt = SampleInterval::from_hz(out.rate_hz).expect("positive rate");
-    let imu = out
+    let samples = out
         .imu
         .iter()
-        .map(|s| ImuIncrement {
-            dtheta_b: s.dtheta_b,
-            dv_b: s.dv_b,
+        .zip(&out.odo)
+        .map(|(s, o)| {
+            let inc = ImuIncrement {
+                dtheta_b: s.dtheta_b,
+                dv_b: s.dv_b,
+            };
+            // Mean speed over each IMU interval, from the distance increments.
+            Sample::new(inc, o.dist_m / dt.seconds()).expect("simulated data are finite")
         })
         .collect();
-    // Mean speed over each IMU interval, from the distance increments.
-    let odo = out.odo.iter().map(|o| o.dist_m / dt.seconds()).collect();
-    (imu, odo, dt)
+    (samples, dt)
+}
+
+fn repeated(inc: ImuIncrement, n: usize) -> Vec<Sample> {
+    vec![Sample::new(inc, 0.0).expect("finite"); n]
 }
 
 /// The configuration an engineer would write for this scenario: the data-sheet
@@ -35,13 +42,14 @@ fn config(sc: &Scenario) -> ObserveConfig {
         sc.location.lon_deg,
         sc.location.height_m,
     );
-    let noise = SensorNoise::from_datasheet(
-        sc.imu.gyro_arw_deg_per_sqrt_h,
-        sc.imu.accel_vrw_ug_per_sqrt_hz,
-        0.02,
-        sc.odometer.speed_noise_mps.max(1e-3),
-        0.1,
-    );
+    let noise = SensorNoise::from(Datasheet {
+        gyro_arw_deg_per_sqrt_h: sc.imu.gyro_arw_deg_per_sqrt_h,
+        accel_vrw_ug_per_sqrt_hz: sc.imu.accel_vrw_ug_per_sqrt_hz,
+        gyro_bias_sigma_deg_per_h: 0.02,
+        accel_bias_sigma_ug: 100.0,
+        odo_speed_sigma_mps: sc.odometer.speed_noise_mps.max(1e-3),
+        nhc_sigma_mps: 0.1,
+    });
     let nominal = OdometerModel {
         k: 1.0,
         mounting: MountingAngles::ZERO,
@@ -52,8 +60,8 @@ fn config(sc: &Scenario) -> ObserveConfig {
 
 fn run(sc: &Scenario, seed: u64) -> (SimOutput, ObservabilityReport) {
     let out = simulate(sc, seed).expect("valid scenario");
-    let (imu, odo, dt) = sensor_data(&out);
-    let report = analyse(&imu, &odo, dt, &config(sc)).expect("analysis runs");
+    let (samples, dt) = sensor_data(&out);
+    let report = analyse(&samples, dt, &config(sc)).expect("analysis runs");
     (out, report)
 }
 
@@ -118,18 +126,18 @@ fn default_loop_detects_every_manoeuvre_and_calls_the_lever_arm_observable() {
         assert!(hit, "spurious segment {s:?}");
     }
     // Theorem 1 on the loop.
-    let verdict = |s: &str| r.verdict(s).expect("reported").observability;
-    for s in ["l_x", "l_y", "l_z"] {
+    let verdict = |s: State| r.verdict(s).expect("reported").observability;
+    for s in State::LEVER_ARM {
         assert!(verdict(s).is_observable(), "{s}: {:?}", r.verdict(s));
     }
-    for s in ["k", "alpha_x", "alpha_z"] {
+    for s in [State::ScaleK, State::AlphaX, State::AlphaZ] {
         assert_eq!(
             verdict(s),
             Observability::ObservableUpToIndistinguishableSet,
             "{s}"
         );
     }
-    assert_eq!(verdict("alpha_y"), Observability::Unobservable);
+    assert_eq!(verdict(State::AlphaY), Observability::Unobservable);
     // Vertical lever arm weaker than horizontal: pitch manoeuvres are small (paper, Fig. 7).
     let la = r.metric(StateGroup::LeverArm).expect("computed");
     assert!(
@@ -138,31 +146,32 @@ fn default_loop_detects_every_manoeuvre_and_calls_the_lever_arm_observable() {
         la.axis_strength
     );
     assert_eq!(
-        verdict("l_z"),
+        verdict(State::LeverZ),
         Observability::WeaklyObservable,
         "{:?}",
-        r.verdict("l_z")
+        r.verdict(State::LeverZ)
     );
     assert_eq!(
-        verdict("b_gz"),
+        verdict(State::GyroBiasZ),
         Observability::WeaklyObservable,
         "{:?}",
-        r.verdict("b_gz")
+        r.verdict(State::GyroBiasZ)
     );
 
     // Local cross-check: αy is the null direction of the stacked PWCS matrix.
     let l = &r.local;
     assert_eq!(
-        l.null_state, "alpha_y",
+        l.null_state,
+        State::AlphaY,
         "null direction {:?}",
         l.null_direction
     );
     let s = &l.singular_values;
     assert!(s[s.len() - 1] < 1e-9 * s[0], "singular values {s:?}");
     let ay = l
-        .state_names
+        .states
         .iter()
-        .position(|n| n == "alpha_y")
+        .position(|&s| s == State::AlphaY)
         .expect("state");
     assert!(
         l.null_direction[ay].abs() > 1.0 - 1e-9,
@@ -172,28 +181,27 @@ fn default_loop_detects_every_manoeuvre_and_calls_the_lever_arm_observable() {
     // ... and the global verdict's weak states are weak locally too: the z gyro
     // drift is the weakest state after αy, the vertical lever arm is in the
     // weaker half overall and the weakest lever-arm component (paper, Figs. 7, 10).
-    let rank = |name: &str| {
+    let rank = |state: State| {
         l.ranking_weakest_first
             .iter()
-            .position(|n| n == name)
+            .position(|&s| s == state)
             .expect("ranked")
     };
-    let ratio = |name: &str| {
-        l.posterior_ratio[l.state_names.iter().position(|n| n == name).expect("state")]
-    };
+    let ratio =
+        |state: State| l.posterior_ratio[l.states.iter().position(|&s| s == state).expect("state")];
     let ctx = format!(
         "{:?} (ratios {:?})",
         l.ranking_weakest_first, l.posterior_ratio
     );
-    assert_eq!(l.ranking_weakest_first[0], "alpha_y", "{ctx}");
-    assert_eq!(l.ranking_weakest_first[1], "b_gz", "{ctx}");
-    assert!(rank("l_z") < l.state_names.len() / 2, "{ctx}");
+    assert_eq!(l.ranking_weakest_first[0], State::AlphaY, "{ctx}");
+    assert_eq!(l.ranking_weakest_first[1], State::GyroBiasZ, "{ctx}");
+    assert!(rank(State::LeverZ) < l.states.len() / 2, "{ctx}");
     assert!(
-        ratio("l_z") > ratio("l_x") && ratio("l_z") > ratio("l_y"),
+        ratio(State::LeverZ) > ratio(State::LeverX) && ratio(State::LeverZ) > ratio(State::LeverY),
         "{ctx}"
     );
     // No global-vs-local disagreement for the states the global verdict calls weak.
-    for name in ["l_z", "b_gz"] {
+    for name in [State::LeverZ, State::GyroBiasZ] {
         assert!(
             !r.disagreements
                 .iter()
@@ -216,7 +224,7 @@ fn default_loop_detects_every_manoeuvre_and_calls_the_lever_arm_observable() {
         assert!((a.excitation - b.excitation).abs() <= 1e-12 * b.excitation.abs());
     }
     for v in &r.verdicts {
-        eprintln!("{:8} {:?}", v.state, v.observability);
+        eprintln!("{:8} {:?}", v.state.name(), v.observability);
     }
     eprintln!(
         "local ranking (weakest first): {:?}",
@@ -248,37 +256,19 @@ fn straight_flat_drive_has_no_type3_and_an_unobservable_lever_arm() {
             summary(&r)
         );
     }
-    for s in ["l_x", "l_y", "l_z"] {
+    for s in State::LEVER_ARM {
         let v = r.verdict(s).expect("reported");
         assert_eq!(v.observability, Observability::Unobservable, "{v:?}");
         assert!(v.remedy.is_some());
     }
     // Level throughout: horizontal accelerometer biases and the z gyro bias are not separable.
-    for s in ["b_ax", "b_ay", "b_gz"] {
+    for s in [State::AccelBiasX, State::AccelBiasY, State::GyroBiasZ] {
         let v = r.verdict(s).expect("reported");
         assert_eq!(v.observability, Observability::Unobservable, "{v:?}");
     }
     assert_eq!(
-        r.verdict("k").expect("reported").observability,
+        r.verdict(State::ScaleK).expect("reported").observability,
         Observability::ObservableUpToIndistinguishableSet
-    );
-}
-
-#[test]
-fn mismatched_lengths_are_an_error() {
-    let sc = straight_flat();
-    let dt = SampleInterval::from_hz(100.0).expect("positive rate");
-    let imu = vec![ImuIncrement::default(); 1000];
-    let err = analyse(&imu, &[0.0; 999], dt, &config(&sc)).expect_err("length mismatch");
-    assert!(
-        matches!(
-            err,
-            odoins_observe::ObserveError::LengthMismatch {
-                imu: 1000,
-                odo: 999
-            }
-        ),
-        "{err:?}"
     );
 }
 
@@ -292,12 +282,11 @@ fn a_drive_without_constant_attitude_is_reported_not_linearised() {
         odoins_attitude::Vec3::new(0.0, 0.0, 9.8),
         dt,
     );
-    let imu = vec![inc; 3000];
-    let segs = odoins_observe::detect_segments(&imu, &[0.0; 3000], dt, &config(&sc))
-        .expect("detection runs");
+    let samples = repeated(inc, 3000);
+    let segs = odoins_observe::detect_segments(&samples, dt, &config(&sc)).expect("detection runs");
     assert_eq!(segs.len(), 1, "{segs:?}");
     assert_eq!(segs[0].kind, SegmentKind::Type3);
-    let err = analyse(&imu, &[0.0; 3000], dt, &config(&sc)).expect_err("nothing to start from");
+    let err = analyse(&samples, dt, &config(&sc)).expect_err("nothing to start from");
     assert!(
         matches!(
             err,
@@ -332,62 +321,40 @@ fn noise_free_loop_gives_the_same_segments() {
 fn streaming_push_loop_gives_the_batch_report() {
     for (sc, seed) in [(Scenario::paper_table1(), 7), (straight_flat(), 11)] {
         let out = simulate(&sc, seed).expect("valid scenario");
-        let (imu, odo, dt) = sensor_data(&out);
+        let (samples, dt) = sensor_data(&out);
         let cfg = config(&sc);
-        let batch = analyse(&imu, &odo, dt, &cfg).expect("analysis runs");
+        let batch = analyse(&samples, dt, &cfg).expect("analysis runs");
         let mut a = StreamingAnalyser::new(dt, &cfg).expect("valid config");
-        for (inc, y) in imu.iter().zip(&odo) {
-            a.push(inc, *y).expect("finite");
+        for s in &samples {
+            a.push(s);
         }
-        assert_eq!(a.samples(), imu.len());
+        assert_eq!(a.samples(), samples.len());
         let streamed = a.finish().expect("analysis runs");
         assert_eq!(streamed, batch, "{}", sc.name);
     }
 }
 
 #[test]
-fn streaming_rejects_non_finite_samples_and_short_streams() {
+fn short_streams_are_refused() {
     let sc = straight_flat();
     let dt = SampleInterval::from_hz(100.0).expect("positive rate");
-    let mut a = StreamingAnalyser::new(dt, &config(&sc)).expect("valid config");
     let inc = ImuIncrement::from_rates(Vec3::new(0.0, 0.0, 0.0), Vec3::new(0.0, 0.0, 9.8), dt);
-    for _ in 0..10 {
-        a.push(&inc, 0.0).expect("finite");
-    }
-    let err = a.push(&inc, f64::NAN).expect_err("NaN speed");
-    assert_eq!(err, ObserveError::NonFinite { index: 10 });
-    let mut bad = inc;
-    bad.dv_b = Vec3::new(0.0, f64::INFINITY, 0.0);
-    assert_eq!(
-        a.push(&bad, 0.0).expect_err("infinite Δv"),
-        ObserveError::NonFinite { index: 10 }
-    );
-    // The rejected samples were not taken, and the analyser stays failed: a good
-    // sample after a bad one would shift every later index by one.
-    assert_eq!(a.samples(), 10);
-    assert_eq!(
-        a.push(&inc, 0.0).expect_err("failed before"),
-        ObserveError::NonFinite { index: 10 }
-    );
-    assert_eq!(a.samples(), 10);
-    assert_eq!(
-        a.finish().expect_err("failed before"),
-        ObserveError::NonFinite { index: 10 }
-    );
     let mut short = StreamingAnalyser::new(dt, &config(&sc)).expect("valid config");
-    for _ in 0..10 {
-        short.push(&inc, 0.0).expect("finite");
+    for s in &repeated(inc, 10) {
+        short.push(s);
     }
+    assert_eq!(short.samples(), 10);
     let err = short.finish().expect_err("10 samples");
     assert!(
         matches!(err, ObserveError::TooShort { samples: 10, needed } if needed > 10),
         "{err:?}"
     );
-    // The batch form reports the same index.
-    let mut imu = vec![inc; 500];
-    imu[321].dtheta_b = Vec3::new(f64::NAN, 0.0, 0.0);
-    let err = analyse(&imu, &[0.0; 500], dt, &config(&sc)).expect_err("NaN rate");
-    assert_eq!(err, ObserveError::NonFinite { index: 321 });
+    // The batch form refuses the same.
+    let err = analyse(&repeated(inc, 10), dt, &config(&sc)).expect_err("10 samples");
+    assert!(
+        matches!(err, ObserveError::TooShort { samples: 10, .. }),
+        "{err:?}"
+    );
 }
 
 /// Memory: the analyser's buffers are sized by the configuration. Ten times
@@ -397,20 +364,20 @@ fn streaming_rejects_non_finite_samples_and_short_streams() {
 fn streaming_memory_does_not_grow_with_the_drive() {
     let sc = Scenario::paper_table1();
     let out = simulate(&sc, 7).expect("valid scenario");
-    let (imu, odo, dt) = sensor_data(&out);
+    let (samples, dt) = sensor_data(&out);
     let cfg = config(&sc);
     let mut a = StreamingAnalyser::new(dt, &cfg).expect("valid config");
     let at_start = a.buffered_samples();
     let mut after_one = 0;
     for lap in 0..10 {
-        for (inc, y) in imu.iter().zip(&odo) {
-            a.push(inc, *y).expect("finite");
+        for s in &samples {
+            a.push(s);
         }
         if lap == 0 {
             after_one = a.buffered_samples();
         }
     }
-    assert_eq!(a.samples(), 10 * imu.len());
+    assert_eq!(a.samples(), 10 * samples.len());
     let after_ten = a.buffered_samples();
     assert_eq!(
         after_one, after_ten,
@@ -425,7 +392,7 @@ fn streaming_memory_does_not_grow_with_the_drive() {
     );
     let r = a.finish().expect("analysis runs");
     // The long drive is still analysed: ten laps of segments.
-    let one = analyse(&imu, &odo, dt, &cfg).expect("analysis runs");
+    let one = analyse(&samples, dt, &cfg).expect("analysis runs");
     assert!(
         r.segments.len() >= 10 * one.segments.len() - 10,
         "{} vs {}",

@@ -1,49 +1,11 @@
 //! Configuration of an analysis: sensor noise levels, the engineer's nominal
 //! installation, and the documented detection rule.
 
-use odoins_odometer::OdometerModel;
+use odoins_odometer::{OdometerModel, SensorNoise};
 use odoins_strapdown::Geodetic;
 use serde::{Deserialize, Serialize};
 
 use crate::error::ObserveError;
-
-/// White-noise levels and bias bounds of the sensors, in SI.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SensorNoise {
-    /// Gyro angle random walk density (rad/√s).
-    pub gyro_arw_rad_per_sqrt_s: f64,
-    /// Accelerometer velocity random walk density (m/s/√s).
-    pub accel_vrw_mps_per_sqrt_s: f64,
-    /// Upper bound of the constant gyro bias (rad/s), e.g. the data-sheet value.
-    pub gyro_bias_bound_radps: f64,
-    /// Odometer speed white noise per sample (m/s, 1σ).
-    pub odo_speed_noise_mps: f64,
-    /// Noise of the two non-holonomic pseudo-measurements (m/s, 1σ): how far a
-    /// real vehicle departs from "no side-slip, no jump".
-    pub nhc_noise_mps: f64,
-}
-
-impl SensorNoise {
-    /// From data-sheet units: ARW (°/√h), VRW (µg/√Hz), gyro bias (°/h),
-    /// odometer and NHC noise (m/s).
-    pub fn from_datasheet(
-        gyro_arw_deg_per_sqrt_h: f64,
-        accel_vrw_ug_per_sqrt_hz: f64,
-        gyro_bias_deg_per_h: f64,
-        odo_speed_noise_mps: f64,
-        nhc_noise_mps: f64,
-    ) -> Self {
-        const UG_MPS2: f64 = 9.806_65e-6;
-        Self {
-            gyro_arw_rad_per_sqrt_s: gyro_arw_deg_per_sqrt_h.to_radians() / 60.0,
-            accel_vrw_mps_per_sqrt_s: accel_vrw_ug_per_sqrt_hz * UG_MPS2,
-            gyro_bias_bound_radps: gyro_bias_deg_per_h.to_radians() / 3600.0,
-            odo_speed_noise_mps,
-            nhc_noise_mps,
-        }
-    }
-}
 
 /// Prior uncertainty (1σ) of each state group, used only to scale the columns
 /// of the local observability matrix so that its SVD compares like with like.
@@ -100,7 +62,9 @@ impl StatePrior {
 pub struct ObserveConfig {
     /// Where the drive happens (latitude sets the Earth rate).
     pub position: Geodetic,
-    /// Sensor noise levels.
+    /// The sensor specification. The analysis reads the white-noise
+    /// densities, the odometer and NHC noise, and takes the gyro bias 1σ as
+    /// the bound of an unmodelled rate (rotation detector, eq. 29's floor).
     pub noise: SensorNoise,
     /// The engineer's nominal installation (drawing values): `k`, mounting
     /// angles and lever arm. Used to form `α = k C_m^b ẏ − f^b` and as the
@@ -173,11 +137,11 @@ impl ObserveConfig {
             self.noise.accel_vrw_mps_per_sqrt_s,
         )?;
         nonneg(
-            "noise.gyro_bias_bound_radps",
-            self.noise.gyro_bias_bound_radps,
+            "noise.gyro_bias_sigma_radps",
+            self.noise.gyro_bias_sigma_radps,
         )?;
-        pos("noise.odo_speed_noise_mps", self.noise.odo_speed_noise_mps)?;
-        pos("noise.nhc_noise_mps", self.noise.nhc_noise_mps)?;
+        pos("noise.odo_speed_sigma_mps", self.noise.odo_speed_sigma_mps)?;
+        pos("noise.nhc_sigma_mps", self.noise.nhc_sigma_mps)?;
         pos("smoothing_window_s", self.smoothing_window_s)?;
         pos("n_sigma", self.n_sigma)?;
         nonneg("merge_gap_s", self.merge_gap_s)?;

@@ -4,14 +4,6 @@
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum ObserveError {
-    /// The odometer series must have one mean speed per IMU interval.
-    #[error("{imu} IMU increments but {odo} odometer speeds: need one speed per IMU interval")]
-    LengthMismatch {
-        /// Number of IMU increments.
-        imu: usize,
-        /// Number of odometer speeds.
-        odo: usize,
-    },
     /// Too few samples for the smoothing window.
     #[error("{samples} samples is too short: need at least {needed}")]
     TooShort {
@@ -19,12 +11,6 @@ pub enum ObserveError {
         samples: usize,
         /// Samples needed.
         needed: usize,
-    },
-    /// A sensor sample is NaN or infinite.
-    #[error("sample {index} has a non-finite value")]
-    NonFinite {
-        /// Index of the offending sample.
-        index: usize,
     },
     /// A configuration value is out of range.
     #[error("configuration field `{field}` = {value} is out of range")]

@@ -29,10 +29,6 @@
 
 use faer::Mat;
 use nalgebra::Matrix3;
-#[cfg(test)]
-use nalgebra::Vector3;
-#[cfg(test)]
-use odoins_attitude::skew;
 use serde::{Deserialize, Serialize};
 
 use crate::error::ObserveError;
@@ -137,22 +133,4 @@ pub(crate) fn svd3(rows: &[[f64; 3]]) -> Result<([f64; 3], Matrix3<f64>), Observ
         }
     }
     Ok((s, vm))
-}
-
-/// Appends the three rows of `w·[v×]`.
-#[cfg(test)]
-pub(crate) fn push_skew_rows(rows: &mut Vec<[f64; 3]>, v: &Vector3<f64>, w: f64) {
-    let s = skew(v) * w;
-    for r in 0..3 {
-        rows.push([s[(r, 0)], s[(r, 1)], s[(r, 2)]]);
-    }
-}
-
-/// Appends the three rows of `w·(I − û ûᵀ)`.
-#[cfg(test)]
-pub(crate) fn push_projector_rows(rows: &mut Vec<[f64; 3]>, u: &Vector3<f64>, w: f64) {
-    let p = (Matrix3::identity() - u * u.transpose()) * w;
-    for r in 0..3 {
-        rows.push([p[(r, 0)], p[(r, 1)], p[(r, 2)]]);
-    }
 }

@@ -3,7 +3,7 @@
 //! (PWCS, Goshen-Meskin & Bar-Itzhack 1992), and its SVD.
 //!
 //! # Model
-//! 19 error states, [`STATE_NAMES`]: `φ` (n), `δv^n`, `b_g`, `b_a` from
+//! The 19 error states of [`odoins_odometer::State`], in its order: `φ` (n), `δv^n`, `b_g`, `b_a` from
 //! [`odoins_strapdown::error_model::f_matrix`] (full model; its position rows
 //! and columns are dropped: without a position measurement they are
 //! unobservable by construction and couple only through `ω_ie`/`g` gradients
@@ -32,50 +32,40 @@
 
 use nalgebra::{Matrix3, SMatrix, Vector3};
 use odoins_attitude::frame::{B, N};
-#[cfg(test)]
-use odoins_attitude::rotation_vector_to_matrix;
+use odoins_attitude::units::{RAD_PER_ARCMIN, RADPS_PER_DEG_PER_H};
 use odoins_attitude::{Dcm, Vec3};
-#[cfg(test)]
-use odoins_strapdown::ImuIncrement;
+use odoins_odometer::State;
 use odoins_strapdown::NavState;
 use odoins_strapdown::earth::{WGS84_OMEGA_IE_RADPS, earth_rate_n};
 use odoins_strapdown::error_model::{f_matrix, idx};
 use odoins_strapdown::mechanization::DynamicsModel;
 use serde::{Deserialize, Serialize};
 
-use crate::config::ObserveConfig;
-#[cfg(test)]
-use crate::detect::{Segment, SegmentKind};
+use crate::config::{ObserveConfig, StatePrior};
 use crate::error::ObserveError;
-#[cfg(test)]
-use crate::signals::Signals;
 use crate::tri::TriFactor;
 
-/// Number of states of the local model.
-pub const NX: usize = 19;
-/// State names, in the order of the local model's columns.
-pub const STATE_NAMES: [&str; NX] = [
-    "phi_e", "phi_n", "phi_u", "v_e", "v_n", "v_u", "b_gx", "b_gy", "b_gz", "b_ax", "b_ay", "b_az",
-    "l_x", "l_y", "l_z", "k", "alpha_x", "alpha_y", "alpha_z",
-];
+/// Number of states of the local model: its columns are [`State::ALL`].
+pub const NX: usize = State::ALL.len();
 
 type Mx = SMatrix<f64, NX, NX>;
 
 /// Result of the local cross-check.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LocalCheck {
-    /// [`STATE_NAMES`].
-    pub state_names: Vec<String>,
+    /// The states of the columns ([`State::ALL`]); the per-state vectors
+    /// below are in this order.
+    pub states: [State; NX],
     /// Singular values of the scaled stacked observability matrix, non-increasing.
     pub singular_values: Vec<f64>,
     /// Right singular vector of the smallest singular value.
     pub null_direction: Vec<f64>,
     /// The state with the largest component in `null_direction`.
-    pub null_state: String,
+    pub null_state: State,
     /// `√(P⁺_ii / P⁰_ii)` per state (1: no information from the drive).
     pub posterior_ratio: Vec<f64>,
-    /// State names from weakest to strongest.
-    pub ranking_weakest_first: Vec<String>,
+    /// The states from weakest to strongest.
+    pub ranking_weakest_first: Vec<State>,
     /// Number of pieces stacked.
     pub pieces: usize,
     /// Start of the linearised span (s).
@@ -194,12 +184,32 @@ fn taylor_top<const C: usize>(top: &SMatrix<f64, DYN, C>, s: i32) -> SMatrix<f64
     sum
 }
 
-/// Columns of the states that enter the dynamics (attitude, velocity, biases).
-pub(crate) const DYN_COLS: usize = 12;
+/// Columns of the states that enter the dynamics (attitude, velocity, biases):
+/// every state before the lever arm.
+pub(crate) const DYN_COLS: usize = State::LeverX.index();
 
-/// Rows that the error model can couple (attitude and velocity errors); the
-/// others are constants.
-pub(crate) const DYN: usize = 6;
+/// Rows that the error model can couple (attitude and velocity errors, every
+/// state before the gyro bias); the others are constants.
+pub(crate) const DYN: usize = State::GyroBiasX.index();
+
+/// The prior 1σ of a state in SI, from the per-group priors.
+fn prior_sigma(state: State, p: &StatePrior) -> f64 {
+    match state {
+        State::PhiE | State::PhiN => p.tilt_deg.to_radians(),
+        State::PhiU => p.heading_deg.to_radians(),
+        State::VelE | State::VelN | State::VelU => p.velocity_mps,
+        State::GyroBiasX | State::GyroBiasY | State::GyroBiasZ => {
+            p.gyro_bias_deg_per_h * RADPS_PER_DEG_PER_H
+        }
+        // One literal rather than `units::MPS2_PER_UG` (= 9.806_65 × 1e-6, which
+        // rounds to a different double): the column scales, and with them the
+        // local check's singular values, stay bit-identical to the reference results.
+        State::AccelBiasX | State::AccelBiasY | State::AccelBiasZ => p.accel_bias_ug * 9.806_65e-6,
+        State::LeverX | State::LeverY | State::LeverZ => p.lever_arm_m,
+        State::ScaleK => p.scale_factor,
+        State::AlphaX | State::AlphaY | State::AlphaZ => p.mounting_arcmin * RAD_PER_ARCMIN,
+    }
+}
 
 /// The stacked PWCS observability matrix, kept as its triangular factor.
 #[derive(Debug, Clone)]
@@ -214,31 +224,14 @@ pub(crate) struct PwcsStack {
 
 impl PwcsStack {
     pub fn new(cfg: &ObserveConfig, dt: f64) -> Self {
-        let p = &cfg.prior;
-        let mut d = [0.0; NX];
-        let tilt = p.tilt_deg.to_radians();
-        let scale: [(core::ops::Range<usize>, f64); 8] = [
-            (0..2, tilt),
-            (2..3, p.heading_deg.to_radians()),
-            (3..6, p.velocity_mps),
-            (6..9, p.gyro_bias_deg_per_h.to_radians() / 3600.0),
-            (9..12, p.accel_bias_ug * 9.806_65e-6),
-            (12..15, p.lever_arm_m),
-            (15..16, p.scale_factor),
-            (16..19, p.mounting_arcmin.to_radians() / 60.0),
-        ];
-        for (r, s) in scale {
-            for i in r {
-                d[i] = s;
-            }
-        }
+        let d = State::ALL.map(|s| prior_sigma(s, &cfg.prior));
         let noise = &cfg.noise;
         Self {
             d_diag: d,
             r_inv_sqrt: Matrix3::from_diagonal(&Vector3::new(
-                1.0 / noise.nhc_noise_mps,
-                1.0 / noise.odo_speed_noise_mps,
-                1.0 / noise.nhc_noise_mps,
+                1.0 / noise.nhc_sigma_mps,
+                1.0 / noise.odo_speed_sigma_mps,
+                1.0 / noise.nhc_sigma_mps,
             )),
             dt,
             phi: Mx::identity(),
@@ -277,7 +270,12 @@ impl PwcsStack {
         );
         // F scaled by the prior: D⁻¹ F D.
         let mut f_s = Mx::zeros();
-        let map = [(idx::ATT, 0), (idx::VEL, 3), (idx::BG, 6), (idx::BA, 9)];
+        let map = [
+            (idx::ATT, State::PhiE.index()),
+            (idx::VEL, State::VelE.index()),
+            (idx::BG, State::GyroBiasX.index()),
+            (idx::BA, State::AccelBiasX.index()),
+        ];
         for (rr, ro) in &map {
             for (cr, co) in &map {
                 for a in 0..3 {
@@ -291,14 +289,18 @@ impl PwcsStack {
         }
         let j = nominal.jacobians(c_b_n, &v_n, &omega_nb);
         let mut h = SMatrix::<f64, 3, NX>::zeros();
-        h.fixed_view_mut::<3, 3>(0, 0).copy_from(&j.d_phi_n);
-        h.fixed_view_mut::<3, 3>(0, 3).copy_from(&j.d_v_n);
-        h.fixed_view_mut::<3, 3>(0, 6).copy_from(&j.d_omega_nb_b);
-        h.fixed_view_mut::<3, 3>(0, 12).copy_from(&j.d_lever_arm_b);
-        h.set_column(15, &j.d_k);
-        h.set_column(16, &j.d_alpha_x);
-        h.set_column(17, &j.d_alpha_y);
-        h.set_column(18, &j.d_alpha_z);
+        h.fixed_view_mut::<3, 3>(0, State::PhiE.index())
+            .copy_from(&j.d_phi_n);
+        h.fixed_view_mut::<3, 3>(0, State::VelE.index())
+            .copy_from(&j.d_v_n);
+        h.fixed_view_mut::<3, 3>(0, State::GyroBiasX.index())
+            .copy_from(&j.d_omega_nb_b);
+        h.fixed_view_mut::<3, 3>(0, State::LeverX.index())
+            .copy_from(&j.d_lever_arm_b);
+        h.set_column(State::ScaleK.index(), &j.d_k);
+        h.set_column(State::AlphaX.index(), &j.d_alpha_x);
+        h.set_column(State::AlphaY.index(), &j.d_alpha_y);
+        h.set_column(State::AlphaZ.index(), &j.d_alpha_z);
         // Weight √(samples in the piece), R^{-1/2}, column scaling D.
         let w = (len as f64).sqrt();
         let mut hs = self.r_inv_sqrt * h * w;
@@ -354,12 +356,12 @@ impl PwcsStack {
         let mut order: Vec<usize> = (0..NX).collect();
         order.sort_by(|&a, &b| posterior_ratio[b].total_cmp(&posterior_ratio[a]));
         Ok(LocalCheck {
-            state_names: STATE_NAMES.iter().map(|s| (*s).to_owned()).collect(),
+            states: State::ALL,
             singular_values: s,
             null_direction,
-            null_state: STATE_NAMES[null_idx].to_owned(),
+            null_state: State::ALL[null_idx],
             posterior_ratio,
-            ranking_weakest_first: order.iter().map(|&i| STATE_NAMES[i].to_owned()).collect(),
+            ranking_weakest_first: order.iter().map(|&i| State::ALL[i]).collect(),
             pieces: self.pieces,
             start_s,
             notes,
@@ -370,59 +372,4 @@ impl PwcsStack {
 /// Samples per PWCS piece.
 pub(crate) fn piece_samples(cfg: &ObserveConfig, dt: f64) -> usize {
     ((cfg.pwcs_piece_s / dt).round() as usize).max(1)
-}
-
-/// The batch reference of the PWCS stacking (tests only).
-#[cfg(test)]
-pub(crate) fn local_check(
-    imu: &[ImuIncrement],
-    sig: &Signals,
-    segments: &[Segment],
-    cfg: &ObserveConfig,
-) -> Result<LocalCheck, ObserveError> {
-    let mut notes = Vec::new();
-    let dt = sig.dt;
-    // Prefer a steady segment: during an acceleration f^b is not the gravity reaction.
-    let first = segments
-        .iter()
-        .find(|s| s.kind == SegmentKind::Type2)
-        .or_else(|| segments.iter().find(|s| s.kind == SegmentKind::Type1))
-        .copied();
-    let Some(first) = first else {
-        return Err(ObserveError::NoConstantAttitudeSegment { samples: imu.len() });
-    };
-    let mut c_b_n = coarse_attitude(
-        &Vector3::from(first.mean_specific_force_b_mps2),
-        &Vector3::from(first.mean_angular_rate_b_radps),
-        (first.start_s, first.end_s),
-        cfg.position.lat_rad,
-        &mut notes,
-    );
-    let w_ie_n = earth_rate_n(cfg.position.lat_rad);
-    let earth_step = rotation_vector_to_matrix(&(-w_ie_n.into_vector() * dt));
-    let piece = piece_samples(cfg, dt);
-    let mut stack = PwcsStack::new(cfg, dt);
-    let start = first.first_sample;
-    let mut i = start;
-    while i < imu.len() {
-        let end = (i + piece).min(imu.len());
-        stack.add_piece(
-            cfg,
-            &c_b_n,
-            &sig.omega[i],
-            sig.y[i],
-            &sig.f[(i + end) / 2],
-            end - i,
-        );
-        // Dead-reckon the attitude over the piece.
-        for inc in &imu[i..end] {
-            let m = earth_step
-                * c_b_n.as_matrix()
-                * rotation_vector_to_matrix(inc.dtheta_b.as_vector());
-            c_b_n = Dcm::from_matrix_unchecked(m);
-        }
-        c_b_n = c_b_n.orthonormalized();
-        i = end;
-    }
-    stack.finish(start as f64 * dt, notes)
 }

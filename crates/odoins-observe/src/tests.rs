@@ -8,7 +8,7 @@ use proptest::prelude::*;
 
 use crate::metrics::svd3;
 use crate::pwcs::{DYN, NX, expm, expm_top};
-use crate::signals::Signals;
+use crate::reference::Signals;
 use crate::tri::TriFactor;
 
 proptest! {
@@ -187,13 +187,14 @@ fn drive(
         sc.location.lon_deg,
         sc.location.height_m,
     );
-    let noise = crate::SensorNoise::from_datasheet(
-        sc.imu.gyro_arw_deg_per_sqrt_h,
-        sc.imu.accel_vrw_ug_per_sqrt_hz,
-        0.02,
-        sc.odometer.speed_noise_mps.max(1e-3),
-        0.1,
-    );
+    let noise = odoins_odometer::SensorNoise::from(odoins_odometer::Datasheet {
+        gyro_arw_deg_per_sqrt_h: sc.imu.gyro_arw_deg_per_sqrt_h,
+        accel_vrw_ug_per_sqrt_hz: sc.imu.accel_vrw_ug_per_sqrt_hz,
+        gyro_bias_sigma_deg_per_h: 0.02,
+        accel_bias_sigma_ug: 100.0,
+        odo_speed_sigma_mps: sc.odometer.speed_noise_mps.max(1e-3),
+        nhc_sigma_mps: 0.1,
+    });
     let nominal = OdometerModel {
         k: 1.0,
         mounting: MountingAngles::ZERO,
@@ -201,6 +202,13 @@ fn drive(
     };
     let cfg = crate::ObserveConfig::new(pos, noise, nominal, crate::StatePrior::paper_table1());
     (imu, odo, dt, cfg)
+}
+
+fn samples_of(imu: &[ImuIncrement], odo: &[f64]) -> Vec<odoins_odometer::Sample> {
+    imu.iter()
+        .zip(odo)
+        .map(|(inc, y)| odoins_odometer::Sample::new(*inc, *y).expect("simulated data are finite"))
+        .collect()
 }
 
 /// `|a − b| ≤ rel · max(scale, |a|, |b|)`.
@@ -213,9 +221,7 @@ fn close(a: f64, b: f64, rel: f64, scale: f64) -> bool {
 /// the same signals per sample, the same segments, metrics and local check.
 #[test]
 fn streaming_reproduces_the_batch_reference() {
-    use crate::analyse::compute_metrics;
-    use crate::detect::{detect, thresholds};
-    use crate::pwcs::local_check;
+    use crate::reference::{compute_metrics, detect, local_check, thresholds};
     use crate::stream::StreamingAnalyser;
     let mut flat = odoins_sim::Scenario::paper_table1();
     flat.segments = vec![
@@ -242,16 +248,17 @@ fn streaming_reproduces_the_batch_reference() {
         let metrics = compute_metrics(&imu, &sig, &segs, &cfg).expect("reference metrics");
         let local = local_check(&imu, &sig, &segs, &cfg).expect("reference local check");
         // Stream.
+        let samples = samples_of(&imu, &odo);
         let mut a = StreamingAnalyser::new(dt, &cfg).expect("valid config");
-        for (inc, y) in imu.iter().zip(&odo) {
-            a.push(inc, *y).expect("finite");
+        for s in &samples {
+            a.push(s);
         }
         let r = a.finish().expect("analysis runs");
         // Signals, sample by sample (the tap of the last stage, after the flush).
         let tap = {
             let mut t = StreamingAnalyser::new(dt, &cfg).expect("valid config");
-            for (inc, y) in imu.iter().zip(&odo) {
-                t.push(inc, *y).expect("finite");
+            for s in &samples {
+                t.push(s);
             }
             t.flush().expect("long enough");
             core::mem::take(&mut t.tap)
@@ -357,8 +364,8 @@ fn streaming_reproduces_the_batch_reference() {
         }
         let l = &r.local;
         assert_eq!(
-            (l.pieces, l.start_s, &l.null_state),
-            (local.pieces, local.start_s, &local.null_state),
+            (l.pieces, l.start_s, l.null_state),
+            (local.pieces, local.start_s, local.null_state),
             "{name}"
         );
         assert_eq!(l.notes, local.notes, "{name}");

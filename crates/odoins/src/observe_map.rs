@@ -3,36 +3,54 @@
 use std::collections::BTreeMap;
 
 use odoins_attitude::{MountingAngles, RAD_PER_ARCMIN, Vec3};
-use odoins_observe::{ObservabilityReport, ObserveConfig, SegmentKind, SensorNoise, StatePrior};
-use odoins_odometer::OdometerModel;
+use odoins_observe::{ObservabilityReport, ObserveConfig, SegmentKind, StatePrior};
+use odoins_odometer::{Datasheet, OdometerModel, SensorNoise};
+use odoins_strapdown::Geodetic;
 
-use crate::pipeline::{Observed, Settings};
+use crate::io::NoiseToml;
 use crate::report::{Segment, Triple, Verdict};
 
-/// The analysis configuration for a drive: the settings' noise, a nominal installation
-/// of `k = 1` with zero mounting angles and lever arm (nothing is known from a drawing),
-/// and the paper's Table 1 priors for the local cross-check's scaling.
-pub fn observe_config(settings: &Settings) -> ObserveConfig {
-    let n = &settings.noise;
-    let get = |v: Option<f64>| v.expect("Settings::from_sensors fills every field");
-    let noise = SensorNoise::from_datasheet(
-        get(n.gyro_arw_deg_per_sqrt_h),
-        get(n.accel_vrw_ug_per_sqrt_hz),
-        get(n.gyro_bias_sigma_deg_per_h),
-        get(n.odo_speed_sigma_mps),
-        crate::pipeline::NHC_SIGMA_MPS,
-    );
+/// The observability analysis in report form, plus the TYPE1 windows for the filter.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Observed {
+    /// The analysis as `odoins-observe` returns it.
+    pub analysis: ObservabilityReport,
+    /// Segments (s from the start of the drive).
+    pub segments: Vec<Segment>,
+    /// Verdict per state, keyed by the state's name (`odoins_odometer::State::name`).
+    pub observability: BTreeMap<String, Verdict>,
+    /// The `[k αz αx]` triples no drive distinguishes (around the nominal installation).
+    pub indistinguishable_set: Vec<Triple>,
+    /// TYPE1 windows `[start, end)` in sample indices.
+    pub type1_windows: Vec<(usize, usize)>,
+}
+
+/// The analysis configuration for a drive at `location` with sensors `noise`: a
+/// nominal installation of `k = 1` with zero mounting angles and lever arm (nothing
+/// is known from a drawing), and the paper's Table 1 priors for the local
+/// cross-check's scaling.
+pub fn observe_config(location: Geodetic, noise: &SensorNoise) -> ObserveConfig {
     let nominal = OdometerModel {
         k: 1.0,
         mounting: MountingAngles::ZERO,
         lever_arm_b: Vec3::zeros(),
     };
-    ObserveConfig::new(
-        settings.location,
-        noise,
-        nominal,
-        StatePrior::paper_table1(),
-    )
+    ObserveConfig::new(location, *noise, nominal, StatePrior::paper_table1())
+}
+
+/// The sensor specification of resolved settings' noise (every field filled by
+/// `Settings::from_sensors`) and the NHC 1σ. A bridge until `Settings` holds the
+/// resolved [`SensorNoise`] itself.
+pub(crate) fn sensor_noise(n: &NoiseToml, nhc_sigma_mps: f64) -> SensorNoise {
+    let get = |v: Option<f64>| v.expect("Settings::from_sensors fills every field");
+    SensorNoise::from(Datasheet {
+        gyro_arw_deg_per_sqrt_h: get(n.gyro_arw_deg_per_sqrt_h),
+        accel_vrw_ug_per_sqrt_hz: get(n.accel_vrw_ug_per_sqrt_hz),
+        gyro_bias_sigma_deg_per_h: get(n.gyro_bias_sigma_deg_per_h),
+        accel_bias_sigma_ug: get(n.accel_bias_sigma_ug),
+        odo_speed_sigma_mps: get(n.odo_speed_sigma_mps),
+        nhc_sigma_mps,
+    })
 }
 
 /// The analysis in the report's terms, with the TYPE1 windows for the pre-calibration.
@@ -67,7 +85,7 @@ pub fn map(analysis: ObservabilityReport) -> Observed {
                 Some(r) => format!("{} (remedy: {r})", v.reason),
                 None => v.reason.clone(),
             };
-            (v.state.clone(), Verdict { verdict, reason })
+            (v.state.name().to_owned(), Verdict { verdict, reason })
         })
         .collect();
     let indistinguishable_set = analysis

@@ -18,7 +18,6 @@
 //! re-reads its files for each pass (a few tens of ms per pass for 600 s at 100 Hz)
 //! in exchange for memory that does not grow with the drive.
 
-use std::collections::BTreeMap;
 use std::time::Instant;
 
 use nalgebra::{Matrix3, SMatrix};
@@ -27,14 +26,17 @@ use odoins_attitude::{Dcm, NavAttitude, RAD_PER_ARCMIN, skew};
 use odoins_filter::{
     AlignConfig, AlignResult, FilterError, OdometerPrior, SensorNoise, StartMode, idx,
 };
-use odoins_observe::{ObservabilityReport, StreamingAnalyser};
+use odoins_observe::StreamingAnalyser;
+use odoins_odometer::Sample;
 use odoins_sim::{AlignmentMode, Scenario, SimError, SimOutput};
 use odoins_strapdown::{Geodetic, ImuIncrement, SampleInterval};
+
+pub use crate::observe_map::Observed;
 
 use crate::io::{Drive, DriveFiles, DriveLayout, IoError, LocationToml, NoiseToml, SensorsFile};
 use crate::report::{
     ALPHA_Y_REASON, Attitude, Axes3, Estimates, FilterStats, InputInfo, Mounting, PreCal, Report,
-    SCHEMA, Segment, Timings, Triple, Verdict,
+    SCHEMA, Timings, Triple,
 };
 
 /// Standard gravity (m/s²) for µg conversions (CGPM 1901).
@@ -320,26 +322,17 @@ pub fn drive_from_sim(out: &SimOutput) -> Drive {
     }
 }
 
-/// The observability analysis in report form, plus the TYPE1 windows for the filter.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Observed {
-    /// The analysis as `odoins-observe` returns it.
-    pub analysis: ObservabilityReport,
-    /// Segments (s from the start of the drive).
-    pub segments: Vec<Segment>,
-    /// Verdict per state.
-    pub observability: BTreeMap<String, Verdict>,
-    /// The `[k αz αx]` triples no drive distinguishes (around the nominal installation).
-    pub indistinguishable_set: Vec<Triple>,
-    /// TYPE1 windows `[start, end)` in sample indices.
-    pub type1_windows: Vec<(usize, usize)>,
-}
-
 /// Segment detection and observability analysis: one pass.
 pub fn observe(drive: &dyn DriveSource, settings: &Settings) -> Result<Observed, PipelineError> {
-    let cfg = crate::observe_map::observe_config(settings);
+    let noise = crate::observe_map::sensor_noise(&settings.noise, NHC_SIGMA_MPS);
+    let cfg = crate::observe_map::observe_config(settings.location, &noise);
     let mut analyser = StreamingAnalyser::new(drive.info().interval, &cfg)?;
-    drive.pass(usize::MAX, &mut |inc, y| Ok(analyser.push(inc, y)?))?;
+    drive.pass(usize::MAX, &mut |inc, y| {
+        let index = analyser.samples();
+        let sample = Sample::new(*inc, y).map_err(|_| FilterError::NonFiniteInput { index })?;
+        analyser.push(&sample);
+        Ok(())
+    })?;
     Ok(crate::observe_map::map(analyser.finish()?))
 }
 
