@@ -18,17 +18,17 @@
 //! re-reads its files for each pass (a few tens of ms per pass for 600 s at 100 Hz)
 //! in exchange for memory that does not grow with the drive.
 
-use std::collections::BTreeMap;
 use std::time::Instant;
 
 use odoins_attitude::NavAttitude;
 use odoins_filter::{AlignConfig, AlignResult, FilterError, LEVELLING_WINDOW_S, Sample};
-use odoins_observe::{ObservabilityReport, StreamingAnalyser};
+use odoins_observe::StreamingAnalyser;
 use odoins_sim::{AlignmentMode, Scenario, SimError, SimOutput};
 use odoins_strapdown::{ImuIncrement, SampleInterval};
 
 use crate::io::{Drive, DriveFiles, DriveLayout, IoError};
-use crate::report::{InputInfo, Report, Segment, Timings, Triple, Verdict, truth_of};
+pub use crate::observe_map::Observed;
+use crate::report::{InputInfo, Report, Timings, truth_of};
 pub use crate::settings::{DEFAULT_NOISE, NHC_SIGMA_MPS, Settings, Start, sensors_for_scenario};
 
 /// A failure of the pipeline (not of the input files).
@@ -176,27 +176,13 @@ pub fn drive_from_sim(out: &SimOutput) -> Drive {
     }
 }
 
-/// The observability analysis in report form, plus the TYPE1 windows for the filter.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Observed {
-    /// The analysis as `odoins-observe` returns it.
-    pub analysis: ObservabilityReport,
-    /// Segments (s from the start of the drive).
-    pub segments: Vec<Segment>,
-    /// Verdict per state.
-    pub observability: BTreeMap<String, Verdict>,
-    /// The `[k αz αx]` triples no drive distinguishes (around the nominal installation).
-    pub indistinguishable_set: Vec<Triple>,
-    /// TYPE1 windows `[start, end)` in sample indices.
-    pub type1_windows: Vec<(usize, usize)>,
-}
-
 /// Segment detection and observability analysis: one pass.
 pub fn observe(drive: &dyn DriveSource, settings: &Settings) -> Result<Observed, PipelineError> {
-    let cfg = crate::observe_map::observe_config(settings);
+    let cfg = crate::observe_map::observe_config(settings.location, &settings.noise);
     let mut analyser = StreamingAnalyser::new(drive.info().interval, &cfg)?;
     drive.pass(usize::MAX, &mut |s| {
-        Ok(analyser.push(s.imu(), s.odo_speed_mps())?)
+        analyser.push(s);
+        Ok(())
     })?;
     Ok(crate::observe_map::map(analyser.finish()?))
 }
