@@ -156,6 +156,7 @@ pub mod align;
 pub mod coarse;
 pub mod ekf;
 pub mod error;
+pub mod faults;
 pub mod monitor;
 pub mod precal;
 

@@ -1,0 +1,776 @@
+//! Fault screen: a streaming pass over the [`Sample`]s that every estimator
+//! pass runs before the estimator sees them. It finds IMU spikes (and bridges
+//! them), and stuck, dropped-out or slipping odometer stretches (and excludes
+//! their readings with [`Sample::excluding_odometer`]), and reports each as a
+//! [`FaultEvent`]. It is deterministic, so every pass over the same drive sees
+//! the same cleaned samples, and on data with no fault it passes every sample
+//! through unchanged, bit for bit.
+//!
+//! ## Structure and memory
+//! Two delay lines in series, both sized by [`FaultScreenConfig`]:
+//! [`FaultScreen::push`] takes one sample and returns at most one delayed,
+//! cleaned sample; [`FaultScreen::finish`] returns the rest and the events.
+//! 1. The spike stage holds `2h + 1` samples (`h` =
+//!    [`FaultScreenConfig::spike_half_window`]) and tests the middle one.
+//! 2. The odometer stage holds [`FaultScreenConfig::look_ahead_s`] of samples,
+//!    so a fault found up to that long after its onset is still excluded from
+//!    its first sample.
+//!
+//! At most [`FaultScreenConfig::max_events`] events are kept (the rest are
+//! counted in [`ScreenOutput::events_dropped`]).
+//!
+//! ## IMU spikes
+//! For each of the six channels (Δθ and Δv per body axis) the middle sample
+//! `x` of the window is compared with the median `m` and the MAD of its `2h`
+//! neighbours. It is a spike if `|x − m|` exceeds the largest of
+//! - `n · 1.4826 · MAD` (`n` = [`FaultScreenConfig::spike_n_sigma`]): the
+//!   neighbours' own spread, so vibration and manoeuvres widen the test;
+//! - `n · σ`, the white noise per sample (`ARW·√dt` or `VRW·√dt` of
+//!   [`SensorNoise`]);
+//! - a vibration floor ([`FaultScreenConfig::gyro_spike_floor_radps`] or
+//!   [`FaultScreenConfig::accel_spike_floor_mps2`], times `dt`).
+//!
+//! The median of a symmetric window of a linear trend is its middle value, so
+//! a manoeuvre only leaves the curvature of the signal, `≈ ẍ (h dt)² / 4` per
+//! sample: for a 30 °/s turn entered over 1 s about 10⁻⁵ rad against the gyro
+//! floor of 2·10⁻⁴ rad, and a step in acceleration (hard braking starting at
+//! once) splits the neighbours in two groups, whose MAD then equals the step.
+//! A whole triad (Δθ or Δv) is bridged if any of its axes is a spike: it is
+//! replaced by the mean of its neighbours (the cleaned previous sample and the
+//! next one, or the window median where the next one is an outlier too). The
+//! bridge keeps the integral of the underlying smooth rate or specific force
+//! (the chord of a locally linear signal) and the continuity the two-sample
+//! coning and sculling terms rely on; it drops the spike's own area, which the
+//! event reports as `magnitude` (rad or m/s), since an additive glitch kept in
+//! the integral would be a false rotation or velocity change. The first and
+//! last `h` samples of a drive have no full window and are not tested.
+//!
+//! ## Odometer stretches
+//! A speed reference for the odometer is propagated from the IMU's forward
+//! specific force: `v̇ = f_y − c`, where `c` (gravity along the forward axis
+//! plus the accelerometer bias, `g sinθ + b`) follows the pitch with the
+//! gyro (`ċ = g ω_x`) and is slowly adapted; while the odometer is trusted,
+//! the reference is pulled towards it with time constant
+//! [`FaultScreenConfig::speed_ref_time_constant_s`] (`τ`) and `c` with
+//! [`FaultScreenConfig::bias_time_constant_s`]. The residual `e = y − v` of a
+//! sample is the test: a fault starts where `|e|` exceeds
+//! `max(n σ_odo, floor) + τ · a_lever`, with `σ_odo` =
+//! [`SensorNoise::odo_speed_sigma_mps`], the floor
+//! [`FaultScreenConfig::odo_floor_mps`] (vibration, road, the scale factor's
+//! share of a hard acceleration), and `a_lever = L (|ω|² + |ω̇|)` the forward
+//! acceleration a lever arm of up to `L` =
+//! [`FaultScreenConfig::lever_arm_bound_m`] between IMU and odometer puts
+//! between them in a turn (held with a 2 s decay). A first-order reference
+//! with a mismatch `Δa` in acceleration settles at `e = Δa τ`, so with the
+//! defaults an odometer that stops following a vehicle accelerating at more
+//! than `0.3 m/s²` (stuck, or reading 0) is found within about `2τ`, and a
+//! jump (dropout, slip burst) at once. Its start is dated back to where `e`
+//! left its level (its 2 s mean while trusted) by more than a quarter of the
+//! threshold, and from there further back along the line through that sample
+//! and the one that fired, for a ramp starts at 0 and crosses the quarter
+//! later; the look-ahead keeps the samples back to then.
+//!
+//! Inside a fault the reference runs on the IMU alone, and the odometer
+//! readings are excluded until `|e|` has stayed below half the threshold plus
+//! [`FaultScreenConfig::reference_drift_mps2`] × the fault's duration (the
+//! reference's own drift: bias, pitch, lever arm) for
+//! [`FaultScreenConfig::end_confirm_s`]; the fault ends before that run. The
+//! stretch is reported as [`FaultKind::OdometerDropout`] if every reading in
+//! it was 0, [`FaultKind::OdometerStuck`] if they were constant (spread below
+//! `σ_odo`), else [`FaultKind::WheelSlip`]; `magnitude` is the largest `|e|`
+//! (m/s). An odometer reading 0 while the IMU shows the vehicle standing is
+//! consistent and never a fault; a constant reading while the vehicle cruises
+//! at constant speed cannot be told from the truth (and does no harm). The
+//! first [`FaultScreenConfig::warmup_s`] after the first reading are not
+//! tested while the reference settles.
+
+use std::collections::VecDeque;
+
+use odoins_attitude::Vec3;
+use odoins_attitude::frame::B;
+use odoins_attitude::units::STANDARD_GRAVITY_MPS2;
+use odoins_odometer::{Sample, SensorNoise};
+use odoins_strapdown::{ImuIncrement, SampleInterval};
+use serde::{Deserialize, Serialize};
+
+#[cfg(test)]
+mod tests;
+
+/// MAD → σ for Gaussian data.
+const MAD_TO_SIGMA: f64 = 1.4826;
+
+/// Tuning of the [`FaultScreen`]; every threshold also depends on the
+/// [`SensorNoise`] and the sample interval (see the module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultScreenConfig {
+    /// Neighbours on each side of a sample in the spike test (samples).
+    pub spike_half_window: usize,
+    /// Width of the spike test in robust σ.
+    pub spike_n_sigma: f64,
+    /// Vibration floor of the gyro spike test, as a rate (rad/s; × dt per sample).
+    pub gyro_spike_floor_radps: f64,
+    /// Vibration floor of the accelerometer spike test (m/s²; × dt per sample).
+    pub accel_spike_floor_mps2: f64,
+    /// Width of the odometer test in odometer σ.
+    pub odo_n_sigma: f64,
+    /// Floor of the odometer test (m/s).
+    pub odo_floor_mps: f64,
+    /// Time constant pulling the speed reference towards a trusted odometer (s).
+    pub speed_ref_time_constant_s: f64,
+    /// Time constant of the forward gravity-plus-bias term's adaptation (s).
+    pub bias_time_constant_s: f64,
+    /// Bound on the IMU-to-odometer lever arm (m), for the turn allowance.
+    pub lever_arm_bound_m: f64,
+    /// Drift of the IMU-only speed reference inside a fault (m/s²).
+    pub reference_drift_mps2: f64,
+    /// How long the odometer must agree again before a fault ends (s).
+    pub end_confirm_s: f64,
+    /// Delay of the odometer stage (s): the longest detection latency that
+    /// still excludes a fault from its first sample.
+    pub look_ahead_s: f64,
+    /// Settling time of the speed reference after the first reading (s).
+    pub warmup_s: f64,
+    /// Most events kept.
+    pub max_events: usize,
+}
+
+impl Default for FaultScreenConfig {
+    /// `h` = 5 (±50 ms at 100 Hz); 8σ tests; floors of 0.02 rad/s, 0.5 m/s²
+    /// and 0.3 m/s; τ = 1 s, bias adaptation 10 s; lever arm ≤ 6 m; drift
+    /// 0.05 m/s²; 0.3 s to end a fault; 2 s look-ahead; 3 s warm-up.
+    fn default() -> Self {
+        Self {
+            spike_half_window: 5,
+            spike_n_sigma: 8.0,
+            gyro_spike_floor_radps: 0.02,
+            accel_spike_floor_mps2: 0.5,
+            odo_n_sigma: 8.0,
+            odo_floor_mps: 0.3,
+            speed_ref_time_constant_s: 1.0,
+            bias_time_constant_s: 10.0,
+            lever_arm_bound_m: 6.0,
+            reference_drift_mps2: 0.05,
+            end_confirm_s: 0.3,
+            look_ahead_s: 2.0,
+            warmup_s: 3.0,
+            max_events: 1024,
+        }
+    }
+}
+
+/// A configuration the screen cannot run with.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FaultScreenError {
+    /// A parameter out of its range.
+    #[error("fault screen: {name} = {value} must be {requirement}")]
+    BadParameter {
+        /// The parameter.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// What it must be.
+        requirement: &'static str,
+    },
+}
+
+/// What a [`FaultEvent`] found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultKind {
+    /// One angle increment inconsistent with its neighbours; bridged.
+    GyroSpike,
+    /// One velocity increment inconsistent with its neighbours; bridged.
+    AccelSpike,
+    /// The odometer read 0 while the IMU showed motion; excluded.
+    OdometerDropout,
+    /// The odometer read a constant while the IMU showed a speed change; excluded.
+    OdometerStuck,
+    /// The odometer's speed change disagreed with the IMU's; excluded.
+    WheelSlip,
+}
+
+/// One fault: its kind, where it was (sample times `k · dt`, both ends
+/// included), how large it was, and when it was found.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FaultEvent {
+    /// What was found.
+    pub kind: FaultKind,
+    /// Time of the first affected sample (s).
+    pub start_s: f64,
+    /// Time of the last affected sample (s).
+    pub end_s: f64,
+    /// Spikes: the area removed by the bridge (rad or m/s, norm over the
+    /// axes); odometer stretches: the largest odometer-minus-reference (m/s).
+    pub magnitude: f64,
+    /// The test's threshold when it fired (same unit as `magnitude`).
+    pub threshold: f64,
+    /// Time of the sample at which the fault was recognised (s).
+    pub detected_s: f64,
+    /// Samples affected (bridged or excluded).
+    pub samples: u64,
+}
+
+/// What [`FaultScreen::finish`] returns.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScreenOutput {
+    /// The samples still in the delay lines, cleaned, in order.
+    pub tail: Vec<Sample>,
+    /// Every event, in order of their start.
+    pub events: Vec<FaultEvent>,
+    /// Events beyond [`FaultScreenConfig::max_events`], counted only.
+    pub events_dropped: u64,
+}
+
+/// Thresholds resolved from the configuration, the noise and `dt`.
+#[derive(Debug, Clone, Copy)]
+struct Limits {
+    dt_s: f64,
+    /// Per-channel floor of the spike test: 3 gyro then 3 accelerometer.
+    spike_floor: [f64; 6],
+    spike_n: f64,
+    odo_base_mps: f64,
+    odo_sigma_mps: f64,
+    tau_v: f64,
+    tau_c: f64,
+    lever_m: f64,
+    lever_decay: f64,
+    drift_mps2: f64,
+    confirm: usize,
+    delay: usize,
+    warmup: usize,
+    omega_smooth: f64,
+    base_smooth: f64,
+}
+
+/// The streaming screen (see the module doc).
+#[derive(Debug, Clone)]
+pub struct FaultScreen {
+    lim: Limits,
+    max_events: usize,
+    spike: SpikeStage,
+    odo: OdoStage,
+    events: Vec<FaultEvent>,
+    events_dropped: u64,
+}
+
+impl FaultScreen {
+    /// A screen for samples `dt` apart from a sensor with `noise`.
+    pub fn new(
+        dt: SampleInterval,
+        noise: &SensorNoise,
+        cfg: &FaultScreenConfig,
+    ) -> Result<Self, FaultScreenError> {
+        let positive = [
+            ("spike_n_sigma", cfg.spike_n_sigma),
+            ("gyro_spike_floor_radps", cfg.gyro_spike_floor_radps),
+            ("accel_spike_floor_mps2", cfg.accel_spike_floor_mps2),
+            ("odo_n_sigma", cfg.odo_n_sigma),
+            ("odo_floor_mps", cfg.odo_floor_mps),
+            ("speed_ref_time_constant_s", cfg.speed_ref_time_constant_s),
+            ("bias_time_constant_s", cfg.bias_time_constant_s),
+        ];
+        let non_negative = [
+            ("lever_arm_bound_m", cfg.lever_arm_bound_m),
+            ("reference_drift_mps2", cfg.reference_drift_mps2),
+            ("end_confirm_s", cfg.end_confirm_s),
+            ("look_ahead_s", cfg.look_ahead_s),
+            ("warmup_s", cfg.warmup_s),
+        ];
+        for (name, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(FaultScreenError::BadParameter {
+                    name,
+                    value,
+                    requirement: "finite and > 0",
+                });
+            }
+        }
+        for (name, value) in non_negative {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(FaultScreenError::BadParameter {
+                    name,
+                    value,
+                    requirement: "finite and >= 0",
+                });
+            }
+        }
+        if cfg.spike_half_window == 0 {
+            return Err(FaultScreenError::BadParameter {
+                name: "spike_half_window",
+                value: 0.0,
+                requirement: ">= 1",
+            });
+        }
+        if cfg.end_confirm_s >= cfg.look_ahead_s {
+            return Err(FaultScreenError::BadParameter {
+                name: "end_confirm_s",
+                value: cfg.end_confirm_s,
+                requirement: "shorter than look_ahead_s",
+            });
+        }
+        let dt_s = dt.seconds();
+        let sqrt_dt = dt_s.sqrt();
+        let n = cfg.spike_n_sigma;
+        let gyro =
+            (n * noise.gyro_arw_rad_per_sqrt_s * sqrt_dt).max(cfg.gyro_spike_floor_radps * dt_s);
+        let accel =
+            (n * noise.accel_vrw_mps_per_sqrt_s * sqrt_dt).max(cfg.accel_spike_floor_mps2 * dt_s);
+        let samples = |s: f64| (s / dt_s).round() as usize;
+        let lim = Limits {
+            dt_s,
+            spike_floor: [gyro, gyro, gyro, accel, accel, accel],
+            spike_n: n,
+            odo_base_mps: (cfg.odo_n_sigma * noise.odo_speed_sigma_mps).max(cfg.odo_floor_mps),
+            odo_sigma_mps: noise.odo_speed_sigma_mps,
+            tau_v: cfg.speed_ref_time_constant_s,
+            tau_c: cfg.bias_time_constant_s,
+            lever_m: cfg.lever_arm_bound_m,
+            lever_decay: (-dt_s / 2.0).exp(),
+            drift_mps2: cfg.reference_drift_mps2,
+            confirm: samples(cfg.end_confirm_s).max(1),
+            delay: samples(cfg.look_ahead_s).max(1),
+            warmup: samples(cfg.warmup_s),
+            // ω is smoothed over 0.1 s before it is differentiated.
+            omega_smooth: (dt_s / 0.1).min(1.0),
+            // The residual's level is its mean over the last 2 s.
+            base_smooth: (dt_s / 2.0).min(1.0),
+        };
+        Ok(Self {
+            lim,
+            max_events: cfg.max_events,
+            spike: SpikeStage::new(cfg.spike_half_window),
+            odo: OdoStage::default(),
+            events: Vec::new(),
+            events_dropped: 0,
+        })
+    }
+
+    /// Takes the next sample; returns the sample `delay` pushes ago, cleaned,
+    /// once the delay lines are full.
+    pub fn push(&mut self, s: Sample) -> Option<Sample> {
+        let cleaned = self.spike.push(s, &self.lim, &mut self.events)?;
+        let out = self.odo.push(cleaned, &self.lim, &mut self.events);
+        self.trim_events();
+        out
+    }
+
+    /// Events found so far (an odometer stretch appears once it has ended).
+    pub fn events(&self) -> &[FaultEvent] {
+        &self.events
+    }
+
+    /// Flushes the delay lines; returns their samples and every event.
+    pub fn finish(mut self) -> ScreenOutput {
+        let mut tail = Vec::new();
+        for s in self.spike.drain() {
+            if let Some(out) = self.odo.push(s, &self.lim, &mut self.events) {
+                tail.push(out);
+            }
+        }
+        self.odo.close_open_fault(&self.lim, &mut self.events);
+        tail.extend(self.odo.buf.drain(..).map(Slot::released));
+        self.events.sort_by(|a, b| a.start_s.total_cmp(&b.start_s));
+        self.trim_events();
+        ScreenOutput {
+            tail,
+            events: self.events,
+            events_dropped: self.events_dropped,
+        }
+    }
+
+    fn trim_events(&mut self) {
+        if self.events.len() > self.max_events {
+            self.events_dropped += (self.events.len() - self.max_events) as u64;
+            self.events.truncate(self.max_events);
+        }
+    }
+}
+
+/// Screens a whole drive at once: the cleaned samples and the events.
+pub fn screen(
+    samples: &[Sample],
+    dt: SampleInterval,
+    noise: &SensorNoise,
+    cfg: &FaultScreenConfig,
+) -> Result<(Vec<Sample>, ScreenOutput), FaultScreenError> {
+    let mut fs = FaultScreen::new(dt, noise, cfg)?;
+    let mut out = Vec::with_capacity(samples.len());
+    out.extend(samples.iter().filter_map(|s| fs.push(*s)));
+    let mut rest = fs.finish();
+    out.append(&mut rest.tail);
+    Ok((out, rest))
+}
+
+fn channels(inc: &ImuIncrement) -> [f64; 6] {
+    let [a, b, c] = inc.dtheta_b.to_array();
+    let [d, e, f] = inc.dv_b.to_array();
+    [a, b, c, d, e, f]
+}
+
+fn triad(c: &[f64; 6], first: usize) -> Vec3<B> {
+    Vec3::new(c[first], c[first + 1], c[first + 2])
+}
+
+/// Median of a small slice, sorted in place.
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_unstable_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+#[derive(Debug, Clone)]
+struct SpikeStage {
+    half: usize,
+    /// Samples with their six channels.
+    buf: VecDeque<(Sample, [f64; 6])>,
+    /// Index of the next sample to leave the stage.
+    next_out: u64,
+    /// The last sample that left, cleaned.
+    prev_clean: Option<[f64; 6]>,
+    scratch: Vec<f64>,
+}
+
+impl SpikeStage {
+    fn new(half: usize) -> Self {
+        Self {
+            half,
+            buf: VecDeque::with_capacity(2 * half + 1),
+            next_out: 0,
+            prev_clean: None,
+            scratch: Vec::with_capacity(2 * half),
+        }
+    }
+
+    fn push(&mut self, s: Sample, lim: &Limits, events: &mut Vec<FaultEvent>) -> Option<Sample> {
+        self.buf.push_back((s, channels(s.imu())));
+        if self.buf.len() <= self.half {
+            return None;
+        }
+        let out = if self.buf.len() == 2 * self.half + 1 {
+            let o = self.test_middle(lim, events);
+            self.buf.pop_front();
+            o
+        } else {
+            // The first `h` samples: no full window yet.
+            self.buf[self.buf.len() - self.half - 1].0
+        };
+        self.prev_clean = Some(channels(out.imu()));
+        self.next_out += 1;
+        Some(out)
+    }
+
+    /// The samples that have not left: the last `h` (all, on a drive
+    /// shorter than that), untested.
+    fn drain(&mut self) -> Vec<Sample> {
+        let n = self.buf.len();
+        let left = self.half.min(n);
+        self.buf.drain(n - left..).map(|(s, _)| s).collect()
+    }
+
+    /// Tests the middle sample of a full window; returns it, bridged if it spiked.
+    fn test_middle(&mut self, lim: &Limits, events: &mut Vec<FaultEvent>) -> Sample {
+        let h = self.half;
+        let (mid, x) = self.buf[h];
+        let mut flagged = [false; 6];
+        let mut med = [0.0; 6];
+        let mut thr = [0.0; 6];
+        // Exact shortcut: the median lies between the neighbours' extremes, so
+        // a channel within `floor` of all of them cannot fail.
+        let mut lo = [f64::INFINITY; 6];
+        let mut hi = [f64::NEG_INFINITY; 6];
+        for (i, (_, c)) in self.buf.iter().enumerate() {
+            if i != h {
+                for ch in 0..6 {
+                    lo[ch] = lo[ch].min(c[ch]);
+                    hi[ch] = hi[ch].max(c[ch]);
+                }
+            }
+        }
+        for ch in 0..6 {
+            let floor = lim.spike_floor[ch];
+            if x[ch] - lo[ch] <= floor && hi[ch] - x[ch] <= floor {
+                continue;
+            }
+            self.scratch.clear();
+            self.scratch.extend(
+                self.buf
+                    .iter()
+                    .enumerate()
+                    .filter(|(i, _)| *i != h)
+                    .map(|(_, (_, c))| c[ch]),
+            );
+            let m = median(&mut self.scratch);
+            for v in &mut self.scratch {
+                *v = (*v - m).abs();
+            }
+            let mad = median(&mut self.scratch);
+            let t = (lim.spike_n * MAD_TO_SIGMA * mad).max(floor);
+            med[ch] = m;
+            thr[ch] = t;
+            flagged[ch] = (x[ch] - m).abs() > t;
+        }
+        let k = self.next_out;
+        let mut imu = *mid.imu();
+        let next = self.buf[h + 1].1;
+        let prev = self.prev_clean.unwrap_or(x);
+        for (first, kind) in [(0, FaultKind::GyroSpike), (3, FaultKind::AccelSpike)] {
+            if !flagged[first..first + 3].iter().any(|f| *f) {
+                continue;
+            }
+            let mut bridged = [0.0; 6];
+            let mut threshold: f64 = 0.0;
+            for ch in first..first + 3 {
+                // A neighbour that is itself an outlier is replaced by the median.
+                let right = if thr[ch] > 0.0 && (next[ch] - med[ch]).abs() > thr[ch] {
+                    med[ch]
+                } else {
+                    next[ch]
+                };
+                bridged[ch] = 0.5 * (prev[ch] + right);
+                threshold = threshold.max(thr[ch]);
+            }
+            let new = triad(&bridged, first);
+            let removed = (triad(&x, first) - new).norm();
+            if first == 0 {
+                imu.dtheta_b = new;
+            } else {
+                imu.dv_b = new;
+            }
+            let t = k as f64 * lim.dt_s;
+            events.push(FaultEvent {
+                kind,
+                start_s: t,
+                end_s: t,
+                magnitude: removed,
+                threshold,
+                detected_s: t,
+                samples: 1,
+            });
+        }
+        if flagged.iter().any(|f| *f) {
+            // Finite: means of finite values.
+            mid.with_imu(imu).unwrap_or(mid)
+        } else {
+            mid
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Slot {
+    /// As it entered the stage.
+    sample: Sample,
+    index: u64,
+    /// Odometer minus reference (NaN without a reading).
+    residual_mps: f64,
+    excluded: bool,
+}
+
+impl Slot {
+    fn released(self) -> Sample {
+        if self.excluded {
+            self.sample.excluding_odometer()
+        } else {
+            self.sample
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct OpenFault {
+    start: u64,
+    detected: u64,
+    threshold: f64,
+    max_abs_e: f64,
+    /// Start of the current run of agreeing readings (not yet in the stats).
+    agree_from: Option<u64>,
+    min_mps: f64,
+    max_mps: f64,
+    all_zero: bool,
+}
+
+impl OpenFault {
+    fn add(&mut self, slot: &Slot) {
+        if let Some(y) = slot.sample.odometer() {
+            self.min_mps = self.min_mps.min(y);
+            self.max_mps = self.max_mps.max(y);
+            self.all_zero &= y == 0.0;
+            self.max_abs_e = self.max_abs_e.max(slot.residual_mps.abs());
+        }
+    }
+}
+
+#[derive(Debug, Clone, Default)]
+struct OdoStage {
+    buf: VecDeque<Slot>,
+    next_index: u64,
+    initialised: bool,
+    since_init: usize,
+    v_ref_mps: f64,
+    c_mps2: f64,
+    omega_f: [f64; 3],
+    lever_allow_mps2: f64,
+    /// Slow mean of the trusted residuals: the level a fault departs from.
+    e_base_mps: f64,
+    fault: Option<OpenFault>,
+}
+
+impl OdoStage {
+    fn push(&mut self, s: Sample, lim: &Limits, events: &mut Vec<FaultEvent>) -> Option<Sample> {
+        let index = self.next_index;
+        self.next_index += 1;
+        let e = self.step(&s, lim);
+        self.buf.push_back(Slot {
+            sample: s,
+            index,
+            residual_mps: e.unwrap_or(f64::NAN),
+            excluded: self.fault.is_some(),
+        });
+        if let Some(e) = e {
+            self.test(index, e, lim, events);
+        }
+        if self.buf.len() > lim.delay {
+            self.buf.pop_front().map(Slot::released)
+        } else {
+            None
+        }
+    }
+
+    /// Propagates the reference over `s`; the residual of its reading, if any.
+    fn step(&mut self, s: &Sample, lim: &Limits) -> Option<f64> {
+        let dt = lim.dt_s;
+        let inc = s.imu();
+        let w = inc.dtheta_b.to_array();
+        let mut wdot2 = 0.0;
+        let mut w2 = 0.0;
+        for (wf, wi) in self.omega_f.iter_mut().zip(w) {
+            let old = *wf;
+            *wf += lim.omega_smooth * (wi / dt - old);
+            wdot2 += ((*wf - old) / dt).powi(2);
+            w2 += wf.powi(2);
+        }
+        let allow = lim.lever_m * (w2 + wdot2.sqrt());
+        self.lever_allow_mps2 = allow.max(self.lever_allow_mps2 * lim.lever_decay);
+        if !self.initialised {
+            let y = s.odometer()?;
+            self.initialised = true;
+            self.v_ref_mps = y;
+            // Assumes no acceleration at the first reading; the warm-up covers it.
+            self.c_mps2 = inc.dv_b.y() / dt;
+            return Some(0.0);
+        }
+        self.since_init += 1;
+        self.v_ref_mps += inc.dv_b.y() - self.c_mps2 * dt;
+        self.c_mps2 += STANDARD_GRAVITY_MPS2 * inc.dtheta_b.x();
+        let y = s.odometer()?;
+        let e = y - self.v_ref_mps;
+        if self.fault.is_none() {
+            self.v_ref_mps += e * dt / lim.tau_v;
+            // In a turn the residual is mostly lever-arm acceleration, which
+            // must not be taken for gravity or bias.
+            if lim.tau_v * self.lever_allow_mps2 <= 0.25 * lim.odo_base_mps {
+                self.c_mps2 -= e * dt / (lim.tau_v * lim.tau_c);
+            }
+            self.e_base_mps += lim.base_smooth * (e - self.e_base_mps);
+        }
+        Some(e)
+    }
+
+    fn test(&mut self, index: u64, e: f64, lim: &Limits, events: &mut Vec<FaultEvent>) {
+        let thr = lim.odo_base_mps + lim.tau_v * self.lever_allow_mps2;
+        let Some(mut f) = self.fault else {
+            if self.since_init < lim.warmup || e.abs() <= thr {
+                return;
+            }
+            // Date the onset back over the samples still in the delay line,
+            // to where the residual left its level.
+            let quiet = 0.25 * thr;
+            let mut start = index;
+            for slot in self.buf.iter().rev().skip(1) {
+                if slot.residual_mps.is_finite()
+                    && (slot.residual_mps - self.e_base_mps).abs() <= quiet
+                {
+                    break;
+                }
+                start = slot.index;
+            }
+            // A ramp (an odometer stuck while the speed changes) crossed the
+            // quiet level after its onset: extrapolate it back linearly.
+            let first = self.buf.front().map_or(index, |s| s.index);
+            let q = self.buf[(start - first) as usize].residual_mps - self.e_base_mps;
+            let d = e - self.e_base_mps;
+            if start < index && d.abs() > q.abs() && q * d > 0.0 {
+                let back = (index - start) as f64 * q.abs() / (d.abs() - q.abs());
+                start = start.saturating_sub(back.round() as u64).max(first);
+            }
+            let mut f = OpenFault {
+                start,
+                detected: index,
+                threshold: thr,
+                max_abs_e: 0.0,
+                agree_from: None,
+                min_mps: f64::INFINITY,
+                max_mps: f64::NEG_INFINITY,
+                all_zero: true,
+            };
+            for slot in self.buf.iter_mut().filter(|s| s.index >= start) {
+                slot.excluded = true;
+                f.add(slot);
+            }
+            self.fault = Some(f);
+            return;
+        };
+        let elapsed_s = (index - f.start) as f64 * lim.dt_s;
+        let thr_end = 0.5 * thr + lim.drift_mps2 * elapsed_s;
+        if e.abs() <= thr_end {
+            let from = *f.agree_from.get_or_insert(index);
+            if (index - from + 1) as usize >= lim.confirm {
+                self.fault = None;
+                self.end_fault(f, from, lim, events);
+                return;
+            }
+        } else {
+            let from = f.agree_from.take().unwrap_or(index);
+            for slot in self.buf.iter().filter(|s| s.index >= from) {
+                f.add(slot);
+            }
+        }
+        self.fault = Some(f);
+    }
+
+    /// Ends fault `f` before sample `end`, restoring the readings from there on.
+    fn end_fault(&mut self, f: OpenFault, end: u64, lim: &Limits, events: &mut Vec<FaultEvent>) {
+        for slot in self.buf.iter_mut().filter(|s| s.index >= end) {
+            slot.excluded = false;
+        }
+        let kind = if f.all_zero {
+            FaultKind::OdometerDropout
+        } else if f.max_mps - f.min_mps <= lim.odo_sigma_mps {
+            FaultKind::OdometerStuck
+        } else {
+            FaultKind::WheelSlip
+        };
+        let last = end.saturating_sub(1).max(f.start);
+        events.push(FaultEvent {
+            kind,
+            start_s: f.start as f64 * lim.dt_s,
+            end_s: last as f64 * lim.dt_s,
+            magnitude: f.max_abs_e,
+            threshold: f.threshold,
+            detected_s: f.detected as f64 * lim.dt_s,
+            samples: end - f.start,
+        });
+    }
+
+    fn close_open_fault(&mut self, lim: &Limits, events: &mut Vec<FaultEvent>) {
+        if let Some(f) = self.fault.take() {
+            let end = f.agree_from.unwrap_or(self.next_index);
+            self.end_fault(f, end, lim, events);
+        }
+    }
+}
