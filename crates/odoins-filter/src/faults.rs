@@ -82,7 +82,43 @@
 //! consistent and never a fault; a constant reading while the vehicle cruises
 //! at constant speed cannot be told from the truth (and does no harm). The
 //! first [`FaultScreenConfig::warmup_s`] after the first reading are not
-//! tested while the reference settles.
+//! tested while the reference settles. While the turn allowance is above a
+//! quarter of the floor, `c` is not adapted: in a turn the residual is
+//! lever-arm acceleration, not gravity or bias.
+//!
+//! ## The defaults, for the default drive's sensor
+//! With ARW 0.001 °/√h, VRW 10 µg/√Hz and `σ_odo` = 0.01 m/s at 100 Hz the
+//! white-noise terms are 8σ = 2.3·10⁻⁷ rad, 7.8·10⁻⁵ m/s and 0.08 m/s, so the
+//! floors decide: 2·10⁻⁴ rad and 5·10⁻³ m/s per sample (0.02 rad/s and
+//! 0.5 m/s², below any glitch worth removing and far above what a road
+//! manoeuvre leaves in the median test), and 0.3 m/s for the odometer (30
+//! σ_odo, for vibration, road and the scale factor: 0.2 % of 3 m/s² lags by
+//! 0.006 m/s). Turns are the allowance's: the drive's 5 m lever arm puts
+//! 0.34 m/s² between IMU and odometer at 15 °/s, a lag of 0.34 m/s, while the
+//! allowance with `L` = 6 m adds about 0.8 m/s there. A noisier sensor raises the
+//! tests through the σ terms; heavy vibration through the MAD. The 2 s
+//! look-ahead covers the slowest onset the tests must date: an odometer stuck
+//! at the start of a gentle deceleration, found about 0.8 s after it stuck.
+//!
+//! ## Measured (`faults::tests`, seeds 1–3)
+//! The clean default drive (3 × 60 000 samples) and a drive with a 30 °/s
+//! turn and 3 m/s² braking (3 × 6 800) give no event and come out bit for
+//! bit. Faults put into the default drive are found at: a 0.05 rad gyro
+//! spike and a 0.1 m/s forward velocity spike, on their sample, bridged to
+//! within 10⁻⁶ rad and 10⁻⁴ m/s of the clean value; the odometer reading 0
+//! for 3 s inside the acceleration and a 1 s +10 % slip burst, at their first
+//! sample, ending on their last; the odometer stuck for 5 s inside the final
+//! deceleration, recognised 0.74–0.80 s after it stuck and dated 0.05–0.12 s
+//! late; stuck for 5 s during the 3 m/s² braking, recognised after 0.72 s
+//! (the braking was just beginning) and dated 0.18–0.22 s late.
+//!
+//! ## Limits
+//! The first and last `h` samples are not spike-tested; a fault recognised
+//! more than the look-ahead after its onset keeps its first readings; a
+//! reading that stays wrong at a constant speed (stuck while cruising) is
+//! indistinguishable and not reported; a fault that lasts long lets the
+//! IMU-only reference drift, and the end test widens with it, so a very long
+//! fault may end late or early.
 
 use std::collections::VecDeque;
 

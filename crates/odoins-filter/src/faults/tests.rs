@@ -60,6 +60,24 @@ fn turn_and_brake() -> Scenario {
 /// Start of the braking in [`turn_and_brake`] (s).
 const BRAKE_START_S: f64 = 48.0;
 
+/// The largest odometer residual over its threshold on a drive, after the warm-up.
+fn odometer_margin(samples: &[Sample], dt: SampleInterval, noise: &SensorNoise) -> f64 {
+    let lim = FaultScreen::new(dt, noise, &FaultScreenConfig::default())
+        .expect("default config")
+        .lim;
+    let mut st = OdoStage::default();
+    let mut worst: f64 = 0.0;
+    for s in samples {
+        if let Some(e) = st.step(s, &lim) {
+            if st.since_init >= lim.warmup {
+                let thr = lim.odo_base_mps + lim.tau_v * st.lever_allow_mps2;
+                worst = worst.max(e.abs() / thr);
+            }
+        }
+    }
+    worst
+}
+
 /// Time of the screen against a loop that only moves the samples (best of 5).
 #[test]
 fn overhead_on_the_default_drive() {
@@ -105,6 +123,12 @@ fn clean_drives_pass_through_bit_identical() {
             assert_eq!(rest.events_dropped, 0);
             assert_eq!(out.len(), samples.len());
             assert!(out == samples, "{} seed {seed}: samples changed", sc.name);
+            let margin = odometer_margin(&samples, dt, &noise);
+            eprintln!(
+                "{} seed {seed}: largest |e| / threshold {margin:.3}",
+                sc.name
+            );
+            assert!(margin < 0.8, "{} seed {seed}: {margin}", sc.name);
         }
     }
 }
