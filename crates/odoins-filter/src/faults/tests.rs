@@ -1,7 +1,9 @@
 use std::time::Instant;
 
+use odoins_attitude::Vec3;
 use odoins_attitude::units::{MPS2_PER_UG, arw_rad_per_sqrt_s};
 use odoins_sim::{Scenario, Segment, simulate};
+use odoins_strapdown::ImuIncrement;
 
 use super::*;
 
