@@ -141,6 +141,7 @@ pub mod coarse;
 pub mod config;
 pub mod ekf;
 pub mod error;
+pub mod faults;
 pub mod fine;
 pub mod monitor;
 pub mod pad;
