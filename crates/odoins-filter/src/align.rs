@@ -23,7 +23,7 @@ pub struct AlignResult {
     pub coarse: Option<CoarseAlignment>,
     /// Final estimates.
     pub estimate: Estimate,
-    /// Final error covariance (layout [`idx`]).
+    /// Final error covariance (layout [`crate::idx`]).
     pub covariance: Covariance,
     /// History (1 Hz by default), starting at t = 0.
     pub history: Vec<HistoryRow>,

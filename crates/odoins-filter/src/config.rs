@@ -32,7 +32,7 @@ pub enum StartMode {
         sigma_level_rad: f64,
         /// Prior 1σ of the heading (rad).
         sigma_heading_rad: f64,
-        /// Heading held as a consider state for this long (s); see [`FineStart::heading_hold_s`].
+        /// Heading held as a consider state for this long (s); see [`crate::FineStart::heading_hold_s`].
         heading_hold_s: f64,
     },
 }
@@ -55,7 +55,7 @@ pub struct OdometerPrior {
     pub velocity_sigma_mps: f64,
 }
 
-/// Configuration of [`align`].
+/// Configuration of [`crate::align()`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AlignConfig {
     /// Known location at the start (latitude and height matter).
@@ -70,7 +70,7 @@ pub struct AlignConfig {
     pub update_every_samples: usize,
     /// History row every this many samples (and one at t = 0); 0 = no
     /// history at all (what a streaming caller that keeps no histories wants:
-    /// then [`AlignResult::history`] is empty and nothing is held per row).
+    /// then [`crate::AlignResult::history`] is empty and nothing is held per row).
     pub history_every_samples: usize,
     /// NIS gate (χ²(3) quantile); `f64::INFINITY` switches gating off.
     pub nis_gate: f64,

@@ -1,6 +1,6 @@
 //! The padding of the pre-calibration's TYPE1 windows: each window is widened
 //! into the constant-attitude data on either side of it ([`pad_windows`]), in
-//! streaming form ([`Padder`]) for [`crate::PreCalibrator`].
+//! streaming form (`Padder`) for [`crate::PreCalibrator`].
 
 use std::collections::VecDeque;
 
