@@ -1,14 +1,13 @@
 //! Benchmarks: pipeline. The whole `odoins run` on the default scenario (simulate +
 //! observe + pre-calibrate + coarse + EKF, 600 s at 100 Hz), the same without the
 //! simulation (the estimators alone), and `odoins align` streaming the CSV files that
-//! `odoins simulate` writes (scan, then each estimator's pass re-reads the files).
+//! `odoins simulate` writes (read once into the sample store, which each estimator's pass reads).
 
 use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::Criterion;
-use odoins::io::{Columns, DriveFiles, ImuAxes};
-use odoins::pipeline::{self, History, Settings, Start, StreamedDrive};
+use odoins::pipeline::{self, History, Settings, Start};
 use odoins_sim::Scenario;
 
 /// Adds this module's benchmarks.
@@ -39,15 +38,14 @@ pub fn register(c: &mut Criterion) {
 
     let dir = std::env::temp_dir().join(format!("odoins-bench-{}", std::process::id()));
     odoins::cli::write_simulation(&dir, &sc, &sim).expect("temp dir is writable");
-    let files = DriveFiles::new(
-        dir.join("imu.csv"),
-        dir.join("odo.csv"),
-        Columns::default(),
-        ImuAxes::RFU,
+    let (imu, odo) = (
+        dir.join("imu.csv").display().to_string(),
+        dir.join("odo.csv").display().to_string(),
     );
     g.bench_function("align_csv", |b| {
         b.iter(|| {
-            let d = StreamedDrive::open(files.clone()).expect("valid, overlapping files");
+            let d = odoins::io::read_drive(&imu, &odo, &Default::default())
+                .expect("valid, overlapping files");
             pipeline::process(
                 &d,
                 &settings,

@@ -70,7 +70,7 @@ fn bad_odo(test: &str, header: &str, rows: &[String], needles: &[&str]) {
     expect_bad(&dir, &imu, &odo, &[], needles);
 }
 
-fn expect_bad(dir: &Path, imu: &str, odo: &str, extra: &[&str], needles: &[&str]) {
+fn expect_bad(dir: &Path, imu: &str, odo: &str, extra: &[&str], needles: &[&str]) -> String {
     let report = dir.join("report.json");
     let report_s = report.display().to_string();
     let mut args = vec!["align", "--imu", imu, "--odo", odo, "--report", &report_s];
@@ -100,6 +100,7 @@ fn expect_bad(dir: &Path, imu: &str, odo: &str, extra: &[&str], needles: &[&str]
         "no temporary report files: {leftovers:?}"
     );
     let _ = std::fs::remove_dir_all(dir);
+    r.err
 }
 
 #[test]
@@ -203,8 +204,9 @@ fn non_monotonic_and_duplicated_timestamps() {
 
 #[test]
 fn gaps_are_rejected() {
+    // 0.6 s without IMU rows: longer than the 0.5 s bridged by default.
     let mut rows = imu_rows();
-    rows.drain(40..60);
+    rows.drain(40..99);
     bad_imu("gap", IMU_HEADER, &rows, &["imu.csv", "line 42", "gap of"]);
 }
 
@@ -655,23 +657,18 @@ fn a_drive_longer_than_the_coarse_window_streams_bit_for_bit() {
 /// (the CSV floats round-trip; the odometer shares the IMU epochs, so nothing is resampled).
 #[test]
 fn simulated_files_read_back_exactly() {
-    use odoins::io::{Columns, ImuAxes, open, parse_sensors, read_imu, read_odo, synchronise};
+    use odoins::io::{ReadOptions, parse_sensors, read_drive};
     let dir = scratch("readback");
     let mut sc = odoins_sim::Scenario::paper_table1();
     sc.segments.truncate(3);
     let sim = odoins_sim::simulate(&sc, 7).expect("simulate");
     odoins::cli::write_simulation(&dir, &sc, &sim).expect("write");
     let a = odoins::pipeline::drive_from_sim(&sim);
-    let cols = Columns::default();
-    let imu = read_imu(
-        open(&dir.join("imu.csv")).expect("open"),
-        "imu",
-        &cols,
-        ImuAxes::RFU,
-    )
-    .expect("imu");
-    let odo = read_odo(open(&dir.join("odo.csv")).expect("open"), "odo", &cols).expect("odo");
-    let b = synchronise(&imu, &odo).expect("synchronise");
+    let p = |f: &str| dir.join(f).display().to_string();
+    let b = read_drive(&p("imu.csv"), &p("odo.csv"), &ReadOptions::default())
+        .expect("reads")
+        .to_drive()
+        .expect("store");
     assert_eq!(a, b, "the drive read from files equals the simulated drive");
     let text = std::fs::read_to_string(dir.join("sensors.toml")).expect("sensors.toml");
     assert_eq!(
@@ -855,6 +852,905 @@ fn random_corruptions_never_panic() {
                 r.err
             );
         }
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// One bad input of the corpus: a name, the IMU and odometer file contents (`None`:
+/// the valid default), extra arguments, and what the message must contain.
+struct Bad {
+    name: &'static str,
+    imu: Option<Vec<u8>>,
+    odo: Option<Vec<u8>>,
+    extra: Vec<String>,
+    needles: Vec<&'static str>,
+}
+
+fn csv_bytes(header: &str, rows: &[String]) -> Vec<u8> {
+    let mut s = String::from(header);
+    s.push('\n');
+    for r in rows {
+        s += r;
+        s.push('\n');
+    }
+    s.into_bytes()
+}
+
+fn imu_with(f: impl Fn(&mut Vec<String>)) -> Option<Vec<u8>> {
+    let mut rows = imu_rows();
+    f(&mut rows);
+    Some(csv_bytes(IMU_HEADER, &rows))
+}
+
+fn odo_with(f: impl Fn(&mut Vec<String>)) -> Option<Vec<u8>> {
+    let mut rows = odo_rows();
+    f(&mut rows);
+    Some(csv_bytes("t_s,speed_mps,dist_m", &rows))
+}
+
+fn imu_rows_timed(t: impl Fn(usize) -> String) -> Vec<String> {
+    (1..=100)
+        .map(|k| format!("{},0.0,0.0,0.0,0.0,0.0,0.098", t(k)))
+        .collect()
+}
+
+fn bad(
+    name: &'static str,
+    imu: Option<Vec<u8>>,
+    odo: Option<Vec<u8>>,
+    needles: &[&'static str],
+) -> Bad {
+    Bad {
+        name,
+        imu,
+        odo,
+        extra: Vec::new(),
+        needles: needles.to_vec(),
+    }
+}
+
+fn bad_args(name: &'static str, extra: &[&str], needles: &[&'static str]) -> Bad {
+    Bad {
+        name,
+        imu: None,
+        odo: None,
+        extra: extra.iter().map(|s| (*s).to_owned()).collect(),
+        needles: needles.to_vec(),
+    }
+}
+
+/// The corpus of bad inputs: every one exits 2 naming the file (and line and field
+/// where there is one), writes nothing on stdout and leaves no report behind.
+#[test]
+fn a_corpus_of_bad_inputs_exits_2_naming_the_problem() {
+    let sensors = |name: &'static str, text: &'static str, needles: &[&'static str]| {
+        let mut b = bad_args(name, &[], needles);
+        b.extra = vec!["--sensors".into(), format!("@{text}")];
+        b
+    };
+    let mut corpus = vec![
+        bad("empty", Some(Vec::new()), None, &["imu.csv", "empty"]),
+        bad(
+            "header-only",
+            Some(csv_bytes(IMU_HEADER, &[])),
+            None,
+            &["imu.csv", "no data rows"],
+        ),
+        bad(
+            "blank-lines-only",
+            Some(b"\n\n \n".to_vec()),
+            None,
+            &["imu.csv", "empty"],
+        ),
+        bad(
+            "utf16-le",
+            Some(b"\xFF\xFEt\0_\0s\0".to_vec()),
+            None,
+            &["imu.csv", "line 1", "UTF-16"],
+        ),
+        bad(
+            "utf16-be",
+            Some(b"\xFE\xFF\0t\0_\0s".to_vec()),
+            None,
+            &["imu.csv", "UTF-16"],
+        ),
+        bad(
+            "utf16-no-bom",
+            Some(b"t\0_\0s\0,\0".to_vec()),
+            None,
+            &["imu.csv", "line 1", "NUL"],
+        ),
+        bad(
+            "binary",
+            Some((0u8..=255).cycle().take(5000).collect()),
+            None,
+            &["imu.csv"],
+        ),
+        bad(
+            "long-line",
+            Some(vec![b'1'; 20_000]),
+            None,
+            &["imu.csv", "line 1", "longer than"],
+        ),
+        bad(
+            "no-newline",
+            Some("1,".repeat(1 << 19).into_bytes()),
+            None,
+            &["imu.csv", "longer than"],
+        ),
+        bad(
+            "field-too-long",
+            imu_with(|r| r[4] = format!("0.05,{},0.0,0.0,0.0,0.0,0.098", "1".repeat(100))),
+            None,
+            &["imu.csv", "line 6", "dtheta_x_rad", "…"],
+        ),
+        bad(
+            "text",
+            imu_with(|r| r[3] = "0.04,abc,0.0,0.0,0.0,0.0,0.098".into()),
+            None,
+            &["imu.csv", "line 5", "field `dtheta_x_rad`", "\"abc\""],
+        ),
+        bad(
+            "nan",
+            imu_with(|r| r[9] = "0.1,0.0,0.0,0.0,0.0,NaN,0.098".into()),
+            None,
+            &["line 11", "field `dv_y_mps`", "not finite"],
+        ),
+        bad(
+            "inf",
+            imu_with(|r| r[9] = "0.1,0.0,0.0,0.0,0.0,inf,0.098".into()),
+            None,
+            &["line 11", "not finite"],
+        ),
+        bad(
+            "minus-inf",
+            imu_with(|r| r[9] = "0.1,0.0,0.0,0.0,-inf,0.0,0.098".into()),
+            None,
+            &["line 11", "dv_x_mps", "not finite"],
+        ),
+        bad(
+            "overflow",
+            imu_with(|r| r[9] = "0.1,1e400,0.0,0.0,0.0,0.0,0.098".into()),
+            None,
+            &["line 11", "not finite"],
+        ),
+        bad(
+            "hex",
+            imu_with(|r| r[9] = "0.1,0x10,0.0,0.0,0.0,0.0,0.098".into()),
+            None,
+            &["line 11", "\"0x10\""],
+        ),
+        bad(
+            "extra-field",
+            imu_with(|r| r[6] = "0.07,0.0,0.0,0.0,0.0,0.0,0.098,1".into()),
+            None,
+            &["imu.csv", "line 8", "malformed CSV"],
+        ),
+        bad(
+            "few-fields",
+            imu_with(|r| r[6] = "0.07,0.0,0.0".into()),
+            None,
+            &["imu.csv", "line 8", "malformed CSV"],
+        ),
+        bad(
+            "unclosed-quote",
+            imu_with(|r| r[6] = "0.07,\"0.0,0.0,0.0,0.0,0.0,0.098".into()),
+            None,
+            &["imu.csv", "line 8", "quoted"],
+        ),
+        bad(
+            "empty-field",
+            imu_with(|r| r[6] = "0.07,,0.0,0.0,0.0,0.0,0.098".into()),
+            None,
+            &["imu.csv", "line 8", "dtheta_x_rad"],
+        ),
+        bad(
+            "time-nan",
+            imu_with(|r| r[6] = "nan,0.0,0.0,0.0,0.0,0.0,0.098".into()),
+            None,
+            &["imu.csv", "line 8", "t_s"],
+        ),
+        bad(
+            "dup-column",
+            Some(csv_bytes(
+                &format!("{IMU_HEADER},dv_z_mps"),
+                &imu_rows()
+                    .iter()
+                    .map(|r| format!("{r},0.0"))
+                    .collect::<Vec<_>>(),
+            )),
+            None,
+            &["imu.csv", "dv_z_mps", "more than once"],
+        ),
+        bad(
+            "dup-time",
+            Some(csv_bytes(
+                &format!("t_s,{IMU_HEADER}"),
+                &imu_rows()
+                    .iter()
+                    .map(|r| format!("0.0,{r}"))
+                    .collect::<Vec<_>>(),
+            )),
+            None,
+            &["imu.csv", "t_s", "more than once"],
+        ),
+        bad(
+            "renamed",
+            Some(csv_bytes(
+                &IMU_HEADER.replace("dv_y_mps", "dv_Y_mps"),
+                &imu_rows(),
+            )),
+            None,
+            &["imu.csv", "line 1", "missing column `dv_y_mps`"],
+        ),
+        bad(
+            "time-only",
+            Some(csv_bytes(
+                "t_s",
+                &(1..=100)
+                    .map(|k| format!("{}", k as f64 / 100.0))
+                    .collect::<Vec<_>>(),
+            )),
+            None,
+            &["imu.csv", "missing column"],
+        ),
+        bad(
+            "swapped",
+            imu_with(|r| r.swap(20, 21)),
+            None,
+            &["imu.csv", "line 23", "field `t_s`", "not after"],
+        ),
+        bad(
+            "dup-stamp",
+            imu_with(|r| r[30] = r[29].clone()),
+            None,
+            &["imu.csv", "line 32", "not after"],
+        ),
+        bad(
+            "backwards",
+            imu_with(|r| r[50] = "0.2,0.0,0.0,0.0,0.0,0.0,0.098".into()),
+            None,
+            &["imu.csv", "line 52", "not after"],
+        ),
+        bad(
+            "gap",
+            imu_with(|r| {
+                r.drain(40..99);
+            }),
+            None,
+            &["imu.csv", "line 42", "gap of"],
+        ),
+        bad(
+            "ms",
+            Some(csv_bytes(
+                IMU_HEADER,
+                &imu_rows_timed(|k| format!("{}", k * 10)),
+            )),
+            None,
+            &["imu.csv", "t_s", "milliseconds"],
+        ),
+        bad(
+            "us",
+            Some(csv_bytes(
+                IMU_HEADER,
+                &imu_rows_timed(|k| format!("{}", k * 10_000)),
+            )),
+            None,
+            &["imu.csv", "microseconds"],
+        ),
+        bad(
+            "ns",
+            Some(csv_bytes(
+                IMU_HEADER,
+                &imu_rows_timed(|k| {
+                    format!("{}", 1_700_000_000_000_000_000u64 + k as u64 * 10_000_000)
+                }),
+            )),
+            None,
+            &["imu.csv", "nanoseconds"],
+        ),
+        bad(
+            "one-hz",
+            Some(csv_bytes(IMU_HEADER, &imu_rows_timed(|k| format!("{k}")))),
+            None,
+            &["imu.csv", "median sample interval"],
+        ),
+        bad(
+            "rate",
+            imu_with(|r| r[12] = "0.13,0.0,0.0,0.5,0.0,0.0,0.098".into()),
+            None,
+            &["line 14", "angular rate", "deg/s given as rad/s"],
+        ),
+        bad(
+            "force",
+            imu_with(|r| r[12] = "0.13,0.0,0.0,0.0,0.0,0.0,9.8".into()),
+            None,
+            &["line 14", "specific force"],
+        ),
+        bad(
+            "accel-in-g",
+            Some(csv_bytes(
+                IMU_HEADER,
+                &(1..=100)
+                    .map(|k| format!("{:?},0.0,0.0,0.0,0.0,0.0,0.01", k as f64 / 100.0))
+                    .collect::<Vec<_>>(),
+            )),
+            None,
+            &["imu.csv", "dv_z_mps", "in g instead of m/s²"],
+        ),
+        bad(
+            "no-gravity",
+            Some(csv_bytes(
+                IMU_HEADER,
+                &(1..=100)
+                    .map(|k| format!("{:?},0.0,0.0,0.0,0.0,0.0,0.0", k as f64 / 100.0))
+                    .collect::<Vec<_>>(),
+            )),
+            None,
+            &["imu.csv", "gravity"],
+        ),
+        bad(
+            "one-row",
+            Some(csv_bytes(IMU_HEADER, &imu_rows()[..1])),
+            None,
+            &["imu.csv", "at least 2 data rows"],
+        ),
+        bad(
+            "rates-deg",
+            Some(csv_bytes(
+                "t_s,gyro_x_radps,gyro_y_radps,gyro_z_radps,acc_x_mps2,acc_y_mps2,acc_z_mps2",
+                &(1..=100)
+                    .map(|k| format!("{:?},0.0,0.0,57.3,0.0,0.0,9.8", k as f64 / 100.0))
+                    .collect::<Vec<_>>(),
+            )),
+            None,
+            &["line 2", "gyro_x_radps", "deg/s given as rad/s"],
+        ),
+        bad(
+            "semicolons-undeclared",
+            Some(IMU_HEADER.replace(',', ";").into_bytes()),
+            None,
+            &["imu.csv", "line 1", "missing column"],
+        ),
+        bad("odo-empty", None, Some(Vec::new()), &["odo.csv", "empty"]),
+        bad(
+            "odo-header-only",
+            None,
+            Some(csv_bytes("t_s,speed_mps,dist_m", &[])),
+            &["odo.csv", "no data rows"],
+        ),
+        bad(
+            "odo-missing",
+            None,
+            Some(csv_bytes("t_s,velocity,distance", &odo_rows())),
+            &["odo.csv", "missing column `speed_mps`"],
+        ),
+        bad(
+            "odo-kmh",
+            None,
+            odo_with(|r| r[50] = "0.51,120.0,0.0".into()),
+            &["odo.csv", "line 52", "speed", "km/h"],
+        ),
+        bad(
+            "odo-swapped",
+            None,
+            odo_with(|r| r.swap(10, 11)),
+            &["odo.csv", "line 13", "not after"],
+        ),
+        bad(
+            "odo-dup",
+            None,
+            Some(csv_bytes("t_s,speed_mps,speed_mps", &odo_rows())),
+            &["odo.csv", "speed_mps", "more than once"],
+        ),
+        bad(
+            "odo-inf",
+            None,
+            odo_with(|r| r[0] = "0.01,inf,0.0".into()),
+            &["odo.csv", "line 2", "field `speed_mps`", "not finite"],
+        ),
+        bad(
+            "odo-ms",
+            None,
+            Some(csv_bytes(
+                "t_s,speed_mps",
+                &(1..=100)
+                    .map(|k| format!("{},0.0", k * 10))
+                    .collect::<Vec<_>>(),
+            )),
+            &["odo.csv", "milliseconds"],
+        ),
+        bad(
+            "odo-far",
+            None,
+            Some(csv_bytes(
+                "t_s,speed_mps",
+                &(1..=100)
+                    .map(|k| format!("{:?},0.0", 50.0 + k as f64 / 100.0))
+                    .collect::<Vec<_>>(),
+            )),
+            &["imu.csv", "odo.csv", "do not overlap"],
+        ),
+        bad(
+            "odo-dist-jump",
+            None,
+            Some(csv_bytes(
+                "t_s,dist_m",
+                &(1..=100)
+                    .map(|k| format!("{:?},{}", k as f64 / 100.0, if k == 50 { 5.0 } else { 0.0 }))
+                    .collect::<Vec<_>>(),
+            )),
+            &["odo.csv", "line 51", "speed"],
+        ),
+        bad(
+            "odo-cum-jump",
+            None,
+            Some(csv_bytes(
+                "t_s,cum_dist_m",
+                &(1..=100)
+                    .map(|k| {
+                        format!(
+                            "{:?},{}",
+                            k as f64 / 100.0,
+                            if k >= 50 { 500.0 } else { 0.0 }
+                        )
+                    })
+                    .collect::<Vec<_>>(),
+            )),
+            &["odo.csv", "cum_dist_m", "speed"],
+        ),
+        Bad {
+            extra: vec!["--max-odo-gap-s".into(), "0.1".into()],
+            ..bad(
+                "odo-gap",
+                None,
+                odo_with(|r| {
+                    r.drain(40..60);
+                }),
+                &["odo.csv", "line 42", "gap of"],
+            )
+        },
+        bad(
+            "odo-utf16",
+            None,
+            Some(b"\xFF\xFEt\0".to_vec()),
+            &["odo.csv", "UTF-16"],
+        ),
+        bad_args("axes", &["--imu-axes", "rfd"], &["rfd", "left-handed"]),
+        bad_args("axes-letters", &["--imu-axes", "xyz"], &["xyz", "letter"]),
+        bad_args(
+            "delimiter",
+            &["--delimiter", "pipe"],
+            &["delimiter", "pipe"],
+        ),
+        bad_args(
+            "max-imu-gap",
+            &["--max-imu-gap-s", "-1"],
+            &["max-imu-gap-s"],
+        ),
+        bad_args(
+            "sigma-zero",
+            &[
+                "--initial-heading-deg",
+                "-90",
+                "--initial-heading-sigma-deg",
+                "0",
+            ],
+            &["initial-heading-sigma-deg"],
+        ),
+        bad_args(
+            "sigma-inf",
+            &[
+                "--initial-heading-deg",
+                "10",
+                "--initial-heading-sigma-deg",
+                "inf",
+            ],
+            &["initial-heading-sigma-deg"],
+        ),
+        bad_args(
+            "sigma-negative",
+            &[
+                "--initial-heading-deg",
+                "10",
+                "--initial-heading-sigma-deg",
+                "-1",
+            ],
+            &["initial-heading-sigma-deg"],
+        ),
+        bad_args(
+            "heading-nan",
+            &["--initial-heading-deg", "nan"],
+            &["initial-heading-deg"],
+        ),
+        bad_args(
+            "stdin-twice",
+            &["--imu", "-", "--odo", "-"],
+            &["standard input"],
+        ),
+        bad_args(
+            "report-dir-missing",
+            &["--report", "/nonexistent-dir-odoins/r.json"],
+            &["--report", "directory does not exist"],
+        ),
+        sensors(
+            "lat",
+            "[location]\nlat_deg = 89.6\nlon_deg = 0.0\nheight_m = 0.0\n",
+            &["sensors.toml", "location.lat_deg"],
+        ),
+        sensors(
+            "lon",
+            "[location]\nlat_deg = 45.0\nlon_deg = 1000.0\nheight_m = 0.0\n",
+            &["sensors.toml", "location.lon_deg"],
+        ),
+        sensors(
+            "height",
+            "[location]\nlat_deg = 45.0\nlon_deg = 0.0\nheight_m = 1e5\n",
+            &["sensors.toml", "location.height_m"],
+        ),
+        sensors(
+            "height-huge",
+            "[location]\nlat_deg = 45.0\nlon_deg = 0.0\nheight_m = 1e9\n",
+            &["sensors.toml", "location.height_m"],
+        ),
+        sensors(
+            "noise",
+            "[noise]\ngyro_arw_deg_per_sqrt_h = -1.0\n",
+            &["sensors.toml", "noise.gyro_arw_deg_per_sqrt_h"],
+        ),
+        sensors(
+            "unknown-key",
+            "[location]\nlat_deg = 45.0\nlon_deg = 126.0\nheight_m = 0.0\nlatitude = 3\n",
+            &["sensors.toml", "latitude"],
+        ),
+        sensors("syntax", "[location\nlat_deg = 45.0\n", &["sensors.toml"]),
+        sensors(
+            "unit",
+            "[units]\ntime = \"min\"\n",
+            &["sensors.toml", "units.time"],
+        ),
+        sensors(
+            "imu-columns",
+            "[columns]\nimu = [\"a\", \"b\"]\n",
+            &["sensors.toml", "columns.imu"],
+        ),
+        sensors(
+            "wheels-missing",
+            "[columns]\nwheels = [\"v_rl\", \"v_rr\"]\n",
+            &["odo.csv", "missing column `v_rl`"],
+        ),
+    ];
+    let dir = scratch("corpus");
+    let n = corpus.len();
+    for b in corpus.drain(..) {
+        let case = dir.join(b.name);
+        std::fs::create_dir_all(&case).expect("dir");
+        let imu = b.imu.unwrap_or_else(|| csv_bytes(IMU_HEADER, &imu_rows()));
+        let odo = b
+            .odo
+            .unwrap_or_else(|| csv_bytes("t_s,speed_mps,dist_m", &odo_rows()));
+        std::fs::write(case.join("imu.csv"), imu).expect("write");
+        std::fs::write(case.join("odo.csv"), odo).expect("write");
+        let (i, o) = (
+            case.join("imu.csv").display().to_string(),
+            case.join("odo.csv").display().to_string(),
+        );
+        let mut extra = Vec::new();
+        for e in &b.extra {
+            if let Some(text) = e.strip_prefix('@') {
+                let p = case.join("sensors.toml");
+                std::fs::write(&p, text).expect("write");
+                extra.push(p.display().to_string());
+            } else {
+                extra.push(e.clone());
+            }
+        }
+        // `--imu`/`--odo`/`--report` given again in `extra` override (the last wins).
+        let extra: Vec<&str> = extra.iter().map(String::as_str).collect();
+        let err = expect_bad(&case, &i, &o, &extra, &b.needles);
+        assert!(
+            err.len() < 1000,
+            "{}: message too long: {}",
+            b.name,
+            err.len()
+        );
+    }
+    assert!(n >= 60, "corpus of {n}");
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// Scenarios beyond what a land vehicle does, or too large to simulate, are refused
+/// by `run` and `simulate` with the file and key named (exit 2), before any work.
+#[test]
+fn implausible_or_huge_scenarios_exit_2_naming_the_key() {
+    let dir = scratch("bad-scenarios");
+    let base = odoins_sim::Scenario::PAPER_TABLE1_TOML;
+    let cases: [(&str, &str, &str, &str); 6] = [
+        (
+            "huge",
+            "duration_s = 90.0",
+            "duration_s = 1e9",
+            "duration_s",
+        ),
+        ("turn", "turn_deg = 90.0", "turn_deg = 1e6", "turn_deg"),
+        (
+            "speed",
+            "speed_to_mps = 10.0",
+            "speed_to_mps = 1000.0",
+            "speed_to_mps",
+        ),
+        ("rate", "rate_hz = 100.0", "rate_hz = 1e6", "rate_hz"),
+        (
+            "lat",
+            "lat_deg = 45.75",
+            "lat_deg = 89.5",
+            "location.lat_deg",
+        ),
+        (
+            "height",
+            "height_m = 150.0",
+            "height_m = 1e9",
+            "location.height_m",
+        ),
+    ];
+    for (name, from, to, key) in cases {
+        assert!(
+            base.contains(from),
+            "{name}: the default scenario has `{from}`"
+        );
+        let p = dir.join(format!("{name}.toml"));
+        std::fs::write(&p, base.replacen(from, to, 1)).expect("write");
+        let ps = p.display().to_string();
+        let report = dir.join("r.json").display().to_string();
+        for cmd in ["run", "simulate"] {
+            let out = dir.join("out").display().to_string();
+            let args: Vec<&str> = if cmd == "run" {
+                vec!["run", "--config", &ps, "--report", &report, "--quiet"]
+            } else {
+                vec!["simulate", "--config", &ps, "--out", &out, "--quiet"]
+            };
+            let r = odoins(&args);
+            assert_eq!(r.code, EXIT_BAD_INPUT, "{name} {cmd}: {}", r.err);
+            assert!(
+                r.err.contains(&ps) && r.err.contains(key),
+                "{name} {cmd}: {}",
+                r.err
+            );
+            assert!(!dir.join("r.json").exists() && !dir.join("out").exists());
+        }
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// `--report` naming an input is refused before anything is read or written.
+#[test]
+fn a_report_path_equal_to_an_input_is_refused() {
+    let dir = scratch("report-input");
+    let imu = write(&dir, "imu.csv", IMU_HEADER, &imu_rows());
+    let odo = write(&dir, "odo.csv", "t_s,speed_mps,dist_m", &odo_rows());
+    let before = std::fs::read(&imu).expect("read");
+    for report in [&imu, &odo] {
+        let r = odoins(&["align", "--imu", &imu, "--odo", &odo, "--report", report]);
+        assert_eq!(r.code, EXIT_BAD_INPUT, "{}", r.err);
+        assert!(r.err.contains("input"), "{}", r.err);
+    }
+    assert_eq!(
+        std::fs::read(&imu).expect("read"),
+        before,
+        "the input is intact"
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// Valid but odd files (BOM, CRLF, exponents, `+` signs, quoted and padded fields,
+/// epoch timestamps, reordered and extra columns, semicolons, blank-separated text, no
+/// final newline, blank lines) read to the same samples as the plain file, bit for bit;
+/// and `observe` accepts each.
+#[test]
+fn valid_but_odd_files_read_like_the_plain_file() {
+    use odoins::io::{Delimiter, ReadOptions, read_drive};
+    let dir = scratch("odd");
+    let mut sc = odoins_sim::Scenario::paper_table1();
+    sc.segments.truncate(2);
+    let sim = odoins_sim::simulate(&sc, 4).expect("simulate");
+    odoins::cli::write_simulation(&dir, &sc, &sim).expect("write");
+    let imu = std::fs::read_to_string(dir.join("imu.csv")).expect("read");
+    let odo = std::fs::read_to_string(dir.join("odo.csv")).expect("read");
+    let p = |f: &str| dir.join(f).display().to_string();
+    let plain = read_drive(&p("imu.csv"), &p("odo.csv"), &ReadOptions::default())
+        .expect("plain")
+        .to_drive()
+        .expect("store");
+    let map_fields = |text: &str, f: &dyn Fn(usize, &str) -> String| -> String {
+        text.lines()
+            .enumerate()
+            .map(|(k, l)| {
+                if k == 0 {
+                    format!("{l}\n")
+                } else {
+                    let fields: Vec<String> = l.split(',').map(|x| f(k, x)).collect();
+                    format!("{}\n", fields.join(","))
+                }
+            })
+            .collect()
+    };
+    let num = |x: &str| x.parse::<f64>().expect("number");
+    let epoch = |text: &str| -> String {
+        map_fields(text, &|_, x| x.to_owned())
+            .lines()
+            .enumerate()
+            .map(|(k, l)| match (k, l.split_once(',')) {
+                (0, _) | (_, None) => format!("{l}\n"),
+                (_, Some((t, rest))) => format!("{:?},{rest}\n", 1.7e9 + num(t)),
+            })
+            .collect()
+    };
+    let reorder = |text: &str| -> String {
+        text.lines()
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                let mut r: Vec<&str> = f[1..].to_vec();
+                r.reverse();
+                format!("extra,{},{}\n", r.join(","), f[0])
+            })
+            .collect()
+    };
+    let variants: Vec<(&str, String, String, Delimiter)> = vec![
+        (
+            "bom",
+            format!("\u{feff}{imu}"),
+            format!("\u{feff}{odo}"),
+            Delimiter::Comma,
+        ),
+        (
+            "crlf",
+            imu.replace('\n', "\r\n"),
+            odo.replace('\n', "\r\n"),
+            Delimiter::Comma,
+        ),
+        (
+            "exponents",
+            map_fields(&imu, &|_, x| format!("{:e}", num(x))),
+            map_fields(&odo, &|_, x| format!("{:E}", num(x))),
+            Delimiter::Comma,
+        ),
+        (
+            "plus",
+            map_fields(&imu, &|_, x| {
+                if x.starts_with('-') {
+                    x.to_owned()
+                } else {
+                    format!("+{x}")
+                }
+            }),
+            odo.clone(),
+            Delimiter::Comma,
+        ),
+        (
+            "quoted",
+            map_fields(&imu, &|_, x| format!("\"{x}\"")),
+            map_fields(&odo, &|_, x| format!(" \" {x} \" ")),
+            Delimiter::Comma,
+        ),
+        ("epoch", epoch(&imu), epoch(&odo), Delimiter::Comma),
+        ("reordered", reorder(&imu), reorder(&odo), Delimiter::Comma),
+        (
+            "semicolon",
+            imu.replace(',', ";"),
+            odo.replace(',', ";"),
+            Delimiter::Semicolon,
+        ),
+        (
+            "whitespace",
+            imu.replace(',', "  \t"),
+            odo.replace(',', " "),
+            Delimiter::Whitespace,
+        ),
+        (
+            "no-final-newline-blank-lines",
+            imu.trim_end().replacen('\n', "\n\n  \n", 3),
+            odo.trim_end().to_owned(),
+            Delimiter::Comma,
+        ),
+    ];
+    for (name, i, o, delimiter) in variants {
+        let (ip, op) = (p(&format!("{name}-imu.csv")), p(&format!("{name}-odo.csv")));
+        std::fs::write(&ip, i).expect("write");
+        std::fs::write(&op, o).expect("write");
+        let opts = ReadOptions {
+            delimiter,
+            ..ReadOptions::default()
+        };
+        let d = read_drive(&ip, &op, &opts)
+            .unwrap_or_else(|e| panic!("{name}: {e}"))
+            .to_drive()
+            .expect("store");
+        assert_eq!(d.imu, plain.imu, "{name}: IMU samples");
+        assert_eq!(
+            d.odo_speed_mps, plain.odo_speed_mps,
+            "{name}: odometer samples"
+        );
+        assert!(!d.imu_resampled && !d.odo_resampled, "{name}");
+        let delim = format!("{delimiter:?}").to_lowercase();
+        let r = odoins(&["observe", "--imu", &ip, "--odo", &op, "--delimiter", &delim]);
+        assert_eq!(r.code, EXIT_OK, "{name}: {}", r.err);
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// The release or debug `odoins` binary beside the test executable, built if missing.
+fn odoins_binary() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable");
+    let dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("target/<profile>");
+    let bin = dir.join(format!("odoins{}", std::env::consts::EXE_SUFFIX));
+    if !bin.exists() {
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
+        let status = std::process::Command::new(cargo)
+            .args(["build", "-p", "odoins", "--bin", "odoins"])
+            .status()
+            .expect("cargo runs");
+        assert!(status.success());
+    }
+    bin
+}
+
+/// `cat imu.csv | odoins align --imu - …` reads the pipe once and gives the report of
+/// the file itself.
+#[test]
+fn align_reads_the_imu_from_a_pipe() {
+    use std::io::Write as _;
+    let dir = scratch("pipe");
+    let d = dir.display().to_string();
+    let r = odoins(&["simulate", "--seed", "2", "--out", &d, "--quiet"]);
+    assert_eq!(r.code, EXIT_OK, "{}", r.err);
+    let p = |f: &str| dir.join(f).display().to_string();
+    let mut child = std::process::Command::new(odoins_binary())
+        .args([
+            "align",
+            "--imu",
+            "-",
+            "--odo",
+            &p("odo.csv"),
+            "--sensors",
+            &p("sensors.toml"),
+        ])
+        .args(["--report", &p("pipe.json"), "--quiet"])
+        .stdin(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn odoins");
+    let imu = std::fs::read(dir.join("imu.csv")).expect("read");
+    child
+        .stdin
+        .take()
+        .expect("stdin")
+        .write_all(&imu)
+        .expect("pipe");
+    let out = child.wait_with_output().expect("wait");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r = odoins(&[
+        "align",
+        "--imu",
+        &p("imu.csv"),
+        "--odo",
+        &p("odo.csv"),
+        "--sensors",
+        &p("sensors.toml"),
+        "--report",
+        &p("file.json"),
+        "--quiet",
+    ]);
+    assert_eq!(r.code, EXIT_OK, "{}", r.err);
+    let (a, b) = (read_report(&p("pipe.json")), read_report(&p("file.json")));
+    for key in ["estimates", "pre_calibration", "segments"] {
+        assert_eq!(a[key], b[key], "{key}");
     }
     let _ = std::fs::remove_dir_all(dir);
 }

@@ -238,6 +238,22 @@ impl Segment {
 /// Euler singularity and from anything a road vehicle does.
 pub const MAX_TILT_DEG: f64 = 60.0;
 
+/// What a land vehicle's sensors can plausibly see: one set of limits for scenarios
+/// ([`Scenario::validate`]) and for recorded data (the `odoins` readers).
+pub mod limits {
+    /// Largest plausible angular rate (rad/s); larger usually means deg/s given as rad/s.
+    pub const MAX_RATE_RADPS: f64 = 10.0;
+    /// Largest plausible specific force (m/s²), 20 g.
+    pub const MAX_SPECIFIC_FORCE_MPS2: f64 = 20.0 * 9.80665;
+    /// Largest plausible land-vehicle speed (m/s); larger usually means km/h given as m/s.
+    pub const MAX_SPEED_MPS: f64 = 100.0;
+    /// The most samples of one drive (55.6 h at 100 Hz): bounds what a scenario asks
+    /// the simulator to hold and what a reader accepts.
+    pub const MAX_SAMPLES: usize = 20_000_000;
+    /// IMU rates a scenario may use (Hz), as the readers accept (10 Hz … 10 kHz).
+    pub const RATE_RANGE_HZ: (f64, f64) = (10.0, 10_000.0);
+}
+
 impl Scenario {
     /// The shipped TOML of [`Scenario::paper_table1`], with comments.
     pub const PAPER_TABLE1_TOML: &'static str = include_str!("../scenarios/paper_table1.toml");
@@ -446,11 +462,12 @@ impl Scenario {
         };
         let nonneg =
             |name: &'static str, v: f64| field(name, v, v >= 0.0, "must be finite and >= 0");
+        use limits::{MAX_RATE_RADPS, MAX_SAMPLES, MAX_SPECIFIC_FORCE_MPS2, MAX_SPEED_MPS};
         field(
             "rate_hz",
             self.rate_hz,
-            self.rate_hz > 0.0,
-            "must be finite and > 0",
+            (limits::RATE_RANGE_HZ.0..=limits::RATE_RANGE_HZ.1).contains(&self.rate_hz),
+            "must be within 10…10000 Hz",
         )?;
         let loc = &self.location;
         field(
@@ -459,8 +476,18 @@ impl Scenario {
             loc.lat_deg.abs() < 89.0,
             "must be within ±89° (the ENU frame is singular at the poles)",
         )?;
-        finite("location.lon_deg", &[loc.lon_deg])?;
-        finite("location.height_m", &[loc.height_m])?;
+        field(
+            "location.lon_deg",
+            loc.lon_deg,
+            loc.lon_deg.abs() <= 180.0,
+            "must be within [-180, 180]°",
+        )?;
+        field(
+            "location.height_m",
+            loc.height_m,
+            (-500.0..=10_000.0).contains(&loc.height_m),
+            "must be within -500…10000 m",
+        )?;
         let ini = &self.initial;
         finite("initial.heading_deg", &[ini.heading_deg])?;
         field(
@@ -475,7 +502,12 @@ impl Scenario {
             ini.roll_deg.abs() < MAX_TILT_DEG,
             "|roll| must be < 60°",
         )?;
-        nonneg("initial.speed_mps", ini.speed_mps)?;
+        field(
+            "initial.speed_mps",
+            ini.speed_mps,
+            (0.0..=MAX_SPEED_MPS).contains(&ini.speed_mps),
+            "must be within 0…100 m/s (a land vehicle; km/h given as m/s?)",
+        )?;
         let imu = &self.imu;
         finite("imu.gyro_drift_deg_per_h", &imu.gyro_drift_deg_per_h)?;
         nonneg("imu.gyro_arw_deg_per_sqrt_h", imu.gyro_arw_deg_per_sqrt_h)?;
@@ -538,6 +570,14 @@ impl Scenario {
         if self.segments.is_empty() {
             return Err(SimError::NoSegments);
         }
+        let duration = self.duration_s();
+        field(
+            "segments.duration_s",
+            duration,
+            duration * self.rate_hz <= MAX_SAMPLES as f64,
+            "the drive (sum of durations × rate_hz) exceeds 20 000 000 samples",
+        )?;
+        let mut speed = ini.speed_mps;
         for (index, s) in self.segments.iter().enumerate() {
             let seg = |field: &'static str, value: f64, ok: bool, reason: &'static str| {
                 if ok && value.is_finite() {
@@ -564,10 +604,38 @@ impl Scenario {
                     v >= 0.0,
                     "must be finite and >= 0 (no reversing)",
                 )?;
+                seg(
+                    "speed_to_mps",
+                    v,
+                    v <= MAX_SPEED_MPS,
+                    "must be <= 100 m/s (a land vehicle; km/h given as m/s?)",
+                )?;
+                // The profiles are sin²-shaped: the peak is twice the mean rate.
+                seg(
+                    "speed_to_mps",
+                    v,
+                    2.0 * (v - speed).abs() / s.duration_s <= MAX_SPECIFIC_FORCE_MPS2,
+                    "the speed change is faster than 20 g over the segment's duration",
+                )?;
             }
+            let v_max = speed.max(s.speed_to_mps.unwrap_or(speed));
             if let Some(v) = s.turn_deg {
                 seg("turn_deg", v, true, "must be finite")?;
+                let peak_radps = 2.0 * v.to_radians().abs() / s.duration_s;
+                seg(
+                    "turn_deg",
+                    v,
+                    peak_radps <= MAX_RATE_RADPS,
+                    "turns faster than 10 rad/s over the segment's duration",
+                )?;
+                seg(
+                    "turn_deg",
+                    v,
+                    peak_radps * v_max <= MAX_SPECIFIC_FORCE_MPS2,
+                    "the centripetal acceleration of this turn exceeds 20 g",
+                )?;
             }
+            speed = s.speed_to_mps.unwrap_or(speed);
             if let Some(v) = s.pitch_to_deg {
                 seg(
                     "pitch_to_deg",

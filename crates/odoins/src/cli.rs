@@ -11,7 +11,7 @@ use rayon::prelude::*;
 
 use odoins_sim::{Scenario, SimError};
 
-use crate::io::{self, Columns, ImuAxes, IoError, SensorsFile, TruthRow};
+use crate::io::{self, Delimiter, ImuAxes, IoError, ReadOptions, SensorsFile, TruthRow};
 use crate::montecarlo;
 use crate::pipeline::{self, History, PipelineError, Settings, Start, StreamedDrive};
 use crate::table;
@@ -131,38 +131,54 @@ struct SimulateArgs {
 
 #[derive(Args, Debug)]
 struct InputArgs {
-    /// IMU CSV: `t_s` and increments `dtheta_{x,y,z}_rad, dv_{x,y,z}_mps` or rates
-    /// `gyro_{x,y,z}_radps, acc_{x,y,z}_mps2`.
+    /// IMU CSV (`-`: standard input): `t_s` and increments `dtheta_{x,y,z}_rad,
+    /// dv_{x,y,z}_mps` or rates `gyro_{x,y,z}_radps, acc_{x,y,z}_mps2`.
     #[arg(long)]
     imu: PathBuf,
-    /// Odometer CSV: `t_s` and `speed_mps` (or `dist_m` increments, or `cum_dist_m`).
+    /// Odometer CSV (`-`: standard input): `t_s` and `speed_mps` (or `dist_m`
+    /// increments, or `cum_dist_m`).
     #[arg(long)]
     odo: PathBuf,
     /// Where the IMU's x, y, z axes point: three letters of r/l, f/b, u/d (e.g. frd).
-    #[arg(long, default_value = "rfu")]
-    imu_axes: String,
+    #[arg(long)]
+    imu_axes: Option<String>,
     /// Name of the time column in both files.
-    #[arg(long, default_value = "t_s")]
-    time_column: String,
+    #[arg(long)]
+    time_column: Option<String>,
     /// Name of the odometer speed column.
-    #[arg(long, default_value = "speed_mps")]
-    odo_speed_column: String,
-    /// Sensors TOML: `[location]` lat_deg, lon_deg, height_m; `[noise]` (see README).
+    #[arg(long)]
+    odo_speed_column: Option<String>,
+    /// Odometer wheel-speed columns (comma-separated) whose mean is the speed, e.g.
+    /// the rear wheels of a CAN log: `--wheels v_rl,v_rr`.
+    #[arg(long, value_delimiter = ',')]
+    wheels: Vec<String>,
+    /// Field separator: comma, semicolon, tab or whitespace.
+    #[arg(long)]
+    delimiter: Option<String>,
+    /// Longest IMU gap bridged (s); longer gaps are errors.
+    #[arg(long, allow_negative_numbers = true)]
+    max_imu_gap_s: Option<f64>,
+    /// Longest odometer dropout bridged (s); longer dropouts are errors.
+    #[arg(long, allow_negative_numbers = true)]
+    max_odo_gap_s: Option<f64>,
+    /// Sensors TOML: `[location]`, `[noise]`, and for the files `[columns]`, `[units]`,
+    /// `[input]` (see README). Flags override `[columns]` and `[input]`.
     #[arg(long)]
     sensors: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]
+#[command(args_override_self = true)]
 struct AlignArgs {
     #[command(flatten)]
     input: InputArgs,
     /// Start from this initial heading (deg clockwise from north, e.g. a GNSS course)
     /// with pitch and roll levelled from the first seconds of data, instead of the
     /// self-contained coarse alignment (which needs a gyro that senses Earth rate).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     initial_heading_deg: Option<f64>,
-    /// 1σ of --initial-heading-deg (deg).
-    #[arg(long, default_value_t = 2.0)]
+    /// 1σ of --initial-heading-deg (deg), finite and > 0.
+    #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
     initial_heading_sigma_deg: f64,
     /// Write the JSON report here.
     #[arg(long)]
@@ -173,6 +189,7 @@ struct AlignArgs {
 }
 
 #[derive(Args, Debug)]
+#[command(args_override_self = true)]
 struct ObserveArgs {
     #[command(flatten)]
     input: InputArgs,
@@ -246,8 +263,8 @@ fn dispatch(cmd: Command, out: &mut dyn Write, err: &mut dyn Write) -> Result<()
     match cmd {
         Command::Run(a) => cmd_run(a, out),
         Command::Simulate(a) => cmd_simulate(a, out),
-        Command::Align(a) => cmd_align(a, out),
-        Command::Observe(a) => cmd_observe(a, out),
+        Command::Align(a) => cmd_align(a, out, err),
+        Command::Observe(a) => cmd_observe(a, out, err),
         Command::Scenario(a) => {
             if a.print_default {
                 let _ = write!(out, "{}", Scenario::PAPER_TABLE1_TOML);
@@ -270,7 +287,9 @@ pub fn load_scenario(path: Option<&Path>) -> Result<Scenario, CliError> {
                 path: name.clone(),
                 source,
             })?;
+            // Validated here so that the error names the file (simulate checks again).
             Scenario::from_toml_str(&text)
+                .and_then(|sc| sc.validate().map(|()| sc))
                 .map_err(|source| CliError::Scenario { path: name, source })
         }
     }
@@ -315,6 +334,8 @@ fn emit(
 }
 
 fn cmd_run(a: RunArgs, out: &mut dyn Write) -> Result<(), CliError> {
+    let inputs: Vec<&Path> = a.config.as_deref().into_iter().collect();
+    check_report_path(a.report.as_deref(), &inputs)?;
     let sc = load_scenario(a.config.as_deref())?;
     let bar = spinner(a.quiet, "simulating and aligning");
     let result = pipeline::run_scenario(&sc, a.seed);
@@ -404,27 +425,102 @@ pub fn write_simulation(
     Ok(())
 }
 
-/// Validates the input files of `align`/`observe` (a scan: the samples are read again
-/// in each pass of the pipeline, never held).
-fn read_inputs(a: &InputArgs) -> Result<(StreamedDrive, Settings, String), CliError> {
-    let axes = ImuAxes::parse(&a.imu_axes)?;
-    let cols = Columns {
-        time: a.time_column.clone(),
-        speed: a.odo_speed_column.clone(),
+/// The reading options: defaults, then the sensors file's `[columns]`, `[units]`,
+/// `[input]`, then the flags.
+fn read_options(a: &InputArgs, sensors_text: Option<(&str, &str)>) -> Result<ReadOptions, IoError> {
+    let mut o = ReadOptions::default();
+    if let Some((text, name)) = sensors_text {
+        o = io::read_options(text, name, o)?;
+    }
+    if let Some(axes) = &a.imu_axes {
+        o.axes = ImuAxes::parse(axes)?;
+    }
+    if let Some(t) = &a.time_column {
+        o.columns.time.clone_from(t);
+    }
+    if let Some(c) = &a.odo_speed_column {
+        o.columns.speed.clone_from(c);
+    }
+    if !a.wheels.is_empty() {
+        o.columns.wheels.clone_from(&a.wheels);
+    }
+    if let Some(d) = &a.delimiter {
+        o.delimiter = Delimiter::parse(d)?;
+    }
+    if let Some(v) = a.max_imu_gap_s {
+        o.max_imu_gap_s = v;
+    }
+    if let Some(v) = a.max_odo_gap_s {
+        o.max_odo_gap_s = v;
+    }
+    Ok(o)
+}
+
+/// Refuses a report path that is one of the inputs or whose directory does not
+/// exist, before any work.
+fn check_report_path(report: Option<&Path>, inputs: &[&Path]) -> Result<(), CliError> {
+    let Some(r) = report else { return Ok(()) };
+    let bad = |why: &'static str| CliError::BadArgument {
+        name: "report",
+        value: r.display().to_string(),
+        why,
     };
-    let (imu_name, odo_name) = (a.imu.display().to_string(), a.odo.display().to_string());
-    let drive = StreamedDrive::open(io::DriveFiles::new(&a.imu, &a.odo, cols, axes))?;
-    let sensors = match &a.sensors {
-        None => SensorsFile::default(),
+    let canon = |p: &Path| std::fs::canonicalize(p).ok();
+    let rc = canon(r);
+    for i in inputs {
+        if *i == r || (rc.is_some() && canon(i) == rc) {
+            return Err(bad("is one of the input files"));
+        }
+    }
+    let dir = match r.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    if !dir.is_dir() {
+        return Err(bad("its directory does not exist"));
+    }
+    if r.is_dir() {
+        return Err(bad("is a directory"));
+    }
+    Ok(())
+}
+
+/// Reads the input files of `align`/`observe` once into a sample store, and the
+/// sensors file; the notes are the gaps bridged.
+fn read_inputs(a: &InputArgs) -> Result<(StreamedDrive, Settings, String), CliError> {
+    let sensors_text = match &a.sensors {
+        None => None,
         Some(p) => {
             let name = p.display().to_string();
+            let meta = std::fs::metadata(p).map_err(|source| IoError::File {
+                path: name.clone(),
+                source,
+            })?;
+            if meta.len() > 1 << 20 {
+                return Err(IoError::TooLarge {
+                    path: name,
+                    what: format!("{} bytes", meta.len()),
+                    limit: "1 MiB for a sensors file".to_owned(),
+                }
+                .into());
+            }
             let text = std::fs::read_to_string(p).map_err(|source| IoError::File {
                 path: name.clone(),
                 source,
             })?;
-            io::parse_sensors(&text, &name)?
+            Some((text, name))
         }
     };
+    let sensors = match &sensors_text {
+        None => SensorsFile::default(),
+        Some((text, name)) => io::parse_sensors(text, name)?,
+    };
+    let opts = read_options(
+        a,
+        sensors_text.as_ref().map(|(t, n)| (t.as_str(), n.as_str())),
+    )?;
+    let (imu_name, odo_name) = (a.imu.display().to_string(), a.odo.display().to_string());
+    let drive = io::read_drive(&imu_name, &odo_name, &opts)?;
     // Latitude sets gravity, Earth rate and the gyrocompass heading: say so in
     // the report (and the table's first line) when it was not given.
     let assumed = if sensors.location.is_none() {
@@ -439,7 +535,14 @@ fn read_inputs(a: &InputArgs) -> Result<(StreamedDrive, Settings, String), CliEr
     ))
 }
 
-fn cmd_align(a: AlignArgs, out: &mut dyn Write) -> Result<(), CliError> {
+/// Notes on stderr for the gaps bridged while reading.
+fn note_events(drive: &StreamedDrive, err: &mut dyn Write) {
+    for e in &drive.events {
+        let _ = writeln!(err, "odoins: note: {e}");
+    }
+}
+
+fn cmd_align(a: AlignArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
     if let Some(h) = a.initial_heading_deg.filter(|h| !h.is_finite()) {
         return Err(CliError::BadArgument {
             name: "initial-heading-deg",
@@ -447,9 +550,19 @@ fn cmd_align(a: AlignArgs, out: &mut dyn Write) -> Result<(), CliError> {
             why: "must be a finite angle in degrees",
         });
     }
+    let sigma = a.initial_heading_sigma_deg;
+    if !(sigma.is_finite() && sigma > 0.0 && sigma <= 180.0) {
+        return Err(CliError::BadArgument {
+            name: "initial-heading-sigma-deg",
+            value: sigma.to_string(),
+            why: "must be a finite angle in degrees, > 0 and <= 180",
+        });
+    }
+    check_report_path(a.report.as_deref(), &input_paths(&a.input))?;
     let t0 = std::time::Instant::now();
     let bar = spinner(a.quiet, "reading and aligning");
     let result = read_inputs(&a.input).and_then(|(drive, settings, source)| {
+        note_events(&drive, err);
         let read_ms = t0.elapsed().as_secs_f64() * 1e3;
         let start = match a.initial_heading_deg {
             None => Start::SelfContained,
@@ -467,8 +580,16 @@ fn cmd_align(a: AlignArgs, out: &mut dyn Write) -> Result<(), CliError> {
     emit(outcome.report, a.report.as_deref(), a.quiet, out)
 }
 
-fn cmd_observe(a: ObserveArgs, out: &mut dyn Write) -> Result<(), CliError> {
+fn input_paths(a: &InputArgs) -> Vec<&Path> {
+    let mut v = vec![a.imu.as_path(), a.odo.as_path()];
+    v.extend(a.sensors.as_deref());
+    v
+}
+
+fn cmd_observe(a: ObserveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
+    check_report_path(a.report.as_deref(), &input_paths(&a.input))?;
     let (drive, settings, source) = read_inputs(&a.input)?;
+    note_events(&drive, err);
     let obs = pipeline::observe(&drive, &settings)?;
     let json = serde_json::to_string_pretty(&obs.analysis).expect("plain data serialises");
     if let Some(p) = &a.report {
@@ -480,7 +601,7 @@ fn cmd_observe(a: ObserveArgs, out: &mut dyn Write) -> Result<(), CliError> {
         let _ = writeln!(
             out,
             "odoins observe: {source}: {} samples at {} Hz",
-            drive.layout.samples, drive.layout.rate_hz
+            drive.info.samples, drive.info.rate_hz
         );
         let _ = writeln!(out, "segments:");
         for s in &obs.segments {

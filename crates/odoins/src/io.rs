@@ -1,66 +1,84 @@
-//! CSV readers and writers for recorded drives, and the rule that puts an
-//! IMU log and an asynchronous odometer log onto one sample grid.
+//! CSV readers and writers for recorded drives, and the rule that puts an IMU log
+//! and an asynchronous odometer log onto one sample grid.
 //!
 //! # Schema (shared by `odoins simulate` output and `odoins align` input)
 //!
 //! - `imu.csv`: `t_s,dtheta_x_rad,dtheta_y_rad,dtheta_z_rad,dv_x_mps,dv_y_mps,dv_z_mps`.
 //!   Row k holds the integrals over `(t_{k−1}, t_k]`; the first row is at `t = 1/fs`.
 //!   Instead of increments a file may hold rates `gyro_{x,y,z}_radps, acc_{x,y,z}_mps2`
-//!   (instantaneous samples at `t_k`). Columns are found by name, in any order;
-//!   extra columns are ignored. Axes are declared with [`ImuAxes`] (default rfu).
+//!   (instantaneous samples at `t_k`). Columns are found by name, in any order (other
+//!   names with [`Columns`]); extra columns are ignored, a used one given twice is an
+//!   error. Axes are declared with [`ImuAxes`] (default rfu), units with [`Units`].
 //! - `odo.csv`: `t_s,speed_mps,dist_m`: speed reading at `t_k` and the distance travelled
 //!   over `(t_{k−1}, t_k]`. A file may give only `speed_mps` (used when present), only
-//!   the increments `dist_m`, or only a cumulative distance `cum_dist_m`.
+//!   the increments `dist_m`, only a cumulative distance `cum_dist_m`, or wheel speeds
+//!   whose mean is the speed ([`Columns::wheels`]).
+//! - Fields are separated by commas, semicolons or blanks ([`Delimiter`]); a field may be
+//!   quoted and padded with blanks; lines may end in CRLF; a UTF-8 byte-order mark is
+//!   skipped. `-` as a path is standard input.
 //!
 //! # Time-base rule
 //!
-//! The nominal IMU interval is the **median** of the timestamp differences; if the rate
-//! `1/median` is within 1e-6 (relative) of a whole number of hertz it is snapped to it.
-//! - If every IMU interval is within 1e-6 (relative) of nominal and the file holds
-//!   increments, the rows are used as they are (so `simulate` → `align` is bit-exact).
-//! - Otherwise (jitter, or rates) the IMU is resampled: the cumulative integral of the
-//!   increments (or the trapezoid integral of the rates) is interpolated linearly at a
-//!   uniform grid and differenced.
-//! - The odometer is used as is when its timestamps coincide with the IMU grid; otherwise
-//!   its cumulative distance (given, summed from increments, or the trapezoid integral of
-//!   speed) is interpolated at the grid, and the speed of each IMU interval is
-//!   `Δdistance / dt` (the mean speed over the interval).
+//! Intervals are counted in whole nanoseconds; the nominal IMU interval is their
+//! **median** (exact, by counting); a rate within 1e-6 of whole hertz is snapped to it.
+//! - If every IMU interval is within 1e-4 of nominal (1 µs at 100 Hz, which absorbs the
+//!   rounding of epoch timestamps) and the file holds increments, the rows are used as
+//!   they are (so `simulate` → `align` is bit-exact).
+//! - Otherwise (jitter, gaps, or rates) the IMU is resampled: the cumulative integral of
+//!   the increments (or the integral of the linearly interpolated rates) is interpolated
+//!   at a uniform grid and differenced.
+//! - The odometer is used as is when its timestamps coincide with the IMU's (same
+//!   tolerance); otherwise its cumulative distance (given, summed from increments, or the
+//!   trapezoid integral of speed) is interpolated at the grid, and the speed of each IMU
+//!   interval is `Δdistance / dt` (the mean speed over the interval).
 //! - The drive is the overlap of the two time ranges; no overlap is an error.
-//! - An interval longer than [`GAP_FACTOR`] × nominal is a gap and an error (the pipeline
-//!   assumes one continuous drive).
+//! - An interval longer than [`GAP_FACTOR`] × nominal (in whole nanoseconds, so the same
+//!   gap is judged the same wherever it lies) is a gap: up to
+//!   [`ReadOptions::max_imu_gap_s`] (IMU) or [`ReadOptions::max_odo_gap_s`] (odometer) it
+//!   is bridged by the interpolation above (increments spread evenly, distance linear)
+//!   and reported as an [`InputEvent`]; a longer one is an error.
 //!
-//! # Reading: in memory or as a stream
+//! # Reading once
 //!
-//! [`read_imu`], [`read_odo`] and [`synchronise`] hold whole logs and give a [`Drive`];
-//! [`DriveFiles`] validates and lays out the same drive in a scan ([`DriveLayout`]) and
-//! then yields its samples while holding a few rows, so passes over an hours-long drive
-//! take memory independent of its length. Both are one algorithm (the private
-//! `stream` module): the same checks in the same order, the same messages, the same
-//! samples bit for bit. The median of the intervals is exact in bounded memory
-//! ([`MEDIAN_DISTINCT_CAP`]).
+//! [`read_drive`] reads each file once (a pipe works) into a store of raw rows, checks
+//! it, and writes the drive's samples into a sample store ([`StreamedDrive`]) that the
+//! estimators read in passes. Stores keep [`store::MEMORY_LIMIT_BYTES`] in memory and
+//! move to an unlinked temporary file beyond, so memory does not grow with the drive.
+//! Every length is bounded: lines ([`text::MAX_LINE_BYTES`]), number fields
+//! ([`text::MAX_FIELD_BYTES`]), file size ([`MAX_FILE_BYTES`]) and rows ([`MAX_ROWS`]).
 
-use std::io::{Read, Write};
-use std::path::PathBuf;
+use std::io::Write;
 
 use odoins_strapdown::{ImuIncrement, SampleInterval};
 use serde::{Deserialize, Serialize};
 
-mod median;
-mod stream;
+mod scan;
+pub mod store;
+pub mod text;
 
-pub use median::{MEDIAN_COLLECT_CAP, MEDIAN_DISTINCT_CAP};
-use stream::{CsvRows, Fields, FileRows, FileSource, MemSource, Rewind, RowSource, Which};
+pub use store::{DriveInfo, DriveSource, StreamedDrive};
 
-/// Largest plausible angular rate (rad/s); larger values usually mean deg/s given as rad/s.
-pub const MAX_RATE_RADPS: f64 = 10.0;
-/// Largest plausible specific force (m/s²), 20 g.
-pub const MAX_SPECIFIC_FORCE_MPS2: f64 = 20.0 * 9.80665;
-/// Largest plausible land-vehicle speed (m/s); larger usually means km/h given as m/s.
-pub const MAX_SPEED_MPS: f64 = 100.0;
+pub use odoins_sim::scenario::limits::{
+    MAX_RATE_RADPS, MAX_SAMPLES, MAX_SPECIFIC_FORCE_MPS2, MAX_SPEED_MPS,
+};
 /// An interval longer than this many nominal intervals is a gap.
-pub const GAP_FACTOR: f64 = 5.0;
+pub const GAP_FACTOR: i64 = 5;
 /// The shortest usable overlap of IMU and odometer, in IMU samples.
 pub const MIN_OVERLAP_SAMPLES: usize = 10;
+/// The largest input file accepted (bytes; 8 GiB).
+pub const MAX_FILE_BYTES: u64 = 8 << 30;
+/// The most data rows read from one file (the simulator's sample cap).
+pub const MAX_ROWS: usize = MAX_SAMPLES;
+/// Plausible nominal IMU intervals (s): 10 Hz … 10 kHz.
+pub const IMU_INTERVAL_RANGE_S: (f64, f64) = (1e-4, 0.1);
+/// Plausible nominal odometer intervals (s): 1 Hz … 10 kHz.
+pub const ODO_INTERVAL_RANGE_S: (f64, f64) = (1e-4, 1.0);
+/// The magnitude of the mean specific force over a drive must lie here (m/s²).
+pub const MEAN_SPECIFIC_FORCE_RANGE_MPS2: (f64, f64) = (7.0, 12.5);
+/// Latitudes the navigation model handles (|lat| below this, deg).
+pub const MAX_ABS_LAT_DEG: f64 = 89.5;
+/// Heights the sensors file may give (m).
+pub const HEIGHT_RANGE_M: (f64, f64) = (-500.0, 10_000.0);
 
 /// Bad input or a file that cannot be read or written. Every variant names the file;
 /// row-level variants name the line (1-based, the header is line 1) and the field.
@@ -149,9 +167,9 @@ pub enum IoError {
         /// This row's time (s).
         next_s: f64,
     },
-    /// A gap in the timestamps.
+    /// A gap in the timestamps longer than can be bridged.
     #[error(
-        "{path}: line {line}, field `{field}`: gap of {gap_s} s after t = {prev_s} s (nominal interval {nominal_s} s; more than {GAP_FACTOR}× nominal)"
+        "{path}: line {line}, field `{field}`: gap of {gap_s} s after t = {prev_s} s (nominal interval {nominal_s} s; gaps over {GAP_FACTOR}× nominal are bridged up to {limit_s} s)"
     )]
     Gap {
         /// The file.
@@ -166,6 +184,8 @@ pub enum IoError {
         gap_s: f64,
         /// Nominal interval (s).
         nominal_s: f64,
+        /// The longest gap bridged (s).
+        limit_s: f64,
     },
     /// A value beyond what a land vehicle can produce.
     #[error(
@@ -225,13 +245,73 @@ pub enum IoError {
         /// What is wrong.
         reason: &'static str,
     },
-    /// A file changed between two passes of a streaming read (or a log in memory has
-    /// columns of different lengths).
-    #[error("{path}: the file changed while it was being read (its rows differ between passes)")]
-    Changed {
+    /// A column the reader uses appears more than once in the header.
+    #[error("{path}: line 1: column `{column}` appears more than once (which one is meant?)")]
+    DuplicateColumn {
         /// The file.
         path: String,
+        /// The column.
+        column: String,
     },
+    /// A file beyond the size the reader accepts.
+    #[error("{path}: {what} exceeds the limit of {limit}")]
+    TooLarge {
+        /// The file.
+        path: String,
+        /// What was found.
+        what: String,
+        /// The limit.
+        limit: String,
+    },
+    /// The nominal sample interval is outside the sensor's plausible range.
+    #[error(
+        "{path}: field `{field}`: the median sample interval is {interval} s, outside {lo}…{hi} s ({hint})"
+    )]
+    TimeUnit {
+        /// The file.
+        path: String,
+        /// The time column.
+        field: String,
+        /// The nominal interval found (s).
+        interval: f64,
+        /// Smallest plausible interval (s).
+        lo: f64,
+        /// Largest plausible interval (s).
+        hi: f64,
+        /// The likely unit.
+        hint: &'static str,
+    },
+    /// The mean specific force over the drive is far from gravity.
+    #[error(
+        "{path}: fields `{field}`: the mean specific force over the drive is {mean_mps2:.3} m/s², far from gravity (9.8 m/s²): {hint}"
+    )]
+    Gravity {
+        /// The file.
+        path: String,
+        /// The accelerometer columns.
+        field: String,
+        /// The magnitude of the mean (m/s²).
+        mean_mps2: f64,
+        /// A likely cause.
+        hint: &'static str,
+    },
+    /// A sample of an in-memory drive is not finite.
+    #[error("sample {index} of the drive is not finite")]
+    NonFiniteSample {
+        /// The sample's index.
+        index: usize,
+    },
+    /// A command-line or sensors-file reading option that makes no sense.
+    #[error("{name}: {message}")]
+    BadOption {
+        /// The option (flag or `file: key`).
+        name: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A broken invariant of the reader (a bug, reported instead of a panic).
+    #[error("internal error in the input reader: {0}")]
+    Internal(&'static str),
     /// The sensors TOML file is invalid.
     #[error("{path}: {message}")]
     Toml {
@@ -334,21 +414,211 @@ impl Default for ImuAxes {
 }
 
 /// Column names the readers look for; defaults follow the schema.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Columns {
-    /// Time column of both files (default `t_s`).
+    /// Time column of the IMU file (and of the odometer file unless `odo_time`).
     pub time: String,
-    /// Odometer speed column (default `speed_mps`).
+    /// Time column of the odometer file, if it differs.
+    pub odo_time: Option<String>,
+    /// IMU columns (x, y, z of gyro, then accelerometer) and what they hold, if not the
+    /// schema's names.
+    pub imu: Option<(ImuKind, [String; 6])>,
+    /// Odometer speed column.
     pub speed: String,
+    /// Odometer distance-increment column.
+    pub distance: String,
+    /// Odometer cumulative-distance column.
+    pub cum_distance: String,
+    /// Wheel-speed columns whose mean is the speed (e.g. the two rear wheels of a CAN
+    /// log); empty: use `speed`.
+    pub wheels: Vec<String>,
 }
 
 impl Default for Columns {
     fn default() -> Self {
         Self {
             time: "t_s".to_owned(),
+            odo_time: None,
+            imu: None,
             speed: "speed_mps".to_owned(),
+            distance: "dist_m".to_owned(),
+            cum_distance: "cum_dist_m".to_owned(),
+            wheels: Vec::new(),
         }
     }
+}
+
+/// What separates the fields of a line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Delimiter {
+    /// `,`
+    #[default]
+    Comma,
+    /// `;`
+    Semicolon,
+    /// A tab.
+    Tab,
+    /// Any run of blanks (text files such as KF-GINS's).
+    Whitespace,
+}
+
+impl Delimiter {
+    /// Parses `comma`, `semicolon`, `tab` or `whitespace`.
+    pub fn parse(s: &str) -> Result<Self, IoError> {
+        Ok(match s {
+            "comma" | "," => Self::Comma,
+            "semicolon" | ";" => Self::Semicolon,
+            "tab" => Self::Tab,
+            "whitespace" | "space" => Self::Whitespace,
+            _ => {
+                return Err(IoError::BadOption {
+                    name: "delimiter".to_owned(),
+                    message: format!(
+                        "{:?}: use comma, semicolon, tab or whitespace",
+                        text::shorten(s)
+                    ),
+                });
+            }
+        })
+    }
+
+    fn byte(self) -> u8 {
+        match self {
+            Self::Comma => b',',
+            Self::Semicolon => b';',
+            Self::Tab => b'\t',
+            Self::Whitespace => b' ',
+        }
+    }
+}
+
+/// Scale factors from the files' units to SI (1 when the files are in the schema's).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Units {
+    /// Seconds per time unit.
+    pub time: f64,
+    /// Radians (per second) per gyro unit.
+    pub gyro: f64,
+    /// m/s (per second) per accelerometer unit.
+    pub accel: f64,
+    /// m/s (or m) per odometer unit.
+    pub speed: f64,
+}
+
+impl Default for Units {
+    fn default() -> Self {
+        Self {
+            time: 1.0,
+            gyro: 1.0,
+            accel: 1.0,
+            speed: 1.0,
+        }
+    }
+}
+
+/// How [`read_drive`] reads a pair of files.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReadOptions {
+    /// Column names.
+    pub columns: Columns,
+    /// The IMU's axes.
+    pub axes: ImuAxes,
+    /// Field separator.
+    pub delimiter: Delimiter,
+    /// Units of the files.
+    pub units: Units,
+    /// The longest IMU gap bridged (s).
+    pub max_imu_gap_s: f64,
+    /// The longest odometer dropout bridged (s).
+    pub max_odo_gap_s: f64,
+}
+
+/// Default of [`ReadOptions::max_imu_gap_s`].
+pub const DEFAULT_MAX_IMU_GAP_S: f64 = 0.5;
+/// Default of [`ReadOptions::max_odo_gap_s`].
+pub const DEFAULT_MAX_ODO_GAP_S: f64 = 30.0;
+
+impl Default for ReadOptions {
+    fn default() -> Self {
+        Self {
+            columns: Columns::default(),
+            axes: ImuAxes::RFU,
+            delimiter: Delimiter::Comma,
+            units: Units::default(),
+            max_imu_gap_s: DEFAULT_MAX_IMU_GAP_S,
+            max_odo_gap_s: DEFAULT_MAX_ODO_GAP_S,
+        }
+    }
+}
+
+/// What an [`InputEvent`] is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InputEventKind {
+    /// IMU rows missing; the increments of the row after the gap are spread over it.
+    ImuGap,
+    /// Odometer rows missing; the distance is interpolated linearly across it.
+    OdometerGap,
+}
+
+/// A gap bridged while reading (for the report and the user).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct InputEvent {
+    /// What it is.
+    pub kind: InputEventKind,
+    /// Time of the row before the gap (s, the file's time base).
+    pub start_s: f64,
+    /// Time of the row after it (s).
+    pub end_s: f64,
+    /// The file.
+    pub file: String,
+    /// The line after the gap.
+    pub line: u64,
+}
+
+impl std::fmt::Display for InputEvent {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let what = match self.kind {
+            InputEventKind::ImuGap => "IMU gap bridged (increments spread over it)",
+            InputEventKind::OdometerGap => {
+                "odometer dropout bridged (distance interpolated linearly)"
+            }
+        };
+        write!(
+            f,
+            "{}: line {}: {what}: {} s from t = {} s",
+            self.file,
+            self.line,
+            self.end_s - self.start_s,
+            self.start_s
+        )
+    }
+}
+
+/// Reads the IMU and odometer files once each (`-`: standard input), validates them
+/// and writes the drive's samples into a store (the module's rules).
+pub fn read_drive(imu: &str, odo: &str, opts: &ReadOptions) -> Result<StreamedDrive, IoError> {
+    if imu == "-" && odo == "-" {
+        return Err(IoError::BadOption {
+            name: "--imu/--odo".to_owned(),
+            message: "only one of the files can be standard input (-)".to_owned(),
+        });
+    }
+    for (name, v) in [
+        ("max-imu-gap-s", opts.max_imu_gap_s),
+        ("max-odo-gap-s", opts.max_odo_gap_s),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(IoError::BadOption {
+                name: name.to_owned(),
+                message: format!("{v}: must be a finite number of seconds >= 0"),
+            });
+        }
+    }
+    let i = scan::read_log(imu, true, opts)?;
+    let o = scan::read_log(odo, false, opts)?;
+    scan::build(i, o, opts)
 }
 
 /// Whether IMU rows are increments over the preceding interval or instantaneous rates.
@@ -361,23 +631,6 @@ pub enum ImuKind {
     Rates,
 }
 
-/// An IMU log as read, in right-forward-up axes.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ImuLog {
-    /// File name (for messages).
-    pub path: String,
-    /// Increments or rates.
-    pub kind: ImuKind,
-    /// Timestamps (s), strictly increasing.
-    pub t_s: Vec<f64>,
-    /// Gyro column per row: Δθ (rad) or ω (rad/s), RFU.
-    pub gyro: Vec<[f64; 3]>,
-    /// Accelerometer column per row: Δv (m/s) or f (m/s²), RFU.
-    pub accel: Vec<[f64; 3]>,
-    /// Source line of each row.
-    pub line: Vec<u64>,
-}
-
 /// What an odometer log holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -388,21 +641,6 @@ pub enum OdoKind {
     Distance,
     /// Distance over the preceding interval (m).
     DistanceIncrement,
-}
-
-/// An odometer log as read.
-#[derive(Debug, Clone, PartialEq)]
-pub struct OdoLog {
-    /// File name (for messages).
-    pub path: String,
-    /// Which quantity `value` holds.
-    pub kind: OdoKind,
-    /// Timestamps (s), strictly increasing.
-    pub t_s: Vec<f64>,
-    /// Speed (m/s), cumulative distance or distance increment (m).
-    pub value: Vec<f64>,
-    /// Source line of each row.
-    pub line: Vec<u64>,
 }
 
 /// A drive on one uniform grid: sample k covers `(t0 + k dt, t0 + (k+1) dt]`.
@@ -426,374 +664,6 @@ impl Drive {
     /// The validated sample interval.
     pub fn interval(&self) -> SampleInterval {
         SampleInterval::from_hz(self.rate_hz).expect("rate validated when the drive was built")
-    }
-}
-
-const INC_COLS: [&str; 6] = [
-    "dtheta_x_rad",
-    "dtheta_y_rad",
-    "dtheta_z_rad",
-    "dv_x_mps",
-    "dv_y_mps",
-    "dv_z_mps",
-];
-const RATE_COLS: [&str; 6] = [
-    "gyro_x_radps",
-    "gyro_y_radps",
-    "gyro_z_radps",
-    "acc_x_mps2",
-    "acc_y_mps2",
-    "acc_z_mps2",
-];
-
-/// Reads an IMU log (increments or rates, found by column name) and maps its axes to RFU.
-///
-/// The whole file is held in memory; [`DriveFiles`] reads a drive without that. Both
-/// run the same parsing and validation.
-pub fn read_imu(
-    reader: impl Read,
-    path: &str,
-    columns: &Columns,
-    axes: ImuAxes,
-) -> Result<ImuLog, IoError> {
-    let mut rows = CsvRows::open(reader, path, columns, axes, Which::Imu, Fields::All)?;
-    let spec = rows.spec().clone();
-    let mut log = ImuLog {
-        path: path.to_owned(),
-        kind: spec.imu_kind().expect("an IMU header gives an IMU kind"),
-        t_s: Vec::new(),
-        gyro: Vec::new(),
-        accel: Vec::new(),
-        line: Vec::new(),
-    };
-    while let Some(r) = rows.next_row()? {
-        log.t_s.push(r.t);
-        log.gyro.push([r.v[0], r.v[1], r.v[2]]);
-        log.accel.push([r.v[3], r.v[4], r.v[5]]);
-        log.line.push(r.line);
-    }
-    stream::validate(&MemSource::imu(&log, Some(spec)))?;
-    Ok(log)
-}
-
-/// Reads an odometer log: `speed` column (name from [`Columns::speed`]) if present,
-/// else distance increments `dist_m`, else cumulative distance `cum_dist_m`.
-///
-/// The whole file is held in memory; [`DriveFiles`] reads a drive without that. Both
-/// run the same parsing and validation.
-pub fn read_odo(reader: impl Read, path: &str, columns: &Columns) -> Result<OdoLog, IoError> {
-    let mut rows = CsvRows::open(reader, path, columns, ImuAxes::RFU, Which::Odo, Fields::All)?;
-    let spec = rows.spec().clone();
-    let mut log = OdoLog {
-        path: path.to_owned(),
-        kind: spec
-            .odo_kind()
-            .expect("an odometer header gives an odometer kind"),
-        t_s: Vec::new(),
-        value: Vec::new(),
-        line: Vec::new(),
-    };
-    while let Some(r) = rows.next_row()? {
-        log.t_s.push(r.t);
-        log.value.push(r.v[0]);
-        log.line.push(r.line);
-    }
-    stream::validate(&MemSource::odo(&log, Some(spec)))?;
-    Ok(log)
-}
-
-/// The nominal interval of strictly increasing timestamps (median rule, snapped to
-/// whole hertz within 1e-6). Needs at least two timestamps (else NaN).
-pub fn nominal_interval(t_s: &[f64]) -> f64 {
-    let intervals = || t_s.windows(2).map(|w| w[1] - w[0]).filter(|&d| d > 0.0);
-    let mut acc = median::IntervalMedian::new();
-    intervals().for_each(|d| acc.push(d));
-    let dt = acc
-        .finish("timestamps", |f| {
-            intervals().for_each(f);
-            Ok(())
-        })
-        .expect("a slice feeds the same intervals again")
-        .unwrap_or(f64::NAN);
-    stream::snap_interval(dt)
-}
-
-/// Puts an IMU log and an odometer log onto one uniform grid (the module's time-base rule).
-///
-/// The logs are validated again (as [`read_imu`] and [`read_odo`] do; messages name the
-/// default columns), then laid out and sampled by the code [`DriveFiles`] streams with.
-pub fn synchronise(imu: &ImuLog, odo: &OdoLog) -> Result<Drive, IoError> {
-    let (i, o) = (MemSource::imu(imu, None), MemSource::odo(odo, None));
-    let layout = stream::scan_pair(&i, &o)?;
-    let samples = stream::SampleStream::new(&layout, i.rows(Fields::All)?, o.rows(Fields::All)?)?;
-    layout.collect(samples)
-}
-
-/// Where a synchronised drive lies and how its samples are made, found by
-/// [`DriveFiles::scan`] without holding the files: everything a [`Drive`] holds but
-/// the samples.
-#[derive(Debug, Clone, PartialEq)]
-pub struct DriveLayout {
-    /// IMU rate (Hz), `1 / dt_s`.
-    pub rate_hz: f64,
-    /// The nominal IMU interval (s) of the time-base rule; the grid is
-    /// `t0_s + k · dt_s` (use this, not `1 / rate_hz`, to reproduce it bit for bit).
-    pub dt_s: f64,
-    /// Start of the first interval (s).
-    pub t0_s: f64,
-    /// Number of samples on the grid.
-    pub samples: usize,
-    /// Whether the IMU is resampled.
-    pub imu_resampled: bool,
-    /// Whether the odometer is resampled.
-    pub odo_resampled: bool,
-    /// The overlap `[start, end]` (s) of the two logs' time ranges.
-    pub overlap_s: [f64; 2],
-    /// What the IMU file holds.
-    pub imu_kind: ImuKind,
-    /// What the odometer file holds.
-    pub odo_kind: OdoKind,
-    /// Data rows of the IMU file.
-    pub imu_rows: usize,
-    /// Data rows of the odometer file.
-    pub odo_rows: usize,
-    /// Rows skipped before the first sample (when rows are used unchanged).
-    first_row: usize,
-    /// The odometer's own nominal interval (s).
-    odo_nominal_s: f64,
-    /// Size and modification time of the IMU and odometer files when they were
-    /// scanned (files only): a later pass over an edited file refuses to start.
-    stamps: Option<[FileStamp; 2]>,
-    /// Where the data of each file starts if the scan found it plain.
-    imu_plain: Option<stream::PlainStart>,
-    odo_plain: Option<stream::PlainStart>,
-}
-
-impl DriveLayout {
-    /// The validated sample interval.
-    pub fn interval(&self) -> SampleInterval {
-        SampleInterval::from_hz(self.rate_hz).expect("rate validated when the layout was made")
-    }
-
-    /// Duration of the drive (s).
-    pub fn duration_s(&self) -> f64 {
-        self.samples as f64 * self.dt_s
-    }
-
-    fn collect(
-        &self,
-        samples: impl Iterator<Item = Result<(ImuIncrement, f64), IoError>>,
-    ) -> Result<Drive, IoError> {
-        let mut imu = Vec::with_capacity(self.samples);
-        let mut odo_speed_mps = Vec::with_capacity(self.samples);
-        for s in samples {
-            let (inc, v) = s?;
-            imu.push(inc);
-            odo_speed_mps.push(v);
-        }
-        Ok(Drive {
-            rate_hz: self.rate_hz,
-            t0_s: self.t0_s,
-            imu,
-            odo_speed_mps,
-            imu_resampled: self.imu_resampled,
-            odo_resampled: self.odo_resampled,
-        })
-    }
-}
-
-/// What identifies a file's contents between passes without reading it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct FileStamp {
-    len: u64,
-    modified: Option<std::time::SystemTime>,
-}
-
-impl FileStamp {
-    fn of(path: &std::path::Path) -> Result<Self, IoError> {
-        let meta =
-            std::fs::metadata(path).map_err(|e| IoError::file(&path.display().to_string(), e))?;
-        Ok(Self {
-            len: meta.len(),
-            modified: meta.modified().ok(),
-        })
-    }
-}
-
-/// A recorded drive on disk, read as a stream: [`scan`](Self::scan) validates both
-/// files and lays out the drive, [`samples`](Self::samples) yields its samples. Memory
-/// does not grow with the length of the files: each pass holds one record and a 64 KiB
-/// read buffer per file (both grow only to the longest line), the scan a bounded
-/// interval table (see [`MEDIAN_DISTINCT_CAP`]), the samples at most four rows per file
-/// ([`Samples::buffered_rows`]).
-///
-/// The checks, their messages and the samples are those of [`read_imu`], [`read_odo`]
-/// and [`synchronise`] (the same code): `samples` yields bit for bit the `imu` and
-/// `odo_speed_mps` of the batch [`Drive`].
-///
-/// Cost: the scan runs the CSV reader over every field. A samples pass parses only the
-/// fields it uses and, when the scan found a file *plain* (every data row one line of
-/// unquoted fields, as `odoins simulate` writes), splits its lines directly, eight bytes
-/// at a time, which the scan proved gives the CSV reader's fields. On the default
-/// 600 s drive (60 000 rows in each file, 10.9 MB) a scan is about 450 M instructions
-/// and a samples pass about 320 M (≈ 30 ms and ≈ 20 ms on the 2-core machine); half of
-/// a pass is the standard library's float parsing.
-///
-/// ```no_run
-/// use odoins::io::{Columns, DriveFiles, ImuAxes};
-///
-/// let files = DriveFiles::new("imu.csv", "odo.csv", Columns::default(), ImuAxes::RFU);
-/// let layout = files.scan()?;
-/// let mut distance_m = 0.0;
-/// for s in files.samples(&layout)? {
-///     let (_imu, speed_mps) = s?;
-///     distance_m += speed_mps * layout.dt_s;
-/// }
-/// println!("{} samples at {} Hz, {distance_m} m", layout.samples, layout.rate_hz);
-/// # Ok::<(), odoins::io::IoError>(())
-/// ```
-#[derive(Debug, Clone, PartialEq)]
-pub struct DriveFiles {
-    imu: PathBuf,
-    odo: PathBuf,
-    columns: Columns,
-    axes: ImuAxes,
-}
-
-impl DriveFiles {
-    /// The drive in `imu` and `odo` (messages name the paths as given), with the
-    /// column names and IMU axes to read them with.
-    pub fn new(
-        imu: impl Into<PathBuf>,
-        odo: impl Into<PathBuf>,
-        columns: Columns,
-        axes: ImuAxes,
-    ) -> Self {
-        Self {
-            imu: imu.into(),
-            odo: odo.into(),
-            columns,
-            axes,
-        }
-    }
-
-    fn sources(&self) -> (FileSource<'_>, FileSource<'_>) {
-        let src = |path, which| FileSource {
-            path,
-            columns: &self.columns,
-            axes: self.axes,
-            which,
-        };
-        (
-            src(self.imu.as_path(), Which::Imu),
-            src(self.odo.as_path(), Which::Odo),
-        )
-    }
-
-    /// Reads both files, in lockstep, validating every row as [`read_imu`],
-    /// [`read_odo`] and [`synchronise`] do (same errors, first error of the IMU file
-    /// before any of the odometer file), and lays out the drive.
-    ///
-    /// One pass over each file, plus: up to five time-column passes of a file whose
-    /// intervals take more than [`MEDIAN_DISTINCT_CAP`] distinct values (jittery
-    /// clocks; see the median's documentation), one to find the line of a gap (an
-    /// error), one of the IMU file when the odometer starts later or ends earlier than
-    /// an IMU used unchanged.
-    pub fn scan(&self) -> Result<DriveLayout, IoError> {
-        // Stamped before reading: a file written during the scan fails the next pass.
-        let stamps = [FileStamp::of(&self.imu)?, FileStamp::of(&self.odo)?];
-        let (i, o) = self.sources();
-        let mut layout = stream::scan_pair(&i, &o)?;
-        layout.stamps = Some(stamps);
-        Ok(layout)
-    }
-
-    /// Reads the files again and yields the samples of `layout` (from [`scan`](Self::scan)
-    /// of these files): the IMU increment (RFU) and the mean odometer speed (m/s) of each
-    /// interval. A file whose size or modification time differs from the scan's is
-    /// refused with [`IoError::Changed`] before anything is read; one changed within the
-    /// same size and clock tick is still caught where its rows show it (header, number
-    /// of rows, a time out of order, a field that no longer parses), never with a panic. Rows used unchanged are read for their values only: the scan checked their
-    /// times, and a pass skips parsing them (a ninth of the floats of a pass).
-    pub fn samples(&self, layout: &DriveLayout) -> Result<Samples, IoError> {
-        if let Some(then) = layout.stamps {
-            for (path, then) in [(&self.imu, then[0]), (&self.odo, then[1])] {
-                if FileStamp::of(path)? != then {
-                    return Err(IoError::Changed {
-                        path: path.display().to_string(),
-                    });
-                }
-            }
-        }
-        let (i, o) = self.sources();
-        // Rows used unchanged need only their values (the scan checked their times).
-        let fields = |resampled| {
-            if resampled {
-                Fields::All
-            } else {
-                Fields::Values
-            }
-        };
-        let imu = match layout.imu_plain {
-            Some(p) => i.plain_rows(fields(layout.imu_resampled), p)?,
-            None => i.rows(fields(layout.imu_resampled))?,
-        };
-        let odo = match layout.odo_plain {
-            Some(p) => o.plain_rows(fields(layout.odo_resampled), p)?,
-            None => o.rows(fields(layout.odo_resampled))?,
-        };
-        Ok(Samples {
-            inner: stream::SampleStream::new(layout, imu, odo)?,
-        })
-    }
-
-    /// [`scan`](Self::scan), then all the samples in memory: the [`Drive`] that
-    /// [`read_imu`], [`read_odo`] and [`synchronise`] give.
-    pub fn read_drive(&self) -> Result<Drive, IoError> {
-        let layout = self.scan()?;
-        let samples = self.samples(&layout)?;
-        layout.collect(samples)
-    }
-}
-
-/// The samples of a [`DriveFiles`] drive, read as they are needed. Yields
-/// `Ok((increment, speed_mps))` per grid interval; after an `Err` it ends.
-pub struct Samples {
-    inner: stream::SampleStream<FileRows, FileRows>,
-}
-
-impl Samples {
-    /// The rows (or integral knots) of both files held now: at most 8 (4 per file: a
-    /// resampled file keeps its current segment, the next knot and one pending row; a
-    /// file used unchanged, the current row). Independent of the length of the files.
-    pub fn buffered_rows(&self) -> usize {
-        self.inner.buffered_rows()
-    }
-
-    /// Samples not yet yielded.
-    pub fn remaining(&self) -> usize {
-        self.inner.remaining()
-    }
-}
-
-impl Iterator for Samples {
-    type Item = Result<(ImuIncrement, f64), IoError>;
-
-    fn next(&mut self) -> Option<Self::Item> {
-        self.inner.next()
-    }
-
-    fn size_hint(&self) -> (usize, Option<usize>) {
-        self.inner.size_hint()
-    }
-}
-
-impl std::fmt::Debug for Samples {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Samples")
-            .field("remaining", &self.remaining())
-            .field("buffered_rows", &self.buffered_rows())
-            .finish()
     }
 }
 
@@ -958,19 +828,109 @@ pub struct NoiseToml {
     pub odo_speed_sigma_mps: Option<f64>,
 }
 
-/// Parses a sensors file.
-pub fn parse_sensors(text: &str, path: &str) -> Result<SensorsFile, IoError> {
-    let s: SensorsFile = toml::from_str(text).map_err(|e| IoError::Toml {
+/// `[columns]` of a sensors file: the names of the recorded files' columns.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ColumnsToml {
+    /// Time column (both files).
+    pub time: Option<String>,
+    /// Time column of the odometer file.
+    pub odo_time: Option<String>,
+    /// Six IMU columns: gyro x, y, z, accelerometer x, y, z.
+    pub imu: Option<Vec<String>>,
+    /// Whether `imu` holds `increments` or `rates` (default increments).
+    pub imu_kind: Option<ImuKind>,
+    /// Odometer speed column.
+    pub speed: Option<String>,
+    /// Odometer distance-increment column.
+    pub distance: Option<String>,
+    /// Odometer cumulative-distance column.
+    pub cum_distance: Option<String>,
+    /// Wheel-speed columns averaged into the speed.
+    pub wheels: Option<Vec<String>>,
+}
+
+/// `[units]` of a sensors file.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UnitsToml {
+    /// `s` (default), `ms`, `us` or `ns`.
+    pub time: Option<String>,
+    /// `rad` (default: rad/s or rad) or `deg`.
+    pub gyro: Option<String>,
+    /// `mps2` (default: m/s² or m/s) or `g`.
+    pub accel: Option<String>,
+    /// `mps` (default: m/s or m) or `kmh` (km/h, or km for distances).
+    pub speed: Option<String>,
+}
+
+/// `[input]` of a sensors file: how to read the files.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InputToml {
+    /// Field separator.
+    pub delimiter: Option<Delimiter>,
+    /// IMU axes (as `--imu-axes`).
+    pub imu_axes: Option<String>,
+    /// The longest IMU gap bridged (s).
+    pub max_imu_gap_s: Option<f64>,
+    /// The longest odometer dropout bridged (s).
+    pub max_odo_gap_s: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WholeToml {
+    location: Option<LocationToml>,
+    #[serde(default)]
+    noise: NoiseToml,
+    #[serde(default)]
+    columns: ColumnsToml,
+    #[serde(default)]
+    units: UnitsToml,
+    #[serde(default)]
+    input: InputToml,
+}
+
+fn parse_whole(text: &str, path: &str) -> Result<WholeToml, IoError> {
+    toml::from_str(text).map_err(|e| IoError::Toml {
         path: path.to_owned(),
         message: e.to_string(),
-    })?;
-    let bad = |what: &str| IoError::Toml {
+    })
+}
+
+/// Parses a sensors file (location and noise), checking every value's range.
+///
+/// Longitude must lie in [−180°, 180°] (refused, not wrapped: a value outside is more
+/// likely a wrong column than a longitude), latitude below [`MAX_ABS_LAT_DEG`], height
+/// in [`HEIGHT_RANGE_M`].
+pub fn parse_sensors(text: &str, path: &str) -> Result<SensorsFile, IoError> {
+    let s = parse_whole(text, path)?;
+    let bad = |key: &str, v: f64, what: &str| IoError::Toml {
         path: path.to_owned(),
-        message: format!("{what} must be finite and in range"),
+        message: format!("key `{key}` = {v}: {what}"),
     };
     if let Some(l) = s.location {
-        if !(l.lat_deg.abs() <= 90.0 && l.lon_deg.is_finite() && l.height_m.is_finite()) {
-            return Err(bad("location"));
+        if !(l.lat_deg.abs() < MAX_ABS_LAT_DEG) {
+            return Err(bad(
+                "location.lat_deg",
+                l.lat_deg,
+                "must be a latitude within ±89.5° (the navigation frame is singular at the poles)",
+            ));
+        }
+        if !(l.lon_deg.abs() <= 180.0) {
+            return Err(bad(
+                "location.lon_deg",
+                l.lon_deg,
+                "must be a longitude in [-180, 180]°",
+            ));
+        }
+        if !(HEIGHT_RANGE_M.0..=HEIGHT_RANGE_M.1).contains(&l.height_m) {
+            return Err(bad(
+                "location.height_m",
+                l.height_m,
+                "must be an ellipsoidal height in -500…10000 m",
+            ));
         }
     }
     let n = s.noise;
@@ -985,29 +945,132 @@ pub fn parse_sensors(text: &str, path: &str) -> Result<SensorsFile, IoError> {
         ("noise.odo_speed_sigma_mps", n.odo_speed_sigma_mps),
     ] {
         if let Some(v) = v {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(bad(name));
+            if !(v.is_finite() && v > 0.0 && v < 1e9) {
+                return Err(bad(name, v, "must be finite and > 0"));
             }
         }
     }
-    Ok(s)
+    Ok(SensorsFile {
+        location: s.location,
+        noise: s.noise,
+    })
+}
+
+/// The reading options a sensors file's `[columns]`, `[units]` and `[input]` give,
+/// applied over `base` (the command line's).
+pub fn read_options(text: &str, path: &str, base: ReadOptions) -> Result<ReadOptions, IoError> {
+    let s = parse_whole(text, path)?;
+    let bad = |key: &str, message: String| IoError::Toml {
+        path: path.to_owned(),
+        message: format!("key `{key}`: {message}"),
+    };
+    let mut o = base;
+    let c = s.columns;
+    if let Some(t) = c.time {
+        o.columns.time = t;
+    }
+    if c.odo_time.is_some() {
+        o.columns.odo_time = c.odo_time;
+    }
+    if let Some(names) = c.imu {
+        let names: [String; 6] = names
+            .try_into()
+            .map_err(|v: Vec<String>| bad("columns.imu", format!("{} names, need 6", v.len())))?;
+        o.columns.imu = Some((c.imu_kind.unwrap_or(ImuKind::Increments), names));
+    } else if c.imu_kind.is_some() {
+        return Err(bad(
+            "columns.imu_kind",
+            "needs `columns.imu` (the six names)".to_owned(),
+        ));
+    }
+    if let Some(v) = c.speed {
+        o.columns.speed = v;
+    }
+    if let Some(v) = c.distance {
+        o.columns.distance = v;
+    }
+    if let Some(v) = c.cum_distance {
+        o.columns.cum_distance = v;
+    }
+    if let Some(w) = c.wheels {
+        if w.is_empty() || w.len() > 4 {
+            return Err(bad(
+                "columns.wheels",
+                format!("{} names, need 1 to 4", w.len()),
+            ));
+        }
+        o.columns.wheels = w;
+    }
+    let u = s.units;
+    let unit =
+        |key: &str, v: &Option<String>, table: &[(&str, f64)]| -> Result<Option<f64>, IoError> {
+            let Some(v) = v else { return Ok(None) };
+            table
+                .iter()
+                .find(|(n, _)| n == v)
+                .map(|&(_, f)| Some(f))
+                .ok_or_else(|| {
+                    let names: Vec<&str> = table.iter().map(|t| t.0).collect();
+                    bad(
+                        key,
+                        format!("{:?}: use one of {}", text::shorten(v), names.join(", ")),
+                    )
+                })
+        };
+    use odoins_attitude::units::{MPS_PER_KMPH, STANDARD_GRAVITY_MPS2};
+    if let Some(f) = unit(
+        "units.time",
+        &u.time,
+        &[
+            ("s", 1.0),
+            ("ms", 1e-3),
+            ("us", 1e-6),
+            ("µs", 1e-6),
+            ("ns", 1e-9),
+        ],
+    )? {
+        o.units.time = f;
+    }
+    if let Some(f) = unit(
+        "units.gyro",
+        &u.gyro,
+        &[("rad", 1.0), ("deg", std::f64::consts::PI / 180.0)],
+    )? {
+        o.units.gyro = f;
+    }
+    if let Some(f) = unit(
+        "units.accel",
+        &u.accel,
+        &[("mps2", 1.0), ("g", STANDARD_GRAVITY_MPS2)],
+    )? {
+        o.units.accel = f;
+    }
+    if let Some(f) = unit(
+        "units.speed",
+        &u.speed,
+        &[("mps", 1.0), ("kmh", MPS_PER_KMPH)],
+    )? {
+        o.units.speed = f;
+    }
+    let i = s.input;
+    if let Some(d) = i.delimiter {
+        o.delimiter = d;
+    }
+    if let Some(a) = i.imu_axes {
+        o.axes = ImuAxes::parse(&a)?;
+    }
+    if let Some(v) = i.max_imu_gap_s {
+        o.max_imu_gap_s = v;
+    }
+    if let Some(v) = i.max_odo_gap_s {
+        o.max_odo_gap_s = v;
+    }
+    Ok(o)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn imu_csv(rows: &[(f64, [f64; 6])]) -> String {
-        let mut s = String::from(IMU_HEADER);
-        s.push('\n');
-        for (t, v) in rows {
-            s += &format!(
-                "{t:?},{:?},{:?},{:?},{:?},{:?},{:?}\n",
-                v[0], v[1], v[2], v[3], v[4], v[5]
-            );
-        }
-        s
-    }
 
     #[test]
     fn axes_frd_maps_forward_right_down() {
@@ -1019,78 +1082,40 @@ mod tests {
     }
 
     #[test]
-    fn nominal_interval_snaps_to_whole_hertz() {
-        let t: Vec<f64> = (1..=100).map(|k| k as f64 / 100.0).collect();
-        assert_eq!(nominal_interval(&t), 1.0 / 100.0);
-        let t: Vec<f64> = (1..=100).map(|k| k as f64 * 0.00958).collect();
-        assert!((nominal_interval(&t) - 0.00958).abs() < 1e-15);
-    }
-
-    #[test]
-    fn jittered_increments_resample_to_the_same_totals() {
-        // Constant rate 0.1 rad/s and 1 m/s², increments over jittered intervals.
-        let mut rows = Vec::new();
-        let mut t_prev = 0.0;
-        for k in 1..=400 {
-            let t = k as f64 * 0.01 + if k % 7 == 0 { 0.003 } else { 0.0 };
-            let h = t - t_prev;
-            rows.push((t, [0.1 * h, 0.0, 0.0, 1.0 * h, 0.0, 0.0]));
-            t_prev = t;
+    fn sensors_ranges_name_the_key() {
+        for (text, key) in [
+            (
+                "[location]\nlat_deg = 89.6\nlon_deg = 0.0\nheight_m = 0.0\n",
+                "location.lat_deg",
+            ),
+            (
+                "[location]\nlat_deg = 45.0\nlon_deg = 1000.0\nheight_m = 0.0\n",
+                "location.lon_deg",
+            ),
+            (
+                "[location]\nlat_deg = 45.0\nlon_deg = 0.0\nheight_m = 1e5\n",
+                "location.height_m",
+            ),
+            (
+                "[noise]\nodo_speed_sigma_mps = -1.0\n",
+                "noise.odo_speed_sigma_mps",
+            ),
+        ] {
+            let e = parse_sensors(text, "s.toml").expect_err(key).to_string();
+            assert!(e.contains("s.toml") && e.contains(key), "{e}");
         }
-        let imu = read_imu(
-            imu_csv(&rows).as_bytes(),
-            "imu",
-            &Columns::default(),
-            ImuAxes::RFU,
+        let o = read_options(
+            "[units]\ntime = \"ms\"\naccel = \"g\"\n[input]\ndelimiter = \"whitespace\"\n",
+            "s.toml",
+            ReadOptions::default(),
         )
-        .expect("ok");
-        let odo_csv: String = std::iter::once("t_s,speed_mps\n".to_owned())
-            .chain((0..=300).map(|j| format!("{:?},{:?}\n", j as f64 * 0.013, 2.0)))
-            .collect();
-        let odo = read_odo(odo_csv.as_bytes(), "odo", &Columns::default()).expect("ok");
-        let d = synchronise(&imu, &odo).expect("ok");
-        assert!(d.imu_resampled && d.odo_resampled);
-        assert_eq!(d.rate_hz, 100.0);
-        for s in &d.imu[..d.imu.len() - 1] {
-            assert!(
-                (s.dtheta_b.x() - 0.1 * 0.01).abs() < 1e-12,
-                "{}",
-                s.dtheta_b.x()
-            );
-            assert!((s.dv_b.x() - 0.01).abs() < 1e-12);
-        }
-        for v in &d.odo_speed_mps {
-            assert!((v - 2.0).abs() < 1e-9, "{v}");
-        }
-    }
-
-    #[test]
-    fn asynchronous_odometer_gives_mean_speed_per_interval() {
-        // Speed ramps linearly: v = 1 + 0.5 t. Mean over (a, b] is v((a+b)/2) exactly.
-        let rows: Vec<(f64, [f64; 6])> = (1..=500).map(|k| (k as f64 / 100.0, [0.0; 6])).collect();
-        let imu = read_imu(
-            imu_csv(&rows).as_bytes(),
-            "imu",
-            &Columns::default(),
-            ImuAxes::RFU,
-        )
-        .expect("ok");
-        let odo_csv: String = std::iter::once("time,car_speed_mps\n".to_owned())
-            .chain((0..=420).map(|j| {
-                let t = j as f64 / 83.0;
-                format!("{t:?},{:?}\n", 1.0 + 0.5 * t)
-            }))
-            .collect();
-        let cols = Columns {
-            time: "time".into(),
-            speed: "car_speed_mps".into(),
-        };
-        let odo = read_odo(odo_csv.as_bytes(), "odo", &cols).expect("ok");
-        let d = synchronise(&imu, &odo).expect("ok");
-        assert!(!d.imu_resampled && d.odo_resampled);
-        for (i, v) in d.odo_speed_mps.iter().enumerate() {
-            let mid = d.t0_s + (i as f64 + 0.5) * 0.01;
-            assert!((v - (1.0 + 0.5 * mid)).abs() < 1e-9, "{i}: {v}");
-        }
+        .expect("valid");
+        assert_eq!((o.units.time, o.delimiter), (1e-3, Delimiter::Whitespace));
+        let e = read_options(
+            "[units]\ntime = \"min\"\n",
+            "s.toml",
+            ReadOptions::default(),
+        );
+        assert!(e.expect_err("bad unit").to_string().contains("units.time"));
     }
 }

@@ -29,9 +29,10 @@ use odoins_filter::{
 };
 use odoins_observe::{ObservabilityReport, StreamingAnalyser};
 use odoins_sim::{AlignmentMode, Scenario, SimError, SimOutput};
-use odoins_strapdown::{Geodetic, ImuIncrement, SampleInterval};
+use odoins_strapdown::{Geodetic, ImuIncrement};
 
-use crate::io::{Drive, DriveFiles, DriveLayout, IoError, LocationToml, NoiseToml, SensorsFile};
+use crate::io::{Drive, IoError, LocationToml, NoiseToml, SensorsFile};
+pub use crate::io::{DriveInfo, DriveSource, StreamedDrive};
 use crate::report::{
     ALPHA_Y_REASON, Attitude, Axes3, Estimates, FilterStats, InputInfo, Mounting, PreCal, Report,
     SCHEMA, Segment, Timings, Triple, Verdict,
@@ -69,100 +70,6 @@ pub enum PipelineError {
     /// A file-backed drive could not be read again in a later pass.
     #[error(transparent)]
     Input(#[from] IoError),
-}
-
-/// What the pipeline needs to know of a drive besides its samples.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DriveInfo {
-    /// IMU rate (Hz).
-    pub rate_hz: f64,
-    /// The sample interval.
-    pub interval: SampleInterval,
-    /// Number of samples.
-    pub samples: usize,
-    /// Whether the IMU was resampled onto the grid.
-    pub imu_resampled: bool,
-    /// Whether the odometer was resampled onto the grid.
-    pub odo_resampled: bool,
-}
-
-/// A drive the estimators read in passes, each in order from the first sample: held
-/// in memory ([`Drive`]) or read from its files each time ([`StreamedDrive`]).
-pub trait DriveSource {
-    /// Rate, length and provenance.
-    fn info(&self) -> DriveInfo;
-    /// Calls `f` with each of the first `take` samples (all: `usize::MAX`) — the
-    /// increment and the odometer's mean speed over its interval — stopping at the
-    /// first error.
-    fn pass(
-        &self,
-        take: usize,
-        f: &mut dyn FnMut(&ImuIncrement, f64) -> Result<(), PipelineError>,
-    ) -> Result<(), PipelineError>;
-}
-
-impl DriveSource for Drive {
-    fn info(&self) -> DriveInfo {
-        DriveInfo {
-            rate_hz: self.rate_hz,
-            interval: self.interval(),
-            samples: self.imu.len(),
-            imu_resampled: self.imu_resampled,
-            odo_resampled: self.odo_resampled,
-        }
-    }
-
-    fn pass(
-        &self,
-        take: usize,
-        f: &mut dyn FnMut(&ImuIncrement, f64) -> Result<(), PipelineError>,
-    ) -> Result<(), PipelineError> {
-        for (inc, &y) in self.imu.iter().zip(&self.odo_speed_mps).take(take) {
-            f(inc, y)?;
-        }
-        Ok(())
-    }
-}
-
-/// A recorded drive read from its files on every pass: memory independent of its length.
-#[derive(Debug, Clone, PartialEq)]
-pub struct StreamedDrive {
-    /// The files.
-    pub files: DriveFiles,
-    /// Their layout, from [`DriveFiles::scan`].
-    pub layout: DriveLayout,
-}
-
-impl StreamedDrive {
-    /// Scans (validates) the files.
-    pub fn open(files: DriveFiles) -> Result<Self, IoError> {
-        let layout = files.scan()?;
-        Ok(Self { files, layout })
-    }
-}
-
-impl DriveSource for StreamedDrive {
-    fn info(&self) -> DriveInfo {
-        DriveInfo {
-            rate_hz: self.layout.rate_hz,
-            interval: self.layout.interval(),
-            samples: self.layout.samples,
-            imu_resampled: self.layout.imu_resampled,
-            odo_resampled: self.layout.odo_resampled,
-        }
-    }
-
-    fn pass(
-        &self,
-        take: usize,
-        f: &mut dyn FnMut(&ImuIncrement, f64) -> Result<(), PipelineError>,
-    ) -> Result<(), PipelineError> {
-        for s in self.files.samples(&self.layout)?.take(take) {
-            let (inc, y) = s?;
-            f(&inc, y)?;
-        }
-        Ok(())
-    }
 }
 
 /// Priors of the paper-class laser-gyro SINS where a sensors file does not give them.
@@ -339,7 +246,9 @@ pub struct Observed {
 pub fn observe(drive: &dyn DriveSource, settings: &Settings) -> Result<Observed, PipelineError> {
     let cfg = crate::observe_map::observe_config(settings);
     let mut analyser = StreamingAnalyser::new(drive.info().interval, &cfg)?;
-    drive.pass(usize::MAX, &mut |inc, y| Ok(analyser.push(inc, y)?))?;
+    drive.pass(usize::MAX, &mut |s| {
+        Ok(analyser.push(s.imu(), s.odo_speed_mps())?)
+    })?;
     Ok(crate::observe_map::map(analyser.finish()?))
 }
 
@@ -351,7 +260,7 @@ fn estimate(
     windows: &[(usize, usize)],
 ) -> Result<AlignResult, PipelineError> {
     odoins_filter::align_in_passes(drive.info().interval, cfg, windows, |take, sink| {
-        drive.pass(take, &mut |inc, y| Ok(sink(inc, y)?))
+        drive.pass(take, &mut |s| Ok(sink(s.imu(), s.odo_speed_mps())?))
     })
 }
 
@@ -617,8 +526,9 @@ pub fn levelled_start(
     }
     let dt = 1.0 / info.rate_hz;
     let (mut dv, mut y_first, mut y_last) = (nalgebra::Vector3::zeros(), None, 0.0);
-    drive.pass(n, &mut |inc, y| {
-        dv += inc.dv_b.as_vector();
+    drive.pass(n, &mut |s| {
+        let y = s.odo_speed_mps();
+        dv += s.imu().dv_b.as_vector();
         y_first.get_or_insert(y);
         y_last = y;
         Ok(())

@@ -1,0 +1,294 @@
+//! Delimited text, line by line, with every length bounded: the reader never holds
+//! more than [`MAX_LINE_BYTES`] of a line, whatever the input (`/dev/zero`, a file
+//! without a newline), and a number field longer than [`MAX_FIELD_BYTES`] is refused.
+
+use std::io::BufRead;
+
+use super::{Delimiter, IoError};
+
+/// The longest line accepted (bytes, without its line end).
+pub const MAX_LINE_BYTES: usize = 16 * 1024;
+/// The longest number field accepted (bytes, after trimming blanks and quotes).
+pub const MAX_FIELD_BYTES: usize = 64;
+/// Text from the input quoted in a message is cut to this many characters.
+pub const QUOTE_CHARS: usize = 40;
+
+/// `text` cut to [`QUOTE_CHARS`] characters (with "…" when cut), for messages.
+pub fn shorten(text: &str) -> String {
+    let mut it = text.chars();
+    let head: String = it.by_ref().take(QUOTE_CHARS).collect();
+    if it.next().is_some() {
+        format!("{head}…")
+    } else {
+        head
+    }
+}
+
+/// Lines of one input, their numbers (1-based), and the fields of each.
+pub(super) struct Lines<R> {
+    reader: R,
+    path: String,
+    delimiter: Delimiter,
+    line: u64,
+    buf: Vec<u8>,
+    /// Field ranges of the current line in `buf`.
+    pub(super) fields: Vec<(usize, usize)>,
+}
+
+impl<R: BufRead> Lines<R> {
+    pub(super) fn new(reader: R, path: &str, delimiter: Delimiter) -> Self {
+        Self {
+            reader,
+            path: path.to_owned(),
+            delimiter,
+            line: 0,
+            buf: Vec::with_capacity(256),
+            fields: Vec::with_capacity(16),
+        }
+    }
+
+    /// The number of the current line.
+    pub(super) fn line(&self) -> u64 {
+        self.line
+    }
+
+    fn csv_error(&self, message: String) -> IoError {
+        IoError::Csv {
+            path: self.path.clone(),
+            line: self.line,
+            message,
+        }
+    }
+
+    /// Reads the next line that is not blank into the buffer and splits it; `false` at
+    /// the end of the input. A byte-order mark on line 1 is skipped; UTF-16 is named.
+    pub(super) fn next_line(&mut self) -> Result<bool, IoError> {
+        loop {
+            self.buf.clear();
+            let mut ended = false;
+            let mut any = false;
+            while !ended {
+                let chunk = self
+                    .reader
+                    .fill_buf()
+                    .map_err(|e| IoError::file(&self.path, e))?;
+                if chunk.is_empty() {
+                    break;
+                }
+                any = true;
+                let (take, used) = match chunk.iter().position(|&b| b == b'\n') {
+                    Some(i) => {
+                        ended = true;
+                        (i, i + 1)
+                    }
+                    None => (chunk.len(), chunk.len()),
+                };
+                if self.buf.len() + take > MAX_LINE_BYTES {
+                    self.line += 1;
+                    return Err(self.csv_error(format!(
+                        "line longer than {MAX_LINE_BYTES} bytes (not a text file, or no line ends?)"
+                    )));
+                }
+                self.buf.extend_from_slice(&chunk[..take]);
+                self.reader.consume(used);
+            }
+            if !any {
+                return Ok(false);
+            }
+            self.line += 1;
+            if self.buf.last() == Some(&b'\r') {
+                self.buf.pop();
+            }
+            if self.line == 1 {
+                match self.buf.get(..2) {
+                    Some([0xFF, 0xFE]) | Some([0xFE, 0xFF]) => {
+                        return Err(self.csv_error(
+                            "the file is UTF-16 text (byte-order mark); save it as UTF-8 or ASCII"
+                                .to_owned(),
+                        ));
+                    }
+                    _ => {}
+                }
+                if self.buf.starts_with(b"\xEF\xBB\xBF") {
+                    self.buf.drain(..3);
+                }
+            }
+            if self.buf.iter().all(u8::is_ascii_whitespace) {
+                continue;
+            }
+            if self.buf.contains(&0) {
+                return Err(self.csv_error(
+                    "a NUL byte: a binary file, or UTF-16 text without a byte-order mark?"
+                        .to_owned(),
+                ));
+            }
+            self.split()?;
+            return Ok(true);
+        }
+    }
+
+    fn split(&mut self) -> Result<(), IoError> {
+        self.fields.clear();
+        let b = &self.buf;
+        let n = b.len();
+        if self.delimiter == Delimiter::Whitespace {
+            let mut i = 0;
+            while i < n {
+                while i < n && b[i].is_ascii_whitespace() {
+                    i += 1;
+                }
+                let s = i;
+                while i < n && !b[i].is_ascii_whitespace() {
+                    i += 1;
+                }
+                if s < i {
+                    self.fields.push((s, i));
+                }
+            }
+            return Ok(());
+        }
+        let d = self.delimiter.byte();
+        let mut i = 0;
+        loop {
+            let s = i;
+            let mut quoted = false;
+            while i < n && b[i] != d {
+                if b[i] == b'"' {
+                    quoted = !quoted;
+                }
+                i += 1;
+                if quoted {
+                    while i < n && b[i] != b'"' {
+                        i += 1;
+                    }
+                }
+            }
+            if quoted {
+                return Err(self.csv_error(
+                    "a quoted field is not closed on its line (fields may not span lines)"
+                        .to_owned(),
+                ));
+            }
+            self.fields.push((s, i));
+            if i >= n {
+                return Ok(());
+            }
+            i += 1;
+        }
+    }
+
+    /// Field `i` of the current line as text: blanks around it and one pair of
+    /// enclosing quotes removed (`""` inside stays).
+    pub(super) fn text(&self, i: usize) -> &[u8] {
+        let (s, e) = self.fields[i];
+        let f = self.buf[s..e].trim_ascii();
+        let f = match f {
+            [b'"', inner @ .., b'"'] => inner.trim_ascii(),
+            _ => f,
+        };
+        f
+    }
+
+    /// The header names (UTF-8).
+    pub(super) fn names(&self) -> Result<Vec<String>, IoError> {
+        (0..self.fields.len())
+            .map(|i| {
+                std::str::from_utf8(self.text(i))
+                    .map(str::to_owned)
+                    .map_err(|_| self.csv_error("the header is not UTF-8 text".to_owned()))
+            })
+            .collect()
+    }
+
+    /// Field `i` as a finite number; `field` names the column in messages.
+    pub(super) fn number(&self, i: usize, field: &str) -> Result<f64, IoError> {
+        let t = self.text(i);
+        let bad = || IoError::NotANumber {
+            path: self.path.clone(),
+            line: self.line,
+            field: field.to_owned(),
+            text: shorten(&String::from_utf8_lossy(t)),
+        };
+        if t.len() > MAX_FIELD_BYTES {
+            return Err(bad());
+        }
+        let v: f64 = std::str::from_utf8(t)
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .ok_or_else(bad)?;
+        if !v.is_finite() {
+            return Err(IoError::NotFinite {
+                path: self.path.clone(),
+                line: self.line,
+                field: field.to_owned(),
+                value: v,
+            });
+        }
+        Ok(v)
+    }
+
+    /// The fields expected on every data line.
+    pub(super) fn expect_fields(&self, want: usize) -> Result<(), IoError> {
+        if self.fields.len() == want {
+            Ok(())
+        } else {
+            Err(self.csv_error(format!(
+                "found {} fields, the header has {want}",
+                self.fields.len()
+            )))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lines(text: &[u8], d: Delimiter) -> Lines<&[u8]> {
+        Lines::new(text, "f", d)
+    }
+
+    #[test]
+    fn quotes_blanks_crlf_and_bom_are_read() {
+        let mut l = lines(
+            b"\xEF\xBB\xBFa,\"b\"\r\n\n 1.5 ,\"+2e1\"\r\n",
+            Delimiter::Comma,
+        );
+        assert!(l.next_line().expect("header"));
+        assert_eq!(l.names().expect("utf-8"), ["a", "b"]);
+        assert!(l.next_line().expect("row"));
+        assert_eq!(l.line(), 3);
+        assert_eq!(l.number(0, "a").expect("num"), 1.5);
+        assert_eq!(l.number(1, "b").expect("num"), 20.0);
+        assert!(!l.next_line().expect("end"));
+    }
+
+    #[test]
+    fn long_lines_utf16_and_long_fields_are_refused() {
+        let long = vec![b'x'; MAX_LINE_BYTES + 1];
+        let e = lines(&long, Delimiter::Comma)
+            .next_line()
+            .err()
+            .expect("long");
+        assert!(e.to_string().contains("longer than"), "{e}");
+        let e = lines(b"\xFF\xFEt\0", Delimiter::Comma).next_line().err();
+        assert!(e.expect("utf-16").to_string().contains("UTF-16"));
+        let mut l = lines(
+            b"1111111111111111111111111111111111111111111111111111111111111111111\n",
+            Delimiter::Comma,
+        );
+        assert!(l.next_line().expect("line"));
+        let e = l.number(0, "t").expect_err("too long").to_string();
+        assert!(e.contains('…') && e.len() < 200, "{e}");
+    }
+
+    #[test]
+    fn whitespace_and_semicolons_delimit() {
+        let mut l = lines(b"  1 \t 2   3\n", Delimiter::Whitespace);
+        assert!(l.next_line().expect("line"));
+        assert_eq!(l.fields.len(), 3);
+        let mut l = lines(b"1;2\n", Delimiter::Semicolon);
+        assert!(l.next_line().expect("line"));
+        assert_eq!(l.number(1, "b").expect("num"), 2.0);
+    }
+}
