@@ -639,12 +639,13 @@ mod properties {
         (
             1u32..=20,
             proptest::option::of(0.0..30.0f64),
-            proptest::option::of(-180.0..180.0f64),
+            // Within `Scenario::validate`'s limits (peak turn rate 2·90°/0.5 s < 10 rad/s).
+            proptest::option::of(-90.0..90.0f64),
             proptest::option::of(-20.0..20.0f64),
             proptest::option::of(-20.0..20.0f64),
         )
-            .prop_map(|(centis, speed, turn, pitch, roll)| Segment {
-                duration_s: f64::from(centis) * 0.05,
+            .prop_map(|(halves, speed, turn, pitch, roll)| Segment {
+                duration_s: f64::from(halves) * 0.5,
                 speed_to_mps: speed,
                 turn_deg: turn,
                 pitch_to_deg: pitch,
