@@ -911,14 +911,14 @@ pub fn parse_sensors(text: &str, path: &str) -> Result<SensorsFile, IoError> {
         message: format!("key `{key}` = {v}: {what}"),
     };
     if let Some(l) = s.location {
-        if !(l.lat_deg.abs() < MAX_ABS_LAT_DEG) {
+        if l.lat_deg.abs() >= MAX_ABS_LAT_DEG || l.lat_deg.is_nan() {
             return Err(bad(
                 "location.lat_deg",
                 l.lat_deg,
                 "must be a latitude within ±89.5° (the navigation frame is singular at the poles)",
             ));
         }
-        if !(l.lon_deg.abs() <= 180.0) {
+        if l.lon_deg.abs() > 180.0 || l.lon_deg.is_nan() {
             return Err(bad(
                 "location.lon_deg",
                 l.lon_deg,

@@ -40,6 +40,9 @@ pub(super) enum Kind {
     Odo(OdoKind),
 }
 
+/// Feeds every interval (ns) of a log to the callback again.
+type Intervals<'a> = dyn Fn(&mut dyn FnMut(i64)) -> Result<(), IoError> + 'a;
+
 /// Interval counts in nanoseconds, merged into coarser bins (powers of two) when
 /// they take more than [`Histogram::CAP`] distinct values, so memory stays bounded.
 struct Histogram {
@@ -77,11 +80,7 @@ impl Histogram {
     /// The interval of rank `rank` (0-based, ascending): from the bins when each holds
     /// one value, else by counting the values inside the bin that holds it, in one
     /// more pass over the rows (`intervals` feeds every interval again).
-    fn rank(
-        &self,
-        rank: u64,
-        intervals: &dyn Fn(&mut dyn FnMut(i64)) -> Result<(), IoError>,
-    ) -> Result<i64, IoError> {
+    fn rank(&self, rank: u64, intervals: &Intervals<'_>) -> Result<i64, IoError> {
         let mut seen = 0;
         for (&k, &c) in &self.bins {
             if seen + c > rank {
@@ -111,10 +110,7 @@ impl Histogram {
     }
 
     /// The exact median (ns) of the intervals counted.
-    fn median_ns(
-        &self,
-        intervals: &dyn Fn(&mut dyn FnMut(i64)) -> Result<(), IoError>,
-    ) -> Result<Option<f64>, IoError> {
+    fn median_ns(&self, intervals: &Intervals<'_>) -> Result<Option<f64>, IoError> {
         if self.count == 0 {
             return Ok(None);
         }
@@ -729,7 +725,8 @@ pub(super) fn build(imu: Log, odo: Log, o: &ReadOptions) -> Result<StreamedDrive
         odo_start_s: odo_start,
         odo_end_s: odo.t_last,
     };
-    if !(end - start >= MIN_OVERLAP_SAMPLES as f64 * dt) {
+    // Times are finite, so the span is a number.
+    if end - start < MIN_OVERLAP_SAMPLES as f64 * dt {
         return Err(no_overlap());
     }
     // Rows used unchanged: those whose whole interval lies in the overlap.

@@ -182,11 +182,10 @@ impl<R: BufRead> Lines<R> {
     pub(super) fn text(&self, i: usize) -> &[u8] {
         let (s, e) = self.fields[i];
         let f = self.buf[s..e].trim_ascii();
-        let f = match f {
+        match f {
             [b'"', inner @ .., b'"'] => inner.trim_ascii(),
             _ => f,
-        };
-        f
+        }
     }
 
     /// The header names (UTF-8).
@@ -268,11 +267,10 @@ mod tests {
         let long = vec![b'x'; MAX_LINE_BYTES + 1];
         let e = lines(&long, Delimiter::Comma)
             .next_line()
-            .err()
-            .expect("long");
+            .expect_err("long");
         assert!(e.to_string().contains("longer than"), "{e}");
-        let e = lines(b"\xFF\xFEt\0", Delimiter::Comma).next_line().err();
-        assert!(e.expect("utf-16").to_string().contains("UTF-16"));
+        let e = lines(b"\xFF\xFEt\0", Delimiter::Comma).next_line();
+        assert!(e.expect_err("utf-16").to_string().contains("UTF-16"));
         let mut l = lines(
             b"1111111111111111111111111111111111111111111111111111111111111111111\n",
             Delimiter::Comma,
