@@ -200,10 +200,8 @@ impl<const N: usize> Reader<'_, N> {
         }
         self.left -= 1;
         let mut bytes = [[0u8; 8]; N];
-        for b in &mut bytes {
-            r.read_exact(b)
-                .map_err(|e| IoError::file(&path.display().to_string(), e))?;
-        }
+        r.read_exact(bytes.as_flattened_mut())
+            .map_err(|e| IoError::file(&path.display().to_string(), e))?;
         Ok(Some(bytes.map(f64::from_le_bytes)))
     }
 }
