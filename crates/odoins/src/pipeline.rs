@@ -21,12 +21,13 @@
 use std::time::Instant;
 
 use odoins_attitude::NavAttitude;
-use odoins_filter::{AlignConfig, AlignResult, FilterError, LEVELLING_WINDOW_S, Sample};
+use odoins_filter::{AlignConfig, AlignResult, FilterError, LEVELLING_WINDOW_S};
 use odoins_observe::StreamingAnalyser;
 use odoins_sim::{AlignmentMode, Scenario, SimError, SimOutput};
-use odoins_strapdown::{ImuIncrement, SampleInterval};
+use odoins_strapdown::ImuIncrement;
 
-use crate::io::{Drive, DriveFiles, DriveLayout, IoError};
+use crate::io::{Drive, IoError};
+pub use crate::io::{DriveInfo, DriveSource, StreamedDrive};
 pub use crate::observe_map::Observed;
 use crate::report::{InputInfo, Report, Timings, truth_of};
 pub use crate::settings::{DEFAULT_NOISE, NHC_SIGMA_MPS, Settings, Start, sensors_for_scenario};
@@ -61,100 +62,6 @@ pub enum PipelineError {
     /// A sample of the drive is not finite.
     #[error("input sample: {0}")]
     Sample(#[from] odoins_odometer::OdometerError),
-}
-
-/// What the pipeline needs to know of a drive besides its samples.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DriveInfo {
-    /// IMU rate (Hz).
-    pub rate_hz: f64,
-    /// The sample interval.
-    pub interval: SampleInterval,
-    /// Number of samples.
-    pub samples: usize,
-    /// Whether the IMU was resampled onto the grid.
-    pub imu_resampled: bool,
-    /// Whether the odometer was resampled onto the grid.
-    pub odo_resampled: bool,
-}
-
-/// A drive the estimators read in passes, each in order from the first sample: held
-/// in memory ([`Drive`]) or read from its files each time ([`StreamedDrive`]).
-pub trait DriveSource {
-    /// Rate, length and provenance.
-    fn info(&self) -> DriveInfo;
-    /// Calls `f` with each of the first `take` samples (all: `usize::MAX`) — the
-    /// increment and the odometer's mean speed over its interval — stopping at the
-    /// first error.
-    fn pass(
-        &self,
-        take: usize,
-        f: &mut dyn FnMut(&Sample) -> Result<(), PipelineError>,
-    ) -> Result<(), PipelineError>;
-}
-
-impl DriveSource for Drive {
-    fn info(&self) -> DriveInfo {
-        DriveInfo {
-            rate_hz: self.rate_hz,
-            interval: self.interval(),
-            samples: self.imu.len(),
-            imu_resampled: self.imu_resampled,
-            odo_resampled: self.odo_resampled,
-        }
-    }
-
-    fn pass(
-        &self,
-        take: usize,
-        f: &mut dyn FnMut(&Sample) -> Result<(), PipelineError>,
-    ) -> Result<(), PipelineError> {
-        for (inc, &y) in self.imu.iter().zip(&self.odo_speed_mps).take(take) {
-            f(&Sample::new(*inc, y)?)?;
-        }
-        Ok(())
-    }
-}
-
-/// A recorded drive read from its files on every pass: memory independent of its length.
-#[derive(Debug, Clone, PartialEq)]
-pub struct StreamedDrive {
-    /// The files.
-    pub files: DriveFiles,
-    /// Their layout, from [`DriveFiles::scan`].
-    pub layout: DriveLayout,
-}
-
-impl StreamedDrive {
-    /// Scans (validates) the files.
-    pub fn open(files: DriveFiles) -> Result<Self, IoError> {
-        let layout = files.scan()?;
-        Ok(Self { files, layout })
-    }
-}
-
-impl DriveSource for StreamedDrive {
-    fn info(&self) -> DriveInfo {
-        DriveInfo {
-            rate_hz: self.layout.rate_hz,
-            interval: self.layout.interval(),
-            samples: self.layout.samples,
-            imu_resampled: self.layout.imu_resampled,
-            odo_resampled: self.layout.odo_resampled,
-        }
-    }
-
-    fn pass(
-        &self,
-        take: usize,
-        f: &mut dyn FnMut(&Sample) -> Result<(), PipelineError>,
-    ) -> Result<(), PipelineError> {
-        for s in self.files.samples(&self.layout)?.take(take) {
-            let (inc, y) = s?;
-            f(&Sample::new(inc, y)?)?;
-        }
-        Ok(())
-    }
 }
 
 /// The simulated drive as the estimators see it.
