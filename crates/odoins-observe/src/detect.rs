@@ -1,7 +1,7 @@
 //! TYPE1/2/3 segment detection from sensor data only (Theorem 1's conditions).
 //!
 //! # Rule
-//! With `x̄` a centred moving average over `W` = [`ObserveConfig::smoothing_window_s`]
+//! With `x̄` a centred moving average over `W` = [`ObserveConfig::smoothing_window_s`](crate::ObserveConfig::smoothing_window_s)
 //! and `σ(·)` the standard deviation that white sensor noise alone gives it:
 //!
 //! - **rotating** (`ω_nb^b ≠ 0`): `‖ω̄_ib^b‖ > ω_ie + |ȳ|·1.05/(R cos L) + b_g,max + n·σ(ω̄)`.
@@ -17,10 +17,10 @@
 //!   steady (the averages straddle the edge).
 //!
 //! Segments: runs of rotating samples are **TYPE3**; runs of non-rotating
-//! samples with jerk (gaps < [`ObserveConfig::merge_gap_s`] bridged, because
+//! samples with jerk (gaps < [`ObserveConfig::merge_gap_s`](crate::ObserveConfig::merge_gap_s) bridged, because
 //! the jerk of a smooth speed change passes through zero at peak
 //! acceleration) are **TYPE1**; the remaining non-rotating runs of at least
-//! [`ObserveConfig::min_steady_s`] are **TYPE2** candidates — constant-attitude
+//! [`ObserveConfig::min_steady_s`](crate::ObserveConfig::min_steady_s) are **TYPE2** candidates — constant-attitude
 //! segments each contributing one `α = k C_m^b ẏ − f^b` vector; Theorem 1's
 //! TYPE2 condition (two non-collinear `α`) is a property of a *pair* and is
 //! judged by the metrics ([`crate::metrics`]).
