@@ -42,6 +42,8 @@ pub mod error;
 pub mod indistinguishable;
 pub mod jacobian;
 pub mod model;
+#[cfg(any(test, feature = "proptest"))]
+pub mod strategies;
 
 pub use error::OdometerError;
 pub use indistinguishable::{
