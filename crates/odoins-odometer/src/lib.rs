@@ -55,6 +55,8 @@ pub mod model;
 pub mod noise;
 pub mod sample;
 pub mod state;
+#[cfg(any(test, feature = "proptest"))]
+pub mod strategies;
 
 pub use error::OdometerError;
 pub use indistinguishable::{
