@@ -73,7 +73,11 @@ fn align(f_b: Vec3<B>, w_b: Vec3<B>, lat_rad: f64) -> Result<[Dcm<B, N>; 2], Att
 
 fn main() -> ExitCode {
     let lat_rad = 45.75f64.to_radians();
-    let truth = NavAttitude::new(2f64.to_radians(), (-1f64).to_radians(), 30f64.to_radians());
+    let truth = NavAttitude {
+        pitch_rad: 2f64.to_radians(),
+        roll_rad: (-1f64).to_radians(),
+        heading_rad: 30f64.to_radians(),
+    };
     let c_n_b = truth.to_dcm().transpose();
     let f_n = Vec3::<N>::new(0.0, 0.0, G_MPS2);
     let w_n = Vec3::<N>::new(

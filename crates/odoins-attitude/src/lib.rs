@@ -61,3 +61,8 @@ pub use units::{RAD_PER_ARCMIN, RAD_PER_ARCSEC};
 
 #[cfg(test)]
 mod tests;
+
+/// The README's examples, compiled and run as doctests so they cannot drift.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;

@@ -161,3 +161,8 @@ pub use error::FilterError;
 pub use fine::{Estimate, FineAligner, FineResult, FineStart, HistoryRow, UpdateStats, fine_align};
 pub use odoins_odometer::{Sample, SensorNoise};
 pub use precal::{PreCalibration, PreCalibrator, precalibrate};
+
+/// The README's examples, compiled and run as doctests so they cannot drift.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;

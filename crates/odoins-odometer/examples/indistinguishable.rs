@@ -29,7 +29,11 @@ fn with_triple(model: &OdometerModel, t: &OdometerTriple) -> OdometerModel {
 fn main() -> ExitCode {
     let truth = OdometerModel {
         k: 1.002,
-        mounting: MountingAngles::from_arcmin(20.0, 10.0, 30.0),
+        mounting: MountingAngles {
+            alpha_x_rad: 20.0 * RAD_PER_ARCMIN,
+            alpha_y_rad: 10.0 * RAD_PER_ARCMIN,
+            alpha_z_rad: 30.0 * RAD_PER_ARCMIN,
+        },
         lever_arm_b: Vec3::new(2.0, 5.0, -0.5),
     };
     let set = indistinguishable_set(truth.k, &truth.mounting);
@@ -37,7 +41,12 @@ fn main() -> ExitCode {
     // A vehicle climbing a 3° grade while turning right at 9°/s, 12 m/s at the
     // odometer: the IMU velocity that makes the odometer point Q slide neither
     // sideways nor vertically in the odometer frame.
-    let c_b_n = NavAttitude::new(3f64.to_radians(), 0.5f64.to_radians(), 1.0).to_dcm();
+    let c_b_n = NavAttitude {
+        pitch_rad: 3f64.to_radians(),
+        roll_rad: 0.5f64.to_radians(),
+        heading_rad: 1.0,
+    }
+    .to_dcm();
     let omega_nb_b = Vec3::<B>::new(0.0, 0.0, -9f64.to_radians());
     let speed_q_mps = 12.0;
     let v_q_b = truth.mounting.forward_axis_b() * speed_q_mps;

@@ -82,7 +82,11 @@ pub fn arb_small_angle_triple(max_angle_rad: f64) -> impl Strategy<Value = Odome
 pub fn arb_mounting(max_angle_rad: f64) -> impl Strategy<Value = MountingAngles> {
     let a = max_angle_rad.abs();
     let ax = a.min(MAX_SMALL_ANGLE_RAD);
-    (-ax..=ax, -a..=a, -a..=a).prop_map(|(x, y, z)| MountingAngles::new(x, y, z))
+    (-ax..=ax, -a..=a, -a..=a).prop_map(|(x, y, z)| MountingAngles {
+        alpha_x_rad: x,
+        alpha_y_rad: y,
+        alpha_z_rad: z,
+    })
 }
 
 /// Installations: `k` from [`arb_scale_factor`], mounting from

@@ -84,7 +84,7 @@ fn navigate(
 
 fn main() -> ExitCode {
     let pos = Geodetic::from_degrees(45.75, 126.63, 150.0);
-    let truth = NavAttitude::new(0.0, 0.0, 30f64.to_radians());
+    let truth = NavAttitude::level_with_heading(30f64.to_radians());
     let c_b_n = truth.to_dcm();
     let dt = SampleInterval::from_hz(RATE_HZ).expect("a positive rate");
     // At rest the body turns with the Earth and feels the reaction to gravity;

@@ -50,3 +50,8 @@ pub mod stack {
     pub use odoins_sim as sim;
     pub use odoins_strapdown as strapdown;
 }
+
+/// The README's examples, compiled and run as doctests so they cannot drift.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;
