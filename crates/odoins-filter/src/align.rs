@@ -12,6 +12,7 @@ use crate::config::{AlignConfig, COARSE_WINDOW_S, StartMode, validate};
 use crate::ekf::{Covariance, NX};
 use crate::error::FilterError;
 use crate::fine::{Estimate, FineAligner, FineStart, HistoryRow, UpdateStats};
+use crate::monitor::MonitorSummary;
 use crate::precal::{PreCalibration, PreCalibrator, check_windows};
 
 /// The result of [`align`].
@@ -29,6 +30,8 @@ pub struct AlignResult {
     pub history: Vec<HistoryRow>,
     /// Update statistics.
     pub stats: UpdateStats,
+    /// Innovation statistics per measurement component (health checks).
+    pub monitor: MonitorSummary,
 }
 
 impl AlignResult {
@@ -236,6 +239,7 @@ impl Aligner {
             covariance: fine.covariance,
             history: fine.history,
             stats: fine.stats,
+            monitor: fine.monitor,
         })
     }
 }

@@ -197,6 +197,9 @@ pub struct UpdateOutcome {
     pub nis: f64,
     /// Whether the update was applied (false: rejected by the gate).
     pub accepted: bool,
+    /// Diagonal of the innovation covariance `S = H P Hᵀ + R` (infinite when
+    /// `S` was not positive definite), for per-component monitoring.
+    pub s_diag: [f64; NZ],
 }
 
 /// The error-state Kalman filter: covariance and the error-state estimate of
@@ -337,12 +340,14 @@ impl ErrorStateKf {
             s[(i, i)] += r_diag[i];
         }
         let s = (s + s.transpose()) * 0.5;
+        let s_diag = [s[(0, 0)], s[(1, 1)], s[(2, 2)]];
         let Some(chol) = s.cholesky() else {
             return (
                 StateVector::zeros(),
                 UpdateOutcome {
                     nis: f64::INFINITY,
                     accepted: false,
+                    s_diag: [f64::INFINITY; NZ],
                 },
             );
         };
@@ -355,6 +360,7 @@ impl ErrorStateKf {
                 UpdateOutcome {
                     nis,
                     accepted: false,
+                    s_diag,
                 },
             );
         }
@@ -388,6 +394,7 @@ impl ErrorStateKf {
             UpdateOutcome {
                 nis,
                 accepted: true,
+                s_diag,
             },
         )
     }

@@ -38,6 +38,11 @@ use crate::ekf::{
     initial_covariance, measurement_matrix, measurement_variances, process_noise,
 };
 use crate::error::FilterError;
+use crate::monitor::{InnovationMonitor, MonitorSummary};
+
+/// Length of the windows of the innovation monitor (s): long enough that a
+/// window mean of 10 Hz updates is steady, short enough to isolate a bad stretch.
+pub const MONITOR_WINDOW_S: f64 = 60.0;
 
 /// One row of the estimate history (for the paper's Figs. 5–10).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -101,6 +106,8 @@ struct IntervalMeans {
     omega_nb_b: Vector3<f64>,
     f_n: Vector3<f64>,
     y: f64,
+    /// Samples of the interval whose odometer reading was excluded.
+    odo_missing: usize,
 }
 
 impl IntervalMeans {
@@ -113,6 +120,7 @@ impl IntervalMeans {
             omega_nb_b: Vector3::zeros(),
             f_n: Vector3::zeros(),
             y: 0.0,
+            odo_missing: 0,
         }
     }
 }
@@ -181,6 +189,8 @@ pub struct FineResult {
     pub history: Vec<HistoryRow>,
     /// Statistics.
     pub stats: UpdateStats,
+    /// Innovation statistics per measurement component (health checks).
+    pub monitor: MonitorSummary,
 }
 
 /// The streaming EKF fine alignment from a given start: push the samples one
@@ -199,6 +209,7 @@ pub struct FineAligner {
     prev: EpochTerms,
     stats: UpdateStats,
     nis_sum: f64,
+    monitor: InnovationMonitor,
     consecutive_rejections: usize,
     heading_hold_samples: usize,
     samples: usize,
@@ -244,6 +255,7 @@ impl FineAligner {
             prev,
             stats: UpdateStats::default(),
             nis_sum: 0.0,
+            monitor: InnovationMonitor::new(MONITOR_WINDOW_S),
             consecutive_rejections: 0,
             heading_hold_samples: (start.heading_hold_s / h).round().max(0.0) as usize,
             samples: 0,
@@ -272,7 +284,7 @@ impl FineAligner {
     /// prediction and a measurement update with feedback.
     pub fn push(&mut self, sample: &Sample) -> Result<(), FilterError> {
         let i = self.samples;
-        let (inc, odo_speed_mps) = (sample.imu(), sample.odo_speed_mps());
+        let inc = sample.imu();
         self.samples += 1;
         let h = self.dt.seconds();
         let cfg = &self.cfg;
@@ -291,7 +303,10 @@ impl FineAligner {
         acc.c_n_b_vx += prev.c_n_b_vx + cur.c_n_b_vx;
         acc.omega_nb_b += nav.omega_nb_b().as_vector();
         acc.f_n += nav.state().c_b_n.as_matrix() * nav.f_b().as_vector();
-        acc.y += odo_speed_mps;
+        match sample.odometer() {
+            Some(y) => acc.y += y,
+            None => acc.odo_missing += 1,
+        }
         self.prev = cur;
 
         if acc.n == cfg.update_every_samples {
@@ -318,8 +333,16 @@ impl FineAligner {
                 &((acc.c_n_b * 0.5) * inv_n),
                 &((acc.c_n_b_vx * 0.5) * inv_n),
             );
-            let z = y_hat.as_vector() - Vector3::new(0.0, acc.y * inv_n, 0.0);
-            let r = measurement_variances(&cfg.noise, acc.n);
+            let mut z = y_hat.as_vector() - Vector3::new(0.0, acc.y * inv_n, 0.0);
+            let mut r = measurement_variances(&cfg.noise, acc.n);
+            // An interval with an excluded reading keeps only the two
+            // non-holonomic pseudo-measurements: the odometer row carries no
+            // information (a variance of 1e12 m²/s² is none for any vehicle).
+            let odo_used = acc.odo_missing == 0;
+            if !odo_used {
+                z[1] = 0.0;
+                r[1] = 1e12;
+            }
             // After a run of rejections the filter, not the wheel, is the likely
             // culprit: accept the next update rather than freeze for good.
             let gate = if self.consecutive_rejections >= cfg.max_consecutive_rejections {
@@ -330,6 +353,10 @@ impl FineAligner {
             let mut consider = [false; NX];
             consider[idx::ATT.start + 2] = i < self.heading_hold_samples;
             let (dx, outcome) = kf.update_considering(&z, &hm, &r, gate, &consider);
+            let t_s = self.dt.time_of((i + 1) as u64);
+            let innovation = [z[0], if odo_used { z[1] } else { f64::NAN }, z[2]];
+            self.monitor
+                .record(t_s, &innovation, &outcome.s_diag, outcome.accepted);
             if outcome.accepted {
                 self.consecutive_rejections = 0;
                 self.stats.accepted += 1;
@@ -381,6 +408,7 @@ impl FineAligner {
             covariance: self.kf.p,
             history: self.history,
             stats,
+            monitor: self.monitor.summary(),
         }
     }
 }
