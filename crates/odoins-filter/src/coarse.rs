@@ -32,12 +32,12 @@
 //! fitted jointly (alternating Wahba and linear least squares), since left in
 //! it costs ~20′ of heading over 600 s.
 //!
-//! ## Accuracy (measured, `tests/it/filter.rs`)
+//! ## Accuracy
 //! The level axes are limited by the accelerometer bias, `≈ b_a / g` (0.34′ for
 //! 100 µg; the joint fit does better on a drive with turns). Heading is
 //! gyrocompassing: its floor is `≈ ε_E / (ω_ie cos L)`, ~6.5′ for a 0.02 °/h
-//! drift at 45.75° N. On the default drive (seed 1) the coarse alignment over
-//! the whole 600 s reaches level 0.08′, 0.08′ and heading 5.8′; the EKF refines both.
+//! drift at 45.75° N; the EKF refines both (`tests/it/filter.rs` checks the
+//! coarse result on the default drive against these floors).
 
 use nalgebra::{Matrix3, Vector3};
 use odoins_attitude::frame::{B, B0, N, N0};
