@@ -534,10 +534,20 @@ fn heading_floor_from_truth_linearised_filter() {
     let mut heading_sigma = Vec::new();
     for block in 0..d.imu.len() / n {
         let (a, b) = (block * n, (block + 1) * n);
-        let mut f_b = nalgebra::Vector3::zeros();
+        // Mean n-frame specific force, as the EKF's linearisation point has it.
+        let mut f_n = nalgebra::Vector3::zeros();
         let (mut c_n_b, mut c_n_b_vx) = (nalgebra::Matrix3::zeros(), nalgebra::Matrix3::zeros());
+        let mut lag = odoins_filter::IntervalLag::default();
         for j in a..b {
-            f_b += d.imu[j].dv_b.as_vector() / (n as f64 * h);
+            let f_j = d.sim.truth[j + 1].c_b_n.as_matrix()
+                * (d.imu[j].dv_b.as_vector() / h - tp.accel_bias_b_mps2.as_vector());
+            f_n += f_j / n as f64;
+            lag.push(
+                h,
+                &d.sim.truth[j].c_b_n.as_matrix().transpose(),
+                &d.sim.truth[j + 1].c_b_n.as_matrix().transpose(),
+                &f_j,
+            );
             for (jj, w) in [(j, 0.5), (j + 1, 0.5)] {
                 let t = &d.sim.truth[jj];
                 let c = t.c_b_n.as_matrix().transpose();
@@ -545,18 +555,17 @@ fn heading_floor_from_truth_linearised_filter() {
                 c_n_b_vx += w * c * odoins_attitude::skew(t.v_n.as_vector()) / n as f64;
             }
         }
-        let f_b = f_b - tp.accel_bias_b_mps2.as_vector();
         let nav = nav_of(b);
         kf.predict(
             &LinearisationPoint {
                 nav,
-                f_b: odoins_attitude::Vec3::from_vector(f_b),
+                f_b: odoins_attitude::Vec3::from_vector(nav.c_b_n.as_matrix().transpose() * f_n),
             },
             n as f64 * h,
         );
         let t = &d.sim.truth[b];
         let jac = model.jacobians(&t.c_b_n, &t.v_n, &t.omega_nb_b);
-        let hm = measurement_matrix(&model, &jac, &c_n_b, &c_n_b_vx);
+        let hm = measurement_matrix(&model, &jac, &c_n_b, &c_n_b_vx) + lag.correction(&model);
         let _ = kf.update(
             &nalgebra::Vector3::zeros(),
             &hm,
@@ -586,9 +595,9 @@ fn heading_floor_from_truth_linearised_filter() {
         "bound {}",
         bound[2] / RAD_PER_ARCMIN
     );
-    // The EKF attains the bound (its linearisation about its own estimate costs < 10 %).
+    // The EKF attains the bound (its linearisation about its own estimate costs < 2 %).
     assert!(
-        (ekf[2] / bound[2] - 1.0).abs() < 0.1,
+        (ekf[2] / bound[2] - 1.0).abs() < 0.02,
         "EKF {} vs bound {}",
         ekf[2],
         bound[2]

@@ -2,6 +2,7 @@
 
 mod cli;
 mod filter;
+mod honest;
 mod io;
 mod observe;
 mod odometer;

@@ -14,7 +14,9 @@
 //! two non-holonomic pseudo-measurements (lateral and vertical speed of Q zero).
 //! `H` comes from [`odoins_odometer::OdometerModel::jacobians`] for the
 //! calibration and lever-arm columns and from the interval means of
-//! `C_n^b` and `C_n^b [v^n×]` for the attitude and velocity columns.
+//! `C_n^b` and `C_n^b [v^n×]` for the attitude and velocity columns, plus
+//! [`crate::lag`]'s term for the error state's motion within the interval
+//! (the update refers to the state at the interval's end).
 //!
 //! ## Noise (derived from the sensor parameters)
 //! - Process: `Q_φ = ARW²`, `Q_v = VRW²` (isotropic), bias random walks as configured.
@@ -38,6 +40,8 @@ use crate::ekf::{
     initial_covariance, measurement_matrix, measurement_variances, process_noise,
 };
 use crate::error::FilterError;
+use crate::lag::IntervalLag;
+use crate::reset::carry_over_velocity_feedback;
 
 /// One row of the estimate history (for the paper's Figs. 5–10).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -101,6 +105,7 @@ struct IntervalMeans {
     omega_nb_b: Vector3<f64>,
     f_n: Vector3<f64>,
     y: f64,
+    lag: IntervalLag,
 }
 
 impl IntervalMeans {
@@ -113,6 +118,7 @@ impl IntervalMeans {
             omega_nb_b: Vector3::zeros(),
             f_n: Vector3::zeros(),
             y: 0.0,
+            lag: IntervalLag::default(),
         }
     }
 }
@@ -290,7 +296,9 @@ impl FineAligner {
         acc.c_n_b += prev.c_n_b + cur.c_n_b;
         acc.c_n_b_vx += prev.c_n_b_vx + cur.c_n_b_vx;
         acc.omega_nb_b += nav.omega_nb_b().as_vector();
-        acc.f_n += nav.state().c_b_n.as_matrix() * nav.f_b().as_vector();
+        let f_n = nav.state().c_b_n.as_matrix() * nav.f_b().as_vector();
+        acc.f_n += f_n;
+        acc.lag.push(h, &prev.c_n_b, &cur.c_n_b, &f_n);
         acc.y += odo_speed_mps;
         self.prev = cur;
 
@@ -317,7 +325,7 @@ impl FineAligner {
                 &jac,
                 &((acc.c_n_b * 0.5) * inv_n),
                 &((acc.c_n_b_vx * 0.5) * inv_n),
-            );
+            ) + acc.lag.correction(&odo);
             let z = y_hat.as_vector() - Vector3::new(0.0, acc.y * inv_n, 0.0);
             let r = measurement_variances(&cfg.noise, acc.n);
             // After a run of rejections the filter, not the wheel, is the likely
@@ -335,6 +343,10 @@ impl FineAligner {
                 self.stats.accepted += 1;
                 self.nis_sum += outcome.nis;
                 apply_feedback(nav, p, &dx);
+                carry_over_velocity_feedback(
+                    &mut kf.p,
+                    &dx.fixed_rows::<3>(idx::VEL.start).into_owned(),
+                );
                 self.prev = epoch_terms(nav.state());
             } else {
                 self.stats.rejected += 1;

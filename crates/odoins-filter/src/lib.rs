@@ -51,8 +51,12 @@
 //!
 //! The heading accuracy is bounded by gyrocompassing: heading is only
 //! observable through `δψ ≈ ε_E/(ω_ie cos L)`, so the paper's 0.5′ is out of
-//! reach with a 0.02 °/h gyro at 45.75° N (`tests/it/filter.rs` measures the
-//! accuracies on the default drive; `benches/README.md` the run times).
+//! reach with the assumed gyro at 45.75° N. A filter linearised about the
+//! truth reaches σ = 0.878′ on the default drive, as does an independent
+//! 100 Hz recursion, and the EKF's own σ is 0.878′. The limit is the gyro's
+//! angle random walk (0.001 °/√h), not its 0.02 °/h drift: with 0.0005 °/√h
+//! the bound is 0.485′ (`tests/it/honest.rs`; `tests/it/filter.rs` measures
+//! the accuracies on the default drive; `benches/README.md` the run times).
 //!
 //! ## Example
 //! A stationary IMU, levelled and facing north, with a vehicle that then
@@ -143,9 +147,11 @@ pub mod ekf;
 pub mod error;
 pub mod faults;
 pub mod fine;
+pub mod lag;
 pub mod monitor;
 pub mod pad;
 pub mod precal;
+pub mod reset;
 
 pub use align::{AlignResult, Aligner, Sink, align, align_in_passes};
 pub use coarse::{
@@ -159,8 +165,10 @@ pub use ekf::{
 };
 pub use error::FilterError;
 pub use fine::{Estimate, FineAligner, FineResult, FineStart, HistoryRow, UpdateStats, fine_align};
+pub use lag::IntervalLag;
 pub use odoins_odometer::{Sample, SensorNoise};
 pub use precal::{PreCalibration, PreCalibrator, precalibrate};
+pub use reset::carry_over_velocity_feedback;
 
 /// The README's examples, compiled and run as doctests so they cannot drift.
 #[cfg(doctest)]
