@@ -14,7 +14,9 @@
 //! two non-holonomic pseudo-measurements (lateral and vertical speed of Q zero).
 //! `H` comes from [`odoins_odometer::OdometerModel::jacobians`] for the
 //! calibration and lever-arm columns and from the interval means of
-//! `C_n^b` and `C_n^b [v^n×]` for the attitude and velocity columns.
+//! `C_n^b` and `C_n^b [v^n×]` for the attitude and velocity columns, plus
+//! [`crate::lag`]'s term for the error state's motion within the interval
+//! (the update refers to the state at the interval's end).
 //!
 //! ## Noise (derived from the sensor parameters)
 //! - Process: `Q_φ = ARW²`, `Q_v = VRW²` (isotropic), bias random walks as configured.
@@ -43,6 +45,8 @@ use crate::monitor::{InnovationMonitor, MonitorSummary};
 /// Length of the windows of the innovation monitor (s): long enough that a
 /// window mean of 10 Hz updates is steady, short enough to isolate a bad stretch.
 pub const MONITOR_WINDOW_S: f64 = 60.0;
+use crate::lag::IntervalLag;
+use crate::reset::carry_over_velocity_feedback;
 
 /// One row of the estimate history (for the paper's Figs. 5–10).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -108,6 +112,7 @@ struct IntervalMeans {
     y: f64,
     /// Samples of the interval whose odometer reading was excluded.
     odo_missing: usize,
+    lag: IntervalLag,
 }
 
 impl IntervalMeans {
@@ -121,6 +126,7 @@ impl IntervalMeans {
             f_n: Vector3::zeros(),
             y: 0.0,
             odo_missing: 0,
+            lag: IntervalLag::default(),
         }
     }
 }
@@ -302,7 +308,9 @@ impl FineAligner {
         acc.c_n_b += prev.c_n_b + cur.c_n_b;
         acc.c_n_b_vx += prev.c_n_b_vx + cur.c_n_b_vx;
         acc.omega_nb_b += nav.omega_nb_b().as_vector();
-        acc.f_n += nav.state().c_b_n.as_matrix() * nav.f_b().as_vector();
+        let f_n = nav.state().c_b_n.as_matrix() * nav.f_b().as_vector();
+        acc.f_n += f_n;
+        acc.lag.push(h, &prev.c_n_b, &cur.c_n_b, &f_n);
         match sample.odometer() {
             Some(y) => acc.y += y,
             None => acc.odo_missing += 1,
@@ -332,7 +340,7 @@ impl FineAligner {
                 &jac,
                 &((acc.c_n_b * 0.5) * inv_n),
                 &((acc.c_n_b_vx * 0.5) * inv_n),
-            );
+            ) + acc.lag.correction(&odo);
             let mut z = y_hat.as_vector() - Vector3::new(0.0, acc.y * inv_n, 0.0);
             let mut r = measurement_variances(&cfg.noise, acc.n);
             // An interval with an excluded reading keeps only the two
@@ -362,6 +370,10 @@ impl FineAligner {
                 self.stats.accepted += 1;
                 self.nis_sum += outcome.nis;
                 apply_feedback(nav, p, &dx);
+                carry_over_velocity_feedback(
+                    &mut kf.p,
+                    &dx.fixed_rows::<3>(idx::VEL.start).into_owned(),
+                );
                 self.prev = epoch_terms(nav.state());
             } else {
                 self.stats.rejected += 1;
