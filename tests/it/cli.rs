@@ -1686,14 +1686,14 @@ fn odoins_binary() -> PathBuf {
         .and_then(Path::parent)
         .expect("target/<profile>");
     let bin = dir.join(format!("odoins{}", std::env::consts::EXE_SUFFIX));
-    if !bin.exists() {
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
-        let status = std::process::Command::new(cargo)
-            .args(["build", "-p", "odoins", "--bin", "odoins"])
-            .status()
-            .expect("cargo runs");
-        assert!(status.success());
-    }
+    // Built every time (a no-op when fresh): a binary left from before a change
+    // would run old code against the in-process run it is compared with.
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
+    let status = std::process::Command::new(cargo)
+        .args(["build", "--quiet", "-p", "odoins", "--bin", "odoins"])
+        .status()
+        .expect("cargo runs");
+    assert!(status.success());
     bin
 }
 
