@@ -32,6 +32,7 @@
 //! ```
 
 pub mod cli;
+pub mod explain;
 pub mod health;
 pub mod io;
 pub mod montecarlo;
