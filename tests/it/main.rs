@@ -1,6 +1,7 @@
 //! Workspace integration tests: one binary, one module per concern.
 
 mod cli;
+mod faults;
 mod filter;
 mod io;
 mod observe;

@@ -22,6 +22,10 @@ pub const EXIT_OK: u8 = 0;
 pub const EXIT_FAILED: u8 = 1;
 /// Exit code: bad input files, configuration or usage.
 pub const EXIT_BAD_INPUT: u8 = 2;
+/// Exit code: the run finished but its health is `degraded` or `failed` (the
+/// report and table say which checks failed); `--allow-degraded` gives
+/// [`EXIT_OK`] instead.
+pub const EXIT_DEGRADED: u8 = 3;
 
 /// A failure of a command.
 #[derive(Debug, thiserror::Error)]
@@ -111,6 +115,9 @@ struct RunArgs {
     /// No table on stdout.
     #[arg(long)]
     quiet: bool,
+    /// Exit 0 even when the health is `degraded` or `failed`.
+    #[arg(long)]
+    allow_degraded: bool,
 }
 
 #[derive(Args, Debug)]
@@ -186,6 +193,9 @@ struct AlignArgs {
     /// No table on stdout.
     #[arg(long)]
     quiet: bool,
+    /// Exit 0 even when the health is `degraded` or `failed`.
+    #[arg(long)]
+    allow_degraded: bool,
 }
 
 #[derive(Args, Debug)]
@@ -251,7 +261,7 @@ where
         }
     };
     match dispatch(cli.command, out, err) {
-        Ok(()) => EXIT_OK,
+        Ok(code) => code,
         Err(e) => {
             let _ = writeln!(err, "odoins: error: {e}");
             e.exit_code()
@@ -259,21 +269,22 @@ where
     }
 }
 
-fn dispatch(cmd: Command, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
+fn dispatch(cmd: Command, out: &mut dyn Write, err: &mut dyn Write) -> Result<u8, CliError> {
+    let ok = |r: Result<(), CliError>| r.map(|()| EXIT_OK);
     match cmd {
         Command::Run(a) => cmd_run(a, out),
-        Command::Simulate(a) => cmd_simulate(a, out),
+        Command::Simulate(a) => ok(cmd_simulate(a, out)),
         Command::Align(a) => cmd_align(a, out, err),
-        Command::Observe(a) => cmd_observe(a, out, err),
+        Command::Observe(a) => ok(cmd_observe(a, out, err)),
         Command::Scenario(a) => {
             if a.print_default {
                 let _ = write!(out, "{}", Scenario::PAPER_TABLE1_TOML);
             } else {
                 let _ = writeln!(err, "odoins scenario: nothing to do (try --print-default)");
             }
-            Ok(())
+            Ok(EXIT_OK)
         }
-        Command::Montecarlo(a) => cmd_montecarlo(a, out),
+        Command::Montecarlo(a) => ok(cmd_montecarlo(a, out)),
     }
 }
 
@@ -316,13 +327,15 @@ pub fn peak_rss_kib() -> Option<u64> {
 }
 
 /// Writes the JSON report (atomically, if asked for) and then the table, with the
-/// process's peak memory so far in the report's timings.
+/// process's peak memory so far in the report's timings; the exit code follows
+/// the health ([`EXIT_DEGRADED`] unless `allow_degraded`).
 fn emit(
     mut report: crate::report::Report,
     path: Option<&Path>,
     quiet: bool,
+    allow_degraded: bool,
     out: &mut dyn Write,
-) -> Result<(), CliError> {
+) -> Result<u8, CliError> {
     report.timings.peak_rss_kib = peak_rss_kib();
     if let Some(p) = path {
         io::write_atomic(p, report.to_json().as_bytes())?;
@@ -330,10 +343,16 @@ fn emit(
     if !quiet {
         let _ = write!(out, "{}", table::render(&report));
     }
-    Ok(())
+    Ok(
+        if report.health.status == crate::health::Status::Ok || allow_degraded {
+            EXIT_OK
+        } else {
+            EXIT_DEGRADED
+        },
+    )
 }
 
-fn cmd_run(a: RunArgs, out: &mut dyn Write) -> Result<(), CliError> {
+fn cmd_run(a: RunArgs, out: &mut dyn Write) -> Result<u8, CliError> {
     let inputs: Vec<&Path> = a.config.as_deref().into_iter().collect();
     check_report_path(a.report.as_deref(), &inputs)?;
     let sc = load_scenario(a.config.as_deref())?;
@@ -341,7 +360,13 @@ fn cmd_run(a: RunArgs, out: &mut dyn Write) -> Result<(), CliError> {
     let result = pipeline::run_scenario(&sc, a.seed);
     bar.finish_and_clear();
     let (outcome, _) = result?;
-    emit(outcome.report, a.report.as_deref(), a.quiet, out)
+    emit(
+        outcome.report,
+        a.report.as_deref(),
+        a.quiet,
+        a.allow_degraded,
+        out,
+    )
 }
 
 fn cmd_simulate(a: SimulateArgs, out: &mut dyn Write) -> Result<(), CliError> {
@@ -528,11 +553,9 @@ fn read_inputs(a: &InputArgs) -> Result<(StreamedDrive, Settings, String), CliEr
     } else {
         ""
     };
-    Ok((
-        drive,
-        Settings::from_sensors(&sensors),
-        format!("{imu_name} + {odo_name}{assumed}"),
-    ))
+    let mut settings = Settings::from_sensors(&sensors);
+    settings.sensors_file_given = a.sensors.is_some();
+    Ok((drive, settings, format!("{imu_name} + {odo_name}{assumed}")))
 }
 
 /// Notes on stderr for the gaps bridged while reading.
@@ -542,7 +565,7 @@ fn note_events(drive: &StreamedDrive, err: &mut dyn Write) {
     }
 }
 
-fn cmd_align(a: AlignArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
+fn cmd_align(a: AlignArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<u8, CliError> {
     if let Some(h) = a.initial_heading_deg.filter(|h| !h.is_finite()) {
         return Err(CliError::BadArgument {
             name: "initial-heading-deg",
@@ -568,16 +591,29 @@ fn cmd_align(a: AlignArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(
             None => Start::SelfContained,
             Some(h) => pipeline::levelled_start(&drive, h, a.initial_heading_sigma_deg)?,
         };
-        Ok((
-            pipeline::process(&drive, &settings, start, History::Drop, "align", &source)?,
-            read_ms,
-        ))
+        let mut outcome =
+            pipeline::process(&drive, &settings, start, History::Drop, "align", &source)?;
+        outcome
+            .report
+            .events
+            .extend(drive.events.iter().map(crate::report::Event::from_input));
+        outcome
+            .report
+            .events
+            .sort_by(|x, y| x.start_s.total_cmp(&y.start_s));
+        Ok((outcome, read_ms))
     });
     bar.finish_and_clear();
     let (mut outcome, read_ms) = result?;
     outcome.report.timings.read_ms = read_ms;
     outcome.report.timings.total_ms += read_ms;
-    emit(outcome.report, a.report.as_deref(), a.quiet, out)
+    emit(
+        outcome.report,
+        a.report.as_deref(),
+        a.quiet,
+        a.allow_degraded,
+        out,
+    )
 }
 
 fn input_paths(a: &InputArgs) -> Vec<&Path> {

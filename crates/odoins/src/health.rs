@@ -164,9 +164,11 @@ pub struct HealthInputs<'a> {
     pub accel_bias_mps2: [f64; 3],
     /// See `accel_bias_mps2`.
     pub accel_bias_prior_sigma_mps2: f64,
-    /// Mean specific-force magnitude sensed while standing still (m/s²), and
-    /// the normal gravity at the location (m/s²).
-    pub standstill_gravity: Option<(f64, f64)>,
+    /// Mean specific-force magnitude sensed while standing still (m/s²), the
+    /// normal gravity at the location (m/s²), and whether it was a standstill
+    /// (else the mean over the whole drive, judged against the wider
+    /// [`MOVING_GRAVITY_RATIO_RANGE`]).
+    pub standstill_gravity: Option<(f64, f64, bool)>,
 }
 
 /// Coverage of the χ² bands of the NIS checks. Wide on purpose: a band that
@@ -176,6 +178,12 @@ pub const NIS_BAND_COVERAGE: f64 = 0.999;
 /// before the check fails: successive 10 Hz innovations are correlated, which
 /// widens the spread of a window mean beyond the independent-sample band.
 pub const WINDOW_NIS_FACTOR: f64 = 3.0;
+/// The drive's mean NIS may exceed its χ² band's upper edge by this factor:
+/// successive 10 Hz innovations are correlated, so the band of independent
+/// samples is too narrow. Measured on the clean default drive, seeds 1–5: the
+/// odometer component's mean NIS is 1.022–1.065 against an upper edge of 1.061
+/// (limit 1.33 with the factor, a margin of 25 %); σ too small by √2 gives 2.
+pub const MEAN_NIS_FACTOR: f64 = 1.25;
 /// Largest |window mean of the normalised innovation| (in σ).
 pub const MAX_INNOVATION_BIAS_SIGMA: f64 = 1.0;
 /// Largest fraction of updates the gate may reject.
@@ -193,6 +201,11 @@ pub const MAX_MOUNTING_RAD: f64 = 0.35;
 pub const MAX_BIAS_PRIOR_SIGMAS: f64 = 5.0;
 /// Accepted ratio of the standstill specific force to normal gravity.
 pub const GRAVITY_RATIO_RANGE: (f64, f64) = (0.98, 1.02);
+/// Accepted ratio of the mean specific force over a drive without a standstill
+/// to normal gravity: manoeuvres add their accelerations (3 m/s² at right angles
+/// to gravity raises |f| by 4.6 %), so the band is wide, yet a g·s accelerometer
+/// (ratio about 0.1) or one in other units still fails.
+pub const MOVING_GRAVITY_RATIO_RANGE: (f64, f64) = (0.9, 1.1);
 
 /// Runs every check.
 pub fn assess(h: &HealthInputs<'_>) -> Health {
@@ -211,12 +224,17 @@ pub fn assess(h: &HealthInputs<'_>) -> Health {
         checks.push(check(
             &format!("mean_nis_{name}"),
             m.mean_nis[i],
-            Limit::within(band.0, band.1),
+            // One-sided: below the band the noise is overstated and the σ
+            // pessimistic, which is honest; the shipped non-holonomic σ
+            // (0.02 m/s) against a drive with no side slip gives a mean NIS of
+            // 0.001 on the lateral and vertical components.
+            Limit::at_most(band.1 * MEAN_NIS_FACTOR),
             Status::Degraded,
             &format!(
                 "mean normalised innovation squared of the {name} component over the drive, \
                  against the {:.1} % χ² band of {} accepted updates (1 when the noise model \
-                 is right; above: σ too small, noise or faults not modelled; below: noise overstated)",
+                 is right; above: σ too small, noise or faults not modelled; below, which passes: \
+                 noise overstated, σ pessimistic)",
                 NIS_BAND_COVERAGE * 100.0,
                 m.accepted
             ),
@@ -339,14 +357,25 @@ pub fn assess(h: &HealthInputs<'_>) -> Health {
         Status::Degraded,
         "largest estimated accelerometer bias in prior σ (see gyro_bias_vs_prior)",
     ));
+    let still = h.standstill_gravity.is_none_or(|(_, _, s)| s);
+    let band = if still {
+        GRAVITY_RATIO_RANGE
+    } else {
+        MOVING_GRAVITY_RATIO_RANGE
+    };
     checks.push(check(
         "standstill_gravity_ratio",
         h.standstill_gravity
-            .map(|(f, g)| f / g.max(f64::MIN_POSITIVE)),
-        Limit::within(GRAVITY_RATIO_RANGE.0, GRAVITY_RATIO_RANGE.1),
+            .map(|(f, g, _)| f / g.max(f64::MIN_POSITIVE)),
+        Limit::within(band.0, band.1),
         Status::Failed,
-        "mean specific force sensed while standing still over normal gravity at the \
-         location: 1 for an accelerometer in m/s²; about 0.1 means it is in g",
+        if still {
+            "mean specific force sensed while standing still over normal gravity at the \
+             location: 1 for an accelerometer in m/s²; about 0.1 means it is in g"
+        } else {
+            "no standstill of 1 s: mean specific force over the whole drive over normal \
+             gravity, in a wider band (manoeuvres add to it); about 0.1 means it is in g"
+        },
     ));
     Health::from_checks(checks)
 }
@@ -396,7 +425,7 @@ mod tests {
             gyro_bias_prior_sigma_radps: 2.4e-7,
             accel_bias_mps2: [1e-4; 3],
             accel_bias_prior_sigma_mps2: 2.5e-3,
-            standstill_gravity: Some((9.80, 9.806)),
+            standstill_gravity: Some((9.80, 9.806, true)),
         }
     }
 
@@ -446,7 +475,7 @@ mod tests {
             ),
             (
                 "standstill_gravity_ratio",
-                Box::new(|h| h.standstill_gravity = Some((1.0, 9.806))),
+                Box::new(|h| h.standstill_gravity = Some((1.0, 9.806, true))),
                 Status::Failed,
             ),
         ];

@@ -21,7 +21,11 @@
 use std::time::Instant;
 
 use odoins_attitude::NavAttitude;
-use odoins_filter::{AlignConfig, AlignResult, FilterError, LEVELLING_WINDOW_S};
+use odoins_filter::faults::{FaultEvent, FaultScreen, FaultScreenConfig, FaultScreenError};
+use odoins_filter::precal::MIN_WINDOW_SAMPLES;
+use odoins_filter::{
+    AlignConfig, AlignResult, FilterError, LEVELLING_WINDOW_S, Sample, SensorNoise,
+};
 use odoins_observe::StreamingAnalyser;
 use odoins_sim::{AlignmentMode, Scenario, SimError, SimOutput};
 use odoins_strapdown::ImuIncrement;
@@ -29,7 +33,7 @@ use odoins_strapdown::ImuIncrement;
 use crate::io::{Drive, IoError};
 pub use crate::io::{DriveInfo, DriveSource, StreamedDrive};
 pub use crate::observe_map::Observed;
-use crate::report::{InputInfo, Report, Timings, truth_of};
+use crate::report::{Event, InputInfo, Report, Timings, truth_of};
 pub use crate::settings::{DEFAULT_NOISE, NHC_SIGMA_MPS, Settings, Start, sensors_for_scenario};
 
 /// A failure of the pipeline (not of the input files).
@@ -62,6 +66,9 @@ pub enum PipelineError {
     /// A sample of the drive is not finite.
     #[error("input sample: {0}")]
     Sample(#[from] odoins_odometer::OdometerError),
+    /// The fault screen's configuration is invalid.
+    #[error(transparent)]
+    Screen(#[from] FaultScreenError),
 }
 
 /// The simulated drive as the estimators see it.
@@ -85,24 +92,185 @@ pub fn drive_from_sim(out: &SimOutput) -> Drive {
 
 /// Segment detection and observability analysis: one pass.
 pub fn observe(drive: &dyn DriveSource, settings: &Settings) -> Result<Observed, PipelineError> {
+    Ok(observe_screened(drive, settings)?.0)
+}
+
+/// What the screened observability pass finds besides the analysis.
+#[derive(Debug, Clone, Default)]
+struct Screened {
+    /// The fault screen's events.
+    events: Vec<FaultEvent>,
+    /// Events beyond the screen's limit.
+    events_dropped: u64,
+    /// Standstill specific force.
+    gravity: GravityAccumulator,
+}
+
+/// The observability pass over the screened samples, with the screen's events and
+/// the standstill gravity sensed on the way.
+fn observe_screened(
+    drive: &dyn DriveSource,
+    settings: &Settings,
+) -> Result<(Observed, Screened), PipelineError> {
     let cfg = crate::observe_map::observe_config(settings.location, &settings.noise);
-    let mut analyser = StreamingAnalyser::new(drive.info().interval, &cfg)?;
-    drive.pass(usize::MAX, &mut |s| {
+    let info = drive.info();
+    let mut analyser = StreamingAnalyser::new(info.interval, &cfg)?;
+    let mut gravity = GravityAccumulator::new(info.interval.seconds());
+    let out = screened_pass(drive, &settings.noise, usize::MAX, &mut |s| {
+        gravity.push(s);
         analyser.push(s);
         Ok(())
     })?;
-    Ok(crate::observe_map::map(analyser.finish()?))
+    Ok((
+        crate::observe_map::map(analyser.finish()?),
+        Screened {
+            events: out.events,
+            events_dropped: out.events_dropped,
+            gravity,
+        },
+    ))
+}
+
+/// A pass over the first `take` samples through a fresh [`FaultScreen`]: `f` sees
+/// the cleaned samples. The screen delays its output by its look-ahead, so a
+/// partial pass reads that much further than `take`; as the screen is
+/// deterministic, every pass sees the same cleaned samples, and on clean data
+/// the very samples of the drive.
+fn screened_pass(
+    drive: &dyn DriveSource,
+    noise: &SensorNoise,
+    take: usize,
+    f: &mut dyn FnMut(&Sample) -> Result<(), PipelineError>,
+) -> Result<odoins_filter::faults::ScreenOutput, PipelineError> {
+    let cfg = FaultScreenConfig::default();
+    let dt = drive.info().interval;
+    let mut screen = FaultScreen::new(dt, noise, &cfg)?;
+    let margin = (cfg.look_ahead_s / dt.seconds()).ceil() as usize + 2 * cfg.spike_half_window + 2;
+    let mut sent = 0usize;
+    drive.pass(take.saturating_add(margin), &mut |s| {
+        if let Some(c) = screen.push(*s)
+            && sent < take
+        {
+            sent += 1;
+            f(&c)?;
+        }
+        Ok(())
+    })?;
+    let out = screen.finish();
+    for s in &out.tail {
+        if sent < take {
+            sent += 1;
+            f(s)?;
+        }
+    }
+    Ok(out)
+}
+
+/// Largest odometer speed (m/s) of a standstill sample.
+pub const STANDSTILL_SPEED_MPS: f64 = 0.05;
+/// Largest angular rate (rad/s) of a standstill sample: far above Earth rate and
+/// a laser gyro's noise, below any manoeuvre.
+pub const STANDSTILL_RATE_RADPS: f64 = 0.01;
+/// Least standstill (s) for the standstill gravity; with less, the mean specific
+/// force over the whole drive is used against a wider band.
+pub const MIN_STANDSTILL_S: f64 = 1.0;
+
+/// Mean specific-force magnitude over standstill samples (odometer present,
+/// |speed| < [`STANDSTILL_SPEED_MPS`], |ω| < [`STANDSTILL_RATE_RADPS`]) and over
+/// every sample.
+#[derive(Debug, Clone, Default)]
+struct GravityAccumulator {
+    dt_s: f64,
+    still_sum: f64,
+    still_n: u64,
+    all_sum: f64,
+    all_n: u64,
+}
+
+impl GravityAccumulator {
+    fn new(dt_s: f64) -> Self {
+        Self {
+            dt_s,
+            ..Self::default()
+        }
+    }
+    fn push(&mut self, s: &Sample) {
+        let f = s.imu().dv_b.norm() / self.dt_s;
+        let w = s.imu().dtheta_b.norm() / self.dt_s;
+        self.all_sum += f;
+        self.all_n += 1;
+        if let Some(v) = s.odometer()
+            && v.abs() < STANDSTILL_SPEED_MPS
+            && w < STANDSTILL_RATE_RADPS
+        {
+            self.still_sum += f;
+            self.still_n += 1;
+        }
+    }
+    /// The mean specific force (m/s²) and whether it is a standstill's.
+    fn mean(&self) -> Option<(f64, bool)> {
+        if self.still_n as f64 * self.dt_s >= MIN_STANDSTILL_S {
+            Some((self.still_sum / self.still_n as f64, true))
+        } else if self.all_n > 0 {
+            Some((self.all_sum / self.all_n as f64, false))
+        } else {
+            None
+        }
+    }
+}
+
+/// Time (s) kept clear of a fault event on either side when the TYPE1 windows
+/// are cut: the screen dates an odometer fault up to about 0.2 s late.
+pub const FAULT_GUARD_S: f64 = 1.0;
+
+/// The TYPE1 windows (`[start, end)` sample indices) with every fault event and
+/// [`FAULT_GUARD_S`] around it cut out; pieces shorter than the
+/// pre-calibration's minimum are dropped.
+fn cut_windows(
+    windows: &[(usize, usize)],
+    events: &[FaultEvent],
+    dt_s: f64,
+) -> Vec<(usize, usize)> {
+    let mut cuts: Vec<(usize, usize)> = events
+        .iter()
+        .map(|e| {
+            let a = ((e.start_s - FAULT_GUARD_S) / dt_s).floor().max(0.0) as usize;
+            let b = ((e.end_s + FAULT_GUARD_S) / dt_s).ceil().max(0.0) as usize + 1;
+            (a, b)
+        })
+        .collect();
+    cuts.sort_unstable();
+    let mut out = Vec::with_capacity(windows.len());
+    for &(start, end) in windows {
+        let mut s = start;
+        for &(a, b) in &cuts {
+            if b <= s || a >= end {
+                continue;
+            }
+            if a > s {
+                out.push((s, a));
+            }
+            s = s.max(b);
+        }
+        if s < end {
+            out.push((s, end));
+        }
+    }
+    out.retain(|&(a, b)| b - a >= MIN_WINDOW_SAMPLES);
+    out
 }
 
 /// The pre-calibration, coarse alignment (self-contained start) and EKF passes
-/// ([`odoins_filter::align_in_passes`], the batch `align`'s own code path).
+/// ([`odoins_filter::align_in_passes`], the batch `align`'s own code path), each
+/// through its own fault screen.
 fn estimate(
     drive: &dyn DriveSource,
     cfg: &AlignConfig,
+    noise: &SensorNoise,
     windows: &[(usize, usize)],
 ) -> Result<AlignResult, PipelineError> {
     odoins_filter::align_in_passes(drive.info().interval, cfg, windows, |take, sink| {
-        drive.pass(take, &mut |s| Ok(sink(s)?))
+        screened_pass(drive, noise, take, &mut |s| Ok(sink(s)?)).map(|_| ())
     })
 }
 
@@ -139,13 +307,15 @@ pub fn process(
 ) -> Result<Outcome, PipelineError> {
     let info = drive.info();
     let t0 = Instant::now();
-    let observed = observe(drive, settings)?;
+    let (observed, screened) = observe_screened(drive, settings)?;
     let t1 = Instant::now();
     let mut cfg = settings.align_config(start);
     if history == History::Drop {
         cfg.history_every_samples = 0;
     }
-    let align = estimate(drive, &cfg, &observed.type1_windows)?;
+    let dt_s = info.interval.seconds();
+    let windows = cut_windows(&observed.type1_windows, &screened.events, dt_s);
+    let align = estimate(drive, &cfg, &settings.noise, &windows)?;
     let t2 = Instant::now();
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
     let input = InputInfo {
@@ -166,19 +336,54 @@ pub fn process(
         total_ms: ms(t0, t2),
         ..Timings::default()
     };
-    let report = Report::assemble(
+    let health = crate::health::assess(&crate::health::HealthInputs {
+        sensors_file_given: settings.sensors_file_given,
+        monitor: &align.monitor,
+        update_interval_s: cfg.update_every_samples as f64 * dt_s,
+        precal_residual: Some((
+            align.precal.rms_residual_mps,
+            expected_precal_residual_mps(&settings.noise),
+        )),
+        k: align.estimate.odometer.k,
+        alpha_x_rad: align.estimate.odometer.mounting.alpha_x_rad,
+        alpha_z_rad: align.estimate.odometer.mounting.alpha_z_rad,
+        gyro_bias_radps: align.estimate.gyro_bias_b.to_array(),
+        gyro_bias_prior_sigma_radps: settings.noise.gyro_bias_sigma_radps,
+        accel_bias_mps2: align.estimate.accel_bias_b.to_array(),
+        accel_bias_prior_sigma_mps2: settings.noise.accel_bias_sigma_mps2,
+        standstill_gravity: screened.gravity.mean().map(|(f, still)| {
+            (
+                f,
+                odoins_strapdown::earth::normal_gravity_mps2(&settings.location),
+                still,
+            )
+        }),
+    });
+    let mut report = Report::assemble(
         command,
         input,
         &align,
         observed.segments.clone(),
         observed.observability.clone(),
         timings,
+        health,
     );
+    report.events = screened.events.iter().map(Event::from_fault).collect();
+    report.events_dropped = screened.events_dropped;
     Ok(Outcome {
         report,
         align,
         observed,
     })
+}
+
+/// The pre-calibration's RMS residual (m/s) a fit consistent with the configured
+/// odometer noise reaches: the odometer σ itself. The residual of a window fit
+/// is of speeds averaged over sub-intervals, so it sits below σ: the clean
+/// default drive (σ 0.01 m/s) gives 0.0059 m/s, a ratio of 0.59 against the
+/// check's limit of [`crate::health::MAX_PRECAL_RESIDUAL_RATIO`].
+pub fn expected_precal_residual_mps(noise: &SensorNoise) -> f64 {
+    noise.odo_speed_sigma_mps
 }
 
 /// The start of the fine alignment a scenario asks for. `perturbed_truth` (the paper's

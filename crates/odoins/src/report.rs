@@ -9,7 +9,11 @@ use std::collections::BTreeMap;
 
 use odoins_attitude::units::{MPS2_PER_UG, RADPS_PER_DEG_PER_H};
 use odoins_attitude::{RAD_PER_ARCMIN, euler_jacobian};
+use odoins_filter::faults::{FaultEvent, FaultKind};
 use odoins_filter::{AlignResult, idx};
+
+use crate::health::Health;
+use crate::io::{InputEvent, InputEventKind};
 use odoins_odometer::State;
 use odoins_sim::SimOutput;
 use serde::{Deserialize, Serialize};
@@ -266,6 +270,69 @@ pub struct FilterStats {
     pub mean_nis: f64,
 }
 
+/// Something found in the input and dealt with: a fault the screen bridged or
+/// excluded, or a gap bridged while reading.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Event {
+    /// `gyro_spike`, `accel_spike`, `odometer_dropout`, `odometer_stuck`,
+    /// `wheel_slip` (fault screen); `imu_gap`, `odometer_gap` (reading).
+    pub kind: String,
+    /// First affected time (s from the first sample; reading gaps: the file's time base).
+    pub start_s: f64,
+    /// Last affected time (s).
+    pub end_s: f64,
+    /// Screen events: bridged area (rad or m/s) or largest odometer residual (m/s).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub magnitude: Option<f64>,
+    /// Screen events: the test's threshold (same unit).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub threshold: Option<f64>,
+    /// Samples bridged or excluded (screen events).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub samples: Option<u64>,
+    /// What was done.
+    pub action: String,
+}
+
+impl Event {
+    /// From a fault-screen event.
+    pub fn from_fault(e: &FaultEvent) -> Self {
+        let kind = serde_json::to_value(e.kind)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_owned))
+            .unwrap_or_default();
+        let action = match e.kind {
+            FaultKind::GyroSpike | FaultKind::AccelSpike => "bridged (mean of its neighbours)",
+            _ => "odometer excluded; pre-calibration windows cut",
+        };
+        Self {
+            kind,
+            start_s: e.start_s,
+            end_s: e.end_s,
+            magnitude: Some(e.magnitude),
+            threshold: Some(e.threshold),
+            samples: Some(e.samples),
+            action: action.to_owned(),
+        }
+    }
+    /// From a gap bridged while reading.
+    pub fn from_input(e: &InputEvent) -> Self {
+        let (kind, action) = match e.kind {
+            InputEventKind::ImuGap => ("imu_gap", "IMU increments spread over it"),
+            InputEventKind::OdometerGap => ("odometer_gap", "distance interpolated linearly"),
+        };
+        Self {
+            kind: kind.to_owned(),
+            start_s: e.start_s,
+            end_s: e.end_s,
+            magnitude: None,
+            threshold: None,
+            samples: None,
+            action: format!("{action} ({} line {})", e.file, e.line),
+        }
+    }
+}
+
 /// The whole report.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Report {
@@ -289,6 +356,13 @@ pub struct Report {
     pub filter: FilterStats,
     /// Timings.
     pub timings: Timings,
+    /// The health verdict: whether the σ above can be trusted (README "Health").
+    pub health: Health,
+    /// Faults found and bridged or excluded by the fault screen, and gaps
+    /// bridged while reading, in order of their start.
+    pub events: Vec<Event>,
+    /// Fault events beyond the screen's limit, counted only.
+    pub events_dropped: u64,
     /// Truth (run only).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub truth: Option<Estimates>,
@@ -308,6 +382,7 @@ impl Report {
         segments: Vec<Segment>,
         observability: BTreeMap<String, Verdict>,
         timings: Timings,
+        health: Health,
     ) -> Self {
         let pc = &align.precal;
         Self {
@@ -347,6 +422,9 @@ impl Report {
                 mean_nis: align.stats.mean_nis,
             },
             timings,
+            health,
+            events: Vec::new(),
+            events_dropped: 0,
             truth: None,
             errors: None,
         }

@@ -57,13 +57,18 @@ pub struct Settings {
     pub location: Geodetic,
     /// The sensor specification (SI).
     pub noise: SensorNoise,
+    /// Whether the noise and location were given (a sensors file, or the
+    /// simulator's own sensors) rather than assumed; the `sensors_file_given`
+    /// health check.
+    pub sensors_file_given: bool,
     /// The same in data-sheet units, as resolved (what the observability
     /// analysis's configuration is built from).
     datasheet: Datasheet,
 }
 
 impl Settings {
-    /// From a sensors file; absent noise fields take [`DEFAULT_NOISE`]'s, an absent
+    /// From a sensors file (marked as given; the CLI clears
+    /// [`Settings::sensors_file_given`] when there was none); absent noise fields take [`DEFAULT_NOISE`]'s, an absent
     /// location is [`DEFAULT_LOCATION`]. The one place `NoiseToml` becomes a
     /// [`SensorNoise`].
     pub fn from_sensors(s: &SensorsFile) -> Self {
@@ -72,6 +77,7 @@ impl Settings {
         Self {
             location: Geodetic::from_degrees(loc.lat_deg, loc.lon_deg, loc.height_m),
             noise: SensorNoise::from(datasheet),
+            sensors_file_given: true,
             datasheet,
         }
     }

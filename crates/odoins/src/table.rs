@@ -59,6 +59,66 @@ fn opt(v: Option<f64>) -> String {
     v.map_or_else(|| "—".to_owned(), g)
 }
 
+/// Most events listed one per line; the rest are counted.
+const EVENTS_LISTED: usize = 5;
+
+/// The health verdict (status, each failed check with its explanation) and the
+/// events, which the table prints before anything else.
+fn verdict(r: &Report) -> String {
+    let h = &r.health;
+    let failed: Vec<_> = h.failed().collect();
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "health: {}{}",
+        h.status.as_str().to_uppercase(),
+        if failed.is_empty() {
+            format!(" (all {} checks passed)", h.checks.len())
+        } else {
+            format!(" ({} of {} checks failed)", failed.len(), h.checks.len())
+        }
+    );
+    for c in failed {
+        let limit = match (c.limit.min, c.limit.max) {
+            (Some(a), Some(b)) if a == b => format!("= {}", g(a)),
+            (Some(a), Some(b)) => format!("in [{}, {}]", g(a), g(b)),
+            (None, Some(b)) => format!("≤ {}", g(b)),
+            (Some(a), None) => format!("≥ {}", g(a)),
+            (None, None) => String::new(),
+        };
+        let _ = writeln!(
+            out,
+            "  FAILED {} ({}): {} (must be {limit}): {}",
+            c.name,
+            c.severity.as_str(),
+            c.value.map_or_else(|| "—".to_owned(), g),
+            c.explanation
+        );
+    }
+    let total = r.events.len() as u64 + r.events_dropped;
+    if total > 0 {
+        let _ = writeln!(out, "events: {total}");
+        for e in r.events.iter().take(EVENTS_LISTED) {
+            let mag = e
+                .magnitude
+                .map_or_else(String::new, |m| format!(", magnitude {}", g(m)));
+            let _ = writeln!(
+                out,
+                "  {} {:.2}–{:.2} s{mag}: {}",
+                e.kind, e.start_s, e.end_s, e.action
+            );
+        }
+        if total > EVENTS_LISTED as u64 {
+            let _ = writeln!(
+                out,
+                "  … and {} more (see the report's events)",
+                total - EVENTS_LISTED as u64
+            );
+        }
+    }
+    out
+}
+
 /// Renders the table. Attitude errors and σ are shown in arcminutes.
 pub fn render(r: &Report) -> String {
     let e = &r.estimates;
@@ -198,7 +258,7 @@ pub fn render(r: &Report) -> String {
         rows[0].truth = format!("{tk:.6}");
     }
 
-    let mut out = String::new();
+    let mut out = verdict(r);
     let i = &r.input;
     let _ = writeln!(
         out,
