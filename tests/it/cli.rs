@@ -1754,3 +1754,16 @@ fn align_reads_the_imu_from_a_pipe() {
     }
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn every_health_check_is_in_the_readme_table() {
+    let readme = include_str!("../../README.md");
+    let at = readme
+        .find("### Health")
+        .expect("README has a Health section");
+    let table = &readme[at..];
+    for name in odoins::health::CHECK_NAMES {
+        let row = format!("| `{name}` |");
+        assert!(table.contains(&row), "README's Health table lacks {name}");
+    }
+}

@@ -403,6 +403,14 @@ mod tests {
 
     use super::*;
 
+    #[test]
+    fn every_name_assess_produces_is_listed() {
+        let m = consistent_monitor();
+        let h = assess(&inputs(&m));
+        let names: Vec<&str> = h.checks.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(names, CHECK_NAMES);
+    }
+
     fn consistent_monitor() -> MonitorSummary {
         let mut m = InnovationMonitor::new(60.0);
         for k in 0..6000 {
