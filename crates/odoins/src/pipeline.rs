@@ -21,7 +21,9 @@
 use std::time::Instant;
 
 use odoins_attitude::NavAttitude;
-use odoins_filter::faults::{FaultEvent, FaultScreen, FaultScreenConfig, FaultScreenError};
+use odoins_filter::faults::{
+    FaultEvent, FaultKind, FaultScreen, FaultScreenConfig, FaultScreenError,
+};
 use odoins_filter::precal::MIN_WINDOW_SAMPLES;
 use odoins_filter::{
     AlignConfig, AlignResult, FilterError, LEVELLING_WINDOW_S, Sample, SensorNoise,
@@ -219,27 +221,48 @@ impl GravityAccumulator {
     }
 }
 
-/// Time (s) kept clear of a fault event on either side when the TYPE1 windows
-/// are cut: the screen dates an odometer fault up to about 0.2 s late.
+/// Time (s) kept clear of an odometer fault on either side when the TYPE1
+/// windows are cut: the screen dates an odometer fault up to about 0.2 s late.
 pub const FAULT_GUARD_S: f64 = 1.0;
 
-/// The TYPE1 windows (`[start, end)` sample indices) with every fault event and
-/// [`FAULT_GUARD_S`] around it cut out; pieces shorter than the
-/// pre-calibration's minimum are dropped.
-fn cut_windows(
+/// The TYPE1 windows (`[start, end)` sample indices) clear of every odometer
+/// fault event (stuck, dropout, slip; spikes are bridged and harmless to the
+/// fit). The pre-calibration pads each window up to
+/// [`odoins_filter::pad::MAX_PAD_S`] into the constant-attitude data on either
+/// side, stopping only at a neighbouring window, so a window is dropped whole
+/// when its padded reach touches a fault; cutting it would pad the pieces
+/// straight back into the fault. Only if that leaves no window are the windows
+/// cut instead (pieces [`FAULT_GUARD_S`] clear of each fault, shorter ones than
+/// the pre-calibration's minimum dropped), so that the run still ends with a
+/// verdict (the residual check then tells).
+fn clear_windows(
     windows: &[(usize, usize)],
     events: &[FaultEvent],
     dt_s: f64,
 ) -> Vec<(usize, usize)> {
-    let mut cuts: Vec<(usize, usize)> = events
+    let span = |guard_s: f64| -> Vec<(usize, usize)> {
+        let mut v: Vec<(usize, usize)> = events
+            .iter()
+            .filter(|e| !matches!(e.kind, FaultKind::GyroSpike | FaultKind::AccelSpike))
+            .map(|e| {
+                let a = ((e.start_s - guard_s) / dt_s).floor().max(0.0) as usize;
+                let b = ((e.end_s + guard_s) / dt_s).ceil().max(0.0) as usize + 1;
+                (a, b)
+            })
+            .collect();
+        v.sort_unstable();
+        v
+    };
+    let reach = span(odoins_filter::pad::MAX_PAD_S);
+    let kept: Vec<(usize, usize)> = windows
         .iter()
-        .map(|e| {
-            let a = ((e.start_s - FAULT_GUARD_S) / dt_s).floor().max(0.0) as usize;
-            let b = ((e.end_s + FAULT_GUARD_S) / dt_s).ceil().max(0.0) as usize + 1;
-            (a, b)
-        })
+        .copied()
+        .filter(|&(s, e)| reach.iter().all(|&(a, b)| b <= s || a >= e))
         .collect();
-    cuts.sort_unstable();
+    if !kept.is_empty() || windows.is_empty() {
+        return kept;
+    }
+    let cuts = span(FAULT_GUARD_S);
     let mut out = Vec::with_capacity(windows.len());
     for &(start, end) in windows {
         let mut s = start;
@@ -314,7 +337,7 @@ pub fn process(
         cfg.history_every_samples = 0;
     }
     let dt_s = info.interval.seconds();
-    let windows = cut_windows(&observed.type1_windows, &screened.events, dt_s);
+    let windows = clear_windows(&observed.type1_windows, &screened.events, dt_s);
     let align = estimate(drive, &cfg, &settings.noise, &windows)?;
     let t2 = Instant::now();
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
@@ -476,6 +499,45 @@ mod tests {
     use super::*;
     use odoins_attitude::Vec3;
     use odoins_attitude::frame::N;
+
+    fn event(kind: FaultKind, start_s: f64, end_s: f64) -> FaultEvent {
+        FaultEvent {
+            kind,
+            start_s,
+            end_s,
+            magnitude: 1.0,
+            threshold: 0.3,
+            detected_s: start_s,
+            samples: 1,
+        }
+    }
+
+    #[test]
+    fn windows_near_an_odometer_fault_are_dropped_and_spikes_ignored() {
+        // 100 Hz: windows 90–110 s and 570–590 s.
+        let w = [(9_000, 11_000), (57_000, 59_000)];
+        let stuck = event(FaultKind::OdometerStuck, 100.0, 103.0);
+        assert_eq!(
+            clear_windows(&w, std::slice::from_ref(&stuck), 0.01),
+            vec![w[1]]
+        );
+        // 30 s of padding reaches a window 20 s away, so it goes too.
+        let near = event(FaultKind::WheelSlip, 130.0, 131.0);
+        assert_eq!(clear_windows(&w, &[near], 0.01), vec![w[1]]);
+        let spike = event(FaultKind::GyroSpike, 100.0, 100.0);
+        assert_eq!(clear_windows(&w, &[spike], 0.01), w.to_vec());
+        // Every window touched: cut 1 s clear of the fault instead.
+        let late = event(FaultKind::OdometerDropout, 580.0, 581.0);
+        assert_eq!(
+            clear_windows(&w, &[stuck, late], 0.01),
+            vec![
+                (9_000, 9_900),
+                (10_401, 11_000),
+                (57_000, 57_900),
+                (58_201, 59_000)
+            ]
+        );
+    }
 
     #[test]
     fn levelled_start_levels_a_still_drive_with_the_given_heading() {

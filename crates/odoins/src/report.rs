@@ -303,7 +303,9 @@ impl Event {
             .unwrap_or_default();
         let action = match e.kind {
             FaultKind::GyroSpike | FaultKind::AccelSpike => "bridged (mean of its neighbours)",
-            _ => "odometer excluded; pre-calibration windows cut",
+            _ => {
+                "odometer excluded (EKF: non-holonomic rows only); no pre-calibration window near it"
+            }
         };
         Self {
             kind,
