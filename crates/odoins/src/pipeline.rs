@@ -71,6 +71,10 @@ pub enum PipelineError {
     /// The fault screen's configuration is invalid.
     #[error(transparent)]
     Screen(#[from] FaultScreenError),
+    /// The drive cannot give the asked-for estimate: what is missing and what
+    /// would fix it ([`crate::explain`]).
+    #[error("not observable: {0}")]
+    NotObservable(String),
 }
 
 /// The simulated drive as the estimators see it.
@@ -338,7 +342,18 @@ pub fn process(
     }
     let dt_s = info.interval.seconds();
     let windows = clear_windows(&observed.type1_windows, &screened.events, dt_s);
-    let align = estimate(drive, &cfg, &settings.noise, &windows)?;
+    let align = match estimate(drive, &cfg, &settings.noise, &windows) {
+        Err(PipelineError::Filter(FilterError::NoCalibrationWindows { .. })) => {
+            return Err(PipelineError::NotObservable(
+                crate::explain::no_calibration_window(
+                    &observed.analysis,
+                    info.samples as f64 * dt_s,
+                    MIN_WINDOW_SAMPLES as f64 * dt_s,
+                ),
+            ));
+        }
+        other => other?,
+    };
     let t2 = Instant::now();
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
     let input = InputInfo {
