@@ -24,6 +24,21 @@ pub fn shorten(text: &str) -> String {
     }
 }
 
+/// `t` as a number by the grammar of `str::parse::<f64>`, correctly rounded (so
+/// the same `f64`). Plain decimals (digits, sign, point, exponent) take the faster
+/// parser; any other text (`inf`, `NaN`, garbage) goes to `str::parse`, which decides.
+fn parse_f64(t: &[u8]) -> Option<f64> {
+    let plain = !t.is_empty()
+        && t[0] != b'e'
+        && t[0] != b'E'
+        && t.iter()
+            .all(|&c| c.is_ascii_digit() || matches!(c, b'.' | b'e' | b'E' | b'+' | b'-'));
+    if plain && let Ok(v) = fast_float2::parse::<f64, _>(t) {
+        return Some(v);
+    }
+    std::str::from_utf8(t).ok()?.parse().ok()
+}
+
 /// Lines of one input, their numbers (1-based), and the fields of each.
 pub(super) struct Lines<R> {
     reader: R,
@@ -76,7 +91,7 @@ impl<R: BufRead> Lines<R> {
                     break;
                 }
                 any = true;
-                let (take, used) = match chunk.iter().position(|&b| b == b'\n') {
+                let (take, used) = match memchr::memchr(b'\n', chunk) {
                     Some(i) => {
                         ended = true;
                         (i, i + 1)
@@ -116,7 +131,7 @@ impl<R: BufRead> Lines<R> {
             if self.buf.iter().all(u8::is_ascii_whitespace) {
                 continue;
             }
-            if self.buf.contains(&0) {
+            if memchr::memchr(0, &self.buf).is_some() {
                 return Err(self.csv_error(
                     "a NUL byte: a binary file, or UTF-16 text without a byte-order mark?"
                         .to_owned(),
@@ -152,16 +167,23 @@ impl<R: BufRead> Lines<R> {
         loop {
             let s = i;
             let mut quoted = false;
-            while i < n && b[i] != d {
-                if b[i] == b'"' {
-                    quoted = !quoted;
+            // The next delimiter or quote; a quote skips to its closing one.
+            while let Some(j) = memchr::memchr2(d, b'"', &b[i..]) {
+                i += j;
+                if b[i] == d {
+                    break;
                 }
                 i += 1;
-                if quoted {
-                    while i < n && b[i] != b'"' {
-                        i += 1;
+                match memchr::memchr(b'"', &b[i..]) {
+                    Some(k) => i += k + 1,
+                    None => {
+                        quoted = true;
+                        i = n;
                     }
                 }
+            }
+            if i < n && b[i] != d {
+                i = n;
             }
             if quoted {
                 return Err(self.csv_error(
@@ -211,10 +233,7 @@ impl<R: BufRead> Lines<R> {
         if t.len() > MAX_FIELD_BYTES {
             return Err(bad());
         }
-        let v: f64 = std::str::from_utf8(t)
-            .ok()
-            .and_then(|s| s.parse().ok())
-            .ok_or_else(bad)?;
+        let v = parse_f64(t).ok_or_else(bad)?;
         if !v.is_finite() {
             return Err(IoError::NotFinite {
                 path: self.path.clone(),
@@ -281,10 +300,90 @@ mod tests {
     }
 
     #[test]
+    fn numbers_parse_as_str_parse_does() {
+        let cases = [
+            "0",
+            "-0",
+            "+1",
+            "1.",
+            ".5",
+            "+.5",
+            "-.5e-3",
+            "1e5",
+            "1E+05",
+            "1e",
+            "1e+",
+            "e5",
+            ".",
+            "-",
+            "+",
+            "+-1",
+            "--1",
+            "1..2",
+            "1e5e5",
+            "1.5.",
+            "0x10",
+            "inf",
+            "-Infinity",
+            "NaN",
+            "1_000",
+            "00012.5000",
+            "1e400",
+            "1e-400",
+            "4.9e-324",
+            "2.2250738585072014e-308",
+            "0.1000000000000000055511151231257827",
+            "9007199254740993",
+            "1-",
+            "1+1",
+            "5e-",
+            "-4.8400348763759684e-8",
+            "0.09806097695880113",
+            "123456789012345678901234567890",
+        ];
+        for c in cases {
+            let want: Option<f64> = c.parse().ok();
+            let got = parse_f64(c.as_bytes());
+            assert_eq!(
+                got.map(f64::to_bits),
+                want.map(f64::to_bits),
+                "{c}: {got:?} vs {want:?}"
+            );
+        }
+        // A sweep of decimal strings round-trips bit for bit.
+        let mut x = 1.234_567_890_123e-9_f64;
+        for _ in 0..20_000 {
+            x = (x * 1.618_033_988_749_895 + 1e-7) % 1e9;
+            for t in [
+                format!("{x}"),
+                format!("{x:e}"),
+                format!("{:.17e}", -x),
+                format!("{x:.3}"),
+            ] {
+                let want: f64 = t.parse().expect("std");
+                assert_eq!(
+                    parse_f64(t.as_bytes()).map(f64::to_bits),
+                    Some(want.to_bits()),
+                    "{t}"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn whitespace_and_semicolons_delimit() {
         let mut l = lines(b"  1 \t 2   3\n", Delimiter::Whitespace);
         assert!(l.next_line().expect("line"));
         assert_eq!(l.fields.len(), 3);
+        let mut l = lines(b"\"a,b\",\"\"\"c\",3,\n", Delimiter::Comma);
+        assert!(l.next_line().expect("line"));
+        assert_eq!(l.fields, [(0, 5), (6, 11), (12, 13), (14, 14)]);
+        let e = lines(b"1,\"2,3\n", Delimiter::Comma).next_line();
+        assert!(
+            e.expect_err("open quote")
+                .to_string()
+                .contains("not closed")
+        );
         let mut l = lines(b"1;2\n", Delimiter::Semicolon);
         assert!(l.next_line().expect("line"));
         assert_eq!(l.number(1, "b").expect("num"), 2.0);
