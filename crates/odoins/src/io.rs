@@ -616,9 +616,17 @@ pub fn read_drive(imu: &str, odo: &str, opts: &ReadOptions) -> Result<StreamedDr
             });
         }
     }
-    let i = scan::read_log(imu, true, opts)?;
-    let o = scan::read_log(odo, false, opts)?;
-    scan::build(i, o, opts)
+    // The two files are independent until the layout: read them side by side. The
+    // IMU's error is reported first, as when they were read one after the other.
+    let (i, o) = std::thread::scope(|s| {
+        let odo_log = s.spawn(|| scan::read_log(odo, false, opts));
+        let imu_log = scan::read_log(imu, true, opts);
+        let odo_log = odo_log
+            .join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        (imu_log, odo_log)
+    });
+    scan::build(i?, o?, opts)
 }
 
 /// Whether IMU rows are increments over the preceding interval or instantaneous rates.

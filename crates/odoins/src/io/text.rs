@@ -24,19 +24,14 @@ pub fn shorten(text: &str) -> String {
     }
 }
 
-/// `t` as a number by the grammar of `str::parse::<f64>`, correctly rounded (so
-/// the same `f64`). Plain decimals (digits, sign, point, exponent) take the faster
-/// parser; any other text (`inf`, `NaN`, garbage) goes to `str::parse`, which decides.
+/// `t` as a number by the grammar of `str::parse::<f64>`, correctly rounded (so the
+/// same `f64`): fast-float2 first, straight from the bytes; what it refuses goes to
+/// `str::parse`, which decides (the unit test holds the two to the same answers).
 fn parse_f64(t: &[u8]) -> Option<f64> {
-    let plain = !t.is_empty()
-        && t[0] != b'e'
-        && t[0] != b'E'
-        && t.iter()
-            .all(|&c| c.is_ascii_digit() || matches!(c, b'.' | b'e' | b'E' | b'+' | b'-'));
-    if plain && let Ok(v) = fast_float2::parse::<f64, _>(t) {
-        return Some(v);
+    match fast_float2::parse::<f64, _>(t) {
+        Ok(v) => Some(v),
+        Err(_) => std::str::from_utf8(t).ok()?.parse().ok(),
     }
-    std::str::from_utf8(t).ok()?.parse().ok()
 }
 
 /// Lines of one input, their numbers (1-based), and the fields of each.
@@ -338,6 +333,18 @@ mod tests {
             "1+1",
             "5e-",
             "-4.8400348763759684e-8",
+            "infinity",
+            "INF",
+            "infin",
+            "nan(1)",
+            "-nan",
+            "+inf",
+            "infinityx",
+            "in",
+            "1 ",
+            " 1",
+            "1\u{0}",
+            "١",
             "0.09806097695880113",
             "123456789012345678901234567890",
         ];
