@@ -49,6 +49,9 @@ struct Histogram {
     bins: BTreeMap<i64, u64>,
     quantum_ns: i64,
     count: u64,
+    /// The latest bin and how many pushes it has had since it was last added to
+    /// `bins`: a steady log repeats one interval, so most pushes touch no map.
+    run: Option<(i64, u64)>,
 }
 
 impl Histogram {
@@ -59,15 +62,28 @@ impl Histogram {
             bins: BTreeMap::new(),
             quantum_ns: 1,
             count: 0,
+            run: None,
         }
     }
 
     fn push(&mut self, d_ns: i64) {
-        *self
-            .bins
-            .entry(d_ns.div_euclid(self.quantum_ns))
-            .or_insert(0) += 1;
         self.count += 1;
+        if let Some((k, n)) = &mut self.run
+            && *k == d_ns.div_euclid(self.quantum_ns)
+        {
+            *n += 1;
+            return;
+        }
+        self.flush();
+        self.run = Some((d_ns.div_euclid(self.quantum_ns), 1));
+    }
+
+    /// Adds the pending run to the bins, coarsening them while they are too many.
+    fn flush(&mut self) {
+        let Some((k, n)) = self.run.take() else {
+            return;
+        };
+        *self.bins.entry(k).or_insert(0) += n;
         while self.bins.len() > Self::CAP {
             self.quantum_ns *= 2;
             let old = std::mem::take(&mut self.bins);
@@ -110,7 +126,8 @@ impl Histogram {
     }
 
     /// The exact median (ns) of the intervals counted.
-    fn median_ns(&self, intervals: &Intervals<'_>) -> Result<Option<f64>, IoError> {
+    fn median_ns(&mut self, intervals: &Intervals<'_>) -> Result<Option<f64>, IoError> {
+        self.flush();
         if self.count == 0 {
             return Ok(None);
         }
@@ -881,11 +898,17 @@ mod tests {
         }
         let none = |_: &mut dyn FnMut(i64)| Ok(());
         assert_eq!(h.median_ns(&none).expect("counted"), Some(10.0));
+        let mut h = Histogram::new();
+        for d in [3, 3, 3, 8, 8, 8, 8, 8, 1, 1] {
+            h.push(d);
+        }
+        assert_eq!(h.median_ns(&none).expect("counted"), Some(5.5));
         let values: Vec<i64> = (0..100_001i64)
             .map(|d| 10_000_000 + (d * 7919) % 20_011)
             .collect();
         let mut h = Histogram::new();
         values.iter().for_each(|&d| h.push(d));
+        h.flush();
         assert!(h.bins.len() <= Histogram::CAP && h.quantum_ns > 1);
         let again = |f: &mut dyn FnMut(i64)| {
             values.iter().for_each(|&d| f(d));
