@@ -4,7 +4,7 @@
 //! [`super`] states the rules).
 
 use std::collections::BTreeMap;
-use std::io::BufRead;
+use std::io::Read;
 
 use super::store::{RecordStore, StreamedDrive};
 use super::text::{Lines, shorten};
@@ -264,12 +264,10 @@ fn resolve(
 }
 
 /// Opens `path` (`-`: standard input) with a file-size sanity check.
-pub(super) fn open(path: &str) -> Result<Box<dyn BufRead>, IoError> {
+/// Unbuffered: [`Lines`] reads in large blocks of its own.
+pub(super) fn open(path: &str) -> Result<Box<dyn Read>, IoError> {
     if path == "-" {
-        return Ok(Box::new(std::io::BufReader::with_capacity(
-            64 * 1024,
-            std::io::stdin(),
-        )));
+        return Ok(Box::new(std::io::stdin()));
     }
     let f = std::fs::File::open(path).map_err(|e| IoError::file(path, e))?;
     let meta = f.metadata().map_err(|e| IoError::file(path, e))?;
@@ -286,7 +284,7 @@ pub(super) fn open(path: &str) -> Result<Box<dyn BufRead>, IoError> {
             limit: format!("{} bytes", super::MAX_FILE_BYTES),
         });
     }
-    Ok(Box::new(std::io::BufReader::with_capacity(64 * 1024, f)))
+    Ok(Box::new(f))
 }
 
 /// Reads and validates one file into a [`Log`].

@@ -2,7 +2,7 @@
 //! more than [`MAX_LINE_BYTES`] of a line, whatever the input (`/dev/zero`, a file
 //! without a newline), and a number field longer than [`MAX_FIELD_BYTES`] is refused.
 
-use std::io::BufRead;
+use std::io::Read;
 
 use super::{Delimiter, IoError};
 
@@ -34,25 +34,40 @@ fn parse_f64(t: &[u8]) -> Option<f64> {
     }
 }
 
-/// Lines of one input, their numbers (1-based), and the fields of each.
+/// Lines of one input, their numbers (1-based), and the fields of each. Lines are
+/// split where they lie in the read block (no copy per line); a line that crosses
+/// the block's end is moved to its front before the next read.
 pub(super) struct Lines<R> {
     reader: R,
     path: String,
     delimiter: Delimiter,
     line: u64,
-    buf: Vec<u8>,
-    /// Field ranges of the current line in `buf`.
+    /// Bytes read: `block[pos..end]` not yet taken; always longer than a line may be.
+    block: Vec<u8>,
+    pos: usize,
+    end: usize,
+    eof: bool,
+    /// The current line in `block`.
+    cur: (usize, usize),
+    /// Field ranges of the current line, relative to its start.
     pub(super) fields: Vec<(usize, usize)>,
 }
 
-impl<R: BufRead> Lines<R> {
+/// Bytes asked of the reader at a time (at most; the block holds one line more).
+const BLOCK_BYTES: usize = 128 * 1024;
+
+impl<R: Read> Lines<R> {
     pub(super) fn new(reader: R, path: &str, delimiter: Delimiter) -> Self {
         Self {
             reader,
             path: path.to_owned(),
             delimiter,
             line: 0,
-            buf: Vec::with_capacity(256),
+            block: vec![0; BLOCK_BYTES + MAX_LINE_BYTES + 2],
+            pos: 0,
+            end: 0,
+            eof: false,
+            cur: (0, 0),
             fields: Vec::with_capacity(16),
         }
     }
@@ -70,47 +85,76 @@ impl<R: BufRead> Lines<R> {
         }
     }
 
-    /// Reads the next line that is not blank into the buffer and splits it; `false` at
-    /// the end of the input. A byte-order mark on line 1 is skipped; UTF-16 is named.
+    fn too_long(&mut self) -> IoError {
+        self.line += 1;
+        self.csv_error(format!(
+            "line longer than {MAX_LINE_BYTES} bytes (not a text file, or no line ends?)"
+        ))
+    }
+
+    /// The next raw line (without its `\n`), `None` at the end of the input.
+    fn raw_line(&mut self) -> Result<Option<(usize, usize)>, IoError> {
+        let mut from = self.pos;
+        loop {
+            if let Some(i) = memchr::memchr(b'\n', &self.block[from..self.end]) {
+                let (s, e) = (self.pos, from + i);
+                if e - s > MAX_LINE_BYTES {
+                    return Err(self.too_long());
+                }
+                self.pos = e + 1;
+                return Ok(Some((s, e)));
+            }
+            if self.end - self.pos > MAX_LINE_BYTES {
+                return Err(self.too_long());
+            }
+            if self.eof {
+                if self.pos == self.end {
+                    return Ok(None);
+                }
+                let s = self.pos;
+                self.pos = self.end;
+                return Ok(Some((s, self.end)));
+            }
+            if self.pos > 0 {
+                self.block.copy_within(self.pos..self.end, 0);
+                self.end -= self.pos;
+                self.pos = 0;
+            }
+            from = self.end;
+            // The unfinished line is at most MAX_LINE_BYTES, so there is room to read.
+            let room = (self.block.len() - self.end).min(BLOCK_BYTES);
+            let n = loop {
+                match self.reader.read(&mut self.block[self.end..self.end + room]) {
+                    Ok(n) => break n,
+                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                    Err(e) => return Err(IoError::file(&self.path, e)),
+                }
+            };
+            if n == 0 {
+                self.eof = true;
+            }
+            self.end += n;
+        }
+    }
+
+    fn current(&self) -> &[u8] {
+        &self.block[self.cur.0..self.cur.1]
+    }
+
+    /// Reads the next line that is not blank and splits it; `false` at the end of the
+    /// input. A byte-order mark on line 1 is skipped; UTF-16 is named.
     pub(super) fn next_line(&mut self) -> Result<bool, IoError> {
         loop {
-            self.buf.clear();
-            let mut ended = false;
-            let mut any = false;
-            while !ended {
-                let chunk = self
-                    .reader
-                    .fill_buf()
-                    .map_err(|e| IoError::file(&self.path, e))?;
-                if chunk.is_empty() {
-                    break;
-                }
-                any = true;
-                let (take, used) = match memchr::memchr(b'\n', chunk) {
-                    Some(i) => {
-                        ended = true;
-                        (i, i + 1)
-                    }
-                    None => (chunk.len(), chunk.len()),
-                };
-                if self.buf.len() + take > MAX_LINE_BYTES {
-                    self.line += 1;
-                    return Err(self.csv_error(format!(
-                        "line longer than {MAX_LINE_BYTES} bytes (not a text file, or no line ends?)"
-                    )));
-                }
-                self.buf.extend_from_slice(&chunk[..take]);
-                self.reader.consume(used);
-            }
-            if !any {
+            let Some((s, mut e)) = self.raw_line()? else {
                 return Ok(false);
-            }
+            };
             self.line += 1;
-            if self.buf.last() == Some(&b'\r') {
-                self.buf.pop();
+            if e > s && self.block[e - 1] == b'\r' {
+                e -= 1;
             }
+            self.cur = (s, e);
             if self.line == 1 {
-                match self.buf.get(..2) {
+                match self.current().get(..2) {
                     Some([0xFF, 0xFE]) | Some([0xFE, 0xFF]) => {
                         return Err(self.csv_error(
                             "the file is UTF-16 text (byte-order mark); save it as UTF-8 or ASCII"
@@ -119,14 +163,14 @@ impl<R: BufRead> Lines<R> {
                     }
                     _ => {}
                 }
-                if self.buf.starts_with(b"\xEF\xBB\xBF") {
-                    self.buf.drain(..3);
+                if self.current().starts_with(b"\xEF\xBB\xBF") {
+                    self.cur.0 += 3;
                 }
             }
-            if self.buf.iter().all(u8::is_ascii_whitespace) {
+            if self.current().iter().all(u8::is_ascii_whitespace) {
                 continue;
             }
-            if memchr::memchr(0, &self.buf).is_some() {
+            if memchr::memchr(0, self.current()).is_some() {
                 return Err(self.csv_error(
                     "a NUL byte: a binary file, or UTF-16 text without a byte-order mark?"
                         .to_owned(),
@@ -139,7 +183,7 @@ impl<R: BufRead> Lines<R> {
 
     fn split(&mut self) -> Result<(), IoError> {
         self.fields.clear();
-        let b = &self.buf;
+        let b = &self.block[self.cur.0..self.cur.1];
         let n = b.len();
         if self.delimiter == Delimiter::Whitespace {
             let mut i = 0;
@@ -198,7 +242,7 @@ impl<R: BufRead> Lines<R> {
     /// enclosing quotes removed (`""` inside stays).
     pub(super) fn text(&self, i: usize) -> &[u8] {
         let (s, e) = self.fields[i];
-        let f = self.buf[s..e].trim_ascii();
+        let f = self.current()[s..e].trim_ascii();
         match f {
             [b'"', inner @ .., b'"'] => inner.trim_ascii(),
             _ => f,
@@ -292,6 +336,48 @@ mod tests {
         assert!(l.next_line().expect("line"));
         let e = l.number(0, "t").expect_err("too long").to_string();
         assert!(e.contains('…') && e.len() < 200, "{e}");
+    }
+
+    /// Hands out at most `n` bytes per read, so lines cross every read's end.
+    struct Trickle<'a>(&'a [u8], usize);
+
+    impl Read for Trickle<'_> {
+        fn read(&mut self, out: &mut [u8]) -> std::io::Result<usize> {
+            let n = self.1.min(out.len()).min(self.0.len());
+            out[..n].copy_from_slice(&self.0[..n]);
+            self.0 = &self.0[n..];
+            Ok(n)
+        }
+    }
+
+    #[test]
+    fn lines_across_reads_and_blocks_come_whole() {
+        let mut text = Vec::new();
+        for k in 0..40_000u32 {
+            text.extend_from_slice(format!("{k},{}.5\r\n", k * 3).as_bytes());
+            if k % 1000 == 0 {
+                text.extend_from_slice(b"\n  \n");
+            }
+        }
+        text.extend_from_slice(b"7,8");
+        for step in [7, 4096, usize::MAX] {
+            let mut l = Lines::new(Trickle(&text, step), "f", Delimiter::Comma);
+            for k in 0..40_000u32 {
+                assert!(l.next_line().expect("row"));
+                assert_eq!(l.number(0, "a").expect("a"), f64::from(k));
+                assert_eq!(l.number(1, "b").expect("b"), f64::from(k * 3) + 0.5);
+            }
+            assert!(l.next_line().expect("last line, no line end"));
+            assert_eq!(l.number(1, "b").expect("b"), 8.0);
+            assert_eq!(l.line(), 40_000 + 2 * 40 + 1);
+            assert!(!l.next_line().expect("end"));
+        }
+        let mut long = b"1,2\n".to_vec();
+        long.extend(std::iter::repeat_n(b'9', MAX_LINE_BYTES + 1));
+        let mut l = Lines::new(Trickle(&long, 100), "f", Delimiter::Comma);
+        assert!(l.next_line().expect("short line"));
+        let e = l.next_line().expect_err("long line").to_string();
+        assert!(e.contains("longer than") && e.contains('2'), "{e}");
     }
 
     #[test]
