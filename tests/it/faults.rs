@@ -3,7 +3,7 @@
 //! Every case must end in one of three honest ways:
 //! - **recovered**: exit 0, `health.status` `ok`, every estimate within 3σ of the truth;
 //! - **flagged**: exit [`EXIT_DEGRADED`], `health.status` not `ok`;
-//! - **refused**: exit [`EXIT_BAD_INPUT`], the message naming the file.
+//! - **refused**: exit [`EXIT_BAD_INPUT`], the message naming the file or the option.
 //!
 //! and never exit 0 with status `ok` and an error beyond 5σ.
 
@@ -376,8 +376,13 @@ fn run_case(f: &Files, case: &Case) -> Result<(Ending, f64), String> {
     args.extend_from_slice(case.args);
     let (code, _, err) = odoins(&args);
     if code == EXIT_BAD_INPUT {
-        if !(err.contains("imu.csv") || err.contains("odo.csv")) {
-            return Err(format!("refused without naming the file: {err}"));
+        // A refusal names what it refuses: the file, or the option it was given.
+        let names_flag = case
+            .args
+            .iter()
+            .any(|a| a.starts_with("--") && err.contains(a.trim_start_matches('-')));
+        if !(err.contains("imu.csv") || err.contains("odo.csv") || names_flag) {
+            return Err(format!("refused without naming the file or option: {err}"));
         }
         if rep_p.exists() {
             return Err("refused but left a report behind".into());

@@ -64,7 +64,7 @@ fn default_simulation_reads_back_bit_for_bit_through_the_store() {
             assert_eq!(bits(x.imu()), bits(&sim.imu[k]), "sample {k}");
             assert_eq!(x.odo_speed_mps().to_bits(), sim.odo_speed_mps[k].to_bits());
             k += 1;
-            Ok(())
+            Ok::<(), odoins::io::IoError>(())
         })
         .expect("pass");
         assert_eq!(k, sim.imu.len());
@@ -161,7 +161,7 @@ fn a_long_jittery_drive_resamples_right() {
                 .max((v - 10.0).abs() / 10.0);
         }
         k += 1;
-        Ok(())
+        Ok::<(), odoins::io::IoError>(())
     })
     .expect("pass");
     assert_eq!(k, n);

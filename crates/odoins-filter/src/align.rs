@@ -304,6 +304,11 @@ pub fn align_in_passes<E: From<FilterError>>(
     let mut pre = PreCalibrator::new(dt, windows)?;
     pass(usize::MAX, &mut |s| pre.push(s))?;
     let precal = pre.finish()?;
+    // A scale factor this far from 1 is a unit or axis error, not a tyre: the
+    // EKF, linearised about it, would only diverge (to NaN with km/h speeds).
+    if !(PLAUSIBLE_K.0..=PLAUSIBLE_K.1).contains(&precal.k) {
+        return Err(FilterError::ImplausibleScaleFactor { k: precal.k }.into());
+    }
     let mut a = match cfg.start {
         StartMode::SelfContained { .. } => {
             let mut c = CoarseAligner::for_alignment(dt, cfg, &precal)?;
@@ -315,6 +320,12 @@ pub fn align_in_passes<E: From<FilterError>>(
     pass(usize::MAX, &mut |s| a.push(s))?;
     Ok(a.finish()?)
 }
+
+/// The odometer scale factors `k` (y = v/k) the alignment accepts from the
+/// pre-calibration: a tyre is within a few per cent of its nominal size, so
+/// anything outside is a wrong unit (km/h gives k ≈ 0.28, an accelerometer in g
+/// about 0.1) or a wrong axis.
+pub const PLAUSIBLE_K: (f64, f64) = (0.7, 1.3);
 
 /// [`align_in_passes`] over data in memory.
 pub fn align(

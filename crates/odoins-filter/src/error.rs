@@ -26,6 +26,17 @@ pub enum FilterError {
         /// Data length.
         len: usize,
     },
+    /// The pre-calibration's scale factor is outside [`crate::align::PLAUSIBLE_K`].
+    #[error(
+        "the pre-calibration gives an odometer scale factor k = {k:.4} (y = v/k), outside \
+         0.7–1.3: is the speed in km/h (k ≈ 0.28) or in other units, the accelerometer in g \
+         (k ≈ 0.1), an IMU axis mis-declared, or the odometer sampled too coarsely (about 1 Hz) \
+         for the speed changes it must follow?"
+    )]
+    ImplausibleScaleFactor {
+        /// The pre-calibrated k.
+        k: f64,
+    },
     /// No usable constant-attitude (TYPE1) window was supplied.
     #[error("no usable TYPE1 window (need ≥ {min_len} samples with varying acceleration)")]
     NoCalibrationWindows {

@@ -55,6 +55,15 @@ pub enum CliError {
         /// What is wrong with it.
         why: &'static str,
     },
+    /// The files read, but what they hold is implausible for their declared
+    /// units or axes (found by the estimators, not the reader).
+    #[error("{files}: {message}")]
+    Implausible {
+        /// The files concerned.
+        files: String,
+        /// What is implausible and what it suggests.
+        message: String,
+    },
     /// The thread pool could not be built.
     #[error("thread pool: {0}")]
     ThreadPool(#[from] rayon::ThreadPoolBuildError),
@@ -64,7 +73,10 @@ impl CliError {
     /// The exit code for this failure.
     pub fn exit_code(&self) -> u8 {
         match self {
-            Self::Input(_) | Self::Scenario { .. } | Self::BadArgument { .. } => EXIT_BAD_INPUT,
+            Self::Input(_)
+            | Self::Scenario { .. }
+            | Self::BadArgument { .. }
+            | Self::Implausible { .. } => EXIT_BAD_INPUT,
             Self::Pipeline(
                 PipelineError::Sim(_) | PipelineError::NeedsTruth | PipelineError::Input(_),
             ) => EXIT_BAD_INPUT,
@@ -565,6 +577,10 @@ fn note_events(drive: &StreamedDrive, err: &mut dyn Write) {
     }
 }
 
+/// The largest 1σ of a given initial heading (deg) the EKF can start from: its
+/// error-state linearisation holds for small angles only.
+pub const MAX_GIVEN_HEADING_SIGMA_DEG: f64 = 30.0;
+
 fn cmd_align(a: AlignArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<u8, CliError> {
     if let Some(h) = a.initial_heading_deg.filter(|h| !h.is_finite()) {
         return Err(CliError::BadArgument {
@@ -579,6 +595,14 @@ fn cmd_align(a: AlignArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<u
             name: "initial-heading-sigma-deg",
             value: sigma.to_string(),
             why: "must be a finite angle in degrees, > 0 and <= 180",
+        });
+    }
+    if a.initial_heading_deg.is_some() && sigma > MAX_GIVEN_HEADING_SIGMA_DEG {
+        return Err(CliError::BadArgument {
+            name: "initial-heading-sigma-deg",
+            value: sigma.to_string(),
+            why: "beyond the EKF's small-angle linearisation (at most 30°): a heading known \
+                  that poorly is no start; omit --initial-heading-deg to align self-contained",
         });
     }
     check_report_path(a.report.as_deref(), &input_paths(&a.input))?;
@@ -604,6 +628,15 @@ fn cmd_align(a: AlignArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<u
         Ok((outcome, read_ms))
     });
     bar.finish_and_clear();
+    let result = result.map_err(|e| match e {
+        CliError::Pipeline(PipelineError::Filter(
+            f @ odoins_filter::FilterError::ImplausibleScaleFactor { .. },
+        )) => CliError::Implausible {
+            files: format!("{} + {}", a.input.imu.display(), a.input.odo.display()),
+            message: f.to_string(),
+        },
+        other => other,
+    });
     let (mut outcome, read_ms) = result?;
     outcome.report.timings.read_ms = read_ms;
     outcome.report.timings.total_ms += read_ms;

@@ -97,7 +97,10 @@ pub fn drive_from_sim(out: &SimOutput) -> Drive {
 }
 
 /// Segment detection and observability analysis: one pass.
-pub fn observe(drive: &dyn DriveSource, settings: &Settings) -> Result<Observed, PipelineError> {
+pub fn observe(
+    drive: &dyn DriveSource<PipelineError>,
+    settings: &Settings,
+) -> Result<Observed, PipelineError> {
     Ok(observe_screened(drive, settings)?.0)
 }
 
@@ -115,7 +118,7 @@ struct Screened {
 /// The observability pass over the screened samples, with the screen's events and
 /// the standstill gravity sensed on the way.
 fn observe_screened(
-    drive: &dyn DriveSource,
+    drive: &dyn DriveSource<PipelineError>,
     settings: &Settings,
 ) -> Result<(Observed, Screened), PipelineError> {
     let cfg = crate::observe_map::observe_config(settings.location, &settings.noise);
@@ -143,7 +146,7 @@ fn observe_screened(
 /// deterministic, every pass sees the same cleaned samples, and on clean data
 /// the very samples of the drive.
 fn screened_pass(
-    drive: &dyn DriveSource,
+    drive: &dyn DriveSource<PipelineError>,
     noise: &SensorNoise,
     take: usize,
     f: &mut dyn FnMut(&Sample) -> Result<(), PipelineError>,
@@ -291,7 +294,7 @@ fn clear_windows(
 /// ([`odoins_filter::align_in_passes`], the batch `align`'s own code path), each
 /// through its own fault screen.
 fn estimate(
-    drive: &dyn DriveSource,
+    drive: &dyn DriveSource<PipelineError>,
     cfg: &AlignConfig,
     noise: &SensorNoise,
     windows: &[(usize, usize)],
@@ -325,7 +328,7 @@ pub enum History {
 /// Runs observe → pre-calibrate → coarse → EKF on a drive, in passes (see the module
 /// doc). `source` and `command` only label the report.
 pub fn process(
-    drive: &dyn DriveSource,
+    drive: &dyn DriveSource<PipelineError>,
     settings: &Settings,
     start: Start,
     history: History,
@@ -452,7 +455,7 @@ pub fn start_for(sc: &Scenario, out: &SimOutput) -> Start {
 /// pitch and roll levelled from the first [`LEVELLING_WINDOW_S`] of the drive
 /// ([`odoins_filter::levelled_attitude`]). Level 1σ 1°; the heading σ is the caller's.
 pub fn levelled_start(
-    drive: &dyn DriveSource,
+    drive: &dyn DriveSource<PipelineError>,
     heading_deg: f64,
     heading_sigma_deg: f64,
 ) -> Result<Start, PipelineError> {

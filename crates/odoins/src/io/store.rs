@@ -12,7 +12,6 @@ use odoins_odometer::Sample;
 use odoins_strapdown::{ImuIncrement, SampleInterval};
 
 use super::{Drive, InputEvent, IoError};
-use crate::pipeline::PipelineError;
 
 /// Records a store keeps in memory before it moves them to a temporary file (bytes).
 pub const MEMORY_LIMIT_BYTES: usize = 1 << 20;
@@ -222,24 +221,22 @@ pub struct DriveInfo {
 }
 
 /// A drive the estimators read in passes, each in order from the first sample: held
-/// in memory ([`Drive`]) or read from its sample store ([`StreamedDrive`]).
-pub trait DriveSource {
+/// in memory ([`Drive`]) or read from its sample store ([`StreamedDrive`]). `E` is
+/// the caller's error type (the pipeline's), which a reading error converts into,
+/// so that the reader need not know the layer above it.
+pub trait DriveSource<E> {
     /// Rate, length and provenance.
     fn info(&self) -> DriveInfo;
     /// Calls `f` with each of the first `take` samples (all: `usize::MAX`), stopping
     /// at the first error.
-    fn pass(
-        &self,
-        take: usize,
-        f: &mut dyn FnMut(&Sample) -> Result<(), PipelineError>,
-    ) -> Result<(), PipelineError>;
+    fn pass(&self, take: usize, f: &mut dyn FnMut(&Sample) -> Result<(), E>) -> Result<(), E>;
 }
 
 fn sample(imu: ImuIncrement, speed: f64, index: usize) -> Result<Sample, IoError> {
     Sample::new(imu, speed).map_err(|_| IoError::NonFiniteSample { index })
 }
 
-impl DriveSource for Drive {
+impl<E: From<IoError>> DriveSource<E> for Drive {
     fn info(&self) -> DriveInfo {
         DriveInfo {
             rate_hz: self.rate_hz,
@@ -250,11 +247,7 @@ impl DriveSource for Drive {
         }
     }
 
-    fn pass(
-        &self,
-        take: usize,
-        f: &mut dyn FnMut(&Sample) -> Result<(), PipelineError>,
-    ) -> Result<(), PipelineError> {
+    fn pass(&self, take: usize, f: &mut dyn FnMut(&Sample) -> Result<(), E>) -> Result<(), E> {
         for (i, (inc, &y)) in self.imu.iter().zip(&self.odo_speed_mps).enumerate() {
             if i >= take {
                 break;
@@ -311,16 +304,12 @@ pub(super) fn increment(r: &[f64; 7]) -> ImuIncrement {
     }
 }
 
-impl DriveSource for StreamedDrive {
+impl<E: From<IoError>> DriveSource<E> for StreamedDrive {
     fn info(&self) -> DriveInfo {
         self.info
     }
 
-    fn pass(
-        &self,
-        take: usize,
-        f: &mut dyn FnMut(&Sample) -> Result<(), PipelineError>,
-    ) -> Result<(), PipelineError> {
+    fn pass(&self, take: usize, f: &mut dyn FnMut(&Sample) -> Result<(), E>) -> Result<(), E> {
         let mut i = 0usize;
         self.store.for_each(take, |r| {
             let s = sample(increment(r), r[6], i)?;

@@ -1,0 +1,285 @@
+//! The sensors TOML (`--sensors`): location, noise, and the `[columns]`, `[units]`,
+//! `[input]` sections of a user's own files, with their ranges checked.
+
+use serde::{Deserialize, Serialize};
+
+use super::*;
+
+/// Location and noise of a recorded drive (`--sensors sensors.toml`).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorsFile {
+    /// Where the drive starts.
+    pub location: Option<LocationToml>,
+    /// Sensor noise and prior uncertainties; absent fields keep the pipeline's defaults.
+    #[serde(default)]
+    pub noise: NoiseToml,
+}
+
+/// `[location]` of a sensors file.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LocationToml {
+    /// Latitude (deg).
+    pub lat_deg: f64,
+    /// Longitude (deg).
+    pub lon_deg: f64,
+    /// Ellipsoidal height (m).
+    pub height_m: f64,
+}
+
+/// `[noise]` of a sensors file: all optional.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseToml {
+    /// Gyro angle random walk (deg/√h).
+    pub gyro_arw_deg_per_sqrt_h: Option<f64>,
+    /// Accelerometer velocity random walk (µg/√Hz).
+    pub accel_vrw_ug_per_sqrt_hz: Option<f64>,
+    /// Prior 1σ of the gyro bias (deg/h).
+    pub gyro_bias_sigma_deg_per_h: Option<f64>,
+    /// Prior 1σ of the accelerometer bias (µg).
+    pub accel_bias_sigma_ug: Option<f64>,
+    /// Odometer speed noise 1σ (m/s).
+    pub odo_speed_sigma_mps: Option<f64>,
+}
+
+/// `[columns]` of a sensors file: the names of the recorded files' columns.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ColumnsToml {
+    /// Time column (both files).
+    pub time: Option<String>,
+    /// Time column of the odometer file.
+    pub odo_time: Option<String>,
+    /// Six IMU columns: gyro x, y, z, accelerometer x, y, z.
+    pub imu: Option<Vec<String>>,
+    /// Whether `imu` holds `increments` or `rates` (default increments).
+    pub imu_kind: Option<ImuKind>,
+    /// Odometer speed column.
+    pub speed: Option<String>,
+    /// Odometer distance-increment column.
+    pub distance: Option<String>,
+    /// Odometer cumulative-distance column.
+    pub cum_distance: Option<String>,
+    /// Wheel-speed columns averaged into the speed.
+    pub wheels: Option<Vec<String>>,
+}
+
+/// `[units]` of a sensors file.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UnitsToml {
+    /// `s` (default), `ms`, `us` or `ns`.
+    pub time: Option<String>,
+    /// `rad` (default: rad/s or rad) or `deg`.
+    pub gyro: Option<String>,
+    /// `mps2` (default: m/s² or m/s) or `g`.
+    pub accel: Option<String>,
+    /// `mps` (default: m/s or m) or `kmh` (km/h, or km for distances).
+    pub speed: Option<String>,
+}
+
+/// `[input]` of a sensors file: how to read the files.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InputToml {
+    /// Field separator.
+    pub delimiter: Option<Delimiter>,
+    /// IMU axes (as `--imu-axes`).
+    pub imu_axes: Option<String>,
+    /// The longest IMU gap bridged (s).
+    pub max_imu_gap_s: Option<f64>,
+    /// The longest odometer dropout bridged (s).
+    pub max_odo_gap_s: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WholeToml {
+    location: Option<LocationToml>,
+    #[serde(default)]
+    noise: NoiseToml,
+    #[serde(default)]
+    columns: ColumnsToml,
+    #[serde(default)]
+    units: UnitsToml,
+    #[serde(default)]
+    input: InputToml,
+}
+
+fn parse_whole(text: &str, path: &str) -> Result<WholeToml, IoError> {
+    toml::from_str(text).map_err(|e| IoError::Toml {
+        path: path.to_owned(),
+        message: e.to_string(),
+    })
+}
+
+/// Parses a sensors file (location and noise), checking every value's range.
+///
+/// Longitude must lie in [−180°, 180°] (refused, not wrapped: a value outside is more
+/// likely a wrong column than a longitude), latitude below [`MAX_ABS_LAT_DEG`], height
+/// in [`HEIGHT_RANGE_M`].
+pub fn parse_sensors(text: &str, path: &str) -> Result<SensorsFile, IoError> {
+    let s = parse_whole(text, path)?;
+    let bad = |key: &str, v: f64, what: &str| IoError::Toml {
+        path: path.to_owned(),
+        message: format!("key `{key}` = {v}: {what}"),
+    };
+    if let Some(l) = s.location {
+        if l.lat_deg.abs() >= MAX_ABS_LAT_DEG || l.lat_deg.is_nan() {
+            return Err(bad(
+                "location.lat_deg",
+                l.lat_deg,
+                "must be a latitude within ±89.5° (the navigation frame is singular at the poles)",
+            ));
+        }
+        if l.lon_deg.abs() > 180.0 || l.lon_deg.is_nan() {
+            return Err(bad(
+                "location.lon_deg",
+                l.lon_deg,
+                "must be a longitude in [-180, 180]°",
+            ));
+        }
+        if !(HEIGHT_RANGE_M.0..=HEIGHT_RANGE_M.1).contains(&l.height_m) {
+            return Err(bad(
+                "location.height_m",
+                l.height_m,
+                "must be an ellipsoidal height in -500…10000 m",
+            ));
+        }
+    }
+    let n = s.noise;
+    for (name, v) in [
+        ("noise.gyro_arw_deg_per_sqrt_h", n.gyro_arw_deg_per_sqrt_h),
+        ("noise.accel_vrw_ug_per_sqrt_hz", n.accel_vrw_ug_per_sqrt_hz),
+        (
+            "noise.gyro_bias_sigma_deg_per_h",
+            n.gyro_bias_sigma_deg_per_h,
+        ),
+        ("noise.accel_bias_sigma_ug", n.accel_bias_sigma_ug),
+        ("noise.odo_speed_sigma_mps", n.odo_speed_sigma_mps),
+    ] {
+        if let Some(v) = v {
+            if !(v.is_finite() && v > 0.0 && v < 1e9) {
+                return Err(bad(name, v, "must be finite and > 0"));
+            }
+        }
+    }
+    Ok(SensorsFile {
+        location: s.location,
+        noise: s.noise,
+    })
+}
+
+/// The reading options a sensors file's `[columns]`, `[units]` and `[input]` give,
+/// applied over `base` (the command line's).
+pub fn read_options(text: &str, path: &str, base: ReadOptions) -> Result<ReadOptions, IoError> {
+    let s = parse_whole(text, path)?;
+    let bad = |key: &str, message: String| IoError::Toml {
+        path: path.to_owned(),
+        message: format!("key `{key}`: {message}"),
+    };
+    let mut o = base;
+    let c = s.columns;
+    if let Some(t) = c.time {
+        o.columns.time = t;
+    }
+    if c.odo_time.is_some() {
+        o.columns.odo_time = c.odo_time;
+    }
+    if let Some(names) = c.imu {
+        let names: [String; 6] = names
+            .try_into()
+            .map_err(|v: Vec<String>| bad("columns.imu", format!("{} names, need 6", v.len())))?;
+        o.columns.imu = Some((c.imu_kind.unwrap_or(ImuKind::Increments), names));
+    } else if c.imu_kind.is_some() {
+        return Err(bad(
+            "columns.imu_kind",
+            "needs `columns.imu` (the six names)".to_owned(),
+        ));
+    }
+    if let Some(v) = c.speed {
+        o.columns.speed = v;
+    }
+    if let Some(v) = c.distance {
+        o.columns.distance = v;
+    }
+    if let Some(v) = c.cum_distance {
+        o.columns.cum_distance = v;
+    }
+    if let Some(w) = c.wheels {
+        if w.is_empty() || w.len() > 4 {
+            return Err(bad(
+                "columns.wheels",
+                format!("{} names, need 1 to 4", w.len()),
+            ));
+        }
+        o.columns.wheels = w;
+    }
+    let u = s.units;
+    let unit =
+        |key: &str, v: &Option<String>, table: &[(&str, f64)]| -> Result<Option<f64>, IoError> {
+            let Some(v) = v else { return Ok(None) };
+            table
+                .iter()
+                .find(|(n, _)| n == v)
+                .map(|&(_, f)| Some(f))
+                .ok_or_else(|| {
+                    let names: Vec<&str> = table.iter().map(|t| t.0).collect();
+                    bad(
+                        key,
+                        format!("{:?}: use one of {}", text::shorten(v), names.join(", ")),
+                    )
+                })
+        };
+    use odoins_attitude::units::{MPS_PER_KMPH, STANDARD_GRAVITY_MPS2};
+    if let Some(f) = unit(
+        "units.time",
+        &u.time,
+        &[
+            ("s", 1.0),
+            ("ms", 1e-3),
+            ("us", 1e-6),
+            ("µs", 1e-6),
+            ("ns", 1e-9),
+        ],
+    )? {
+        o.units.time = f;
+    }
+    if let Some(f) = unit(
+        "units.gyro",
+        &u.gyro,
+        &[("rad", 1.0), ("deg", std::f64::consts::PI / 180.0)],
+    )? {
+        o.units.gyro = f;
+    }
+    if let Some(f) = unit(
+        "units.accel",
+        &u.accel,
+        &[("mps2", 1.0), ("g", STANDARD_GRAVITY_MPS2)],
+    )? {
+        o.units.accel = f;
+    }
+    if let Some(f) = unit(
+        "units.speed",
+        &u.speed,
+        &[("mps", 1.0), ("kmh", MPS_PER_KMPH)],
+    )? {
+        o.units.speed = f;
+    }
+    let i = s.input;
+    if let Some(d) = i.delimiter {
+        o.delimiter = d;
+    }
+    if let Some(a) = i.imu_axes {
+        o.axes = ImuAxes::parse(&a)?;
+    }
+    if let Some(v) = i.max_imu_gap_s {
+        o.max_imu_gap_s = v;
+    }
+    if let Some(v) = i.max_odo_gap_s {
+        o.max_odo_gap_s = v;
+    }
+    Ok(o)
+}
