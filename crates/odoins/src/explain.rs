@@ -17,7 +17,8 @@ pub fn no_calibration_window(
         analysis
             .segments_of(kind)
             .map(|s| (s.end_s - s.start_s).max(0.0))
-            .sum()
+            .sum::<f64>()
+            + 0.0 // an empty sum is −0.0
     };
     let (t1, t2, t3) = (
         time_in(SegmentKind::Type1),
@@ -37,11 +38,12 @@ pub fn no_calibration_window(
          {t2:.1} s as constant attitude at constant speed, {t1:.1} s as TYPE1 (each too short \
          or refused). What would fix it: a stretch of ≥ {min_window_s:.2} s on a straight, \
          smooth, level road during which the speed changes with a jerk above {jerk:.2e} m/s³ \
-         (e.g. starting or ending a 1 m/s² acceleration within 2 s) while the IMU reads no \
+         (e.g. building up an acceleration of {ramp:.1} m/s² within 2 s) while the IMU reads no \
          rotation above that threshold; on a rough road or with a vibrating mount, several such \
          stretches, since vibration reads as rotation. The analysis's remedy: {remedy}",
         rot = th.rotation_radps,
         win = th.window_s,
         jerk = th.jerk_mps3,
+        ramp = 2.0 * th.jerk_mps3,
     )
 }
