@@ -61,9 +61,6 @@ pub struct Settings {
     /// simulator's own sensors) rather than assumed; the `sensors_file_given`
     /// health check.
     pub sensors_file_given: bool,
-    /// The same in data-sheet units, as resolved (what the observability
-    /// analysis's configuration is built from).
-    datasheet: Datasheet,
 }
 
 impl Settings {
@@ -73,18 +70,11 @@ impl Settings {
     /// [`SensorNoise`].
     pub fn from_sensors(s: &SensorsFile) -> Self {
         let loc = s.location.unwrap_or(DEFAULT_LOCATION);
-        let datasheet = resolve(&s.noise);
         Self {
             location: Geodetic::from_degrees(loc.lat_deg, loc.lon_deg, loc.height_m),
-            noise: SensorNoise::from(datasheet),
+            noise: SensorNoise::from(resolve(&s.noise)),
             sensors_file_given: true,
-            datasheet,
         }
-    }
-
-    /// The resolved data sheet the noise was converted from.
-    pub fn datasheet(&self) -> &Datasheet {
-        &self.datasheet
     }
 
     /// The filter configuration.
@@ -178,7 +168,10 @@ mod tests {
             ..DEFAULT_NOISE
         });
         assert_eq!(s.noise, expected);
-        assert_eq!(s.datasheet().accel_bias_sigma_ug, 40.0);
+        assert_eq!(
+            s.noise.accel_bias_sigma_mps2,
+            40.0 * odoins_attitude::units::MPS2_PER_UG
+        );
         assert_eq!(s.noise.nhc_sigma_mps, NHC_SIGMA_MPS);
         assert_eq!(s.location, Geodetic::from_degrees(45.75, 126.63, 150.0));
     }
