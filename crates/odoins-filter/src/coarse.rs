@@ -135,7 +135,11 @@ pub struct CoarseAligner {
     /// Samples pushed (including ignored ones).
     pushed: usize,
     /// The last sample, waiting for its successor (the epoch test looks ahead).
-    pending: Option<Sample>,
+    pending: Option<(Sample, f64)>,
+    /// The last odometer speed the fault screen let through (m/s): an excluded
+    /// reading is bridged by it, since this pass integrates the speed and a
+    /// stretch read as 0 m/s would bias the velocity integral.
+    held_odo_mps: f64,
     blocks: Vec<Block>,
     epochs: Vec<Epoch>,
     a_acc: Matrix3<f64>,
@@ -172,6 +176,7 @@ impl CoarseAligner {
             cfg: *cfg,
             pushed: 0,
             pending: None,
+            held_odo_mps: 0.0,
             blocks: Vec::new(),
             epochs: Vec::new(),
             a_acc: Matrix3::zeros(),
@@ -212,15 +217,17 @@ impl CoarseAligner {
         if self.cfg.end_index.is_some_and(|e| index > e) {
             return Ok(());
         }
+        let speed = sample.odometer().unwrap_or(self.held_odo_mps);
+        self.held_odo_mps = speed;
         if index == 0 {
-            self.v_b_0 = self.u * (self.k * sample.odo_speed_mps());
+            self.v_b_0 = self.u * (self.k * speed);
         }
-        if let Some(prev) = self.pending.take() {
+        if let Some((prev, prev_speed)) = self.pending.take() {
             let is_last = self.cfg.end_index == Some(index);
-            self.process(prev.imu(), prev.odo_speed_mps(), Some(sample), is_last);
+            self.process(prev.imu(), prev_speed, Some(sample), is_last);
         }
         if !self.is_complete() {
-            self.pending = Some(*sample);
+            self.pending = Some((*sample, speed));
         }
         Ok(())
     }
@@ -272,8 +279,8 @@ impl CoarseAligner {
 
     /// Solves the three passes (see [`coarse_align`]).
     pub fn finish(mut self) -> Result<CoarseAlignment, FilterError> {
-        if let Some(last) = self.pending.take() {
-            self.process(last.imu(), last.odo_speed_mps(), None, true);
+        if let Some((last, speed)) = self.pending.take() {
+            self.process(last.imu(), speed, None, true);
         }
         let end = self.processed;
         if end < 2 {
