@@ -6,20 +6,20 @@ use std::path::{Path, PathBuf};
 use odoins::cli::{EXIT_BAD_INPUT, EXIT_OK};
 
 /// A fresh scratch directory for one test.
-fn scratch(name: &str) -> PathBuf {
+pub(crate) fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("odoins-it-cli-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("temp dir is writable");
     dir
 }
 
-struct Outcome {
-    code: u8,
-    out: String,
-    err: String,
+pub(crate) struct Outcome {
+    pub(crate) code: u8,
+    pub(crate) out: String,
+    pub(crate) err: String,
 }
 
-fn odoins(args: &[&str]) -> Outcome {
+pub(crate) fn odoins(args: &[&str]) -> Outcome {
     let mut out = Vec::new();
     let mut err = Vec::new();
     let argv: Vec<&str> = std::iter::once("odoins")
@@ -533,7 +533,7 @@ fn default_run_prints_the_table_and_a_valid_report() {
 }
 
 /// A JSON report written by the command line.
-fn read_report(path: &str) -> serde_json::Value {
+pub(crate) fn read_report(path: &str) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(path).expect("report")).expect("JSON")
 }
 

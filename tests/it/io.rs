@@ -44,7 +44,8 @@ fn simulated(dir: &Path, segments: usize) -> Drive {
 }
 
 /// The simulator's default 600 s drive reads back to exactly the simulated drive
-/// (nothing resampled); the store went to its temporary file and a pass over the
+/// (nothing resampled); the store stays in memory (the spilled store is read back by
+/// the 1200 s test in cli.rs and the store's unit test) and a pass over the
 /// store yields the same samples as the in-memory drive, twice.
 #[test]
 fn default_simulation_reads_back_bit_for_bit_through_the_store() {
@@ -56,7 +57,10 @@ fn default_simulation_reads_back_bit_for_bit_through_the_store() {
         &ReadOptions::default(),
     )
     .expect("reads");
-    assert!(d.spilled(), "600 s of samples exceed the in-memory limit");
+    assert!(
+        !d.spilled(),
+        "600 s of samples stay within the in-memory limit"
+    );
     assert_eq!(d.to_drive().expect("store"), sim);
     for _ in 0..2 {
         let mut k = 0usize;
@@ -92,7 +96,7 @@ fn rates_imu_and_jittery_distance_odometer_are_resampled_keeping_the_totals() {
     std::fs::write(dir.join("odo_cum.csv"), text).expect("write");
     let mut o = ReadOptions::default();
     o.columns.time = "time".into();
-    o.axes = odoins::io::ImuAxes::parse("frd").expect("valid");
+    o.axes = Some(odoins::io::ImuAxes::parse("frd").expect("valid"));
     let d = read_drive(
         &s(&dir.join("imu_frd.csv")),
         &s(&dir.join("odo_cum.csv")),

@@ -4,6 +4,7 @@ mod cli;
 mod faults;
 mod filter;
 mod honest;
+mod input_files;
 mod io;
 mod observe;
 mod odometer;

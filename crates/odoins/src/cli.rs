@@ -11,7 +11,7 @@ use rayon::prelude::*;
 
 use odoins_sim::{Scenario, SimError};
 
-use crate::io::{self, Delimiter, ImuAxes, IoError, ReadOptions, SensorsFile, TruthRow};
+use crate::io::{self, Delimiter, ImuAxes, ImuFormat, IoError, ReadOptions, SensorsFile, TruthRow};
 use crate::montecarlo;
 use crate::pipeline::{self, History, PipelineError, Settings, Start, StreamedDrive};
 use crate::table;
@@ -151,16 +151,29 @@ struct SimulateArgs {
 #[derive(Args, Debug)]
 struct InputArgs {
     /// IMU CSV (`-`: standard input): `t_s` and increments `dtheta_{x,y,z}_rad,
-    /// dv_{x,y,z}_mps` or rates `gyro_{x,y,z}_radps, acc_{x,y,z}_mps2`.
+    /// dv_{x,y,z}_mps` or rates `gyro_{x,y,z}_radps, acc_{x,y,z}_mps2`; or a
+    /// KF-GINS text file (`--imu-format kf-gins`); or a ROS 2 MCAP log.
     #[arg(long)]
     imu: PathBuf,
     /// Odometer CSV (`-`: standard input): `t_s` and `speed_mps` (or `dist_m`
-    /// increments, or `cum_dist_m`).
+    /// increments, or `cum_dist_m`); or a ROS 2 MCAP log (may be the IMU's).
     #[arg(long)]
     odo: PathBuf,
-    /// Where the IMU's x, y, z axes point: three letters of r/l, f/b, u/d (e.g. frd).
+    /// Where the IMU's x, y, z axes point: three letters of r/l, f/b, u/d (e.g. frd;
+    /// default rfu for CSV, frd for KF-GINS, flu for MCAP).
     #[arg(long)]
     imu_axes: Option<String>,
+    /// IMU file layout: csv (with a header) or kf-gins (headerless text: time,
+    /// Δθ xyz rad, Δv xyz m/s, forward-right-down).
+    #[arg(long)]
+    imu_format: Option<String>,
+    /// IMU topic of an MCAP log (sensor_msgs/msg/Imu; default: the only one).
+    #[arg(long)]
+    imu_topic: Option<String>,
+    /// Odometer topic of an MCAP log (nav_msgs/msg/Odometry or
+    /// geometry_msgs/msg/TwistStamped; default: the only one).
+    #[arg(long)]
+    odo_topic: Option<String>,
     /// Name of the time column in both files.
     #[arg(long)]
     time_column: Option<String>,
@@ -180,6 +193,10 @@ struct InputArgs {
     /// Longest odometer dropout bridged (s); longer dropouts are errors.
     #[arg(long, allow_negative_numbers = true)]
     max_odo_gap_s: Option<f64>,
+    /// The odometer's latency (s): its timestamps are moved back by this much before
+    /// it is resampled onto the IMU's epochs.
+    #[arg(long, allow_negative_numbers = true)]
+    odo_delay_s: Option<f64>,
     /// Sensors TOML: `[location]`, `[noise]`, and for the files `[columns]`, `[units]`,
     /// `[input]` (see README). Flags override `[columns]` and `[input]`.
     #[arg(long)]
@@ -470,7 +487,16 @@ fn read_options(a: &InputArgs, sensors_text: Option<(&str, &str)>) -> Result<Rea
         o = io::read_options(text, name, o)?;
     }
     if let Some(axes) = &a.imu_axes {
-        o.axes = ImuAxes::parse(axes)?;
+        o.axes = Some(ImuAxes::parse(axes)?);
+    }
+    if let Some(f) = &a.imu_format {
+        o.imu_format = ImuFormat::parse(f)?;
+    }
+    if a.imu_topic.is_some() {
+        o.imu_topic.clone_from(&a.imu_topic);
+    }
+    if a.odo_topic.is_some() {
+        o.odo_topic.clone_from(&a.odo_topic);
     }
     if let Some(t) = &a.time_column {
         o.columns.time.clone_from(t);
@@ -489,6 +515,9 @@ fn read_options(a: &InputArgs, sensors_text: Option<(&str, &str)>) -> Result<Rea
     }
     if let Some(v) = a.max_odo_gap_s {
         o.max_odo_gap_s = v;
+    }
+    if let Some(v) = a.odo_delay_s {
+        o.odo_delay_s = v;
     }
     Ok(o)
 }

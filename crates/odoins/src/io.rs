@@ -52,6 +52,7 @@ use std::io::Write;
 use odoins_strapdown::{ImuIncrement, SampleInterval};
 
 mod grid;
+pub mod mcap;
 mod options;
 mod scan;
 mod sensors;
@@ -84,6 +85,9 @@ pub const ODO_INTERVAL_RANGE_S: (f64, f64) = (1e-4, 1.0);
 pub const MEAN_SPECIFIC_FORCE_RANGE_MPS2: (f64, f64) = (7.0, 12.5);
 /// Latitudes the navigation model handles (|lat| below this, deg).
 pub const MAX_ABS_LAT_DEG: f64 = 89.5;
+/// The largest odometer latency accepted (s; a CAN bus or wheel filter delays
+/// readings by milliseconds to a few tenths of a second).
+pub const MAX_ODO_DELAY_S: f64 = 1.0;
 /// Heights the sensors file may give (m).
 pub const HEIGHT_RANGE_M: (f64, f64) = (-500.0, 10_000.0);
 
@@ -347,6 +351,15 @@ pub fn read_drive(imu: &str, odo: &str, opts: &ReadOptions) -> Result<StreamedDr
             message: "only one of the files can be standard input (-)".to_owned(),
         });
     }
+    if !(opts.odo_delay_s.is_finite() && opts.odo_delay_s.abs() <= MAX_ODO_DELAY_S) {
+        return Err(IoError::BadOption {
+            name: "odo-delay-s".to_owned(),
+            message: format!(
+                "{}: must be a finite latency within ±{MAX_ODO_DELAY_S} s",
+                opts.odo_delay_s
+            ),
+        });
+    }
     for (name, v) in [
         ("max-imu-gap-s", opts.max_imu_gap_s),
         ("max-odo-gap-s", opts.max_odo_gap_s),
@@ -361,14 +374,23 @@ pub fn read_drive(imu: &str, odo: &str, opts: &ReadOptions) -> Result<StreamedDr
     // The two files are independent until the layout: read them side by side. The
     // IMU's error is reported first, as when they were read one after the other.
     let (i, o) = std::thread::scope(|s| {
-        let odo_log = s.spawn(|| scan::read_log(odo, false, opts));
-        let imu_log = scan::read_log(imu, true, opts);
+        let odo_log = s.spawn(|| read_log(odo, false, opts));
+        let imu_log = read_log(imu, true, opts);
         let odo_log = odo_log
             .join()
             .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
         (imu_log, odo_log)
     });
     grid::build(i?, o?, opts)
+}
+
+/// One file into a log: an MCAP file (by its magic bytes) or delimited text.
+fn read_log(path: &str, imu: bool, opts: &ReadOptions) -> Result<scan::Log, IoError> {
+    if mcap::is_mcap(path) {
+        mcap::read_log(path, imu, opts)
+    } else {
+        scan::read_log(path, imu, opts)
+    }
 }
 
 #[cfg(test)]

@@ -151,74 +151,35 @@ pub(super) fn build(imu: Log, odo: Log, o: &ReadOptions) -> Result<StreamedDrive
     let Kind::Odo(odo_kind) = odo.kind else {
         return Err(IoError::Internal("the odometer side reads an odometer log"));
     };
-    let dt = imu.nominal_s;
     let tol_ns = (imu.nominal_ns / 10_000).max(1);
     let tol = tol_ns as f64 * 1e-9;
     let uniform = imu_kind == ImuKind::Increments
         && imu.max_ns - imu.nominal_ns <= tol_ns
         && imu.nominal_ns - imu.min_ns <= tol_ns;
-    let same_stamps =
-        uniform && odo_kind == OdoKind::Speed && odo.rows.len() == imu.rows.len() && {
-            let (mut a, mut b) = (imu.rows.reader()?, odo.rows.reader()?);
-            let mut same = true;
-            while let (Some(x), Some(y)) = (a.next_record()?, b.next_record()?) {
-                if (x[0] - y[0]).abs() > tol {
-                    same = false;
-                    break;
-                }
-            }
-            same
-        };
-    let imu_start = match imu_kind {
-        ImuKind::Increments => imu.t_first - dt,
-        ImuKind::Rates => imu.t_first,
+    // Whether the odometer shares the IMU's stamps is judged here on the ends and
+    // row by row while the samples are written (one pass over the rows); at the
+    // first stamp that differs the layout starts again with the odometer resampled.
+    let maybe_same = uniform
+        && odo_kind == OdoKind::Speed
+        && odo.rows.len() == imu.rows.len()
+        && (imu.t_first - odo.t_first).abs() <= tol
+        && (imu.t_last - odo.t_last).abs() <= tol;
+    let l = Layout {
+        imu: &imu,
+        odo: &odo,
+        imu_kind,
+        odo_kind,
+        dt: imu.nominal_s,
+        tol,
+        uniform,
     };
-    let odo_start = if same_stamps {
-        imu_start
-    } else if odo_kind == OdoKind::DistanceIncrement {
-        odo.t_first - odo.nominal_s
-    } else {
-        odo.t_first
+    let (store, t0, samples, same_stamps) = match l.write(maybe_same)? {
+        Some(done) => done,
+        None => l
+            .write(false)?
+            .ok_or(IoError::Internal("a resampled odometer always lays out"))?,
     };
-    let (start, end) = (imu_start.max(odo_start), imu.t_last.min(odo.t_last));
-    let no_overlap = || IoError::NoOverlap {
-        imu_path: imu.path.clone(),
-        imu_start_s: imu_start,
-        imu_end_s: imu.t_last,
-        odo_path: odo.path.clone(),
-        odo_start_s: odo_start,
-        odo_end_s: odo.t_last,
-    };
-    // Times are finite, so the span is a number.
-    if end - start < MIN_OVERLAP_SAMPLES as f64 * dt {
-        return Err(no_overlap());
-    }
-    // Rows used unchanged: those whose whole interval lies in the overlap.
-    let (t0, samples, first_row) = if uniform {
-        let (mut first, mut t_first, mut ending_in, mut k) = (None, None, 0usize, 0usize);
-        imu.rows.for_each(usize::MAX, |r| {
-            if first.is_none() && r[0] - dt >= start - tol {
-                first = Some(k);
-                t_first = Some(r[0]);
-            }
-            if r[0] <= end + tol {
-                ending_in = k + 1;
-            }
-            k += 1;
-            Ok::<(), IoError>(())
-        })?;
-        let first = first.unwrap_or(k);
-        (
-            t_first.map_or(start, |t| t - dt),
-            ending_in.saturating_sub(first),
-            first,
-        )
-    } else {
-        (start, ((end - start) / dt).floor() as usize, 0)
-    };
-    if samples < MIN_OVERLAP_SAMPLES {
-        return Err(no_overlap());
-    }
+    let dt = imu.nominal_s;
     let interval = SampleInterval::from_hz(1.0 / dt).map_err(|_| IoError::TimeUnit {
         path: imu.path.clone(),
         field: imu.names[0].clone(),
@@ -227,98 +188,6 @@ pub(super) fn build(imu: Log, odo: Log, o: &ReadOptions) -> Result<StreamedDrive
         hi: super::IMU_INTERVAL_RANGE_S.1,
         hint: "not a usable sample interval",
     })?;
-    let mut store = RecordStore::<7>::default();
-    let (mut imu_direct, mut imu_cursor) = (None, None);
-    let (mut odo_direct, mut odo_cursor) = (None, None);
-    let (mut imu_prev, mut odo_prev) = ([0.0; 6], 0.0);
-    if uniform {
-        let mut r = imu.rows.reader()?;
-        for _ in 0..first_row {
-            r.next_record()?;
-        }
-        imu_direct = Some(r);
-    } else {
-        let mode = if imu_kind == ImuKind::Rates {
-            Mode::Trapezoid
-        } else {
-            Mode::Increment { offset: dt }
-        };
-        let mut c = Cursor::new(imu.rows.reader()?, mode)?;
-        imu_prev = c.at(t0, imu_kind == ImuKind::Rates)?;
-        imu_cursor = Some(c);
-    }
-    let odo_integral = odo_kind == OdoKind::Speed;
-    if same_stamps {
-        let mut r = odo.rows.reader()?;
-        for _ in 0..first_row {
-            r.next_record()?;
-        }
-        odo_direct = Some(r);
-    } else {
-        let mode = match odo_kind {
-            OdoKind::Speed => Mode::Trapezoid,
-            OdoKind::Distance => Mode::Value,
-            OdoKind::DistanceIncrement => Mode::Increment {
-                offset: odo.nominal_s,
-            },
-        };
-        let mut c = Cursor::new(odo.rows.reader()?, mode)?;
-        odo_prev = c.at(t0, odo_integral)?[0];
-        odo_cursor = Some(c);
-    }
-    let mut dv_sum = [0.0; 3];
-    for k in 0..samples {
-        let x = t0 + (k + 1) as f64 * dt;
-        let v = match (&mut imu_cursor, &mut imu_direct) {
-            (None, Some(rows)) => {
-                let r = rows
-                    .next_record()?
-                    .ok_or(IoError::Internal("rows counted in the layout"))?;
-                std::array::from_fn(|i| r[2 + i])
-            }
-            (Some(c), _) => {
-                let now = c.at(x, imu_kind == ImuKind::Rates)?;
-                let d: [f64; 6] = std::array::from_fn(|i| now[i] - imu_prev[i]);
-                imu_prev = now;
-                d
-            }
-            (None, None) => return Err(IoError::Internal("one IMU reader")),
-        };
-        let speed = match (&mut odo_cursor, &mut odo_direct) {
-            (None, Some(rows)) => rows
-                .next_record()?
-                .ok_or(IoError::Internal("rows counted in the layout"))?[2],
-            (Some(c), _) => {
-                let d = c.at(x, odo_integral)?[0];
-                let s = (d - odo_prev) / dt;
-                odo_prev = d;
-                s
-            }
-            (None, None) => return Err(IoError::Internal("one odometer reader")),
-        };
-        for i in 0..3 {
-            dv_sum[i] += v[3 + i];
-        }
-        store.push([v[0], v[1], v[2], v[3], v[4], v[5], speed])?;
-    }
-    let f = norm(&dv_sum) / (samples as f64 * dt);
-    if !(super::MEAN_SPECIFIC_FORCE_RANGE_MPS2.0..=super::MEAN_SPECIFIC_FORCE_RANGE_MPS2.1)
-        .contains(&f)
-    {
-        let hint = if (0.5..1.5).contains(&f) {
-            "accelerometer in g instead of m/s²? (set [units] accel = \"g\")"
-        } else if f < 0.5 {
-            "gravity removed from the accelerometer, or a wrong column?"
-        } else {
-            "a wrong accelerometer unit or column?"
-        };
-        return Err(IoError::Gravity {
-            path: imu.path.clone(),
-            field: imu.names[4..7].join(","),
-            mean_mps2: f,
-            hint,
-        });
-    }
     Ok(StreamedDrive {
         info: DriveInfo {
             rate_hz: 1.0 / dt,
@@ -330,5 +199,168 @@ pub(super) fn build(imu: Log, odo: Log, o: &ReadOptions) -> Result<StreamedDrive
         t0_s: t0,
         events,
         store,
+    })
+}
+
+/// The two logs and what was decided about them, for [`Layout::write`].
+struct Layout<'a> {
+    imu: &'a Log,
+    odo: &'a Log,
+    imu_kind: ImuKind,
+    odo_kind: OdoKind,
+    dt: f64,
+    tol: f64,
+    uniform: bool,
+}
+
+impl Layout<'_> {
+    /// Writes the samples of the overlap: the store, `t0`, the sample count and
+    /// whether the odometer rows were used as they are (`same`); `None` when `same`
+    /// was assumed and a stamp differs.
+    #[allow(clippy::type_complexity)]
+    fn write(&self, same: bool) -> Result<Option<(RecordStore<7>, f64, usize, bool)>, IoError> {
+        let (imu, odo, dt, tol) = (self.imu, self.odo, self.dt, self.tol);
+        let imu_start = match self.imu_kind {
+            ImuKind::Increments => imu.t_first - dt,
+            ImuKind::Rates => imu.t_first,
+        };
+        let odo_start = if same {
+            imu_start
+        } else if self.odo_kind == OdoKind::DistanceIncrement {
+            odo.t_first - odo.nominal_s
+        } else {
+            odo.t_first
+        };
+        let (start, end) = (imu_start.max(odo_start), imu.t_last.min(odo.t_last));
+        let no_overlap = || IoError::NoOverlap {
+            imu_path: imu.path.clone(),
+            imu_start_s: imu_start,
+            imu_end_s: imu.t_last,
+            odo_path: odo.path.clone(),
+            odo_start_s: odo_start,
+            odo_end_s: odo.t_last,
+        };
+        // Times are finite, so the span is a number.
+        if end - start < MIN_OVERLAP_SAMPLES as f64 * dt {
+            return Err(no_overlap());
+        }
+        let mut store = RecordStore::<7>::default();
+        // Uniform: the rows whose whole interval lies in the overlap, used unchanged.
+        let (mut rows, mut next, mut skipped) = (None, None, 0usize);
+        let (mut cursor, mut imu_prev, rates) = (None, [0.0; 6], self.imu_kind == ImuKind::Rates);
+        let t0 = if self.uniform {
+            let mut r = imu.rows.reader()?;
+            next = r.next_record()?;
+            while next.is_some_and(|x| x[0] - dt < start - tol) {
+                next = r.next_record()?;
+                skipped += 1;
+            }
+            rows = Some(r);
+            next.map_or(start, |x| x[0] - dt)
+        } else {
+            let mode = if rates {
+                Mode::Trapezoid
+            } else {
+                Mode::Increment { offset: dt }
+            };
+            let mut c = Cursor::new(imu.rows.reader()?, mode)?;
+            imu_prev = c.at(start, rates)?;
+            cursor = Some(c);
+            start
+        };
+        let resampled_len = ((end - start) / dt).floor() as usize;
+        let (mut odo_rows, mut odo_cursor, mut odo_prev) = (None, None, 0.0);
+        let odo_integral = self.odo_kind == OdoKind::Speed;
+        if same {
+            let mut r = odo.rows.reader()?;
+            for _ in 0..skipped {
+                r.next_record()?;
+            }
+            odo_rows = Some(r);
+        } else {
+            let mode = match self.odo_kind {
+                OdoKind::Speed => Mode::Trapezoid,
+                OdoKind::Distance => Mode::Value,
+                OdoKind::DistanceIncrement => Mode::Increment {
+                    offset: odo.nominal_s,
+                },
+            };
+            let mut c = Cursor::new(odo.rows.reader()?, mode)?;
+            odo_prev = c.at(t0, odo_integral)?[0];
+            odo_cursor = Some(c);
+        }
+        let mut dv_sum = [0.0; 3];
+        let mut k = 0usize;
+        loop {
+            let x = t0 + (k + 1) as f64 * dt;
+            let (v, t_row): ([f64; 6], f64) = match (&mut cursor, &mut rows) {
+                (None, Some(r)) => match next.filter(|n| n[0] <= end + tol) {
+                    Some(n) => {
+                        next = r.next_record()?;
+                        (std::array::from_fn(|i| n[2 + i]), n[0])
+                    }
+                    None => break,
+                },
+                (Some(c), _) if k < resampled_len => {
+                    let now = c.at(x, rates)?;
+                    let d: [f64; 6] = std::array::from_fn(|i| now[i] - imu_prev[i]);
+                    imu_prev = now;
+                    (d, x)
+                }
+                (Some(_), _) => break,
+                (None, None) => return Err(IoError::Internal("one IMU reader")),
+            };
+            let speed = match (&mut odo_cursor, &mut odo_rows) {
+                (None, Some(r)) => {
+                    let y = r
+                        .next_record()?
+                        .ok_or(IoError::Internal("as many odometer rows as IMU rows"))?;
+                    if (y[0] - t_row).abs() > tol {
+                        return Ok(None);
+                    }
+                    y[2]
+                }
+                (Some(c), _) => {
+                    let d = c.at(x, odo_integral)?[0];
+                    let s = (d - odo_prev) / dt;
+                    odo_prev = d;
+                    s
+                }
+                (None, None) => return Err(IoError::Internal("one odometer reader")),
+            };
+            for i in 0..3 {
+                dv_sum[i] += v[3 + i];
+            }
+            store.push([v[0], v[1], v[2], v[3], v[4], v[5], speed])?;
+            k += 1;
+        }
+        if k < MIN_OVERLAP_SAMPLES {
+            return Err(no_overlap());
+        }
+        gravity(imu, &dv_sum, k as f64 * dt)?;
+        Ok(Some((store, t0, k, same)))
+    }
+}
+
+/// The mean specific force over the drive (Σ Δv over `span_s`) must be gravity's.
+fn gravity(imu: &Log, dv_sum: &[f64; 3], span_s: f64) -> Result<(), IoError> {
+    let f = norm(dv_sum) / span_s;
+    if (super::MEAN_SPECIFIC_FORCE_RANGE_MPS2.0..=super::MEAN_SPECIFIC_FORCE_RANGE_MPS2.1)
+        .contains(&f)
+    {
+        return Ok(());
+    }
+    let hint = if (0.5..1.5).contains(&f) {
+        "accelerometer in g instead of m/s²? (set [units] accel = \"g\")"
+    } else if f < 0.5 {
+        "gravity removed from the accelerometer, or a wrong column?"
+    } else {
+        "a wrong accelerometer unit or column?"
+    };
+    Err(IoError::Gravity {
+        path: imu.path.clone(),
+        field: imu.names[4..7].join(","),
+        mean_mps2: f,
+        hint,
     })
 }

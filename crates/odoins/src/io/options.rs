@@ -18,6 +18,14 @@ impl ImuAxes {
     pub const RFU: Self = Self {
         map: [(0, 1), (1, 1), (2, 1)],
     };
+    /// Forward-right-down (KF-GINS, aviation).
+    pub const FRD: Self = Self {
+        map: [(1, 1), (0, 1), (2, -1)],
+    };
+    /// Forward-left-up (ROS, REP 103).
+    pub const FLU: Self = Self {
+        map: [(1, 1), (0, -1), (2, 1)],
+    };
 
     /// Parses three letters from `r/l`, `f/b`, `u/d` naming where file x, y, z point
     /// (e.g. `frd`: x forward, y right, z down). Left-handed triads are rejected.
@@ -191,13 +199,48 @@ impl Default for Units {
     }
 }
 
+/// The layout of the IMU file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ImuFormat {
+    /// Delimited text with a header naming the columns (the schema, or [`Columns`]).
+    #[default]
+    Csv,
+    /// KF-GINS's IMU text file: no header, blank-separated, columns time (s),
+    /// Δθ x y z (rad), Δv x y z (m/s) in forward-right-down axes; further columns
+    /// are ignored.
+    KfGins,
+}
+
+impl ImuFormat {
+    /// Parses `csv` or `kf-gins`.
+    pub fn parse(s: &str) -> Result<Self, IoError> {
+        match s {
+            "csv" => Ok(Self::Csv),
+            "kf-gins" | "kfgins" => Ok(Self::KfGins),
+            _ => Err(IoError::BadOption {
+                name: "imu-format".to_owned(),
+                message: format!("{:?}: use csv or kf-gins", text::shorten(s)),
+            }),
+        }
+    }
+}
+
 /// How [`read_drive`] reads a pair of files.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReadOptions {
     /// Column names.
     pub columns: Columns,
-    /// The IMU's axes.
-    pub axes: ImuAxes,
+    /// The IMU's axes; `None`: the format's own (right-forward-up for CSV,
+    /// forward-right-down for KF-GINS, forward-left-up for a ROS 2 log).
+    pub axes: Option<ImuAxes>,
+    /// The IMU file's layout (an MCAP file is recognised by its content).
+    pub imu_format: ImuFormat,
+    /// The IMU topic of an MCAP file (default: its only `sensor_msgs/msg/Imu` topic).
+    pub imu_topic: Option<String>,
+    /// The odometer topic of an MCAP file (default: its only `nav_msgs/msg/Odometry`
+    /// or `geometry_msgs/msg/TwistStamped` topic).
+    pub odo_topic: Option<String>,
     /// Field separator.
     pub delimiter: Delimiter,
     /// Units of the files.
@@ -206,6 +249,10 @@ pub struct ReadOptions {
     pub max_imu_gap_s: f64,
     /// The longest odometer dropout bridged (s).
     pub max_odo_gap_s: f64,
+    /// The odometer's declared latency (s): its timestamps are this much later than
+    /// the readings, so they are moved back by it before the odometer is laid onto
+    /// the IMU grid.
+    pub odo_delay_s: f64,
 }
 
 /// Default of [`ReadOptions::max_imu_gap_s`].
@@ -217,11 +264,15 @@ impl Default for ReadOptions {
     fn default() -> Self {
         Self {
             columns: Columns::default(),
-            axes: ImuAxes::RFU,
+            axes: None,
+            imu_format: ImuFormat::Csv,
+            imu_topic: None,
+            odo_topic: None,
             delimiter: Delimiter::Comma,
             units: Units::default(),
             max_imu_gap_s: DEFAULT_MAX_IMU_GAP_S,
             max_odo_gap_s: DEFAULT_MAX_ODO_GAP_S,
+            odo_delay_s: 0.0,
         }
     }
 }

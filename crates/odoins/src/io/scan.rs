@@ -9,8 +9,8 @@ use std::io::Read;
 use super::store::RecordStore;
 use super::text::{Lines, shorten};
 use super::{
-    GAP_FACTOR, ImuKind, InputEvent, InputEventKind, IoError, MAX_RATE_RADPS, MAX_ROWS,
-    MAX_SPECIFIC_FORCE_MPS2, MAX_SPEED_MPS, OdoKind, ReadOptions,
+    Delimiter, GAP_FACTOR, ImuAxes, ImuFormat, ImuKind, InputEvent, InputEventKind, IoError,
+    MAX_RATE_RADPS, MAX_ROWS, MAX_SPECIFIC_FORCE_MPS2, MAX_SPEED_MPS, OdoKind, ReadOptions,
 };
 
 /// A raw row: time (s), source line, up to six values.
@@ -288,42 +288,52 @@ pub(super) fn open(path: &str) -> Result<Box<dyn Read>, IoError> {
 
 /// Reads and validates one file into a [`Log`].
 pub(super) fn read_log(path: &str, imu: bool, o: &ReadOptions) -> Result<Log, IoError> {
-    let mut lines = Lines::new(open(path)?, path, o.delimiter);
-    if !lines.next_line()? {
-        return Err(IoError::Empty {
-            path: path.to_owned(),
-        });
-    }
-    let header = lines.names()?;
-    let (kind, names, idx) = resolve(&header, path, imu, o)?;
+    let kf_gins = imu && o.imu_format == ImuFormat::KfGins;
+    let delimiter = if kf_gins {
+        Delimiter::Whitespace
+    } else {
+        o.delimiter
+    };
+    let mut lines = Lines::new(open(path)?, path, delimiter);
+    let (kind, names, idx, width) = if kf_gins {
+        // Headerless: the columns by position, named as the schema's for messages.
+        let mut names = vec!["column 1 (time)".to_owned()];
+        names.extend((2..=7).map(|c| format!("column {c}")));
+        (
+            Kind::Imu(ImuKind::Increments),
+            names,
+            (0..7).collect(),
+            None,
+        )
+    } else {
+        if !lines.next_line()? {
+            return Err(IoError::Empty {
+                path: path.to_owned(),
+            });
+        }
+        let header = lines.names()?;
+        let (kind, names, idx) = resolve(&header, path, imu, o)?;
+        (kind, names, idx, Some(header.len()))
+    };
+    let axes = o
+        .axes
+        .unwrap_or(if kf_gins { ImuAxes::FRD } else { ImuAxes::RFU });
     let u = &o.units;
     let scale = match kind {
-        Kind::Imu(ImuKind::Increments) => [u.gyro, u.gyro, u.gyro, u.accel, u.accel, u.accel],
-        Kind::Imu(ImuKind::Rates) => [u.gyro, u.gyro, u.gyro, u.accel, u.accel, u.accel],
+        Kind::Imu(_) => [u.gyro, u.gyro, u.gyro, u.accel, u.accel, u.accel],
         Kind::Odo(_) => [u.speed; 6],
     };
-    let mut log = Log {
-        path: path.to_owned(),
-        kind,
-        names,
-        rows: RecordStore::default(),
-        t_first: f64::NAN,
-        t_last: f64::NAN,
-        nominal_s: f64::NAN,
-        nominal_ns: 0,
-        min_ns: i64::MAX,
-        max_ns: 0,
-    };
-    let mut hist = Histogram::new();
-    let mut prev: Option<Raw> = None;
-    let width = header.len();
+    let mut b = LogBuilder::new(path, kind, names);
+    let delay_s = if imu { 0.0 } else { o.odo_delay_s };
     while lines.next_line()? {
-        lines.expect_fields(width)?;
-        let line = lines.line();
-        let t = lines.number(idx[0], &log.names[0])? * u.time;
+        match width {
+            Some(w) => lines.expect_fields(w)?,
+            None => lines.expect_at_least(7)?,
+        }
+        let t = lines.number(idx[0], &b.log.names[0])? * u.time - delay_s;
         let mut v = [0.0; 6];
         for (k, &i) in idx[1..].iter().enumerate() {
-            let x = lines.number(i, &log.names[k + 1])?;
+            let x = lines.number(i, &b.log.names[k + 1])?;
             match kind {
                 Kind::Odo(_) => v[0] += x,
                 Kind::Imu(_) => v[k] = x * scale[k],
@@ -337,23 +347,60 @@ pub(super) fn read_log(path: &str, imu: bool, o: &ReadOptions) -> Result<Log, Io
                 v[0] / (idx.len() - 1) as f64 * scale[0]
             };
         } else {
-            let g = o.axes.to_rfu([v[0], v[1], v[2]]);
-            let a = o.axes.to_rfu([v[3], v[4], v[5]]);
+            let g = axes.to_rfu([v[0], v[1], v[2]]);
+            let a = axes.to_rfu([v[3], v[4], v[5]]);
             v = [g[0], g[1], g[2], a[0], a[1], a[2]];
         }
-        let row: Raw = [t, line as f64, v[0], v[1], v[2], v[3], v[4], v[5]];
+        b.push([t, lines.line() as f64, v[0], v[1], v[2], v[3], v[4], v[5]])?;
+    }
+    b.finish(imu)
+}
+
+/// Checks rows one at a time (finite, increasing time, plausible magnitudes, row
+/// cap), stores them and counts their intervals: every input format feeds one.
+pub(super) struct LogBuilder {
+    log: Log,
+    hist: Histogram,
+    prev: Option<Raw>,
+}
+
+impl LogBuilder {
+    /// A log of `kind` from `path`; `names`: the time column, then the value columns.
+    pub(super) fn new(path: &str, kind: Kind, names: Vec<String>) -> Self {
+        Self {
+            log: Log {
+                path: path.to_owned(),
+                kind,
+                names,
+                rows: RecordStore::default(),
+                t_first: f64::NAN,
+                t_last: f64::NAN,
+                nominal_s: f64::NAN,
+                nominal_ns: 0,
+                min_ns: i64::MAX,
+                max_ns: 0,
+            },
+            hist: Histogram::new(),
+            prev: None,
+        }
+    }
+
+    /// Adds a row `[t (s), line, values…]` (values in SI units and RFU axes).
+    pub(super) fn push(&mut self, row: Raw) -> Result<(), IoError> {
+        let log = &mut self.log;
+        let (t, line) = (row[0], row[1] as u64);
         if !t.is_finite() {
             return Err(IoError::NotFinite {
-                path: path.to_owned(),
+                path: log.path.clone(),
                 line,
                 field: log.names[0].clone(),
                 value: t,
             });
         }
-        if let Some(p) = prev {
+        if let Some(p) = self.prev {
             if t <= p[0] {
                 return Err(IoError::NonMonotonicTime {
-                    path: path.to_owned(),
+                    path: log.path.clone(),
                     line,
                     field: log.names[0].clone(),
                     prev_s: p[0],
@@ -361,64 +408,70 @@ pub(super) fn read_log(path: &str, imu: bool, o: &ReadOptions) -> Result<Log, Io
                 });
             }
             let d_ns = interval_ns(t, p[0]);
-            hist.push(d_ns);
+            self.hist.push(d_ns);
             log.min_ns = log.min_ns.min(d_ns);
             log.max_ns = log.max_ns.max(d_ns);
-            magnitude(&log, &row, Some(&p), t - p[0])?;
+            magnitude(log, &row, Some(&p), t - p[0])?;
         } else {
             log.t_first = t;
             if !matches!(
-                kind,
+                log.kind,
                 Kind::Imu(ImuKind::Increments) | Kind::Odo(OdoKind::DistanceIncrement)
             ) {
-                magnitude(&log, &row, None, f64::NAN)?;
+                magnitude(log, &row, None, f64::NAN)?;
             }
         }
         if log.rows.len() >= MAX_ROWS {
             return Err(IoError::TooLarge {
-                path: path.to_owned(),
+                path: log.path.clone(),
                 what: format!("more than {MAX_ROWS} data rows"),
                 limit: format!("{MAX_ROWS} rows"),
             });
         }
         log.rows.push(row)?;
         log.t_last = t;
-        prev = Some(row);
+        self.prev = Some(row);
+        Ok(())
     }
-    if log.rows.is_empty() {
-        return Err(IoError::NoRows {
-            path: path.to_owned(),
-        });
-    }
-    let rows = &log.rows;
-    let intervals = |f: &mut dyn FnMut(i64)| {
-        let mut prev: Option<f64> = None;
-        rows.for_each(usize::MAX, |r| {
-            if let Some(p) = prev {
-                f(interval_ns(r[0], p));
-            }
-            prev = Some(r[0]);
+
+    /// The log, with its nominal interval (exact median) checked against the
+    /// sensor's plausible range, and the first row's magnitude over it.
+    pub(super) fn finish(mut self, imu: bool) -> Result<Log, IoError> {
+        let mut log = self.log;
+        if log.rows.is_empty() {
+            return Err(IoError::NoRows { path: log.path });
+        }
+        let rows = &log.rows;
+        let intervals = |f: &mut dyn FnMut(i64)| {
+            let mut prev: Option<f64> = None;
+            rows.for_each(usize::MAX, |r| {
+                if let Some(p) = prev {
+                    f(interval_ns(r[0], p));
+                }
+                prev = Some(r[0]);
+                Ok::<(), IoError>(())
+            })
+        };
+        let median = self
+            .hist
+            .median_ns(&intervals)?
+            .ok_or_else(|| IoError::TooFewRows {
+                path: log.path.clone(),
+                rows: log.rows.len(),
+            })?;
+        log.nominal_s = snap_interval(median * 1e-9);
+        log.nominal_ns = (log.nominal_s * 1e9).round() as i64;
+        check_time_unit(&log, imu)?;
+        let mut first = None;
+        log.rows.for_each(1, |r| {
+            first = Some(*r);
             Ok::<(), IoError>(())
-        })
-    };
-    let median = hist
-        .median_ns(&intervals)?
-        .ok_or_else(|| IoError::TooFewRows {
-            path: path.to_owned(),
-            rows: log.rows.len(),
         })?;
-    log.nominal_s = snap_interval(median * 1e-9);
-    log.nominal_ns = (log.nominal_s * 1e9).round() as i64;
-    check_time_unit(&log, imu)?;
-    let mut first = None;
-    log.rows.for_each(1, |r| {
-        first = Some(*r);
-        Ok::<(), IoError>(())
-    })?;
-    if let Some(r) = first {
-        magnitude(&log, &r, None, log.nominal_s)?;
+        if let Some(r) = first {
+            magnitude(&log, &r, None, log.nominal_s)?;
+        }
+        Ok(log)
     }
-    Ok(log)
 }
 
 /// A nominal interval outside what the sensor can have, with the unit that fits.

@@ -88,10 +88,14 @@ pub struct InputToml {
     pub delimiter: Option<Delimiter>,
     /// IMU axes (as `--imu-axes`).
     pub imu_axes: Option<String>,
+    /// IMU file layout: `csv` (default) or `kf-gins` (as `--imu-format`).
+    pub imu_format: Option<ImuFormat>,
     /// The longest IMU gap bridged (s).
     pub max_imu_gap_s: Option<f64>,
     /// The longest odometer dropout bridged (s).
     pub max_odo_gap_s: Option<f64>,
+    /// The odometer's latency (s), as `--odo-delay-s`.
+    pub odo_delay_s: Option<f64>,
 }
 
 #[derive(Deserialize)]
@@ -273,13 +277,19 @@ pub fn read_options(text: &str, path: &str, base: ReadOptions) -> Result<ReadOpt
         o.delimiter = d;
     }
     if let Some(a) = i.imu_axes {
-        o.axes = ImuAxes::parse(&a)?;
+        o.axes = Some(ImuAxes::parse(&a)?);
+    }
+    if let Some(f) = i.imu_format {
+        o.imu_format = f;
     }
     if let Some(v) = i.max_imu_gap_s {
         o.max_imu_gap_s = v;
     }
     if let Some(v) = i.max_odo_gap_s {
         o.max_odo_gap_s = v;
+    }
+    if let Some(v) = i.odo_delay_s {
+        o.odo_delay_s = v;
     }
     Ok(o)
 }

@@ -14,7 +14,10 @@ use odoins_strapdown::{ImuIncrement, SampleInterval};
 use super::{Drive, InputEvent, IoError};
 
 /// Records a store keeps in memory before it moves them to a temporary file (bytes).
-pub const MEMORY_LIMIT_BYTES: usize = 1 << 20;
+/// A 600 s drive at 100 Hz (60 000 records of 56–64 bytes) stays in memory, where a
+/// pass costs a copy instead of a read from the file; a longer one spills, so the
+/// three stores of a read hold at most 12 MiB whatever the drive's length.
+pub const MEMORY_LIMIT_BYTES: usize = 4 << 20;
 
 /// A sequence of `[f64; N]` records, appended once and then read in passes.
 #[derive(Debug)]
@@ -124,15 +127,13 @@ impl<const N: usize> RecordStore<N> {
                 .unwrap_or_else(std::sync::PoisonError::into_inner)
         });
         let Some(s) = spill else { return Ok(()) };
-        let path = s.path.clone();
+        let path = &s.path;
         let w = s.writer.as_mut().ok_or_else(|| {
-            Self::io_err(&path, std::io::Error::other("store appended after reading"))
+            Self::io_err(path, std::io::Error::other("store appended after reading"))
         })?;
-        for x in r {
-            w.write_all(&x.to_le_bytes())
-                .map_err(|e| Self::io_err(&path, e))?;
-        }
-        Ok(())
+        let bytes = r.map(f64::to_le_bytes);
+        w.write_all(bytes.as_flattened())
+            .map_err(|e| Self::io_err(path, e))
     }
 
     /// A reader of the records from the first (one at a time per store).

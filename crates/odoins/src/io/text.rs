@@ -284,6 +284,18 @@ impl<R: Read> Lines<R> {
         Ok(v)
     }
 
+    /// At least `want` fields (a headerless file whose further columns are ignored).
+    pub(super) fn expect_at_least(&self, want: usize) -> Result<(), IoError> {
+        if self.fields.len() >= want {
+            Ok(())
+        } else {
+            Err(self.csv_error(format!(
+                "found {} fields, need at least {want}",
+                self.fields.len()
+            )))
+        }
+    }
+
     /// The fields expected on every data line.
     pub(super) fn expect_fields(&self, want: usize) -> Result<(), IoError> {
         if self.fields.len() == want {
