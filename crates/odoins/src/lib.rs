@@ -31,6 +31,7 @@
 //! assert!(String::from_utf8(out).expect("utf-8").contains("rate_hz = 100.0"));
 //! ```
 
+pub mod api;
 pub mod cli;
 pub mod explain;
 pub mod health;
