@@ -48,6 +48,8 @@ pub const ALLOWED: &[(&str, &[&str])] = &[
             "odoins-filter",
         ],
     ),
+    // The Python bindings see only the integration crate's in-memory API.
+    ("odoins-py", &["odoins"]),
 ];
 
 /// Edges allowed only as `[dev-dependencies]`: an estimator's own unit tests may
