@@ -486,42 +486,26 @@ fn perfect_modelling_recovers_truth_and_covariance_shrinks() {
 
 /// The heading floor: a filter linearised about the truth (the truth's
 /// attitude, velocity, position, specific force and odometer parameters,
-/// test-side only) with the same priors and noise. Its covariance is what the
-/// information in this drive allows; the EKF's heading σ must be at it, and the
-/// paper's 0.5′ is below it.
+/// test-side only) with the same priors and noise: the library's
+/// `odoins_filter::CovarianceBound` (the engine of `odoins plan`). Its covariance
+/// is what the information in this drive allows; the EKF's heading σ must be at
+/// it, and the paper's 0.5′ is below it.
 #[test]
 fn heading_floor_from_truth_linearised_filter() {
-    use odoins_filter::{
-        ErrorStateKf, LinearisationPoint, initial_covariance, measurement_matrix,
-        measurement_variances, process_noise,
-    };
+    use odoins_filter::{CovarianceBound, NominalEpoch};
     use odoins_odometer::OdometerModel;
-    use odoins_strapdown::NavState;
     let d = drive(&Scenario::paper_table1(), 1);
     let cfg = config(&d.scenario, self_contained());
-    let StartMode::SelfContained {
-        sigma_level_rad,
-        sigma_heading_rad,
-        ..
-    } = cfg.start
-    else {
-        unreachable!("self-contained configuration")
-    };
     let tp = &d.sim.truth_params;
     let model = OdometerModel {
         k: tp.odometer_k,
         mounting: tp.mounting,
         lever_arm_b: tp.lever_arm_b_m,
     };
-    let mut kf = ErrorStateKf::new(
-        initial_covariance(&cfg, sigma_level_rad, sigma_heading_rad),
-        process_noise(&cfg.noise),
-    );
-    let n = cfg.update_every_samples;
     let h = d.dt.seconds();
-    let nav_of = |j: usize| {
+    let epoch = |j: usize| {
         let t = &d.sim.truth[j];
-        NavState {
+        NominalEpoch {
             c_b_n: t.c_b_n,
             v_n: t.v_n,
             pos: Geodetic {
@@ -529,52 +513,21 @@ fn heading_floor_from_truth_linearised_filter() {
                 lon_rad: t.pos.lon_rad,
                 height_m: t.pos.height_m,
             },
+            omega_nb_b: t.omega_nb_b,
         }
     };
-    let mut heading_sigma = Vec::new();
-    for block in 0..d.imu.len() / n {
-        let (a, b) = (block * n, (block + 1) * n);
+    // The library's engine (`odoins plan`'s), here at the full 100 Hz.
+    let mut engine = CovarianceBound::new(&cfg, &model, d.dt, 1, &epoch(0)).expect("valid");
+    for j in 0..d.imu.len() {
+        let end = epoch(j + 1);
         // Mean n-frame specific force, as the EKF's linearisation point has it.
-        let mut f_n = nalgebra::Vector3::zeros();
-        let (mut c_n_b, mut c_n_b_vx) = (nalgebra::Matrix3::zeros(), nalgebra::Matrix3::zeros());
-        let mut lag = odoins_filter::IntervalLag::default();
-        for j in a..b {
-            let f_j = d.sim.truth[j + 1].c_b_n.as_matrix()
-                * (d.imu[j].dv_b.as_vector() / h - tp.accel_bias_b_mps2.as_vector());
-            f_n += f_j / n as f64;
-            lag.push(
-                h,
-                &d.sim.truth[j].c_b_n.as_matrix().transpose(),
-                &d.sim.truth[j + 1].c_b_n.as_matrix().transpose(),
-                &f_j,
-            );
-            for (jj, w) in [(j, 0.5), (j + 1, 0.5)] {
-                let t = &d.sim.truth[jj];
-                let c = t.c_b_n.as_matrix().transpose();
-                c_n_b += w * c / n as f64;
-                c_n_b_vx += w * c * odoins_attitude::skew(t.v_n.as_vector()) / n as f64;
-            }
-        }
-        let nav = nav_of(b);
-        kf.predict(
-            &LinearisationPoint {
-                nav,
-                f_b: odoins_attitude::Vec3::from_vector(nav.c_b_n.as_matrix().transpose() * f_n),
-            },
-            n as f64 * h,
-        );
-        let t = &d.sim.truth[b];
-        let jac = model.jacobians(&t.c_b_n, &t.v_n, &t.omega_nb_b);
-        let hm = measurement_matrix(&model, &jac, &c_n_b, &c_n_b_vx) + lag.correction(&model);
-        let _ = kf.update(
-            &nalgebra::Vector3::zeros(),
-            &hm,
-            &measurement_variances(&cfg.noise, n),
-            f64::INFINITY,
-        );
-        heading_sigma.push(kf.sigma()[2]);
+        let f_n = end.c_b_n.as_matrix()
+            * (d.imu[j].dv_b.as_vector() / h - tp.accel_bias_b_mps2.as_vector());
+        engine.push(&end, &f_n).expect("positive definite");
     }
-    let bound = kf.sigma();
+    let result = engine.finish();
+    let heading_sigma: Vec<f64> = result.history.iter().map(|r| r.sigma[2]).collect();
+    let bound = result.sigma();
     let windows = type1_windows(&d);
     let r = align(&d.samples(), d.dt, &cfg, &windows).expect("align");
     let ekf = r.sigma();
@@ -602,7 +555,9 @@ fn heading_floor_from_truth_linearised_filter() {
         ekf[2],
         bound[2]
     );
-    assert!(heading_sigma.len() == 6000);
+    // The engine's 1 Hz history, t = 0 … 600 s, and every update applied.
+    assert_eq!(heading_sigma.len(), 601);
+    assert_eq!(result.updates, 6000);
 }
 
 #[test]

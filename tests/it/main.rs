@@ -1,5 +1,6 @@
 //! Workspace integration tests: one binary, one module per concern.
 
+mod batch;
 mod cli;
 mod faults;
 mod filter;
@@ -7,6 +8,8 @@ mod honest;
 mod io;
 mod observe;
 mod odometer;
+mod plan;
 mod sim;
+mod smooth;
 mod strapdown;
 mod support;

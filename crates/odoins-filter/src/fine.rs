@@ -220,6 +220,8 @@ pub struct FineAligner {
     heading_hold_samples: usize,
     samples: usize,
     history: Vec<HistoryRow>,
+    /// Smoother hook: a record per update while recording ([`FineAligner::record_epochs`]).
+    epochs: Option<Vec<crate::smooth::EpochRecord>>,
 }
 
 impl FineAligner {
@@ -266,7 +268,31 @@ impl FineAligner {
             heading_hold_samples: (start.heading_hold_s / h).round().max(0.0) as usize,
             samples: 0,
             history,
+            epochs: None,
         })
+    }
+
+    /// Smoother hook: from now on keep an [`crate::smooth::EpochRecord`] per
+    /// update (and one for the current epoch), to be taken with
+    /// [`FineAligner::drain_epochs`] for [`crate::smooth::smooth`].
+    pub fn record_epochs(&mut self) {
+        self.epochs = Some(vec![crate::smooth::EpochRecord {
+            state: history_row(
+                self.dt.time_of(self.samples as u64),
+                self.nav.state(),
+                &self.p,
+                &self.kf,
+            ),
+            lin: None,
+            interval_s: 0.0,
+            dx: crate::ekf::StateVector::zeros(),
+            p: self.kf.p,
+        }]);
+    }
+
+    /// The epoch records kept since the last call (none unless recording).
+    pub fn drain_epochs(&mut self) -> impl Iterator<Item = crate::smooth::EpochRecord> + '_ {
+        self.epochs.iter_mut().flat_map(|v| v.drain(..))
     }
 
     /// Samples pushed so far.
@@ -378,6 +404,15 @@ impl FineAligner {
             } else {
                 self.stats.rejected += 1;
                 self.consecutive_rejections += 1;
+            }
+            if let Some(e) = &mut self.epochs {
+                e.push(crate::smooth::EpochRecord {
+                    state: history_row(t_s, nav.state(), p, kf),
+                    lin: Some(lin),
+                    interval_s: t_int,
+                    dx,
+                    p: kf.p,
+                });
             }
             if let Some((state, value)) = kf.first_non_positive() {
                 return Err(FilterError::NotPositiveDefinite {

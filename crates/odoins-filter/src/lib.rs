@@ -141,6 +141,7 @@
 //! ```
 
 pub mod align;
+pub mod bound;
 pub mod coarse;
 pub mod config;
 pub mod ekf;
@@ -152,8 +153,10 @@ pub mod monitor;
 pub mod pad;
 pub mod precal;
 pub mod reset;
+pub mod smooth;
 
 pub use align::{AlignResult, Aligner, Sink, align, align_in_passes};
+pub use bound::{BoundResult, BoundRow, CovarianceBound, NominalEpoch};
 pub use coarse::{
     CoarseAligner, CoarseAlignment, CoarseConfig, LEVELLING_WINDOW_S, coarse_align,
     levelled_attitude,

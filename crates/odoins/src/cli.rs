@@ -111,6 +111,12 @@ enum Command {
     Scenario(ScenarioArgs),
     /// Seeded runs in parallel: RMS error and mean NEES per state against the filter's σ.
     Montecarlo(MonteCarloArgs),
+    /// Predict the accuracy a scenario's drive gives (the filter linearised about its
+    /// noise-free truth), and with --targets the shortest change that reaches them.
+    Plan(crate::plan::PlanArgs),
+    /// Many drives in parallel from a manifest: one report each and summary.csv
+    /// (exit 0 all ok, 3 some degraded, 1 some failed, 2 bad manifest).
+    Batch(crate::batch::BatchArgs),
 }
 
 #[derive(Args, Debug)]
@@ -208,6 +214,10 @@ struct AlignArgs {
     /// Exit 0 even when the health is `degraded` or `failed`.
     #[arg(long)]
     allow_degraded: bool,
+    /// Also run a Rauch–Tung–Striebel smoother over the EKF's epochs; the report's
+    /// `smoothed` gives the smoothed initial attitude.
+    #[arg(long)]
+    smooth: bool,
 }
 
 #[derive(Args, Debug)]
@@ -297,6 +307,8 @@ fn dispatch(cmd: Command, out: &mut dyn Write, err: &mut dyn Write) -> Result<u8
             Ok(EXIT_OK)
         }
         Command::Montecarlo(a) => ok(cmd_montecarlo(a, out)),
+        Command::Plan(a) => crate::plan::cmd_plan(a, out),
+        Command::Batch(a) => crate::batch::cmd_batch(a, out),
     }
 }
 
@@ -617,6 +629,11 @@ fn cmd_align(a: AlignArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<u
         };
         let mut outcome =
             pipeline::process(&drive, &settings, start, History::Drop, "align", &source)?;
+        if a.smooth {
+            let limit = crate::smooth::MEMORY_LIMIT_BYTES;
+            let sm = crate::smooth::smooth_drive(&drive, &settings, start, &outcome, limit)?;
+            outcome.report.smoothed = Some(sm.report());
+        }
         outcome
             .report
             .events

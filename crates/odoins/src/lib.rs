@@ -31,6 +31,7 @@
 //! assert!(String::from_utf8(out).expect("utf-8").contains("rate_hz = 100.0"));
 //! ```
 
+pub mod batch;
 pub mod cli;
 pub mod explain;
 pub mod health;
@@ -38,8 +39,10 @@ pub mod io;
 pub mod montecarlo;
 mod observe_map;
 pub mod pipeline;
+pub mod plan;
 pub mod report;
 pub mod settings;
+pub mod smooth;
 pub mod table;
 
 /// The workspace crates, re-exported for tools built on this one (the xtask's figures).

@@ -145,7 +145,7 @@ fn observe_screened(
 /// partial pass reads that much further than `take`; as the screen is
 /// deterministic, every pass sees the same cleaned samples, and on clean data
 /// the very samples of the drive.
-fn screened_pass(
+pub fn screened_pass(
     drive: &dyn DriveSource<PipelineError>,
     noise: &SensorNoise,
     take: usize,

@@ -371,6 +371,9 @@ pub struct Report {
     /// Estimate − truth (run only).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub errors: Option<Estimates>,
+    /// The smoother's results (`align --smooth` only).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub smoothed: Option<crate::smooth::SmoothedReport>,
 }
 
 impl Report {
@@ -429,6 +432,7 @@ impl Report {
             events_dropped: 0,
             truth: None,
             errors: None,
+            smoothed: None,
         }
     }
 

@@ -1,0 +1,97 @@
+//! Integration tests: `align --smooth` (the RTS pass over the EKF's epochs) on
+//! simulated drives against their truth.
+
+use odoins::pipeline::{Settings, drive_from_sim, run_scenario, sensors_for_scenario, start_for};
+use odoins::smooth::smooth_drive;
+use odoins_attitude::Dcm;
+use odoins_attitude::frame::{B, N};
+use odoins_filter::idx;
+use odoins_sim::Scenario;
+
+/// Three seeds (one with the epoch store forced onto disk): the forward re-run
+/// is the pipeline's EKF bit for bit, the smoothed σ is never above the
+/// filtered one, and the smoothed errors are within 3σ of the smoothed σ — for
+/// every constant state at t = 0 and the end, and for attitude and velocity at
+/// all but 1 % of the 1 Hz epochs.
+#[test]
+fn smoothed_errors_are_within_three_sigma_and_sigma_never_grows() {
+    let sc = Scenario::paper_table1();
+    let settings = Settings::from_sensors(&sensors_for_scenario(&sc));
+    for (seed, limit) in [(1u64, 8usize << 20), (2, 64 << 10), (3, 8 << 20)] {
+        let (outcome, sim) = run_scenario(&sc, seed).expect("run");
+        let drive = drive_from_sim(&sim);
+        let sm =
+            smooth_drive(&drive, &settings, start_for(&sc, &sim), &outcome, limit).expect("smooth");
+        assert_eq!(sm.spilled, limit < 1 << 20, "seed {seed}");
+        assert_eq!(sm.filtered_final, outcome.align.estimate, "seed {seed}");
+        assert_eq!(sm.rows.len(), 601);
+        assert_eq!(sm.filtered_rows.len(), 601);
+        let tp = &sim.truth_params;
+        let mut beyond = 0usize;
+        let mut checked = 0usize;
+        let mut sigma_ratio_max: f64 = 0.0;
+        for (s, f) in sm.rows.iter().zip(&sm.filtered_rows) {
+            assert_eq!(s.t_s, f.t_s);
+            for i in 0..idx::N {
+                sigma_ratio_max = sigma_ratio_max.max(s.sigma[i] / f.sigma[i]);
+                assert!(
+                    s.sigma[i] <= f.sigma[i] * (1.0 + 1e-9),
+                    "seed {seed} t {} {}: smoothed {} > filtered {}",
+                    s.t_s,
+                    idx::NAMES[i],
+                    s.sigma[i],
+                    f.sigma[i]
+                );
+            }
+            let j = (s.t_s * sim.rate_hz).round() as usize;
+            let t = &sim.truth[j];
+            let phi = Dcm::<B, N>::attitude_error_phi(&s.attitude.to_dcm(), &t.c_b_n).to_array();
+            let dv = [0, 1, 2].map(|a| s.v_n_mps[a] - t.v_n.to_array()[a]);
+            for a in 0..3 {
+                for (e, sig) in [(phi[a], s.sigma[a]), (dv[a], s.sigma[idx::VEL.start + a])] {
+                    checked += 1;
+                    if e.abs() > 3.0 * sig {
+                        beyond += 1;
+                    }
+                }
+            }
+        }
+        assert!(
+            (beyond as f64) <= 0.01 * checked as f64,
+            "seed {seed}: {beyond} of {checked} attitude/velocity errors beyond 3σ"
+        );
+        for row in [&sm.initial, sm.rows.last().expect("rows")] {
+            let l = tp.lever_arm_b_m.to_array();
+            let bg = tp.gyro_bias_b_radps.to_array();
+            let ba = tp.accel_bias_b_mps2.to_array();
+            let mut errs = vec![
+                (idx::K, row.k - tp.odometer_k),
+                (idx::AX, row.alpha_x_rad - tp.mounting.alpha_x_rad),
+                (idx::AZ, row.alpha_z_rad - tp.mounting.alpha_z_rad),
+            ];
+            for a in 0..3 {
+                errs.push((idx::LEVER.start + a, row.lever_arm_b_m[a] - l[a]));
+                errs.push((idx::BG.start + a, row.gyro_bias_b_radps[a] - bg[a]));
+                errs.push((idx::BA.start + a, row.accel_bias_b_mps2[a] - ba[a]));
+            }
+            for (i, e) in errs {
+                assert!(
+                    e.abs() <= 3.0 * row.sigma[i],
+                    "seed {seed} t {} {}: error {e:e} vs σ {:e}",
+                    row.t_s,
+                    idx::NAMES[i],
+                    row.sigma[i]
+                );
+            }
+        }
+        let h0 = (sm.initial.sigma[2], sm.filtered_initial.sigma[2]);
+        eprintln!(
+            "seed {seed}: initial heading σ smoothed {:.3}′ vs filtered {:.1}′; \
+             {beyond}/{checked} beyond 3σ; largest σ ratio {sigma_ratio_max:.6}; store on disk {}",
+            h0.0 / odoins_attitude::RAD_PER_ARCMIN,
+            h0.1 / odoins_attitude::RAD_PER_ARCMIN,
+            sm.spilled
+        );
+        assert!(h0.0 < h0.1 / 10.0, "the start is smoothed: {h0:?}");
+    }
+}
