@@ -270,30 +270,50 @@ fn a_straight_drive_is_told_to_add_a_turn_for_the_lever_arm() {
     assert!(p.sigma_of(TargetKey::LeverX) < a.outcomes[0].before_si / 10.0);
 }
 
+/// A heading target the library's drives (within 3× the planned duration)
+/// cannot reach: the answer names the sensor figures that would, each claim
+/// re-checked by planning the drive with that figure; or it says that none does.
 #[test]
-fn heading_beyond_any_drive_names_the_gyro_figure() {
+fn heading_beyond_any_drive_names_the_sensor_figure() {
     let sc = Scenario::paper_table1();
     let settings = settings_for(&sc);
-    let targets = parse_targets("heading=0.2arcmin").expect("valid");
+    let targets = parse_targets("heading=0.3arcmin").expect("valid");
     let r = plan::plan(&sc, &settings, &targets).expect("plan");
     let a = r.advice.expect("advice");
     eprintln!("{}", plan::advice::render(&a));
-    let o = &a.outcomes[0];
     if a.reached {
         recheck(&a, &settings);
         return;
     }
-    let arw = o
-        .sensor_figures
-        .iter()
-        .find(|f| f.figure == plan::advice::SensorFigure::GyroArw)
-        .expect("a gyro ARW figure");
-    assert!(arw.needed < arw.shipped, "{arw:?}");
-    // The claim, re-checked: the drive as planned with that gyro reaches the target.
-    let mut better = settings;
-    better.noise.gyro_arw_rad_per_sqrt_s *= arw.needed / arw.shipped;
-    let p = predict(&sc, &better).expect("plan");
-    assert!(p.sigma_of(TargetKey::Heading) <= o.target_si * 1.001);
+    assert!(a.summary.contains("no drive"), "{}", a.summary);
+    let o = &a.outcomes[0];
+    if o.sensor_figures.is_empty() {
+        assert!(
+            a.summary.contains("no single sensor figure"),
+            "{}",
+            a.summary
+        );
+    }
+    for f in &o.sensor_figures {
+        assert!(f.needed < f.shipped, "{f:?}");
+        let mut better = settings;
+        let k = f.needed / f.shipped;
+        let n = &mut better.noise;
+        match f.figure {
+            plan::advice::SensorFigure::GyroArw => n.gyro_arw_rad_per_sqrt_s *= k,
+            plan::advice::SensorFigure::AccelVrw => n.accel_vrw_mps_per_sqrt_s *= k,
+            plan::advice::SensorFigure::GyroBiasSigma => n.gyro_bias_sigma_radps *= k,
+            plan::advice::SensorFigure::AccelBiasSigma => n.accel_bias_sigma_mps2 *= k,
+            plan::advice::SensorFigure::OdometerNoise => n.odo_speed_sigma_mps *= k,
+            plan::advice::SensorFigure::NhcSigma => n.nhc_sigma_mps *= k,
+        }
+        let p = predict(&sc, &better).expect("plan");
+        assert!(
+            p.sigma_of(TargetKey::Heading) <= o.target_si * 1.001,
+            "{f:?}: {}",
+            p.sigma_of(TargetKey::Heading)
+        );
+    }
 }
 
 #[test]

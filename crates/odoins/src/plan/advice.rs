@@ -6,11 +6,14 @@
 //! [`MAX_POSITIONS`] points of the scenario (the start and after segments
 //! that hold; "repeat the loop" once at the end), each
 //! candidate scored by re-running [`super::predict`] on the changed scenario.
-//! Of the candidates that reach every target the one adding the least driving
-//! time wins (ties: the lower worst ratio σ/target). If none does, the candidate
-//! with the lowest worst ratio is kept and the search repeats on the changed
-//! drive, up to [`MAX_CHANGES`] changes: a greedy search, so the answer is the
-//! shortest *found*, not proven shortest over all combinations.
+//! If none reaches every target, the three singles that gain most per added
+//! second (in log worst σ/target) are tried 2, 4, 8 and 16 times in a row. Of
+//! the candidates that reach every target the one adding the least driving
+//! time wins (ties: the lower worst ratio σ/target). If none does, the one that
+//! gains most per second is kept and the search repeats on the changed drive,
+//! up to [`MAX_CHANGES`] changes and [`MAX_ADDED_FACTOR`] times the planned
+//! duration added: a greedy search, so the answer is the shortest *found*, not
+//! proven shortest over all combinations.
 //!
 //! **Sensors.** For a target no searched drive reaches, each sensor figure of
 //! [`SensorFigure::ALL`] is scaled down alone on the *original* drive and the
@@ -28,7 +31,7 @@ use super::{PlanError, Prediction, predict};
 use crate::pipeline::Settings;
 
 /// At most this many manoeuvres are added by the greedy search.
-pub const MAX_CHANGES: usize = 4;
+pub const MAX_CHANGES: usize = 6;
 
 /// The manoeuvres the search tries.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -123,6 +126,8 @@ impl Manoeuvre {
 pub struct Change {
     /// The manoeuvre.
     pub manoeuvre: Manoeuvre,
+    /// How many times in a row.
+    pub repeat: usize,
     /// Inserted after this many segments of the drive it was applied to (the
     /// end for [`Manoeuvre::RepeatLoop`]).
     pub after_segments: usize,
@@ -230,63 +235,90 @@ fn insertion_points(sc: &Scenario) -> Vec<usize> {
 /// At most this many insertion points per manoeuvre and search step.
 pub const MAX_POSITIONS: usize = 12;
 
-/// The candidates of one search step: (change, changed scenario).
-fn candidates(sc: &Scenario) -> Vec<(Change, Scenario)> {
+/// Manoeuvre `m` repeated `n` times after `i` segments of `sc` (the whole of
+/// `original` `n` times at the end for [`Manoeuvre::RepeatLoop`]); `None` where
+/// it makes no sense or the scenario would be invalid.
+fn build(
+    sc: &Scenario,
+    original: &Scenario,
+    states: &[(f64, f64, f64, f64)],
+    m: Manoeuvre,
+    i: usize,
+    n: usize,
+) -> Option<(Change, Scenario)> {
+    let times = if n > 1 {
+        format!("{n}× ")
+    } else {
+        String::new()
+    };
+    if m == Manoeuvre::RepeatLoop {
+        let mut s = sc.clone();
+        for _ in 0..n {
+            s.segments.extend(original.segments.iter().cloned());
+        }
+        s.validate().ok()?;
+        return Some((
+            Change {
+                manoeuvre: m,
+                repeat: n,
+                after_segments: sc.segments.len(),
+                at_s: sc.duration_s(),
+                added_s: original.duration_s() * n as f64,
+                description: format!("add {times}{} at its end", m.phrase()),
+            },
+            s,
+        ));
+    }
+    let (t, v, p, r) = *states.get(i)?;
+    let one = m.segments(v, p, r)?;
+    let segs: Vec<Segment> = (0..n).flat_map(|_| one.iter().cloned()).collect();
+    let added_s: f64 = segs.iter().map(|s| s.duration_s).sum();
+    let mut s = sc.clone();
+    s.segments.splice(i..i, segs);
+    s.validate().ok()?;
+    let place = if i == 0 {
+        "at the start".to_owned()
+    } else {
+        match &sc.segments[i - 1].label {
+            Some(l) => format!("after segment {i} (`{l}`, t = {t:.0} s)"),
+            None => format!("after segment {i} (t = {t:.0} s)"),
+        }
+    };
+    Some((
+        Change {
+            manoeuvre: m,
+            repeat: n,
+            after_segments: i,
+            at_s: t,
+            added_s,
+            description: format!("add {times}{} {place}", m.phrase()),
+        },
+        s,
+    ))
+}
+
+/// The single manoeuvres of one search step: (change, changed scenario).
+fn candidates(sc: &Scenario, original: &Scenario) -> Vec<(Change, Scenario)> {
     let states = states_after(sc);
-    let positions = insertion_points(sc);
     let mut out = Vec::new();
     for m in Manoeuvre::ALL {
         if m == Manoeuvre::RepeatLoop {
-            let mut s = sc.clone();
-            s.segments.extend(sc.segments.iter().cloned());
-            out.push((
-                Change {
-                    manoeuvre: m,
-                    after_segments: sc.segments.len(),
-                    at_s: sc.duration_s(),
-                    added_s: sc.duration_s(),
-                    description: format!("add {} at its end", m.phrase()),
-                },
-                s,
-            ));
+            out.extend(build(sc, original, &states, m, sc.segments.len(), 1));
             continue;
         }
-        for (i, &(t, v, p, r)) in states.iter().enumerate() {
-            if !positions.contains(&i) {
-                continue;
-            }
-            let Some(segs) = m.segments(v, p, r) else {
-                continue;
-            };
-            let added_s: f64 = segs.iter().map(|s| s.duration_s).sum();
-            let mut s = sc.clone();
-            s.segments.splice(i..i, segs);
-            if s.validate().is_err() {
-                continue;
-            }
-            let place = if i == 0 {
-                "at the start".to_owned()
-            } else {
-                let seg = &sc.segments[i - 1];
-                match &seg.label {
-                    Some(l) => format!("after segment {i} (`{l}`, t = {t:.0} s)"),
-                    None => format!("after segment {i} (t = {t:.0} s)"),
-                }
-            };
-            out.push((
-                Change {
-                    manoeuvre: m,
-                    after_segments: i,
-                    at_s: t,
-                    added_s,
-                    description: format!("add {} {place}", m.phrase()),
-                },
-                s,
-            ));
+        for &i in &insertion_points(sc) {
+            out.extend(build(sc, original, &states, m, i, 1));
         }
     }
     out
 }
+
+/// Repetitions tried of the most promising single manoeuvres of a step.
+const REPEATS: [usize; 4] = [2, 4, 8, 16];
+/// How many of a step's single manoeuvres are tried repeated.
+const REPEAT_BEST: usize = 3;
+/// The search adds at most this many times the planned drive's duration.
+pub const MAX_ADDED_FACTOR: f64 = 3.0;
 
 /// Worst σ/target over the targets.
 fn worst_ratio(p: &Prediction, targets: &[Target]) -> f64 {
@@ -426,13 +458,49 @@ pub fn advise(
     let mut best_pred: Option<Prediction> = None;
     let mut tried = 0usize;
     if !already {
+        let budget_s = MAX_ADDED_FACTOR * sc.duration_s();
+        let mut added_s = 0.0;
         for _ in 0..MAX_CHANGES {
-            let cands = candidates(&current);
-            tried += cands.len();
-            let scored: Vec<(Change, Scenario, Prediction)> = cands
-                .into_par_iter()
-                .map(|(c, s)| predict(&s, settings).map(|p| (c, s, p)))
-                .collect::<Result<_, _>>()?;
+            let w0 = best_pred
+                .as_ref()
+                .map_or_else(|| worst_ratio(base, targets), |p| worst_ratio(p, targets));
+            let score =
+                |c: &Change, p: &Prediction| (w0.ln() - worst_ratio(p, targets).ln()) / c.added_s;
+            let within = |c: &Change| added_s + c.added_s <= budget_s;
+            let eval = |cands: Vec<(Change, Scenario)>| -> Result<Vec<(Change, Scenario, Prediction)>, PlanError> {
+                cands
+                    .into_par_iter()
+                    .filter(|(c, _)| within(c))
+                    .map(|(c, s)| predict(&s, settings).map(|p| (c, s, p)))
+                    .collect()
+            };
+            let mut scored = eval(candidates(&current, sc))?;
+            tried += scored.len();
+            if !scored.iter().any(|x| reached_by(&x.2)) {
+                // The most promising singles, repeated.
+                let mut order: Vec<usize> = (0..scored.len()).collect();
+                order.sort_by(|&a, &b| {
+                    score(&scored[b].0, &scored[b].2).total_cmp(&score(&scored[a].0, &scored[a].2))
+                });
+                let states = states_after(&current);
+                let mut more = Vec::new();
+                for &j in order.iter().take(REPEAT_BEST) {
+                    let c = &scored[j].0;
+                    for n in REPEATS {
+                        more.extend(build(
+                            &current,
+                            sc,
+                            &states,
+                            c.manoeuvre,
+                            c.after_segments,
+                            n,
+                        ));
+                    }
+                }
+                let more = eval(more)?;
+                tried += more.len();
+                scored.extend(more);
+            }
             let reaching = scored
                 .iter()
                 .filter(|(_, _, p)| reached_by(p))
@@ -444,15 +512,18 @@ pub fn advise(
             let pick = match reaching {
                 Some(r) => r.clone(),
                 None => {
-                    let Some(b) = scored.iter().min_by(|a, b| {
-                        worst_ratio(&a.2, targets).total_cmp(&worst_ratio(&b.2, targets))
-                    }) else {
+                    let Some(b) = scored
+                        .iter()
+                        .filter(|x| score(&x.0, &x.2) > 0.0)
+                        .max_by(|a, b| score(&a.0, &a.2).total_cmp(&score(&b.0, &b.2)))
+                    else {
                         break;
                     };
                     b.clone()
                 }
             };
             let done = reached_by(&pick.2);
+            added_s += pick.0.added_s;
             changes.push(pick.0);
             current = pick.1;
             best_pred = Some(pick.2);
