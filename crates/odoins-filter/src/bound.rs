@@ -388,7 +388,8 @@ mod tests {
 
     /// At a standstill the odometer parameters are not observable (every
     /// column of `H` that carries them is proportional to the speed), so
-    /// their σ stays at the prior, while levelling is fast.
+    /// their σ stays at the prior, while the tilt falls to the accelerometer
+    /// bias floor.
     #[test]
     fn standstill_keeps_the_odometer_priors_and_levels() {
         let c = cfg();
@@ -402,7 +403,10 @@ mod tests {
         let s = r.sigma();
         assert!((s[idx::K] / 1e-3 - 1.0).abs() < 1e-9, "{}", s[idx::K]);
         assert!((s[idx::AX] / 1e-3 - 1.0).abs() < 1e-9, "{}", s[idx::AX]);
-        assert!(s[0] < 0.1e-3 && s[1] < 0.1e-3, "{s:?}");
+        // Levelled to what a standstill can give: tilt and horizontal
+        // accelerometer bias are inseparable, σ_tilt → σ_ba / g.
+        let floor = 1e-3 / 9.8;
+        assert!(s[0] < 1.01 * floor && s[1] < 1.01 * floor, "{s:?}");
         assert_eq!(r.updates, 600);
         assert_eq!(r.history.len(), 61);
         assert_eq!(r.history[60].t_s, 60.0);
