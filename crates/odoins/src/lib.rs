@@ -32,6 +32,7 @@
 //! ```
 
 pub mod api;
+pub mod batch;
 pub mod cli;
 pub mod explain;
 pub mod health;
@@ -39,8 +40,10 @@ pub mod io;
 pub mod montecarlo;
 mod observe_map;
 pub mod pipeline;
+pub mod plan;
 pub mod report;
 pub mod settings;
+pub mod smooth;
 pub mod table;
 
 /// The workspace crates, re-exported for tools built on this one (the xtask's figures).
