@@ -74,6 +74,7 @@ pub mod config;
 pub mod detect;
 pub mod error;
 pub mod metrics;
+pub mod noise;
 pub mod pwcs;
 #[cfg(test)]
 mod reference;
