@@ -159,7 +159,7 @@ fn default_loop_detects_every_manoeuvre_and_calls_the_lever_arm_observable() {
     );
 
     // Local cross-check: αy is the null direction of the stacked PWCS matrix.
-    let l = &r.local;
+    let l = r.local.as_ref().expect("a constant-attitude segment");
     assert_eq!(
         l.null_state,
         State::AlphaY,
@@ -286,13 +286,15 @@ fn a_drive_without_constant_attitude_is_reported_not_linearised() {
     let segs = odoins_observe::detect_segments(&samples, dt, &config(&sc)).expect("detection runs");
     assert_eq!(segs.len(), 1, "{segs:?}");
     assert_eq!(segs[0].kind, SegmentKind::Type3);
-    let err = analyse(&samples, dt, &config(&sc)).expect_err("nothing to start from");
+    // The global analysis stands; the local cross-check says it could not run.
+    let r = analyse(&samples, dt, &config(&sc)).expect("global analysis runs");
+    assert!(r.local.is_none());
     assert!(
-        matches!(
-            err,
-            odoins_observe::ObserveError::NoConstantAttitudeSegment { samples: 3000 }
-        ),
-        "{err:?}"
+        r.disagreements
+            .iter()
+            .any(|d| d.contains("local cross-check not run")),
+        "{:?}",
+        r.disagreements
     );
 }
 

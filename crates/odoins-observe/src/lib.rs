@@ -81,6 +81,7 @@ mod reference;
 pub mod report;
 mod signals;
 pub mod stream;
+pub mod timing;
 mod tri;
 pub mod verdict;
 

@@ -15,7 +15,7 @@
 //!   **median** of `|Δ²x|` (`σ_Δ² = median/0.6745` for a normal variable), so a
 //!   spike or a pothole does not inflate it; a log-spaced histogram keeps that
 //!   exact to the bin's interpolation (0.25 %) without storing samples.
-//! - Where the vehicle stands still (odometer below [`STILL_SPEED_MPS`] for at
+//! - Where the vehicle stands still (mean odometer speed over 1 s blocks below [`STILL_SPEED_MPS`] for at
 //!   least [`MIN_STILL_S`], trimmed by [`STILL_TRIM_S`] at both ends against
 //!   the settling of the suspension), the white-noise figures are the sensor's
 //!   own plus idle vibration. Elsewhere they also hold the vibration of driving,
@@ -57,8 +57,9 @@ use odoins_odometer::{Sample, SensorNoise};
 use odoins_strapdown::SampleInterval;
 use serde::{Deserialize, Serialize};
 
-/// Odometer speed (m/s) below which the vehicle counts as standing still.
-pub const STILL_SPEED_MPS: f64 = 0.02;
+/// Mean odometer speed over a [`BLOCK_S`] block (m/s) below which the vehicle
+/// counts as standing still.
+pub const STILL_SPEED_MPS: f64 = 0.05;
 /// Shortest standstill (s, after trimming) whose samples are used.
 pub const MIN_STILL_S: f64 = 2.0;
 /// Seconds dropped at both ends of a standstill: the suspension settles.
@@ -156,19 +157,21 @@ impl NoiseEstimate {
     }
     /// How far `declared` is from the measurement: the ratio (≥ 1, either
     /// direction) of the gyro and of the accelerometer white-noise densities,
-    /// `None` when nothing was measured. A measured value below the declared one
-    /// from [`NoiseSource::Driving`] is no disagreement (driving adds vibration,
-    /// it cannot remove noise), so only the excess counts there.
-    pub fn disagreement(&self, declared: &SensorNoise) -> Option<(f64, f64)> {
+    /// `None` when nothing was measured. Vibration counts: the filter sees it as
+    /// noise as much as the sensor's own. With `lower_bound` (the increments were
+    /// interpolated onto a new grid, which smooths white noise) a measured value
+    /// below the declared one is no disagreement, so only the excess counts.
+    pub fn disagreement(&self, declared: &SensorNoise, lower_bound: bool) -> Option<(f64, f64)> {
         let ratio = |measured: f64, stated: f64| {
             let r = if stated > 0.0 {
                 measured / stated
             } else {
                 f64::INFINITY
             };
-            match self.source {
-                NoiseSource::Driving => r.max(1.0),
-                _ => r.max(1.0 / r),
+            if lower_bound {
+                r.max(1.0)
+            } else {
+                r.max(1.0 / r)
             }
         };
         (self.source != NoiseSource::None).then(|| {
@@ -382,14 +385,24 @@ impl Scatter {
 
 /// The streaming noise measurement: [`NoiseEstimator::push`] every sample,
 /// then [`NoiseEstimator::finish`]. Memory is constant in the drive length.
+///
+/// Samples are judged in blocks of [`BLOCK_S`]: a block is standing still when
+/// its mean odometer speed is below [`STILL_SPEED_MPS`] (a noisy odometer reads
+/// around zero, not zero), driving otherwise, and unusable when a reading in it
+/// was excluded.
 #[derive(Debug, Clone)]
 pub struct NoiseEstimator {
     dt_s: f64,
-    trim: usize,
-    min_still: usize,
-    /// Samples of the current still run seen so far (including the trimmed lead).
-    run_len: usize,
-    /// The still run's samples not yet committed (the trailing trim, and the
+    block_len: usize,
+    /// Blocks trimmed at each end of a standstill, and the fewest it must keep.
+    trim_blocks: usize,
+    min_blocks: usize,
+    block: Vec<[f64; 6]>,
+    block_abs_speed: f64,
+    block_excluded: bool,
+    /// Blocks of the current standstill seen so far (including the trimmed lead).
+    run_blocks: usize,
+    /// The standstill's samples not yet committed (the trailing trim, and the
     /// whole run until it is long enough).
     pending: std::collections::VecDeque<[f64; 6]>,
     still_committed: u64,
@@ -399,16 +412,24 @@ pub struct NoiseEstimator {
     drive_diff: SecondDifferences,
 }
 
+/// Block over which standing still is judged (s).
+pub const BLOCK_S: f64 = 1.0;
+
 impl NoiseEstimator {
     /// An estimator for samples `dt` apart.
     pub fn new(dt: SampleInterval) -> Self {
         let dt_s = dt.seconds();
-        let samples = |s: f64| (s / dt_s).round().max(1.0) as usize;
+        let block_len = (BLOCK_S / dt_s).round().max(1.0) as usize;
+        let blocks = |s: f64| (s / BLOCK_S).ceil().max(1.0) as usize;
         Self {
             dt_s,
-            trim: samples(STILL_TRIM_S),
-            min_still: samples(MIN_STILL_S),
-            run_len: 0,
+            block_len,
+            trim_blocks: blocks(STILL_TRIM_S),
+            min_blocks: blocks(MIN_STILL_S),
+            block: Vec::with_capacity(block_len),
+            block_abs_speed: 0.0,
+            block_excluded: false,
+            run_blocks: 0,
             pending: std::collections::VecDeque::new(),
             still_committed: 0,
             still_diff: SecondDifferences::new(),
@@ -421,40 +442,57 @@ impl NoiseEstimator {
     /// Takes the next sample (on the IMU grid, in order).
     pub fn push(&mut self, s: &Sample) {
         let inc = s.imu();
-        let x = [
+        self.block.push([
             inc.dtheta_b.x(),
             inc.dtheta_b.y(),
             inc.dtheta_b.z(),
             inc.dv_b.x(),
             inc.dv_b.y(),
             inc.dv_b.z(),
-        ];
+        ]);
         match s.odometer() {
-            Some(v) if v.abs() < STILL_SPEED_MPS => {
-                self.drive_diff.break_stretch();
-                self.run_len += 1;
-                if self.run_len <= self.trim {
-                    return;
-                }
-                self.pending.push_back(x);
+            Some(v) => self.block_abs_speed += v.abs(),
+            None => self.block_excluded = true,
+        }
+        if self.block.len() == self.block_len {
+            self.close_block();
+        }
+    }
+
+    fn close_block(&mut self) {
+        if self.block.is_empty() {
+            return;
+        }
+        let block = std::mem::take(&mut self.block);
+        let mean_speed = self.block_abs_speed / block.len() as f64;
+        let excluded = self.block_excluded;
+        self.block_abs_speed = 0.0;
+        self.block_excluded = false;
+        if excluded {
+            // An excluded reading says nothing about standing still or driving.
+            self.end_still_run();
+            self.drive_diff.break_stretch();
+        } else if mean_speed < STILL_SPEED_MPS {
+            self.drive_diff.break_stretch();
+            self.run_blocks += 1;
+            if self.run_blocks > self.trim_blocks {
+                self.pending.extend(block.iter().copied());
                 // Hold the trailing trim, and the whole run until it is long enough.
-                if self.pending.len() > self.trim + self.min_still {
-                    // Invariant: the queue is longer than trim + min_still ≥ 1.
-                    if let Some(old) = self.pending.pop_front() {
-                        self.commit_still(&old);
+                let hold = (self.trim_blocks + self.min_blocks) * self.block_len;
+                while self.pending.len() > hold {
+                    if let Some(x) = self.pending.pop_front() {
+                        self.commit_still(&x);
                     }
                 }
             }
-            Some(_) => {
-                self.end_still_run();
-                self.drive_diff.push(&x);
-            }
-            // An excluded reading says nothing about standing still or driving.
-            None => {
-                self.end_still_run();
-                self.drive_diff.break_stretch();
+        } else {
+            self.end_still_run();
+            for x in &block {
+                self.drive_diff.push(x);
             }
         }
+        self.block = block;
+        self.block.clear();
     }
 
     fn commit_still(&mut self, x: &[f64; 6]) {
@@ -465,21 +503,23 @@ impl NoiseEstimator {
     }
 
     fn end_still_run(&mut self) {
-        if self.run_len == 0 {
+        if self.run_blocks == 0 {
             return;
         }
         // A run long enough to use commits its middle: everything pending but
         // the trailing trim. A run never long enough commits nothing.
-        let long_enough = self.run_len >= self.trim + self.min_still + self.trim;
-        if long_enough {
-            let keep = self.pending.len().saturating_sub(self.trim);
+        if self.run_blocks >= 2 * self.trim_blocks + self.min_blocks {
+            let keep = self
+                .pending
+                .len()
+                .saturating_sub(self.trim_blocks * self.block_len);
             let middle: Vec<[f64; 6]> = self.pending.drain(..keep).collect();
             for x in &middle {
                 self.commit_still(x);
             }
         }
         self.pending.clear();
-        self.run_len = 0;
+        self.run_blocks = 0;
         self.still_diff.break_stretch();
         self.still_allan.break_stretch();
         self.still_scatter.break_stretch();
@@ -487,6 +527,7 @@ impl NoiseEstimator {
 
     /// The estimate from everything pushed.
     pub fn finish(mut self) -> NoiseEstimate {
+        self.close_block();
         self.end_still_run();
         let dt = self.dt_s;
         let split = |v: [f64; 6]| ([v[0], v[1], v[2]], [v[3], v[4], v[5]]);
@@ -588,7 +629,8 @@ mod tests {
                         9.8 * d + a.sample(&mut rng),
                     ),
                 };
-                let speed = if moving { 10.0 } else { 0.0 };
+                // A noisy odometer reads around zero when parked, not zero.
+                let speed = if moving { 10.0 } else { 0.0 } + 0.01 * (k as f64 * 1.7).sin();
                 Sample::new(inc, speed).expect("finite")
             })
             .collect();
@@ -678,7 +720,7 @@ mod tests {
     }
 
     #[test]
-    fn without_a_standstill_the_driving_figure_is_used_and_disagreement_is_one_sided() {
+    fn without_a_standstill_the_driving_figure_is_used_and_a_lower_bound_is_one_sided() {
         let gyro_n = 0.2 * RADPS_PER_DEG_PER_H * 60.0;
         let accel_n = 100.0 * MPS2_PER_UG;
         let (dt, samples) = recording(gyro_n, accel_n, 0.0, 120.0, 5);
@@ -696,14 +738,21 @@ mod tests {
             gyro_bias_rw_radps_per_sqrt_s: 0.0,
             accel_bias_rw_mps2_per_sqrt_s: 0.0,
         };
-        // A data sheet 3× worse than what driving shows is no disagreement there…
+        // A data sheet 3× worse than the data is a disagreement…
         let (rg, ra) = e
-            .disagreement(&declared(3.0 * gyro_n, 3.0 * accel_n))
+            .disagreement(&declared(3.0 * gyro_n, 3.0 * accel_n), false)
+            .expect("measured");
+        assert!(
+            (rg - 3.0).abs() < 0.2 && (ra - 3.0).abs() < 0.2,
+            "{rg} {ra}"
+        );
+        // …except against a lower bound (resampled increments), where only one 3× better is.
+        let (rg, ra) = e
+            .disagreement(&declared(3.0 * gyro_n, 3.0 * accel_n), true)
             .expect("measured");
         assert_eq!((rg, ra), (1.0, 1.0));
-        // …one 3× better is.
         let (rg, _) = e
-            .disagreement(&declared(gyro_n / 3.0, accel_n))
+            .disagreement(&declared(gyro_n / 3.0, accel_n), true)
             .expect("measured");
         assert!((rg - 3.0).abs() < 0.2, "{rg}");
         let applied = e.applied_to(&declared(1.0, 1.0)).expect("measured");
@@ -743,6 +792,9 @@ mod tests {
             e.push(s);
             most = most.max(e.pending.len());
         }
-        assert!(most <= e.trim + e.min_still, "{most}");
+        assert!(
+            most <= (e.trim_blocks + e.min_blocks) * e.block_len,
+            "{most}"
+        );
     }
 }

@@ -22,8 +22,9 @@ pub struct ObservabilityReport {
     /// The four triples `[k αz αx]` no NHC-consistent drive distinguishes,
     /// around the nominal installation (corrected set; see `odoins_odometer`).
     pub indistinguishable_set: [OdometerTriple; 4],
-    /// The local PWCS cross-check.
-    pub local: LocalCheck,
+    /// The local PWCS cross-check; `None` when the drive has no constant-attitude
+    /// segment to start its linearisation from (`disagreements` then says so).
+    pub local: Option<LocalCheck>,
     /// Where the global verdicts and the local ranking disagree.
     pub disagreements: Vec<String>,
 }

@@ -259,13 +259,22 @@ impl StreamingAnalyser {
             .stacks
             .metrics(&segments, &self.cfg, &self.smoother.win)?;
         let verdicts = verdicts(&segments, &metrics, &self.cfg);
-        let Some(run) = self.local.finish(&self.cfg, n) else {
-            return Err(ObserveError::NoConstantAttitudeSegment { samples: n });
+        // Without a constant-attitude segment to linearise from, the local
+        // cross-check cannot run; the global analysis stands on its own.
+        let local: Option<LocalCheck> = match self.local.finish(&self.cfg, n) {
+            Some(run) => Some(
+                run.stack
+                    .finish(run.start as f64 * self.smoother.win.dt, run.notes)?,
+            ),
+            None => None,
         };
-        let local: LocalCheck = run
-            .stack
-            .finish(run.start as f64 * self.smoother.win.dt, run.notes)?;
-        let disagreements = compare(&verdicts, &metrics, &local);
+        let disagreements = match &local {
+            Some(l) => compare(&verdicts, &metrics, l),
+            None => vec![format!(
+                "local cross-check not run: no constant-attitude segment in {n} samples \
+                 to start its linearisation from"
+            )],
+        };
         Ok(ObservabilityReport {
             segments,
             thresholds: self.classifier.th,

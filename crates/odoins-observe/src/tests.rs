@@ -362,7 +362,7 @@ fn streaming_reproduces_the_batch_reference() {
                 "{name}"
             );
         }
-        let l = &r.local;
+        let l = r.local.as_ref().expect("a constant-attitude segment");
         assert_eq!(
             (l.pieces, l.start_s, l.null_state),
             (local.pieces, local.start_s, local.null_state),

@@ -659,7 +659,7 @@ fn cmd_observe(a: ObserveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Resu
     check_report_path(a.report.as_deref(), &input_paths(&a.input))?;
     let (drive, settings, source) = read_inputs(&a.input)?;
     note_events(&drive, err);
-    let obs = pipeline::observe(&drive, &settings)?;
+    let (obs, noise) = pipeline::observe(&drive, &settings)?;
     let json = serde_json::to_string_pretty(&obs.analysis).expect("plain data serialises");
     if let Some(p) = &a.report {
         io::write_atomic(p, json.as_bytes())?;
@@ -672,6 +672,7 @@ fn cmd_observe(a: ObserveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Resu
             "odoins observe: {source}: {} samples at {} Hz",
             drive.info.samples, drive.info.rate_hz
         );
+        let _ = writeln!(out, "{}", crate::measured::summary(&noise));
         let _ = writeln!(out, "segments:");
         for s in &obs.segments {
             let _ = writeln!(

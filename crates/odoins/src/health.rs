@@ -118,6 +118,8 @@ impl Health {
 /// The names of every check [`assess`] can produce, in order.
 pub const CHECK_NAMES: &[&str] = &[
     "sensors_file_given",
+    "noise_matches_sensors",
+    "odometer_timing",
     "mean_nis_nhc_lateral",
     "mean_nis_odometer",
     "mean_nis_nhc_vertical",
@@ -143,6 +145,11 @@ pub const CHECK_NAMES: &[&str] = &[
 pub struct HealthInputs<'a> {
     /// Whether a sensors file gave the noise and the location (else both assumed).
     pub sensors_file_given: bool,
+    /// Declared / measured IMU white noise, the larger of gyro and accelerometer
+    /// (≥ 1), when a declaration and a measurement exist.
+    pub noise_ratio: Option<f64>,
+    /// The odometer's measured latency against the IMU and its 1σ (s), where measured.
+    pub odo_offset: Option<(f64, f64)>,
     /// The EKF's innovation statistics.
     pub monitor: &'a MonitorSummary,
     /// Update interval of the filter (s), to turn a run of updates into seconds.
@@ -215,8 +222,31 @@ pub fn assess(h: &HealthInputs<'_>) -> Health {
         Some(f64::from(u8::from(h.sensors_file_given))),
         Limit::is_true(),
         Status::Degraded,
-        "a sensors file gives the noise densities, bias priors and location; without one \
-         they are the shipped laser-gyro defaults and Harbin, and every σ rests on that guess",
+        "a sensors file gives the location and bias priors; without one they are Harbin and \
+         the shipped laser-gyro defaults (the white noise is then measured in the data, \
+         input.noise_estimated), and every σ rests on that guess",
+    ));
+    checks.push(check(
+        "noise_matches_sensors",
+        h.noise_ratio,
+        Limit::at_most(crate::measured::MAX_NOISE_RATIO),
+        Status::Degraded,
+        "ratio (either way) of the declared IMU white noise to the one measured in the data \
+         (standstill stretches, else the high-frequency content while driving: input.noise_estimated); \
+         beyond the limit the σ rest on a noise the sensor does not have",
+    ));
+    checks.push(check(
+        "odometer_timing",
+        h.odo_offset.map(|(o, _)| o.abs()),
+        Limit::at_most(
+            h.odo_offset
+                .map_or(0.0, |(_, s)| 3.0 * s)
+                .max(crate::measured::MAX_ODO_OFFSET_S),
+        ),
+        Status::Degraded,
+        "|odometer latency against the IMU| (s) measured by matching their accelerations \
+         (input.odo_offset_estimated), against the larger of 3σ and 10 ms: a late odometer \
+         biases k and the mounting angles; declare a known latency with --odo-delay-s",
     ));
     let m = h.monitor;
     for (i, name) in COMPONENT_NAMES.iter().enumerate() {
@@ -423,6 +453,8 @@ mod tests {
     fn inputs(m: &MonitorSummary) -> HealthInputs<'_> {
         HealthInputs {
             sensors_file_given: true,
+            noise_ratio: Some(1.1),
+            odo_offset: Some((0.002, 0.001)),
             monitor: m,
             update_interval_s: 0.1,
             precal_residual: Some((0.01, 0.01)),
@@ -454,6 +486,16 @@ mod tests {
             (
                 "sensors_file_given",
                 Box::new(|h| h.sensors_file_given = false),
+                Status::Degraded,
+            ),
+            (
+                "noise_matches_sensors",
+                Box::new(|h| h.noise_ratio = Some(3.2)),
+                Status::Degraded,
+            ),
+            (
+                "odometer_timing",
+                Box::new(|h| h.odo_offset = Some((0.05, 0.002))),
                 Status::Degraded,
             ),
             (

@@ -35,6 +35,7 @@ pub mod cli;
 pub mod explain;
 pub mod health;
 pub mod io;
+pub mod measured;
 pub mod montecarlo;
 mod observe_map;
 pub mod pipeline;

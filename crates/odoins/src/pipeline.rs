@@ -96,12 +96,19 @@ pub fn drive_from_sim(out: &SimOutput) -> Drive {
     }
 }
 
-/// Segment detection and observability analysis: one pass.
+/// The IMU noise measured in the data, then segment detection and observability
+/// analysis with thresholds that follow it (`crate::measured`).
 pub fn observe(
     drive: &dyn DriveSource<PipelineError>,
     settings: &Settings,
-) -> Result<Observed, PipelineError> {
-    Ok(observe_screened(drive, settings)?.0)
+) -> Result<(Observed, crate::measured::NoiseReport), PipelineError> {
+    let measured = measure_noise(drive)?;
+    let resampled = drive.info().imu_resampled;
+    let (resolved, thresholds, used) =
+        crate::measured::resolve(settings, &measured.noise, resampled);
+    let declared = settings.white_noise_declared.then_some(&settings.noise);
+    let noise = crate::measured::NoiseReport::new(&measured.noise, used, declared, resampled);
+    Ok((observe_screened(drive, &resolved, &thresholds)?.0, noise))
 }
 
 /// What the screened observability pass finds besides the analysis.
@@ -120,8 +127,9 @@ struct Screened {
 fn observe_screened(
     drive: &dyn DriveSource<PipelineError>,
     settings: &Settings,
+    thresholds: &SensorNoise,
 ) -> Result<(Observed, Screened), PipelineError> {
-    let cfg = crate::observe_map::observe_config(settings.location, &settings.noise);
+    let cfg = crate::observe_map::observe_config(settings.location, thresholds);
     let info = drive.info();
     let mut analyser = StreamingAnalyser::new(info.interval, &cfg)?;
     let mut gravity = GravityAccumulator::new(info.interval.seconds());
@@ -138,6 +146,26 @@ fn observe_screened(
             gravity,
         },
     ))
+}
+
+/// The IMU noise and the odometer's time offset measured in the raw samples (before the fault screen, whose
+/// thresholds depend on the noise; the measurement is median-based, so the
+/// faults the screen would catch do not move it).
+fn measure_noise(
+    drive: &dyn DriveSource<PipelineError>,
+) -> Result<crate::measured::Measured, PipelineError> {
+    let dt = drive.info().interval;
+    let mut noise = odoins_observe::noise::NoiseEstimator::new(dt);
+    let mut offset = odoins_observe::timing::OffsetEstimator::new(dt);
+    drive.pass(usize::MAX, &mut |s| {
+        noise.push(s);
+        offset.push(s);
+        Ok(())
+    })?;
+    Ok(crate::measured::Measured {
+        noise: noise.finish(),
+        odo_offset: offset.finish(),
+    })
 }
 
 /// A pass over the first `take` samples through a fresh [`FaultScreen`]: `f` sees
@@ -337,7 +365,14 @@ pub fn process(
 ) -> Result<Outcome, PipelineError> {
     let info = drive.info();
     let t0 = Instant::now();
-    let (observed, screened) = observe_screened(drive, settings)?;
+    let measured = measure_noise(drive)?;
+    let (resolved, thresholds, noise_use) =
+        crate::measured::resolve(settings, &measured.noise, info.imu_resampled);
+    let declared = settings.white_noise_declared.then_some(&settings.noise);
+    let noise_report =
+        crate::measured::NoiseReport::new(&measured.noise, noise_use, declared, info.imu_resampled);
+    let settings = &resolved;
+    let (observed, screened) = observe_screened(drive, settings, &thresholds)?;
     let t1 = Instant::now();
     let mut cfg = settings.align_config(start);
     if history == History::Drop {
@@ -345,6 +380,15 @@ pub fn process(
     }
     let dt_s = info.interval.seconds();
     let windows = clear_windows(&observed.type1_windows, &screened.events, dt_s);
+    if matches!(start, Start::SelfContained)
+        && let Some(why) = crate::measured::gyrocompass_refusal(
+            &settings.noise,
+            settings.location.lat_rad,
+            info.samples as f64 * dt_s,
+        )
+    {
+        return Err(PipelineError::NotObservable(why));
+    }
     let align = match estimate(drive, &cfg, &settings.noise, &windows) {
         Err(PipelineError::Filter(FilterError::NoCalibrationWindows { .. })) => {
             return Err(PipelineError::NotObservable(
@@ -366,6 +410,8 @@ pub fn process(
         duration_s: info.samples as f64 / info.rate_hz,
         imu_resampled: info.imu_resampled,
         odo_resampled: info.odo_resampled,
+        noise_estimated: Some(noise_report.clone()),
+        odo_offset_estimated: measured.odo_offset,
         start_mode: match start {
             Start::SelfContained => "self_contained".to_owned(),
             Start::Given { .. } => "given_attitude".to_owned(),
@@ -379,6 +425,8 @@ pub fn process(
     };
     let health = crate::health::assess(&crate::health::HealthInputs {
         sensors_file_given: settings.sensors_file_given,
+        noise_ratio: noise_report.declared_ratio.map(|[g, a]| g.max(a)),
+        odo_offset: measured.odo_offset.map(|o| (o.offset_s, o.sigma_s)),
         monitor: &align.monitor,
         update_interval_s: cfg.update_every_samples as f64 * dt_s,
         precal_residual: Some((

@@ -255,6 +255,13 @@ pub struct InputInfo {
     pub imu_resampled: bool,
     /// Whether the odometer was resampled onto the IMU grid.
     pub odo_resampled: bool,
+    /// The IMU noise measured in the data (`crate::measured`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_estimated: Option<crate::measured::NoiseReport>,
+    /// The odometer's latency relative to the IMU measured in the data, after
+    /// any declared `--odo-delay-s` (`odoins_observe::timing`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub odo_offset_estimated: Option<odoins_observe::timing::TimeOffset>,
     /// Start mode of the fine alignment.
     pub start_mode: String,
 }

@@ -61,6 +61,10 @@ pub struct Settings {
     /// simulator's own sensors) rather than assumed; the `sensors_file_given`
     /// health check.
     pub sensors_file_given: bool,
+    /// Whether the gyro and accelerometer white-noise densities were declared
+    /// (in a sensors file, or by the simulator); else the pipeline uses the ones
+    /// it measures in the data (`crate::measured`).
+    pub white_noise_declared: bool,
 }
 
 impl Settings {
@@ -74,6 +78,8 @@ impl Settings {
             location: Geodetic::from_degrees(loc.lat_deg, loc.lon_deg, loc.height_m),
             noise: SensorNoise::from(resolve(&s.noise)),
             sensors_file_given: true,
+            white_noise_declared: s.noise.gyro_arw_deg_per_sqrt_h.is_some()
+                && s.noise.accel_vrw_ug_per_sqrt_hz.is_some(),
         }
     }
 
