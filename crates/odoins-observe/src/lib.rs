@@ -74,12 +74,14 @@ pub mod config;
 pub mod detect;
 pub mod error;
 pub mod metrics;
+pub mod noise;
 pub mod pwcs;
 #[cfg(test)]
 mod reference;
 pub mod report;
 mod signals;
 pub mod stream;
+pub mod timing;
 mod tri;
 pub mod verdict;
 
