@@ -327,7 +327,7 @@ fn read_options(o: &InputOptions, sensors: Option<(&str, &str)>) -> Result<ReadO
     }
     r.delimiter = Delimiter::Comma;
     if let Some(axes) = &o.imu_axes {
-        r.axes = ImuAxes::parse(axes)?;
+        r.axes = Some(ImuAxes::parse(axes)?);
     }
     if let Some(t) = &o.time_column {
         r.columns.time.clone_from(t);
@@ -487,7 +487,7 @@ pub fn observe(
     opts: &InputOptions,
 ) -> Result<String, ApiError> {
     let input = read_input(imu, odo, sensors, opts)?;
-    let obs = pipeline::observe(&input.drive, &input.settings)
+    let (obs, _noise) = pipeline::observe(&input.drive, &input.settings)
         .map_err(|e| pipeline_error(e, imu, odo))?;
     Ok(serde_json::to_string_pretty(&obs.analysis).expect("plain data serialises"))
 }

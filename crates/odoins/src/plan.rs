@@ -322,7 +322,7 @@ pub fn plan(
     let p = predict(sc, settings)?;
     let t1 = Instant::now();
     let drive = pipeline::drive_from_sim(&p.nominal);
-    let observed = pipeline::observe(&drive, settings)?;
+    let (observed, _noise) = pipeline::observe(&drive, settings)?;
     let t2 = Instant::now();
     let advice = if targets.is_empty() {
         None
