@@ -3,6 +3,7 @@
 mod cli;
 mod faults;
 mod filter;
+mod history;
 mod honest;
 mod io;
 mod observe;

@@ -9,7 +9,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use plotters::prelude::*;
+use plotters::style::RGBColor;
 
 use odoins::pipeline;
 use odoins::stack::attitude::frame::{B, N};
@@ -23,122 +23,45 @@ pub const SEED: u64 = 1;
 const DEG_PER_H: f64 = 180.0 / core::f64::consts::PI * 3600.0;
 const UG: f64 = 1.0 / odoins::stack::attitude::units::MPS2_PER_UG;
 
-struct Panel {
-    y_label: String,
-    series: Vec<Series>,
-}
+use odoins::plot::{Axis, Figure, Panel, Series, colors, render_svg, zoomed_range};
 
-struct Series {
-    label: String,
-    color: RGBColor,
-    dashed: bool,
-    points: Vec<(f64, f64)>,
-}
+const EST: RGBColor = colors::EST;
+const TRUTH: RGBColor = colors::TRUTH;
+const BOUND: RGBColor = colors::BOUND;
+const AXES: [RGBColor; 3] = colors::AXES;
 
 fn series(label: &str, color: RGBColor, dashed: bool, points: Vec<(f64, f64)>) -> Series {
-    Series {
-        label: label.to_owned(),
-        color,
-        dashed,
-        points,
+    if dashed {
+        Series::dashed(label, color, points)
+    } else {
+        Series::line(label, color, points)
     }
 }
 
-const EST: RGBColor = RGBColor(31, 119, 180);
-const TRUTH: RGBColor = RGBColor(44, 160, 44);
-const BOUND: RGBColor = RGBColor(214, 39, 40);
-const AXES: [RGBColor; 3] = [
-    RGBColor(31, 119, 180),
-    RGBColor(214, 39, 40),
-    RGBColor(44, 160, 44),
-];
+/// Renders stacked panels sharing the x axis into an SVG string (`odoins::plot`).
+fn plot(
+    title: &str,
+    x_label: &str,
+    panels: Vec<Panel>,
+    columns: usize,
+    aspect_equal: bool,
+) -> Result<String> {
+    render_svg(&Figure {
+        title: title.to_owned(),
+        x_label: x_label.to_owned(),
+        panels,
+        columns,
+        equal_aspect: aspect_equal,
+    })
+    .map_err(|e| anyhow::anyhow!("{e}"))
+}
 
-/// Renders stacked panels sharing the x axis into an SVG string.
-fn plot(title: &str, x_label: &str, panels: &[Panel], aspect_equal: bool) -> Result<String> {
-    let mut svg = String::new();
-    let height = if aspect_equal {
-        800
-    } else {
-        220 * panels.len() as u32 + 60
-    };
-    {
-        let root = SVGBackend::with_string(&mut svg, (800, height)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        let root = root
-            .titled(title, ("sans-serif", 20))
-            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        let areas = root.split_evenly((panels.len(), 1));
-        for (panel, area) in panels.iter().zip(areas) {
-            let (mut x0, mut x1, mut y0, mut y1) = (
-                f64::INFINITY,
-                f64::NEG_INFINITY,
-                f64::INFINITY,
-                f64::NEG_INFINITY,
-            );
-            for s in &panel.series {
-                for &(x, _) in &s.points {
-                    x0 = x0.min(x);
-                    x1 = x1.max(x);
-                }
-            }
-            // Time plots scale y to the last 90 % so the large initial σ does not
-            // flatten the convergence (lines leaving the range are clipped).
-            let from = if aspect_equal {
-                x0
-            } else {
-                x0 + 0.1 * (x1 - x0)
-            };
-            for s in &panel.series {
-                for &(_, y) in s.points.iter().filter(|p| p.0 >= from) {
-                    y0 = y0.min(y);
-                    y1 = y1.max(y);
-                }
-            }
-            if aspect_equal {
-                let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
-                let half = 0.5 * (x1 - x0).max(y1 - y0);
-                (x0, x1, y0, y1) = (cx - half, cx + half, cy - half, cy + half);
-            }
-            let pad = 0.05 * (y1 - y0).max(1e-12);
-            let mut chart = ChartBuilder::on(&area)
-                .margin(10)
-                .x_label_area_size(35)
-                .y_label_area_size(70)
-                .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))
-                .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-            chart
-                .configure_mesh()
-                .x_desc(x_label)
-                .y_desc(panel.y_label.as_str())
-                .light_line_style(WHITE.mix(0.0))
-                .draw()
-                .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-            for s in &panel.series {
-                let style = ShapeStyle::from(&s.color).stroke_width(if s.dashed { 1 } else { 2 });
-                let drawn = if s.dashed {
-                    chart.draw_series(DashedLineSeries::new(s.points.iter().copied(), 6, 4, style))
-                } else {
-                    chart.draw_series(LineSeries::new(s.points.iter().copied(), style))
-                }
-                .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-                if !s.label.is_empty() {
-                    let c = s.color;
-                    drawn
-                        .label(s.label.as_str())
-                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
-                }
-            }
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .position(SeriesLabelPosition::UpperRight)
-                .draw()
-                .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        }
-        root.present().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+fn linear(y_label: &str, series: Vec<Series>) -> Panel {
+    Panel {
+        y_label: y_label.to_owned(),
+        axis: Axis::Linear(None),
+        series,
     }
-    Ok(svg)
 }
 
 /// Nine significant digits: enough for any plot, robust to the last bit.
@@ -197,15 +120,16 @@ pub fn generate() -> Result<Vec<(String, String)>> {
         plot(
             "Fig. 2 — simulated trajectory (north vs east, m)",
             "east (m)",
-            &[Panel {
-                y_label: "north (m)".into(),
-                series: vec![series(
+            vec![linear(
+                "north (m)",
+                vec![series(
                     "IMU point P",
                     EST,
                     false,
                     traj.iter().map(|(_, p)| (p[0], p[1])).collect(),
                 )],
-            }],
+            )],
+            1,
             true,
         )?,
     ));
@@ -227,9 +151,9 @@ pub fn generate() -> Result<Vec<(String, String)>> {
         plot(
             "Fig. 3 — simulated velocity",
             "t (s)",
-            &[Panel {
-                y_label: "velocity (m/s)".into(),
-                series: (0..3)
+            vec![linear(
+                "velocity (m/s)",
+                (0..3)
                     .map(|i| {
                         series(
                             names[i],
@@ -239,7 +163,8 @@ pub fn generate() -> Result<Vec<(String, String)>> {
                         )
                     })
                     .collect(),
-            }],
+            )],
+            1,
             false,
         )?,
     ));
@@ -263,57 +188,60 @@ pub fn generate() -> Result<Vec<(String, String)>> {
         plot(
             "Fig. 4 — gyro outputs (angle increments per sample)",
             "t (s)",
-            &(0..3)
-                .map(|i| Panel {
-                    y_label: format!("Δθ_{} (rad)", ["x", "y", "z"][i]),
-                    series: vec![series(
-                        "gyro",
-                        AXES[i],
-                        false,
-                        gyro.iter().map(|(t, g)| (*t, g[i])).collect(),
-                    )],
+            (0..3)
+                .map(|i| {
+                    linear(
+                        &format!("Δθ_{} (rad)", ["x", "y", "z"][i]),
+                        vec![series(
+                            "gyro",
+                            AXES[i],
+                            false,
+                            gyro.iter().map(|(t, g)| (*t, g[i])).collect(),
+                        )],
+                    )
                 })
                 .collect::<Vec<_>>(),
+            1,
             false,
         )?,
     ));
 
     // Figs. 5–10: estimate, truth, ±3σ from the EKF history (1 Hz).
     let t: Vec<f64> = hist.iter().map(|h| h.t_s).collect();
-    let est_panel = |label: &str, est: Vec<f64>, truth: f64, sigma: Vec<f64>| Panel {
-        y_label: label.to_owned(),
-        series: vec![
-            series(
-                "estimate",
-                EST,
-                false,
-                t.iter().copied().zip(est.iter().copied()).collect(),
-            ),
-            series(
-                "truth",
-                TRUTH,
-                true,
-                t.iter().map(|&x| (x, truth)).collect(),
-            ),
-            series(
-                "truth ± 3σ",
-                BOUND,
-                true,
-                t.iter()
-                    .zip(&sigma)
-                    .map(|(&x, s)| (x, truth + 3.0 * s))
-                    .collect(),
-            ),
-            series(
-                "",
-                BOUND,
-                true,
-                t.iter()
-                    .zip(&sigma)
-                    .map(|(&x, s)| (x, truth - 3.0 * s))
-                    .collect(),
-            ),
-        ],
+    // Each quantity twice: left, estimate and truth with the truth ± 3σ band on a
+    // linear axis zoomed to where 3σ is within 10× its final value (the large
+    // initial σ is clipped there, not allowed to flatten the convergence); right,
+    // |error| and 3σ on a log axis over the whole drive.
+    let est_panels = |label: &str, est: &[f64], truth: f64, sigma: &[f64]| -> [Panel; 2] {
+        let tr = vec![truth; est.len()];
+        let pts = |v: &mut dyn Iterator<Item = f64>| -> Vec<(f64, f64)> {
+            t.iter().copied().zip(v).collect()
+        };
+        let lo = pts(&mut sigma.iter().map(|s| truth - 3.0 * s));
+        let hi = pts(&mut sigma.iter().map(|s| truth + 3.0 * s));
+        [
+            Panel {
+                y_label: label.to_owned(),
+                axis: Axis::Linear(zoomed_range(&tr, sigma, Some(est))),
+                series: vec![
+                    Series::band("truth ± 3σ", BOUND, lo, hi),
+                    Series::line("estimate", EST, pts(&mut est.iter().copied())),
+                    Series::dashed("truth", TRUTH, pts(&mut tr.iter().copied())),
+                ],
+            },
+            Panel {
+                y_label: format!("|error| {label}"),
+                axis: Axis::Log,
+                series: vec![
+                    Series::dashed("3σ", BOUND, pts(&mut sigma.iter().map(|s| 3.0 * s))),
+                    Series::line(
+                        "|estimate − truth|",
+                        EST,
+                        pts(&mut est.iter().map(|e| (e - truth).abs())),
+                    ),
+                ],
+            },
+        ]
     };
     let col = |g: &dyn Fn(&HistoryRow) -> f64| hist.iter().map(g).collect::<Vec<f64>>();
     let mut est_fig = |stem: &str,
@@ -330,10 +258,10 @@ pub fn generate() -> Result<Vec<(String, String)>> {
         });
         files.push((format!("data/{stem}.csv"), csv(header, rows)));
         let ps: Vec<Panel> = panels
-            .into_iter()
-            .map(|(l, e, tr, s)| est_panel(&l, e, tr, s))
+            .iter()
+            .flat_map(|(l, e, tr, s)| est_panels(l, e, *tr, s))
             .collect();
-        files.push((format!("{stem}.svg"), plot(title, "t (s)", &ps, false)?));
+        files.push((format!("{stem}.svg"), plot(title, "t (s)", ps, 2, false)?));
         Ok(())
     };
 

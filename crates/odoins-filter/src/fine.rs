@@ -31,7 +31,9 @@ use nalgebra::{Matrix3, Vector3};
 use odoins_attitude::frame::{B, N};
 use odoins_attitude::{NavAttitude, Vec3, skew};
 use odoins_odometer::{OdometerModel, Sample};
-use odoins_strapdown::{ImuIncrement, MechanizationConfig, NavState, SampleInterval, Strapdown};
+use odoins_strapdown::{
+    Geodetic, ImuIncrement, MechanizationConfig, NavState, SampleInterval, Strapdown,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::config::{AlignConfig, validate};
@@ -71,6 +73,50 @@ pub struct HistoryRow {
     pub alpha_z_rad: f64,
     /// 1σ of every error state, in the order of [`idx::NAMES`].
     pub sigma: [f64; NX],
+    /// Position of the IMU.
+    pub pos: Geodetic,
+    /// The latest measurement update and the running statistics (time histories).
+    pub update: UpdateTrace,
+}
+
+/// The latest measurement update at or before a history row, and the running
+/// statistics of the health checks up to it: what a time history shows of the
+/// innovations without keeping every update.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct UpdateTrace {
+    /// Time of that update (s); NaN before the first.
+    pub t_s: f64,
+    /// Its innovation `ŷ − y` per component (lateral, odometer, vertical; m/s);
+    /// NaN for the odometer row of an interval whose reading was excluded.
+    pub innovation_mps: [f64; 3],
+    /// The diagonal of its innovation covariance `S` (m²/s²).
+    pub innovation_var_m2ps2: [f64; 3],
+    /// Its NIS `νᵀ S⁻¹ ν` (χ²(3) when consistent).
+    pub nis: f64,
+    /// Whether the gate let it through.
+    pub accepted: bool,
+    /// Updates so far.
+    pub updates: u64,
+    /// Updates rejected so far.
+    pub rejected: u64,
+    /// Mean NIS (3 components) of the accepted updates so far.
+    pub mean_nis: f64,
+    /// Per component, mean NIS of the accepted updates so far (NaN before the first).
+    pub mean_nis_per_component: [f64; 3],
+}
+
+impl UpdateTrace {
+    const NONE: Self = Self {
+        t_s: f64::NAN,
+        innovation_mps: [f64::NAN; 3],
+        innovation_var_m2ps2: [f64::NAN; 3],
+        nis: f64::NAN,
+        accepted: false,
+        updates: 0,
+        rejected: 0,
+        mean_nis: f64::NAN,
+        mean_nis_per_component: [f64::NAN; 3],
+    };
 }
 
 /// Final estimates.
@@ -149,7 +195,13 @@ fn epoch_terms(s: &NavState) -> EpochTerms {
     }
 }
 
-fn history_row(t_s: f64, s: &NavState, p: &Params, kf: &ErrorStateKf) -> HistoryRow {
+fn history_row(
+    t_s: f64,
+    s: &NavState,
+    p: &Params,
+    kf: &ErrorStateKf,
+    update: UpdateTrace,
+) -> HistoryRow {
     HistoryRow {
         t_s,
         attitude: NavAttitude::from_dcm(&s.c_b_n),
@@ -161,6 +213,8 @@ fn history_row(t_s: f64, s: &NavState, p: &Params, kf: &ErrorStateKf) -> History
         alpha_x_rad: p.alpha_x,
         alpha_z_rad: p.alpha_z,
         sigma: kf.sigma(),
+        pos: s.pos,
+        update,
     }
 }
 
@@ -220,6 +274,7 @@ pub struct FineAligner {
     heading_hold_samples: usize,
     samples: usize,
     history: Vec<HistoryRow>,
+    trace: UpdateTrace,
 }
 
 impl FineAligner {
@@ -248,7 +303,7 @@ impl FineAligner {
         let nav = Strapdown::new(start.nav, dt, MechanizationConfig::full());
         let mut history = Vec::new();
         if cfg.history_every_samples > 0 {
-            history.push(history_row(0.0, nav.state(), &p, &kf));
+            history.push(history_row(0.0, nav.state(), &p, &kf, UpdateTrace::NONE));
         }
         let prev = epoch_terms(nav.state());
         Ok(Self {
@@ -266,6 +321,7 @@ impl FineAligner {
             heading_hold_samples: (start.heading_hold_s / h).round().max(0.0) as usize,
             samples: 0,
             history,
+            trace: UpdateTrace::NONE,
         })
     }
 
@@ -365,6 +421,11 @@ impl FineAligner {
             let innovation = [z[0], if odo_used { z[1] } else { f64::NAN }, z[2]];
             self.monitor
                 .record(t_s, &innovation, &outcome.s_diag, outcome.accepted);
+            self.trace.t_s = t_s;
+            self.trace.innovation_mps = innovation;
+            self.trace.innovation_var_m2ps2 = outcome.s_diag;
+            self.trace.nis = outcome.nis;
+            self.trace.accepted = outcome.accepted;
             if outcome.accepted {
                 self.consecutive_rejections = 0;
                 self.stats.accepted += 1;
@@ -390,11 +451,21 @@ impl FineAligner {
         }
         let every = cfg.history_every_samples;
         if every > 0 && (i + 1) % every == 0 {
+            let mut trace = self.trace;
+            trace.updates = (self.stats.accepted + self.stats.rejected) as u64;
+            trace.rejected = self.stats.rejected as u64;
+            trace.mean_nis = self.nis_sum / self.stats.accepted as f64;
+            trace.mean_nis_per_component = self
+                .monitor
+                .summary()
+                .mean_nis
+                .map(|m| m.unwrap_or(f64::NAN));
             self.history.push(history_row(
                 self.dt.time_of((i + 1) as u64),
                 self.nav.state(),
                 &self.p,
                 &self.kf,
+                trace,
             ));
         }
         Ok(())

@@ -11,9 +11,13 @@ use rayon::prelude::*;
 
 use odoins_sim::{Scenario, SimError};
 
+use crate::history::{self, HistoryError, HistoryTable};
 use crate::io::{self, Delimiter, ImuAxes, IoError, ReadOptions, SensorsFile, TruthRow};
 use crate::montecarlo;
-use crate::pipeline::{self, History, PipelineError, Settings, Start, StreamedDrive};
+use crate::pipeline::{
+    self, DriveInfo, DriveSource, History, PipelineError, Settings, Start, StreamedDrive,
+};
+use crate::plot::PlotError;
 use crate::table;
 
 /// Exit code: success.
@@ -67,6 +71,12 @@ pub enum CliError {
     /// The thread pool could not be built.
     #[error("thread pool: {0}")]
     ThreadPool(#[from] rayon::ThreadPoolBuildError),
+    /// A bad history interval or history file.
+    #[error(transparent)]
+    History(#[from] HistoryError),
+    /// A figure could not be drawn or written.
+    #[error(transparent)]
+    Plot(#[from] PlotError),
 }
 
 impl CliError {
@@ -76,11 +86,13 @@ impl CliError {
             Self::Input(_)
             | Self::Scenario { .. }
             | Self::BadArgument { .. }
-            | Self::Implausible { .. } => EXIT_BAD_INPUT,
+            | Self::Implausible { .. }
+            | Self::History(_)
+            | Self::Plot(PlotError::MissingColumn(_)) => EXIT_BAD_INPUT,
             Self::Pipeline(
                 PipelineError::Sim(_) | PipelineError::NeedsTruth | PipelineError::Input(_),
             ) => EXIT_BAD_INPUT,
-            Self::Pipeline(_) | Self::ThreadPool(_) => EXIT_FAILED,
+            Self::Pipeline(_) | Self::ThreadPool(_) | Self::Plot(_) => EXIT_FAILED,
         }
     }
 }
@@ -111,6 +123,27 @@ enum Command {
     Scenario(ScenarioArgs),
     /// Seeded runs in parallel: RMS error and mean NEES per state against the filter's σ.
     Montecarlo(MonteCarloArgs),
+    /// SVG figures of a history file written by `run`, `align` or `observe --history`.
+    Plot(PlotArgs),
+}
+
+#[derive(Args, Debug)]
+struct HistoryArgs {
+    /// Write the time history here (CSV, one row per history epoch; see README "History").
+    #[arg(long)]
+    history: Option<PathBuf>,
+    /// Interval between history rows (s), a whole number of samples.
+    #[arg(long, default_value_t = history::DEFAULT_EVERY_S, allow_negative_numbers = true)]
+    history_every_s: f64,
+}
+
+#[derive(Args, Debug)]
+struct PlotArgs {
+    /// The history CSV.
+    history: PathBuf,
+    /// Output directory for the SVG figures (created if missing).
+    #[arg(long)]
+    out: PathBuf,
 }
 
 #[derive(Args, Debug)]
@@ -130,6 +163,11 @@ struct RunArgs {
     /// Exit 0 even when the health is `degraded` or `failed`.
     #[arg(long)]
     allow_degraded: bool,
+    #[command(flatten)]
+    history: HistoryArgs,
+    /// Write SVG figures of the run into this directory (created if missing).
+    #[arg(long)]
+    plots: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]
@@ -208,6 +246,11 @@ struct AlignArgs {
     /// Exit 0 even when the health is `degraded` or `failed`.
     #[arg(long)]
     allow_degraded: bool,
+    #[command(flatten)]
+    history: HistoryArgs,
+    /// Write SVG figures of the run into this directory (created if missing).
+    #[arg(long)]
+    plots: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]
@@ -215,6 +258,8 @@ struct AlignArgs {
 struct ObserveArgs {
     #[command(flatten)]
     input: InputArgs,
+    #[command(flatten)]
+    history: HistoryArgs,
     /// Write the JSON analysis here.
     #[arg(long)]
     report: Option<PathBuf>,
@@ -297,6 +342,7 @@ fn dispatch(cmd: Command, out: &mut dyn Write, err: &mut dyn Write) -> Result<u8
             Ok(EXIT_OK)
         }
         Command::Montecarlo(a) => ok(cmd_montecarlo(a, out)),
+        Command::Plot(a) => ok(cmd_plot(a, out)),
     }
 }
 
@@ -367,11 +413,16 @@ fn emit(
 fn cmd_run(a: RunArgs, out: &mut dyn Write) -> Result<u8, CliError> {
     let inputs: Vec<&Path> = a.config.as_deref().into_iter().collect();
     check_report_path(a.report.as_deref(), &inputs)?;
+    check_history_outputs(&a.history, a.plots.as_deref(), &inputs)?;
     let sc = load_scenario(a.config.as_deref())?;
-    let bar = spinner(a.quiet, "simulating and aligning");
-    let result = pipeline::run_scenario(&sc, a.seed);
-    bar.finish_and_clear();
-    let (outcome, _) = result?;
+    let history = history_mode(&a.history, a.plots.as_deref(), sc.rate_hz)?;
+    let self_contained = matches!(sc.alignment.mode, odoins_sim::AlignmentMode::SelfContained);
+    let progress = Progress::new(a.quiet, &pipeline_passes(false, self_contained));
+    progress.stage("simulate");
+    let result = run_watched(&sc, a.seed, history, &progress);
+    progress.finish();
+    let (outcome, sim) = result?;
+    write_history_and_plots(&outcome, Some(&sim), &a.history, a.plots.as_deref())?;
     emit(
         outcome.report,
         a.report.as_deref(),
@@ -379,6 +430,237 @@ fn cmd_run(a: RunArgs, out: &mut dyn Write) -> Result<u8, CliError> {
         a.allow_degraded,
         out,
     )
+}
+
+/// [`pipeline::run_scenario`]'s steps (simulate, process, then the truth and
+/// errors), with the drive seen through the progress bar and the history kept
+/// as asked. `tests/it/history.rs` checks that the report equals `run_scenario`'s.
+fn run_watched(
+    sc: &Scenario,
+    seed: u64,
+    history: History,
+    progress: &Progress,
+) -> Result<(pipeline::Outcome, odoins_sim::SimOutput), CliError> {
+    let t0 = std::time::Instant::now();
+    let sim = odoins_sim::simulate(sc, seed).map_err(PipelineError::from)?;
+    let sim_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let drive = pipeline::drive_from_sim(&sim);
+    let settings = Settings::from_sensors(&pipeline::sensors_for_scenario(sc));
+    let mut outcome = pipeline::process(
+        &Watched::new(&drive, progress),
+        &settings,
+        pipeline::start_for(sc, &sim),
+        history,
+        "run",
+        &format!("simulated `{}`, seed {seed}", sc.name),
+    )?;
+    let truth = crate::report::truth_of(&sim);
+    outcome.report.errors = Some(outcome.report.estimates.minus(&truth));
+    outcome.report.truth = Some(truth);
+    outcome.report.timings.simulate_ms = sim_ms;
+    outcome.report.timings.total_ms += sim_ms;
+    Ok((outcome, sim))
+}
+
+/// The names of the pipeline's passes over the drive, in order (the progress
+/// bar's stages): a levelling pass for a given heading, the observability pass,
+/// the pre-calibration, the coarse alignment (self-contained start only), the EKF.
+fn pipeline_passes(levelled: bool, self_contained: bool) -> Vec<&'static str> {
+    let mut v = Vec::new();
+    if levelled {
+        v.push("level");
+    }
+    v.extend(["observe", "calibrate"]);
+    if self_contained {
+        v.push("coarse");
+    }
+    v.push("EKF");
+    v
+}
+
+/// Refuses `--history`/`--plots` paths that are inputs or cannot be written, before any work.
+fn check_history_outputs(
+    h: &HistoryArgs,
+    plots: Option<&Path>,
+    inputs: &[&Path],
+) -> Result<(), CliError> {
+    check_output_path("history", h.history.as_deref(), inputs)?;
+    if let Some(p) = plots
+        && p.exists()
+        && !p.is_dir()
+    {
+        return Err(CliError::BadArgument {
+            name: "plots",
+            value: p.display().to_string(),
+            why: "exists and is not a directory",
+        });
+    }
+    Ok(())
+}
+
+/// What the EKF keeps: rows every `--history-every-s` if a history or plots are
+/// asked for, none otherwise (nothing then grows with the drive).
+fn history_mode(h: &HistoryArgs, plots: Option<&Path>, rate_hz: f64) -> Result<History, CliError> {
+    let every = history::every_samples(h.history_every_s, rate_hz)?;
+    Ok(if h.history.is_some() || plots.is_some() {
+        History::EverySamples(every)
+    } else {
+        History::Drop
+    })
+}
+
+/// Writes the history CSV and the figures a run asked for.
+fn write_history_and_plots(
+    outcome: &pipeline::Outcome,
+    truth: Option<&odoins_sim::SimOutput>,
+    h: &HistoryArgs,
+    plots: Option<&Path>,
+) -> Result<(), CliError> {
+    if h.history.is_none() && plots.is_none() {
+        return Ok(());
+    }
+    let table = HistoryTable::from_rows(&outcome.align.history, &outcome.report.segments, truth);
+    if let Some(p) = &h.history {
+        io::write_atomic(p, table.to_csv().as_bytes())?;
+    }
+    if let Some(dir) = plots {
+        crate::plot::write_figures(dir, &table)?;
+    }
+    Ok(())
+}
+
+fn cmd_plot(a: PlotArgs, out: &mut dyn Write) -> Result<(), CliError> {
+    let name = a.history.display().to_string();
+    let file = |source| HistoryError::File {
+        path: name.clone(),
+        source,
+    };
+    let meta = std::fs::metadata(&a.history).map_err(file)?;
+    if meta.len() > 1 << 30 {
+        return Err(IoError::TooLarge {
+            path: name,
+            what: format!("{} bytes", meta.len()),
+            limit: "1 GiB for a history file".to_owned(),
+        }
+        .into());
+    }
+    let text = std::fs::read_to_string(&a.history).map_err(file)?;
+    let table = HistoryTable::parse(&text, &name)?;
+    if a.out.exists() && !a.out.is_dir() {
+        return Err(CliError::BadArgument {
+            name: "out",
+            value: a.out.display().to_string(),
+            why: "exists and is not a directory",
+        });
+    }
+    let written = crate::plot::write_figures(&a.out, &table)?;
+    let _ = writeln!(
+        out,
+        "wrote {} figures to {}",
+        written.len(),
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// The progress of the passes over a drive on stderr: the pass by name, its
+/// percentage and the time left. Drawn only when stderr is a terminal and
+/// `--quiet` is not given.
+struct Progress {
+    bar: indicatif::ProgressBar,
+    passes: Vec<&'static str>,
+    next: std::cell::Cell<usize>,
+}
+
+impl Progress {
+    fn new(quiet: bool, passes: &[&'static str]) -> Self {
+        use std::io::IsTerminal as _;
+        let bar = if quiet || !std::io::stderr().is_terminal() {
+            indicatif::ProgressBar::hidden()
+        } else {
+            indicatif::ProgressBar::with_draw_target(
+                None,
+                indicatif::ProgressDrawTarget::stderr_with_hz(8),
+            )
+        };
+        Self {
+            bar,
+            passes: passes.to_vec(),
+            next: std::cell::Cell::new(0),
+        }
+    }
+
+    /// A stage without a known length (reading the files, simulating): a spinner.
+    fn stage(&self, name: &str) {
+        self.bar.set_style(
+            indicatif::ProgressStyle::with_template("{spinner} {prefix:>14} {elapsed:>4} {msg}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
+        );
+        self.bar.set_prefix(name.to_owned());
+        self.bar
+            .enable_steady_tick(std::time::Duration::from_millis(120));
+    }
+
+    /// The next pass, over `len` samples.
+    fn pass(&self, len: u64) {
+        let i = self.next.get();
+        self.next.set(i + 1);
+        let name = self.passes.get(i).copied().unwrap_or("pass");
+        self.bar.disable_steady_tick();
+        self.bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{prefix:>14} [{bar:32}] {percent:>3}% ETA {eta:>4}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+        );
+        self.bar
+            .set_prefix(format!("{}/{} {name}", i + 1, self.passes.len().max(i + 1)));
+        self.bar.reset();
+        self.bar.set_length(len);
+    }
+
+    fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+/// A drive whose passes move a [`Progress`].
+struct Watched<'a> {
+    inner: &'a dyn DriveSource<PipelineError>,
+    progress: &'a Progress,
+}
+
+impl<'a> Watched<'a> {
+    fn new(inner: &'a dyn DriveSource<PipelineError>, progress: &'a Progress) -> Self {
+        Self { inner, progress }
+    }
+}
+
+impl DriveSource<PipelineError> for Watched<'_> {
+    fn info(&self) -> DriveInfo {
+        self.inner.info()
+    }
+    fn pass(
+        &self,
+        take: usize,
+        f: &mut dyn FnMut(&odoins_filter::Sample) -> Result<(), PipelineError>,
+    ) -> Result<(), PipelineError> {
+        let len = take.min(self.inner.info().samples) as u64;
+        self.progress.pass(len);
+        let mut k = 0u64;
+        let r = self.inner.pass(take, &mut |s| {
+            k += 1;
+            // The bar's own rate limit keeps drawing cheap; this keeps the atomic
+            // updates to one per 1024 samples.
+            if k & 1023 == 0 {
+                self.progress.bar.set_position(k);
+            }
+            f(s)
+        });
+        self.progress.bar.set_position(len);
+        r
+    }
 }
 
 fn cmd_simulate(a: SimulateArgs, out: &mut dyn Write) -> Result<(), CliError> {
@@ -496,9 +778,19 @@ fn read_options(a: &InputArgs, sensors_text: Option<(&str, &str)>) -> Result<Rea
 /// Refuses a report path that is one of the inputs or whose directory does not
 /// exist, before any work.
 fn check_report_path(report: Option<&Path>, inputs: &[&Path]) -> Result<(), CliError> {
-    let Some(r) = report else { return Ok(()) };
+    check_output_path("report", report, inputs)
+}
+
+/// Refuses an output file (`--NAME`) that is one of the inputs, a directory, or
+/// in a directory that does not exist, before any work.
+fn check_output_path(
+    name: &'static str,
+    path: Option<&Path>,
+    inputs: &[&Path],
+) -> Result<(), CliError> {
+    let Some(r) = path else { return Ok(()) };
     let bad = |why: &'static str| CliError::BadArgument {
-        name: "report",
+        name,
         value: r.display().to_string(),
         why,
     };
@@ -606,17 +898,26 @@ fn cmd_align(a: AlignArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<u
         });
     }
     check_report_path(a.report.as_deref(), &input_paths(&a.input))?;
+    check_history_outputs(&a.history, a.plots.as_deref(), &input_paths(&a.input))?;
     let t0 = std::time::Instant::now();
-    let bar = spinner(a.quiet, "reading and aligning");
+    let progress = Progress::new(
+        a.quiet,
+        &pipeline_passes(
+            a.initial_heading_deg.is_some(),
+            a.initial_heading_deg.is_none(),
+        ),
+    );
+    progress.stage("scan");
     let result = read_inputs(&a.input).and_then(|(drive, settings, source)| {
-        note_events(&drive, err);
+        progress.bar.suspend(|| note_events(&drive, err));
         let read_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let history = history_mode(&a.history, a.plots.as_deref(), drive.info.rate_hz)?;
+        let watched = Watched::new(&drive, &progress);
         let start = match a.initial_heading_deg {
             None => Start::SelfContained,
-            Some(h) => pipeline::levelled_start(&drive, h, a.initial_heading_sigma_deg)?,
+            Some(h) => pipeline::levelled_start(&watched, h, a.initial_heading_sigma_deg)?,
         };
-        let mut outcome =
-            pipeline::process(&drive, &settings, start, History::Drop, "align", &source)?;
+        let mut outcome = pipeline::process(&watched, &settings, start, history, "align", &source)?;
         outcome
             .report
             .events
@@ -627,7 +928,7 @@ fn cmd_align(a: AlignArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<u
             .sort_by(|x, y| x.start_s.total_cmp(&y.start_s));
         Ok((outcome, read_ms))
     });
-    bar.finish_and_clear();
+    progress.finish();
     let result = result.map_err(|e| match e {
         CliError::Pipeline(PipelineError::Filter(
             f @ odoins_filter::FilterError::ImplausibleScaleFactor { .. },
@@ -640,6 +941,7 @@ fn cmd_align(a: AlignArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<u
     let (mut outcome, read_ms) = result?;
     outcome.report.timings.read_ms = read_ms;
     outcome.report.timings.total_ms += read_ms;
+    write_history_and_plots(&outcome, None, &a.history, a.plots.as_deref())?;
     emit(
         outcome.report,
         a.report.as_deref(),
@@ -657,41 +959,72 @@ fn input_paths(a: &InputArgs) -> Vec<&Path> {
 
 fn cmd_observe(a: ObserveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
     check_report_path(a.report.as_deref(), &input_paths(&a.input))?;
-    let (drive, settings, source) = read_inputs(&a.input)?;
+    check_history_outputs(&a.history, None, &input_paths(&a.input))?;
+    let mut passes = vec!["observe"];
+    if a.history.history.is_some() {
+        passes.push("history");
+    }
+    let progress = Progress::new(a.json, &passes);
+    let t0 = std::time::Instant::now();
+    progress.stage("scan");
+    let result = read_inputs(&a.input).and_then(|(drive, settings, source)| {
+        let read_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let every = history::every_samples(a.history.history_every_s, drive.info.rate_hz)?;
+        let watched = Watched::new(&drive, &progress);
+        let t1 = std::time::Instant::now();
+        let obs = pipeline::observe(&watched, &settings)?;
+        let observe_ms = t1.elapsed().as_secs_f64() * 1e3;
+        let signals = match &a.history.history {
+            None => None,
+            Some(_) => {
+                let mut h = history::SignalHistory::new(drive.info.interval.seconds(), every);
+                watched.pass(usize::MAX, &mut |s| {
+                    h.push(s);
+                    Ok(())
+                })?;
+                Some(h.finish(&obs.segments))
+            }
+        };
+        Ok((drive, obs, source, signals, read_ms, observe_ms))
+    });
+    progress.finish();
+    let (drive, obs, source, signals, read_ms, observe_ms) = result?;
     note_events(&drive, err);
-    let obs = pipeline::observe(&drive, &settings)?;
-    let json = serde_json::to_string_pretty(&obs.analysis).expect("plain data serialises");
+    let info = drive.info;
+    let report = crate::report::ObserveReport::assemble(
+        crate::report::InputInfo {
+            source,
+            rate_hz: info.rate_hz,
+            samples: info.samples,
+            duration_s: info.samples as f64 / info.rate_hz,
+            imu_resampled: info.imu_resampled,
+            odo_resampled: info.odo_resampled,
+            start_mode: "none".to_owned(),
+        },
+        &obs,
+        drive
+            .events
+            .iter()
+            .map(crate::report::Event::from_input)
+            .collect(),
+        crate::report::Timings {
+            read_ms,
+            observe_ms,
+            total_ms: read_ms + observe_ms,
+            peak_rss_kib: peak_rss_kib(),
+            ..crate::report::Timings::default()
+        },
+    );
+    if let (Some(p), Some(table)) = (&a.history.history, &signals) {
+        io::write_atomic(p, table.to_csv().as_bytes())?;
+    }
     if let Some(p) = &a.report {
-        io::write_atomic(p, json.as_bytes())?;
+        io::write_atomic(p, report.to_json().as_bytes())?;
     }
     if a.json {
-        let _ = writeln!(out, "{json}");
+        let _ = writeln!(out, "{}", report.to_json());
     } else {
-        let _ = writeln!(
-            out,
-            "odoins observe: {source}: {} samples at {} Hz",
-            drive.info.samples, drive.info.rate_hz
-        );
-        let _ = writeln!(out, "segments:");
-        for s in &obs.segments {
-            let _ = writeln!(
-                out,
-                "  {:6}  {:9.2} s .. {:9.2} s",
-                s.kind, s.start_s, s.end_s
-            );
-        }
-        let _ = writeln!(out, "observability:");
-        for (state, v) in &obs.observability {
-            let _ = writeln!(out, "  {state:12} {:18} {}", v.verdict, v.reason);
-        }
-        let _ = writeln!(out, "indistinguishable [k, αz, αx] (Theorem 1):");
-        for t in &obs.indistinguishable_set {
-            let _ = writeln!(
-                out,
-                "  k = {:.6}, αz = {:.2}′, αx = {:.2}′",
-                t.k, t.alpha_z_arcmin, t.alpha_x_arcmin
-            );
-        }
+        let _ = write!(out, "{}", table::render_observe(&report));
     }
     Ok(())
 }

@@ -15,6 +15,8 @@
 //! - [`report`] and [`table`]: the JSON report (schema `odoins-report/1`) and the human
 //!   table beside the paper's accuracies; `αy` is reported as null with the reason of
 //!   eq. (7). `k` follows eq. (4): the odometer reads `v/k`.
+//! - [`history`] and [`plot`]: the time history of a run as CSV (`--history`) and its
+//!   SVG figures (`--plots`, `odoins plot`).
 //! - [`montecarlo`]: RMS error and mean NEES per state over seeded runs.
 //! - [`cli`]: the command line as a function returning the exit code.
 //!
@@ -34,10 +36,12 @@
 pub mod cli;
 pub mod explain;
 pub mod health;
+pub mod history;
 pub mod io;
 pub mod montecarlo;
 mod observe_map;
 pub mod pipeline;
+pub mod plot;
 pub mod report;
 pub mod settings;
 pub mod table;

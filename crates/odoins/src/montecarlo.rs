@@ -15,8 +15,6 @@
 //! `filter::monte_carlo_rms_meets_targets_and_nees_is_consistent` draws the
 //! truth from the priors as well and is the consistency check proper.
 
-use std::fmt::Write as _;
-
 use serde::{Deserialize, Serialize};
 
 use crate::report::{Estimates, Report};
@@ -171,31 +169,9 @@ pub fn summarise(reports: &[Report], wall_s: f64) -> Summary {
     }
 }
 
-/// The summary as a table.
+/// The summary as a table ([`crate::table::montecarlo`]).
 pub fn render(s: &Summary) -> String {
-    let mut out = String::new();
-    let _ = writeln!(
-        out,
-        "odoins montecarlo: {} runs in {:.2} s; a consistent filter's mean NEES lies in [{:.3}, {:.3}] (95 %)",
-        s.runs, s.wall_s, s.nees_interval_95[0], s.nees_interval_95[1]
-    );
-    let _ = writeln!(
-        out,
-        "{:20} {:>12} {:>12} {:>10}  consistent",
-        "state", "RMS error", "RMS 1σ", "mean NEES"
-    );
-    for st in &s.states {
-        let _ = writeln!(
-            out,
-            "{:20} {:>12.4e} {:>12.4e} {:>10.3}  {}",
-            st.state,
-            st.rms_error,
-            st.rms_sigma,
-            st.mean_nees,
-            if st.consistent_95 { "yes" } else { "no" }
-        );
-    }
-    out
+    crate::table::montecarlo(s)
 }
 
 #[cfg(test)]

@@ -321,6 +321,8 @@ pub struct Outcome {
 pub enum History {
     /// Keep one row per second in [`AlignResult::history`].
     Keep,
+    /// Keep one row every this many samples (`--history-every-s`; 0: none).
+    EverySamples(usize),
     /// Keep none.
     Drop,
 }
@@ -340,8 +342,10 @@ pub fn process(
     let (observed, screened) = observe_screened(drive, settings)?;
     let t1 = Instant::now();
     let mut cfg = settings.align_config(start);
-    if history == History::Drop {
-        cfg.history_every_samples = 0;
+    match history {
+        History::Keep => {}
+        History::EverySamples(n) => cfg.history_every_samples = n,
+        History::Drop => cfg.history_every_samples = 0,
     }
     let dt_s = info.interval.seconds();
     let windows = clear_windows(&observed.type1_windows, &screened.events, dt_s);

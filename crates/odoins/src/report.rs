@@ -517,3 +517,79 @@ pub fn truth_of(out: &SimOutput) -> Estimates {
         },
     }
 }
+
+/// Schema identifier of the `observe` report.
+pub const OBSERVE_SCHEMA: &str = "odoins-observe/1";
+
+/// The report of `odoins observe` (schema [`OBSERVE_SCHEMA`]): the keys of
+/// [`Report`] it shares (`schema`, `command`, `input`, `segments`,
+/// `observability`, `indistinguishable_set`, `events`, `timings`) have the same
+/// shape and units; `analysis` holds the rest of `odoins-observe`'s analysis
+/// (thresholds, metrics per state group, the local cross-check) as it returns it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ObserveReport {
+    /// [`OBSERVE_SCHEMA`].
+    pub schema: String,
+    /// `observe`.
+    pub command: String,
+    /// What was analysed (`start_mode`: `none`, no alignment is run).
+    pub input: InputInfo,
+    /// Detected segments.
+    pub segments: Vec<Segment>,
+    /// Verdict per state.
+    pub observability: BTreeMap<String, Verdict>,
+    /// The `[k αz αx]` triples no drive tells apart, around the nominal installation.
+    pub indistinguishable_set: Vec<Triple>,
+    /// Gaps bridged while reading.
+    pub events: Vec<Event>,
+    /// Timings (`read_ms`, `observe_ms`, `total_ms`; the others 0).
+    pub timings: Timings,
+    /// Detection thresholds, metrics, local cross-check and disagreements.
+    pub analysis: ObserveDetails,
+}
+
+/// The parts of the observability analysis with no counterpart in [`Report`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ObserveDetails {
+    /// The detection thresholds used.
+    pub thresholds: odoins_observe::Thresholds,
+    /// Linear-independence metrics per state group.
+    pub metrics: Vec<odoins_observe::GroupMetric>,
+    /// The local PWCS cross-check.
+    pub local: odoins_observe::LocalCheck,
+    /// Where the global verdicts and the local ranking disagree.
+    pub disagreements: Vec<String>,
+}
+
+impl ObserveReport {
+    /// The report of an observability pass.
+    pub fn assemble(
+        input: InputInfo,
+        observed: &crate::observe_map::Observed,
+        events: Vec<Event>,
+        timings: Timings,
+    ) -> Self {
+        let a = &observed.analysis;
+        Self {
+            schema: OBSERVE_SCHEMA.to_owned(),
+            command: "observe".to_owned(),
+            input,
+            segments: observed.segments.clone(),
+            observability: observed.observability.clone(),
+            indistinguishable_set: observed.indistinguishable_set.clone(),
+            events,
+            timings,
+            analysis: ObserveDetails {
+                thresholds: a.thresholds,
+                metrics: a.metrics.clone(),
+                local: a.local.clone(),
+                disagreements: a.disagreements.clone(),
+            },
+        }
+    }
+
+    /// Pretty JSON.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("the report holds only serialisable plain data")
+    }
+}

@@ -3,7 +3,7 @@
 
 use std::fmt::Write as _;
 
-use crate::report::{Estimates, Report};
+use crate::report::{Estimates, ObserveReport, Report};
 
 /// The paper's reported accuracies (§4, text to Figs. 5–8): k 0.01 %, mounting 1′,
 /// lever arm 0.1 m, level attitude 0.1′, heading 0.5′. It gives none for the biases.
@@ -20,13 +20,97 @@ pub mod paper {
     pub const HEADING_ARCMIN: f64 = 0.5;
 }
 
+/// One row of the table: numbers, formatted together at the end so that every
+/// number of the row has the same decimals (from its σ) and each column is
+/// right-aligned.
 struct Row {
     name: String,
-    est: String,
-    sigma: String,
-    truth: String,
-    error: String,
+    est: f64,
+    sigma: Option<f64>,
+    truth: Option<f64>,
+    error: Option<f64>,
     paper: String,
+    /// Decimals for this row's numbers.
+    decimals: usize,
+}
+
+/// Decimals that show two significant digits of `sigma` (4 without one), at most 9.
+pub fn decimals_for(sigma: Option<f64>) -> usize {
+    match sigma {
+        Some(s) if s.is_finite() && s > 0.0 => (1 - s.log10().floor() as i64).clamp(0, 9) as usize,
+        _ => 4,
+    }
+}
+
+/// Fixed-point with `d` decimals; `—` for none; `-0.000` printed as `0.000`.
+pub fn fixed(v: Option<f64>, d: usize) -> String {
+    match v {
+        None => "—".to_owned(),
+        Some(x) if !x.is_finite() => format!("{x}"),
+        Some(x) => {
+            let s = format!("{x:.d$}");
+            if s.starts_with('-') && s[1..].chars().all(|c| c == '0' || c == '.') {
+                s[1..].to_owned()
+            } else {
+                s
+            }
+        }
+    }
+}
+
+/// Lays out `cells` (first row the header) in columns: `right[i]` right-aligns column i.
+pub fn columns(cells: &[Vec<String>], right: &[bool]) -> String {
+    let n = cells.iter().map(Vec::len).max().unwrap_or(0);
+    let width: Vec<usize> = (0..n)
+        .map(|i| {
+            cells
+                .iter()
+                .filter_map(|r| r.get(i))
+                .map(|c| c.chars().count())
+                .max()
+                .unwrap_or(0)
+        })
+        .collect();
+    let mut out = String::new();
+    for r in cells {
+        let mut line = String::new();
+        for (i, c) in r.iter().enumerate() {
+            let pad = " ".repeat(width[i] - c.chars().count());
+            if i > 0 {
+                line += "  ";
+            }
+            if right.get(i).copied().unwrap_or(false) {
+                line += &pad;
+                line += c;
+            } else {
+                line += c;
+                line += &pad;
+            }
+        }
+        let _ = writeln!(out, "{}", line.trim_end());
+    }
+    out
+}
+
+/// Words of `text` in lines of at most `width` characters, the later ones
+/// indented by `indent` spaces.
+pub fn wrap(text: &str, width: usize, indent: usize) -> String {
+    let mut out = String::new();
+    let mut line = 0usize;
+    for w in text.split_whitespace() {
+        let n = w.chars().count();
+        if line > 0 && line + 1 + n > width {
+            out.push('\n');
+            out += &" ".repeat(indent);
+            line = indent;
+        } else if line > 0 {
+            out.push(' ');
+            line += 1;
+        }
+        out += w;
+        line += n;
+    }
+    out
 }
 
 /// Name, accessor, σ and the paper's accuracy of a body-frame vector quantity.
@@ -55,9 +139,8 @@ fn g(v: f64) -> String {
     }
 }
 
-fn opt(v: Option<f64>) -> String {
-    v.map_or_else(|| "—".to_owned(), g)
-}
+/// The width text lines are wrapped to.
+pub const WIDTH: usize = 100;
 
 /// Most events listed one per line; the rest are counted.
 const EVENTS_LISTED: usize = 5;
@@ -86,14 +169,14 @@ fn verdict(r: &Report) -> String {
             (Some(a), None) => format!("≥ {}", g(a)),
             (None, None) => String::new(),
         };
-        let _ = writeln!(
-            out,
+        let line = format!(
             "  FAILED {} ({}): {} (must be {limit}): {}",
             c.name,
             c.severity.as_str(),
             c.value.map_or_else(|| "—".to_owned(), g),
             c.explanation
         );
+        let _ = writeln!(out, "{}", wrap(&line, WIDTH, 4));
     }
     let total = r.events.len() as u64 + r.events_dropped;
     if total > 0 {
@@ -129,15 +212,16 @@ pub fn render(r: &Report) -> String {
                    est: f64,
                    sigma: Option<f64>,
                    truth: Option<f64>,
-                   err: Option<String>,
+                   error: Option<f64>,
                    paper: &str| {
         rows.push(Row {
             name: name.to_owned(),
-            est: g(est),
-            sigma: opt(sigma),
-            truth: truth.map_or_else(|| "—".to_owned(), g),
-            error: err.unwrap_or_else(|| "—".to_owned()),
+            est,
+            sigma,
+            truth,
+            error,
             paper: paper.to_owned(),
+            decimals: decimals_for(sigma),
         });
     };
     let field = |f: fn(&Estimates) -> f64| (t.map(f), er.map(f));
@@ -147,28 +231,14 @@ pub fn render(r: &Report) -> String {
         e.odometer_scale_k,
         e.sigma_odometer_scale_k,
         tk,
-        ek.map(|v| format!("{} ({:.4} %)", g(v), 100.0 * v / e.odometer_scale_k)),
+        ek,
         "0.01 %",
     );
     let m = &e.mounting_arcmin;
     let (tx, ex) = field(|x| x.mounting_arcmin.alpha_x);
-    add(
-        "mounting αx (′)",
-        m.alpha_x,
-        m.sigma_alpha_x,
-        tx,
-        ex.map(g),
-        "1′",
-    );
+    add("mounting αx (′)", m.alpha_x, m.sigma_alpha_x, tx, ex, "1′");
     let (tz, ez) = field(|x| x.mounting_arcmin.alpha_z);
-    add(
-        "mounting αz (′)",
-        m.alpha_z,
-        m.sigma_alpha_z,
-        tz,
-        ez.map(g),
-        "1′",
-    );
+    add("mounting αz (′)", m.alpha_z, m.sigma_alpha_z, tz, ez, "1′");
     let vec_rows: [VecRow; 3] = [
         (
             "lever arm",
@@ -212,50 +282,39 @@ pub fn render(r: &Report) -> String {
                 est[i],
                 s[i],
                 tr.map(|v| v[i]),
-                ev.map(|v| g(v[i])),
+                ev.map(|v| v[i]),
                 paper,
             );
         }
     }
+    // Attitude in degrees throughout (value, σ, truth, error); the paper's
+    // accuracy is in arcminutes, so it says both.
     let a = &e.attitude_deg;
-    let arcmin = |v: Option<f64>| v.map(|d| d * 60.0);
     let att: [AttRow; 3] = [
         (
-            "pitch (°; σ, error in ′)",
+            "pitch (°)",
             a.pitch,
             a.sigma_pitch,
             |x| x.attitude_deg.pitch,
-            "0.1′",
+            "0.1′ (0.0017°)",
         ),
         (
-            "roll (°; σ, error in ′)",
+            "roll (°)",
             a.roll,
             a.sigma_roll,
             |x| x.attitude_deg.roll,
-            "0.1′",
+            "0.1′ (0.0017°)",
         ),
         (
-            "heading (°; σ, error in ′)",
+            "heading (°)",
             a.heading,
             a.sigma_heading,
             |x| x.attitude_deg.heading,
-            "0.5′",
+            "0.5′ (0.0083°)",
         ),
     ];
     for (name, v, s, f, paper) in att {
-        add(
-            name,
-            v,
-            arcmin(s),
-            t.map(f),
-            er.map(|x| g(f(x) * 60.0)),
-            paper,
-        );
-    }
-    // k is near 1 and its interesting digits are the fifth and sixth.
-    rows[0].est = format!("{:.6}", e.odometer_scale_k);
-    if let Some(tk) = tk {
-        rows[0].truth = format!("{tk:.6}");
+        add(name, v, s, t.map(f), er.map(f), paper);
     }
 
     let mut out = verdict(r);
@@ -289,48 +348,35 @@ pub fn render(r: &Report) -> String {
         g(p.alpha_z_arcmin)
     );
     let _ = writeln!(out);
-    let head = Row {
-        name: "quantity".into(),
-        est: "estimate".into(),
-        sigma: "1σ".into(),
-        truth: "truth".into(),
-        error: "error".into(),
-        paper: "paper".into(),
-    };
-    let w = |f: fn(&Row) -> &String| {
-        rows.iter()
-            .chain(std::iter::once(&head))
-            .map(|r| f(r).chars().count())
-            .max()
-            .unwrap_or(0)
-    };
-    let widths = [
-        w(|r| &r.name),
-        w(|r| &r.est),
-        w(|r| &r.sigma),
-        w(|r| &r.truth),
-        w(|r| &r.error),
-        w(|r| &r.paper),
-    ];
-    let pad = |s: &str, n: usize| format!("{s}{}", " ".repeat(n.saturating_sub(s.chars().count())));
     let has_truth = t.is_some();
-    for row in std::iter::once(&head).chain(rows.iter()) {
-        let mut line = format!(
-            "{}  {}  {}",
-            pad(&row.name, widths[0]),
-            pad(&row.est, widths[1]),
-            pad(&row.sigma, widths[2])
-        );
+    let mut cells = vec![
         if has_truth {
-            line += &format!(
-                "  {}  {}",
-                pad(&row.truth, widths[3]),
-                pad(&row.error, widths[4])
-            );
+            vec!["quantity", "estimate", "1σ", "truth", "error", "paper"]
+        } else {
+            vec!["quantity", "estimate", "1σ", "paper"]
         }
-        line += &format!("  {}", row.paper);
-        let _ = writeln!(out, "{}", line.trim_end());
+        .into_iter()
+        .map(str::to_owned)
+        .collect::<Vec<_>>(),
+    ];
+    for row in &rows {
+        let d = row.decimals;
+        let mut c = vec![
+            row.name.clone(),
+            fixed(Some(row.est), d),
+            fixed(row.sigma, d),
+        ];
+        if has_truth {
+            c.push(fixed(row.truth, d));
+            c.push(fixed(row.error, d));
+        }
+        c.push(row.paper.clone());
+        cells.push(c);
     }
+    let right: Vec<bool> = (0..cells[0].len())
+        .map(|i| i > 0 && i + 1 < cells[0].len())
+        .collect();
+    out += &columns(&cells, &right);
     let _ = writeln!(
         out,
         "mounting αy: not estimated ({})",
@@ -343,11 +389,8 @@ pub fn render(r: &Report) -> String {
         .map(|(k, v)| format!("{k} ({})", v.verdict))
         .collect();
     if !unobs.is_empty() {
-        let _ = writeln!(
-            out,
-            "not (fully) observable on this drive: {}",
-            unobs.join(", ")
-        );
+        let line = format!("not (fully) observable on this drive: {}", unobs.join(", "));
+        let _ = writeln!(out, "{}", wrap(&line, WIDTH, 2));
     }
     let f = &r.filter;
     let _ = writeln!(
@@ -356,4 +399,137 @@ pub fn render(r: &Report) -> String {
         f.accepted_updates, f.rejected_updates, f.mean_nis, r.timings.total_ms
     );
     out
+}
+
+/// The `observe` table: segments, each state's verdict with its reason wrapped
+/// beside it, and the indistinguishable set in degrees.
+pub fn render_observe(r: &ObserveReport) -> String {
+    let mut out = String::new();
+    let i = &r.input;
+    let _ = writeln!(
+        out,
+        "odoins observe: {} — {} samples at {} Hz ({:.1} s)",
+        i.source, i.samples, i.rate_hz, i.duration_s
+    );
+    let _ = writeln!(out, "segments:");
+    let mut cells = vec![vec![
+        "  type".to_owned(),
+        "start (s)".to_owned(),
+        "end (s)".to_owned(),
+        "length (s)".to_owned(),
+    ]];
+    for s in &r.segments {
+        cells.push(vec![
+            format!("  {}", s.kind),
+            fixed(Some(s.start_s), 2),
+            fixed(Some(s.end_s), 2),
+            fixed(Some(s.end_s - s.start_s), 2),
+        ]);
+    }
+    out += &columns(&cells, &[false, true, true, true]);
+    let _ = writeln!(out, "observability:");
+    let name_w = r
+        .observability
+        .keys()
+        .map(|k| k.chars().count())
+        .max()
+        .unwrap_or(0);
+    let verdict_w = r
+        .observability
+        .values()
+        .map(|v| v.verdict.chars().count())
+        .max()
+        .unwrap_or(0);
+    let indent = 2 + name_w + 2 + verdict_w + 2;
+    for (state, v) in &r.observability {
+        let head = format!(
+            "  {state:name_w$}  {:verdict_w$}  ",
+            v.verdict,
+            name_w = name_w,
+            verdict_w = verdict_w
+        );
+        let reason = wrap(&v.reason, WIDTH.saturating_sub(indent).max(30), 0);
+        let mut lines = reason.lines();
+        let _ = writeln!(out, "{head}{}", lines.next().unwrap_or(""));
+        for l in lines {
+            let _ = writeln!(out, "{}{l}", " ".repeat(indent));
+        }
+    }
+    let _ = writeln!(
+        out,
+        "indistinguishable [k, αz, αx] around the nominal installation (Theorem 1):"
+    );
+    let mut cells = vec![vec![
+        "  k".to_owned(),
+        "αz (°)".to_owned(),
+        "αx (°)".to_owned(),
+    ]];
+    for t in &r.indistinguishable_set {
+        cells.push(vec![
+            format!("  {}", fixed(Some(t.k), 6)),
+            fixed(Some(t.alpha_z_arcmin / 60.0), 3),
+            fixed(Some(t.alpha_x_arcmin / 60.0), 3),
+        ]);
+    }
+    out += &columns(&cells, &[true, true, true]);
+    out
+}
+
+/// The Monte Carlo table: per state, RMS error and RMS σ in one fixed-point
+/// format (decimals from the RMS σ), the mean NEES to three decimals.
+pub fn montecarlo(s: &crate::montecarlo::Summary) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "odoins montecarlo: {} runs in {:.2} s; a consistent filter's mean NEES lies in [{:.3}, {:.3}] (95 %)",
+        s.runs, s.wall_s, s.nees_interval_95[0], s.nees_interval_95[1]
+    );
+    let mut cells = vec![
+        ["state", "RMS error", "RMS 1σ", "mean NEES", "consistent"]
+            .map(str::to_owned)
+            .to_vec(),
+    ];
+    for st in &s.states {
+        let d = decimals_for(Some(st.rms_sigma));
+        cells.push(vec![
+            st.state.clone(),
+            fixed(Some(st.rms_error), d),
+            fixed(Some(st.rms_sigma), d),
+            fixed(Some(st.mean_nees), 3),
+            if st.consistent_95 { "yes" } else { "no" }.to_owned(),
+        ]);
+    }
+    out += &columns(&cells, &[false, true, true, true, false]);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn decimals_show_two_digits_of_sigma() {
+        assert_eq!(decimals_for(Some(0.00028)), 5);
+        assert_eq!(decimals_for(Some(5.0)), 1);
+        assert_eq!(decimals_for(Some(12.0)), 0);
+        assert_eq!(decimals_for(None), 4);
+        assert_eq!(fixed(Some(-0.00001), 3), "0.000");
+        assert_eq!(fixed(Some(1.6045), 3), "1.605");
+    }
+
+    #[test]
+    fn columns_right_align_numbers() {
+        let cells = vec![
+            vec!["a".to_owned(), "1.5".to_owned()],
+            vec!["bb".to_owned(), "-10.25".to_owned()],
+        ];
+        assert_eq!(columns(&cells, &[false, true]), "a      1.5\nbb  -10.25\n");
+    }
+
+    #[test]
+    fn wrap_keeps_lines_short() {
+        let w = wrap("one two three four five six", 10, 2);
+        assert!(w.lines().all(|l| l.chars().count() <= 10), "{w}");
+        assert_eq!(w.lines().count(), 3, "{w}");
+    }
 }
