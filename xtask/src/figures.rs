@@ -489,6 +489,16 @@ pub fn generate() -> Result<Vec<(String, String)>> {
     );
     files.push(("data/headline.csv".to_owned(), h));
     files.push(("data/headline.md".to_owned(), md));
+
+    // The figures `odoins run --plots DIR` draws for the same run: the history
+    // table the CLI writes, drawn by the same module.
+    let table = odoins::history::HistoryTable::from_rows(hist, &r.segments, Some(&sim));
+    for (stem, fig) in odoins::plot::figures(&table).map_err(|e| anyhow::anyhow!("{e}"))? {
+        files.push((
+            format!("run/{stem}.svg"),
+            render_svg(&fig).map_err(|e| anyhow::anyhow!("{e}"))?,
+        ));
+    }
     Ok(files)
 }
 

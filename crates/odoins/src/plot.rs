@@ -402,12 +402,8 @@ pub fn render_svg(fig: &Figure) -> Result<String, PlotError> {
         root.fill(&WHITE).map_err(&e)?;
         let root = root.titled(&fig.title, ("sans-serif", 20)).map_err(&e)?;
         let areas = root.split_evenly((rows, cols));
-        let x_all = extent(
-            fig.panels
-                .iter()
-                .flat_map(|p| all_points(p).filter(|q| q.1.is_finite()).map(|q| q.0)),
-        )
-        .unwrap_or((0.0, 1.0));
+        let x_all = extent(fig.panels.iter().flat_map(|p| all_points(p).map(|q| q.0)))
+            .unwrap_or((0.0, 1.0));
         for (panel, area) in fig.panels.iter().zip(areas.iter()) {
             let mut x = x_all;
             let ys = extent(all_points(panel).map(|q| q.1));
@@ -1065,10 +1061,10 @@ mod tests {
 
     #[test]
     fn headings_unwrap_across_north() {
-        let mut v = [359.0, 1.0, 90.0, 271.0, f64::NAN, 359.5, 0.5];
+        let mut v = [359.0, 1.0, 90.0, 179.0, f64::NAN, 268.0, 359.5, 0.5];
         unwrap_deg(&mut v);
-        assert_eq!(v[..4], [-1.0, 1.0, 90.0, 271.0]);
-        assert_eq!(v[5..], [359.5, 360.5]);
+        assert_eq!(v[..4], [-1.0, 1.0, 90.0, 179.0]);
+        assert_eq!(v[5..], [268.0, 359.5, 360.5]);
     }
 
     #[test]

@@ -377,11 +377,11 @@ pub fn render(r: &Report) -> String {
         .map(|i| i > 0 && i + 1 < cells[0].len())
         .collect();
     out += &columns(&cells, &right);
-    let _ = writeln!(
-        out,
+    let line = format!(
         "mounting αy: not estimated ({})",
         e.mounting_arcmin.alpha_y_reason
     );
+    let _ = writeln!(out, "{}", wrap(&line, WIDTH, 2));
     let unobs: Vec<String> = r
         .observability
         .iter()
@@ -530,6 +530,6 @@ mod tests {
     fn wrap_keeps_lines_short() {
         let w = wrap("one two three four five six", 10, 2);
         assert!(w.lines().all(|l| l.chars().count() <= 10), "{w}");
-        assert_eq!(w.lines().count(), 3, "{w}");
+        assert_eq!(w, "one two\n  three\n  four\n  five six");
     }
 }
