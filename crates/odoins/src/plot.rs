@@ -343,12 +343,7 @@ where
                     if legend && first {
                         if dashed {
                             anno.label(s.label.as_str()).legend(move |(x, y)| {
-                                DashedPathElement::new(
-                                    vec![(x, y), (x + 22, y)].into_iter(),
-                                    5,
-                                    3,
-                                    style,
-                                )
+                                DashedPathElement::new(vec![(x, y), (x + 22, y)], 5, 3, style)
                             });
                         } else {
                             anno.label(s.label.as_str()).legend(move |(x, y)| {
