@@ -75,8 +75,9 @@ pub struct HistoryRow {
     pub sigma: [f64; NX],
     /// Position of the IMU.
     pub pos: Geodetic,
-    /// The latest measurement update and the running statistics (time histories).
-    pub update: UpdateTrace,
+    /// The latest measurement update and the running statistics (time
+    /// histories); `None` before the first update.
+    pub update: Option<UpdateTrace>,
 }
 
 /// The latest measurement update at or before a history row, and the running
@@ -84,7 +85,7 @@ pub struct HistoryRow {
 /// innovations without keeping every update.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct UpdateTrace {
-    /// Time of that update (s); NaN before the first.
+    /// Time of that update (s).
     pub t_s: f64,
     /// Its innovation `ŷ − y` per component (lateral, odometer, vertical; m/s);
     /// NaN for the odometer row of an interval whose reading was excluded.
@@ -99,24 +100,10 @@ pub struct UpdateTrace {
     pub updates: u64,
     /// Updates rejected so far.
     pub rejected: u64,
-    /// Mean NIS (3 components) of the accepted updates so far.
+    /// Mean NIS (3 components) of the accepted updates so far (0 with none).
     pub mean_nis: f64,
-    /// Per component, mean NIS of the accepted updates so far (NaN before the first).
-    pub mean_nis_per_component: [f64; 3],
-}
-
-impl UpdateTrace {
-    const NONE: Self = Self {
-        t_s: f64::NAN,
-        innovation_mps: [f64::NAN; 3],
-        innovation_var_m2ps2: [f64::NAN; 3],
-        nis: f64::NAN,
-        accepted: false,
-        updates: 0,
-        rejected: 0,
-        mean_nis: f64::NAN,
-        mean_nis_per_component: [f64::NAN; 3],
-    };
+    /// Per component, mean NIS of the accepted updates so far.
+    pub mean_nis_per_component: [Option<f64>; 3],
 }
 
 /// Final estimates.
@@ -200,7 +187,7 @@ fn history_row(
     s: &NavState,
     p: &Params,
     kf: &ErrorStateKf,
-    update: UpdateTrace,
+    update: Option<UpdateTrace>,
 ) -> HistoryRow {
     HistoryRow {
         t_s,
@@ -274,7 +261,7 @@ pub struct FineAligner {
     heading_hold_samples: usize,
     samples: usize,
     history: Vec<HistoryRow>,
-    trace: UpdateTrace,
+    trace: Option<UpdateTrace>,
 }
 
 impl FineAligner {
@@ -303,7 +290,7 @@ impl FineAligner {
         let nav = Strapdown::new(start.nav, dt, MechanizationConfig::full());
         let mut history = Vec::new();
         if cfg.history_every_samples > 0 {
-            history.push(history_row(0.0, nav.state(), &p, &kf, UpdateTrace::NONE));
+            history.push(history_row(0.0, nav.state(), &p, &kf, None));
         }
         let prev = epoch_terms(nav.state());
         Ok(Self {
@@ -321,7 +308,7 @@ impl FineAligner {
             heading_hold_samples: (start.heading_hold_s / h).round().max(0.0) as usize,
             samples: 0,
             history,
-            trace: UpdateTrace::NONE,
+            trace: None,
         })
     }
 
@@ -421,11 +408,17 @@ impl FineAligner {
             let innovation = [z[0], if odo_used { z[1] } else { f64::NAN }, z[2]];
             self.monitor
                 .record(t_s, &innovation, &outcome.s_diag, outcome.accepted);
-            self.trace.t_s = t_s;
-            self.trace.innovation_mps = innovation;
-            self.trace.innovation_var_m2ps2 = outcome.s_diag;
-            self.trace.nis = outcome.nis;
-            self.trace.accepted = outcome.accepted;
+            self.trace = Some(UpdateTrace {
+                t_s,
+                innovation_mps: innovation,
+                innovation_var_m2ps2: outcome.s_diag,
+                nis: outcome.nis,
+                accepted: outcome.accepted,
+                updates: 0,
+                rejected: 0,
+                mean_nis: 0.0,
+                mean_nis_per_component: [None; 3],
+            });
             if outcome.accepted {
                 self.consecutive_rejections = 0;
                 self.stats.accepted += 1;
@@ -451,15 +444,17 @@ impl FineAligner {
         }
         let every = cfg.history_every_samples;
         if every > 0 && (i + 1) % every == 0 {
-            let mut trace = self.trace;
-            trace.updates = (self.stats.accepted + self.stats.rejected) as u64;
-            trace.rejected = self.stats.rejected as u64;
-            trace.mean_nis = self.nis_sum / self.stats.accepted as f64;
-            trace.mean_nis_per_component = self
-                .monitor
-                .summary()
-                .mean_nis
-                .map(|m| m.unwrap_or(f64::NAN));
+            let trace = self.trace.map(|mut t| {
+                t.updates = (self.stats.accepted + self.stats.rejected) as u64;
+                t.rejected = self.stats.rejected as u64;
+                t.mean_nis = if self.stats.accepted > 0 {
+                    self.nis_sum / self.stats.accepted as f64
+                } else {
+                    0.0
+                };
+                t.mean_nis_per_component = self.monitor.summary().mean_nis;
+                t
+            });
             self.history.push(history_row(
                 self.dt.time_of((i + 1) as u64),
                 self.nav.state(),

@@ -191,45 +191,41 @@ fn ekf_fields(r: &HistoryRow, origin: &Geodetic, put: &mut dyn FnMut(&str, f64))
         put(&format!("lever_arm_{a}_m"), r.lever_arm_b_m[i]);
         put(&format!("lever_arm_{a}_sigma_m"), s[idx::LEVER.start + i]);
     }
-    let u = &r.update;
-    put("update_t_s", u.t_s);
-    put(
-        "update_accepted",
-        if u.t_s.is_nan() {
-            f64::NAN
-        } else {
-            f64::from(u8::from(u.accepted))
-        },
-    );
+    let nan3 = [f64::NAN; 3];
+    let u = r.update.as_ref();
+    let get = |f: fn(&odoins_filter::fine::UpdateTrace) -> f64| u.map_or(f64::NAN, f);
+    let innovation = u.map_or(nan3, |u| u.innovation_mps);
+    let var = u.map_or(nan3, |u| u.innovation_var_m2ps2);
+    put("update_t_s", get(|u| u.t_s));
+    put("update_accepted", get(|u| f64::from(u8::from(u.accepted))));
     for (i, c) in COMPONENT_NAMES.iter().enumerate() {
-        put(&format!("innovation_{c}_mps"), u.innovation_mps[i]);
+        put(&format!("innovation_{c}_mps"), innovation[i]);
     }
     for (i, c) in COMPONENT_NAMES.iter().enumerate() {
-        put(
-            &format!("innovation_{c}_sigma_mps"),
-            u.innovation_var_m2ps2[i].sqrt(),
-        );
+        put(&format!("innovation_{c}_sigma_mps"), var[i].sqrt());
     }
     for (i, c) in COMPONENT_NAMES.iter().enumerate() {
-        put(
-            &format!("nis_{c}"),
-            u.innovation_mps[i].powi(2) / u.innovation_var_m2ps2[i],
-        );
+        put(&format!("nis_{c}"), innovation[i].powi(2) / var[i]);
     }
-    put("nis", u.nis);
-    put("updates", u.updates as f64);
-    put("rejected_updates", u.rejected as f64);
+    put("nis", get(|u| u.nis));
+    put("updates", u.map_or(0.0, |u| u.updates as f64));
+    put("rejected_updates", u.map_or(0.0, |u| u.rejected as f64));
     put(
         "rejected_fraction",
-        if u.updates == 0 {
-            f64::NAN
-        } else {
-            u.rejected as f64 / u.updates as f64
-        },
+        u.filter(|u| u.updates > 0)
+            .map_or(f64::NAN, |u| u.rejected as f64 / u.updates as f64),
     );
-    put("mean_nis", u.mean_nis);
+    put(
+        "mean_nis",
+        u.filter(|u| u.updates > u.rejected)
+            .map_or(f64::NAN, |u| u.mean_nis),
+    );
     for (i, c) in COMPONENT_NAMES.iter().enumerate() {
-        put(&format!("mean_nis_{c}"), u.mean_nis_per_component[i]);
+        put(
+            &format!("mean_nis_{c}"),
+            u.and_then(|u| u.mean_nis_per_component[i])
+                .unwrap_or(f64::NAN),
+        );
     }
 }
 
