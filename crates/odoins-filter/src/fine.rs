@@ -31,7 +31,9 @@ use nalgebra::{Matrix3, Vector3};
 use odoins_attitude::frame::{B, N};
 use odoins_attitude::{NavAttitude, Vec3, skew};
 use odoins_odometer::{OdometerModel, Sample};
-use odoins_strapdown::{ImuIncrement, MechanizationConfig, NavState, SampleInterval, Strapdown};
+use odoins_strapdown::{
+    Geodetic, ImuIncrement, MechanizationConfig, NavState, SampleInterval, Strapdown,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::config::{AlignConfig, validate};
@@ -71,6 +73,37 @@ pub struct HistoryRow {
     pub alpha_z_rad: f64,
     /// 1σ of every error state, in the order of [`idx::NAMES`].
     pub sigma: [f64; NX],
+    /// Position of the IMU.
+    pub pos: Geodetic,
+    /// The latest measurement update and the running statistics (time
+    /// histories); `None` before the first update.
+    pub update: Option<UpdateTrace>,
+}
+
+/// The latest measurement update at or before a history row, and the running
+/// statistics of the health checks up to it: what a time history shows of the
+/// innovations without keeping every update.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct UpdateTrace {
+    /// Time of that update (s).
+    pub t_s: f64,
+    /// Its innovation `ŷ − y` per component (lateral, odometer, vertical; m/s);
+    /// NaN for the odometer row of an interval whose reading was excluded.
+    pub innovation_mps: [f64; 3],
+    /// The diagonal of its innovation covariance `S` (m²/s²).
+    pub innovation_var_m2ps2: [f64; 3],
+    /// Its NIS `νᵀ S⁻¹ ν` (χ²(3) when consistent).
+    pub nis: f64,
+    /// Whether the gate let it through.
+    pub accepted: bool,
+    /// Updates so far.
+    pub updates: u64,
+    /// Updates rejected so far.
+    pub rejected: u64,
+    /// Mean NIS (3 components) of the accepted updates so far (0 with none).
+    pub mean_nis: f64,
+    /// Per component, mean NIS of the accepted updates so far.
+    pub mean_nis_per_component: [Option<f64>; 3],
 }
 
 /// Final estimates.
@@ -149,7 +182,13 @@ fn epoch_terms(s: &NavState) -> EpochTerms {
     }
 }
 
-fn history_row(t_s: f64, s: &NavState, p: &Params, kf: &ErrorStateKf) -> HistoryRow {
+fn history_row(
+    t_s: f64,
+    s: &NavState,
+    p: &Params,
+    kf: &ErrorStateKf,
+    update: Option<UpdateTrace>,
+) -> HistoryRow {
     HistoryRow {
         t_s,
         attitude: NavAttitude::from_dcm(&s.c_b_n),
@@ -161,6 +200,8 @@ fn history_row(t_s: f64, s: &NavState, p: &Params, kf: &ErrorStateKf) -> History
         alpha_x_rad: p.alpha_x,
         alpha_z_rad: p.alpha_z,
         sigma: kf.sigma(),
+        pos: s.pos,
+        update,
     }
 }
 
@@ -222,6 +263,7 @@ pub struct FineAligner {
     history: Vec<HistoryRow>,
     /// Smoother hook: a record per update while recording ([`FineAligner::record_epochs`]).
     epochs: Option<Vec<crate::smooth::EpochRecord>>,
+    trace: Option<UpdateTrace>,
 }
 
 impl FineAligner {
@@ -250,7 +292,7 @@ impl FineAligner {
         let nav = Strapdown::new(start.nav, dt, MechanizationConfig::full());
         let mut history = Vec::new();
         if cfg.history_every_samples > 0 {
-            history.push(history_row(0.0, nav.state(), &p, &kf));
+            history.push(history_row(0.0, nav.state(), &p, &kf, None));
         }
         let prev = epoch_terms(nav.state());
         Ok(Self {
@@ -269,6 +311,7 @@ impl FineAligner {
             samples: 0,
             history,
             epochs: None,
+            trace: None,
         })
     }
 
@@ -282,6 +325,7 @@ impl FineAligner {
                 self.nav.state(),
                 &self.p,
                 &self.kf,
+                None,
             ),
             lin: None,
             interval_s: 0.0,
@@ -391,6 +435,17 @@ impl FineAligner {
             let innovation = [z[0], if odo_used { z[1] } else { f64::NAN }, z[2]];
             self.monitor
                 .record(t_s, &innovation, &outcome.s_diag, outcome.accepted);
+            self.trace = Some(UpdateTrace {
+                t_s,
+                innovation_mps: innovation,
+                innovation_var_m2ps2: outcome.s_diag,
+                nis: outcome.nis,
+                accepted: outcome.accepted,
+                updates: 0,
+                rejected: 0,
+                mean_nis: 0.0,
+                mean_nis_per_component: [None; 3],
+            });
             if outcome.accepted {
                 self.consecutive_rejections = 0;
                 self.stats.accepted += 1;
@@ -407,7 +462,7 @@ impl FineAligner {
             }
             if let Some(e) = &mut self.epochs {
                 e.push(crate::smooth::EpochRecord {
-                    state: history_row(t_s, nav.state(), p, kf),
+                    state: history_row(t_s, nav.state(), p, kf, None),
                     lin: Some(lin),
                     interval_s: t_int,
                     dx,
@@ -425,11 +480,23 @@ impl FineAligner {
         }
         let every = cfg.history_every_samples;
         if every > 0 && (i + 1) % every == 0 {
+            let trace = self.trace.map(|mut t| {
+                t.updates = (self.stats.accepted + self.stats.rejected) as u64;
+                t.rejected = self.stats.rejected as u64;
+                t.mean_nis = if self.stats.accepted > 0 {
+                    self.nis_sum / self.stats.accepted as f64
+                } else {
+                    0.0
+                };
+                t.mean_nis_per_component = self.monitor.summary().mean_nis;
+                t
+            });
             self.history.push(history_row(
                 self.dt.time_of((i + 1) as u64),
                 self.nav.state(),
                 &self.p,
                 &self.kf,
+                trace,
             ));
         }
         Ok(())

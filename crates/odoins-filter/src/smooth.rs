@@ -61,7 +61,7 @@ pub struct EpochRecord {
 }
 
 /// Length of [`EpochRecord::to_f64s`].
-pub const RECORD_F64S: usize = 1 + 3 + 3 + 3 + 3 + 3 + 3 + NX // state
+pub const RECORD_F64S: usize = 1 + 3 + 3 + 3 + 3 + 3 + 3 + NX + 3 // state, position
     + 1 + 9 + 3 + 3 + 3 // lin (flag, C_b^n, v, pos, f_b)
     + 1 // interval
     + NX // dx
@@ -97,6 +97,9 @@ impl EpochRecord {
             put(x);
         }
         s.sigma.iter().for_each(|&x| put(x));
+        for x in [s.pos.lat_rad, s.pos.lon_rad, s.pos.height_m] {
+            put(x);
+        }
         match &self.lin {
             None => (0..19).for_each(|_| put(0.0)),
             Some(l) => {
@@ -141,6 +144,11 @@ impl EpochRecord {
         let lever_arm_b_m = three();
         let [k, alpha_x_rad, alpha_z_rad] = three();
         let sigma: [f64; NX] = core::array::from_fn(|_| take());
+        let row_pos = Geodetic {
+            lat_rad: take(),
+            lon_rad: take(),
+            height_m: take(),
+        };
         let state = HistoryRow {
             t_s,
             attitude,
@@ -152,6 +160,9 @@ impl EpochRecord {
             alpha_x_rad,
             alpha_z_rad,
             sigma,
+            pos: row_pos,
+            // The filter's own update trace is not the smoother's to carry.
+            update: None,
         };
         let flag = take();
         let m: [f64; 9] = core::array::from_fn(|_| take());
@@ -312,6 +323,9 @@ fn corrected(s: &HistoryRow, e: &StateVector, sigma: [f64; NX]) -> HistoryRow {
         alpha_x_rad: s.alpha_x_rad - e[idx::AX],
         alpha_z_rad: s.alpha_z_rad - e[idx::AZ],
         sigma,
+        // Position is no error state: the filtered one stands.
+        pos: s.pos,
+        update: None,
     }
 }
 
@@ -399,6 +413,12 @@ mod tests {
                 alpha_x_rad: 0.003,
                 alpha_z_rad: 0.004,
                 sigma: core::array::from_fn(|i| i as f64),
+                pos: Geodetic {
+                    lat_rad: 0.8,
+                    lon_rad: 2.2,
+                    height_m: 150.0,
+                },
+                update: None,
             },
             lin: Some(LinearisationPoint {
                 nav: NavState {
