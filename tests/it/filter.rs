@@ -1,10 +1,11 @@
 //! Integration tests: filter (pre-calibration, coarse alignment, EKF) on simulated drives.
 
+use odoins::pipeline::{Settings, Start, sensors_for_scenario};
 use odoins_attitude::frame::{B, N};
 use odoins_attitude::{Dcm, RAD_PER_ARCMIN};
 use odoins_filter::{
-    AlignConfig, AlignResult, Aligner, CoarseAligner, OdometerPrior, PreCalibrator, Sample,
-    SensorNoise, StartMode, align, idx, precalibrate,
+    AlignConfig, AlignResult, Aligner, CoarseAligner, PreCalibrator, Sample, StartMode, align, idx,
+    precalibrate,
 };
 use odoins_sim::{ManoeuvreKind, Scenario, SimOutput, simulate};
 use odoins_strapdown::{Geodetic, ImuIncrement, SampleInterval};
@@ -100,42 +101,20 @@ fn type1_windows(d: &Drive) -> Vec<(usize, usize)> {
         .collect()
 }
 
-/// Sensor parameters as the scenario states them (configuration, not truth),
-/// and the priors the filter is given.
+/// The shipped configuration (`odoins::pipeline::Settings` of the scenario's
+/// sensors file, as `odoins run` and `odoins align --sensors` use it: sensor
+/// parameters as the scenario states them, never its truth) with the given start.
 fn config(s: &Scenario, start: StartMode) -> AlignConfig {
-    let noise = SensorNoise {
-        gyro_arw_rad_per_sqrt_s: s.imu.gyro_arw_deg_per_sqrt_h.to_radians() / 60.0,
-        accel_vrw_mps_per_sqrt_s: s.imu.accel_vrw_ug_per_sqrt_hz * 1e-6 * G0,
-        odo_speed_sigma_mps: s.odometer.speed_noise_mps.max(1e-4),
-        nhc_sigma_mps: 0.001,
-        // Bias priors: the Table 1 magnitudes as 1σ-and-a-half.
-        gyro_bias_sigma_radps: 0.03 * RAD_PER_DEG_PER_H,
-        accel_bias_sigma_mps2: 150e-6 * G0,
-        gyro_bias_rw_radps_per_sqrt_s: 0.0,
-        accel_bias_rw_mps2_per_sqrt_s: 0.0,
-    };
-    let odometer = OdometerPrior {
-        lever_arm_b_m: [0.0; 3],
-        lever_arm_sigma_m: 3.0,
-        k_sigma: 5e-4,
-        alpha_sigma_rad: 3.0 * RAD_PER_ARCMIN,
-        alpha_y_rad: 0.0,
-        velocity_sigma_mps: 0.1,
-    };
-    AlignConfig::new(
-        Geodetic::from_degrees(s.location.lat_deg, s.location.lon_deg, s.location.height_m),
-        noise,
-        odometer,
-        start,
-    )
+    let settings = Settings::from_sensors(&sensors_for_scenario(s));
+    let mut cfg = settings.align_config(Start::SelfContained);
+    cfg.start = start;
+    cfg
 }
 
+/// The shipped self-contained start (coarse alignment, its prior σ as `odoins run` has them).
 fn self_contained() -> StartMode {
-    StartMode::SelfContained {
-        coarse_end_index: None,
-        sigma_level_rad: 3.0 * RAD_PER_ARCMIN,
-        sigma_heading_rad: 10.0 * RAD_PER_ARCMIN,
-    }
+    let settings = Settings::from_sensors(&sensors_for_scenario(&Scenario::paper_table1()));
+    settings.align_config(Start::SelfContained).start
 }
 
 /// Errors (estimate − truth) of the final state, in the filter's error-state layout.
@@ -220,6 +199,46 @@ fn precalibration_meets_targets_on_every_seed() {
         worst.0, worst.1
     );
     assert!(worst.0 <= 0.02 && worst.1 <= 2.0, "{worst:?}");
+}
+
+/// The EKF's calibration prior ([`odoins_filter::PreCalibration::prior_sigmas`],
+/// 10× the formal σ on clean data) covers the pre-calibration's errors on
+/// every seed with room to spare, while the formal σ alone does not (it
+/// treats a random-walk residual as white): measured on seeds 1–8, mean
+/// (error / formal σ)² of k 6.6, αx 0.69, αz 2.8.
+#[test]
+fn precalibration_formal_sigma_covers_its_errors() {
+    let noise = Settings::from_sensors(&sensors_for_scenario(&Scenario::paper_table1())).noise;
+    let mut sum_sq = [0.0; 3];
+    let seeds = 1..=8;
+    let n = seeds.clone().count() as f64;
+    for seed in seeds {
+        let d = drive(&Scenario::paper_table1(), seed);
+        let pc = precalibrate(&d.samples(), d.dt, &type1_windows(&d)).expect("precal");
+        let tp = &d.sim.truth_params;
+        let err = [
+            pc.k - tp.odometer_k,
+            pc.mounting.alpha_x_rad - tp.mounting.alpha_x_rad,
+            pc.mounting.alpha_z_rad - tp.mounting.alpha_z_rad,
+        ];
+        let formal = [
+            pc.formal_sigma_k,
+            pc.formal_sigma_alpha_x_rad,
+            pc.formal_sigma_alpha_z_rad,
+        ];
+        let prior = pc.prior_sigmas(noise.odo_speed_sigma_mps);
+        for i in 0..3 {
+            sum_sq[i] += (err[i] / formal[i]).powi(2) / n;
+            assert!(
+                err[i].abs() <= prior[i],
+                "seed {seed}: state {i} error {:e} beyond the prior σ {:e} (formal {:e})",
+                err[i],
+                prior[i],
+                formal[i]
+            );
+        }
+    }
+    eprintln!("mean (error / formal σ)² of k, αx, αz over 8 seeds: {sum_sq:?}");
 }
 
 #[test]
@@ -348,14 +367,6 @@ fn self_contained_converges_from_any_initial_heading() {
     }
 }
 
-/// Standard normal draw (Box–Muller) from a seeded generator.
-fn normal(rng: &mut rand_chacha::ChaCha8Rng) -> f64 {
-    use rand::Rng;
-    let u1: f64 = rng.random::<f64>().max(1e-300);
-    let u2: f64 = rng.random();
-    (-2.0 * u1.ln()).sqrt() * (2.0 * core::f64::consts::PI * u2).cos()
-}
-
 /// χ²(k) quantile by the Wilson–Hilferty approximation (relative error < 1e-3 for k ≥ 30).
 fn chi2_quantile(k: f64, z: f64) -> f64 {
     let a = 2.0 / (9.0 * k);
@@ -364,22 +375,18 @@ fn chi2_quantile(k: f64, z: f64) -> f64 {
 
 #[test]
 fn monte_carlo_rms_meets_targets_and_nees_is_consistent() {
-    use rand::SeedableRng;
+    use odoins::montecarlo::{TruthDraw, scenario_for_run};
     const RUNS: usize = 20;
     let base = Scenario::paper_table1();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2018);
     let mut sum_sq = [0.0; idx::N];
     let mut nees_sum = 0.0;
     for run in 0..RUNS {
-        // True biases drawn from the filter's own priors, so that the NEES of
-        // the weakly observable bias states is meaningful (with a fixed truth
-        // it would not be χ²-distributed).
-        let mut s = base.clone();
-        for a in 0..3 {
-            s.imu.gyro_drift_deg_per_h[a] = 0.03 * normal(&mut rng);
-            s.imu.accel_bias_ug[a] = 150.0 * normal(&mut rng);
-        }
-        let d = drive(&s, 100 + run as u64);
+        // True biases and lever arm drawn from the filter's own priors, as
+        // `odoins montecarlo` does, so that the NEES of the weakly observable
+        // states is meaningful (with a fixed truth it would not be χ²-distributed).
+        let seed = 100 + run as u64;
+        let s = scenario_for_run(&base, seed, TruthDraw::FromPriors);
+        let d = drive(&s, seed);
         let windows = type1_windows(&d);
         let cfg = config(&d.scenario, self_contained());
         let r = align(&d.samples(), d.dt, &cfg, &windows).expect("align");
@@ -471,11 +478,14 @@ fn perfect_modelling_recovers_truth_and_covariance_shrinks() {
             );
         }
     }
-    // Where observable it did fall a lot: by 100× for lever arm, k, αx, αz.
+    // Where observable it did fall a lot: by 100× for the lever arm; k, αx,
+    // αz start from the pre-calibration's own (noise-free, so tiny) σ and
+    // still fall.
     let s0 = r.history[0].sigma;
     for i in idx::LEVER.start..idx::N {
+        let factor = if idx::LEVER.contains(&i) { 100.0 } else { 1.0 };
         assert!(
-            sigma[i] < s0[i] / 100.0,
+            sigma[i] < s0[i] / factor,
             "{}: {} -> {}",
             idx::NAMES[i],
             s0[i],
@@ -498,7 +508,14 @@ fn heading_floor_from_truth_linearised_filter() {
     use odoins_odometer::OdometerModel;
     use odoins_strapdown::NavState;
     let d = drive(&Scenario::paper_table1(), 1);
-    let cfg = config(&d.scenario, self_contained());
+    let windows = type1_windows(&d);
+    let mut cfg = config(&d.scenario, self_contained());
+    let r = align(&d.samples(), d.dt, &cfg, &windows).expect("align");
+    // The bound starts from the priors the EKF had (k, αx, αz from the
+    // pre-calibration's σ).
+    let [k_sigma, ax_sigma, az_sigma] = r.calibration_prior_sigma;
+    cfg.odometer.k_sigma = k_sigma;
+    cfg.odometer.alpha_sigma_rad = ax_sigma.max(az_sigma);
     let StartMode::SelfContained {
         sigma_level_rad,
         sigma_heading_rad,
@@ -575,8 +592,6 @@ fn heading_floor_from_truth_linearised_filter() {
         heading_sigma.push(kf.sigma()[2]);
     }
     let bound = kf.sigma();
-    let windows = type1_windows(&d);
-    let r = align(&d.samples(), d.dt, &cfg, &windows).expect("align");
     let ekf = r.sigma();
     eprintln!(
         "heading σ: truth-linearised bound {:.3}', EKF {:.3}'; level bound {:.4}', {:.4}'; \
@@ -923,7 +938,10 @@ fn stream(
     cfg: &AlignConfig,
     windows: &[(usize, usize)],
 ) -> (AlignResult, usize, usize, usize) {
-    let mut pc = PreCalibrator::new(dt, windows).expect("pre-calibrator");
+    // As `align_in_passes` does: the windows judged against the configured odometer noise.
+    let mut pc = PreCalibrator::new(dt, windows)
+        .expect("pre-calibrator")
+        .with_odometer_sigma(cfg.noise.odo_speed_sigma_mps);
     let mut peak_pc = 0;
     for s in samples {
         pc.push(s).expect("push");

@@ -8,10 +8,10 @@ use odoins_odometer::{OdometerModel, Sample};
 use odoins_strapdown::{NavState, SampleInterval};
 
 use crate::coarse::{CoarseAligner, CoarseAlignment, CoarseConfig};
-use crate::config::{AlignConfig, COARSE_WINDOW_S, StartMode, validate};
+use crate::config::{AlignConfig, COARSE_WINDOW_S, CalibrationPrior, StartMode, validate};
 use crate::ekf::{Covariance, NX};
 use crate::error::FilterError;
-use crate::fine::{Estimate, FineAligner, FineStart, HistoryRow, UpdateStats};
+use crate::fine::{Estimate, FineAligner, FineStart, HistoryRow, Recovery, UpdateStats};
 use crate::monitor::MonitorSummary;
 use crate::precal::{PreCalibration, PreCalibrator, check_windows};
 
@@ -32,6 +32,11 @@ pub struct AlignResult {
     pub stats: UpdateStats,
     /// Innovation statistics per measurement component (health checks).
     pub monitor: MonitorSummary,
+    /// The EKF's prior 1σ of `k`, `αx`, `αz` (rad for the angles), as
+    /// [`AlignConfig::calibration_prior`] chose them.
+    pub calibration_prior_sigma: [f64; 3],
+    /// The filter's recoveries from long runs of rejected updates.
+    pub recoveries: Vec<Recovery>,
 }
 
 impl AlignResult {
@@ -149,7 +154,37 @@ impl Aligner {
         .flatten()
     }
 
-    fn start_fine(&self, first_odo_speed_mps: f64) -> Result<FineAligner, FilterError> {
+    /// The configuration the EKF starts with: the calibration priors of
+    /// [`AlignConfig::calibration_prior`], and with no odometer reading at the
+    /// first sample a velocity prior of [`UNKNOWN_SPEED_SIGMA_MPS`].
+    fn fine_config(&self, first_reading: bool) -> AlignConfig {
+        let mut cfg = self.cfg;
+        let [k, ax, az] = self.calibration_prior_sigma();
+        cfg.odometer.k_sigma = k;
+        cfg.odometer.alpha_sigma_rad = ax.max(az);
+        if !first_reading {
+            cfg.odometer.velocity_sigma_mps =
+                cfg.odometer.velocity_sigma_mps.max(UNKNOWN_SPEED_SIGMA_MPS);
+        }
+        cfg
+    }
+
+    /// The EKF's prior 1σ of `k`, `αx`, `αz` (rad for the angles).
+    pub fn calibration_prior_sigma(&self) -> [f64; 3] {
+        match self.cfg.calibration_prior {
+            CalibrationPrior::FromPreCalibration => {
+                self.precal.prior_sigmas(self.cfg.noise.odo_speed_sigma_mps)
+            }
+            CalibrationPrior::Fixed => {
+                let o = &self.cfg.odometer;
+                [o.k_sigma, o.alpha_sigma_rad, o.alpha_sigma_rad]
+            }
+        }
+    }
+
+    /// The EKF from the first sample, whose odometer reading (`None`: excluded)
+    /// gives the initial velocity along the odometer's axis.
+    fn start_fine(&self, first_odo_speed_mps: Option<f64>) -> Result<FineAligner, FilterError> {
         let u_b = self.mounting.forward_axis_b();
         let (c_b_n0, sigma_level_rad, sigma_heading_rad, heading_hold_s) = match self.cfg.start {
             StartMode::SelfContained {
@@ -167,7 +202,9 @@ impl Aligner {
                 heading_hold_s,
             } => (c_b_n, sigma_level_rad, sigma_heading_rad, heading_hold_s),
         };
-        let v_b0 = u_b * (self.precal.k * first_odo_speed_mps);
+        // Without a reading the speed is unknown: start at rest with a prior
+        // wide enough for any road speed (the first odometer update fixes it).
+        let v_b0 = u_b * (self.precal.k * first_odo_speed_mps.unwrap_or(0.0));
         let start = FineStart {
             nav: NavState {
                 c_b_n: c_b_n0,
@@ -183,7 +220,11 @@ impl Aligner {
             sigma_heading_rad,
             heading_hold_s,
         };
-        FineAligner::new(self.dt, &self.cfg, &start)
+        FineAligner::new(
+            self.dt,
+            &self.fine_config(first_odo_speed_mps.is_some()),
+            &start,
+        )
     }
 
     /// The next sample: IMU increment and the odometer's mean speed over its interval.
@@ -199,7 +240,7 @@ impl Aligner {
         self.samples += 1;
         match core::mem::replace(&mut self.phase, Phase::Failed) {
             Phase::Start => {
-                let mut fine = self.start_fine(sample.odo_speed_mps())?;
+                let mut fine = self.start_fine(sample.odometer())?;
                 fine.push(sample)?;
                 self.phase = Phase::Fine(Box::new(fine));
             }
@@ -221,6 +262,7 @@ impl Aligner {
                 got: self.samples,
             });
         }
+        let calibration_prior_sigma = self.calibration_prior_sigma();
         let fine = match self.phase {
             Phase::Fine(fine) => fine.finish(),
             Phase::Failed => return Err(FilterError::Spent),
@@ -240,9 +282,15 @@ impl Aligner {
             history: fine.history,
             stats: fine.stats,
             monitor: fine.monitor,
+            calibration_prior_sigma,
+            recoveries: fine.recoveries,
         })
     }
 }
+
+/// 1σ of the initial speed (m/s) when the first sample has no odometer
+/// reading: a road vehicle's speed is unknown within this.
+pub const UNKNOWN_SPEED_SIGMA_MPS: f64 = 30.0;
 
 /// The mounting the alignment uses: the pre-calibrated `αx, αz`, the configured `αy`.
 fn mounting_of(cfg: &AlignConfig, precal: &PreCalibration) -> MountingAngles {
@@ -301,7 +349,8 @@ pub fn align_in_passes<E: From<FilterError>>(
     mut pass: impl FnMut(usize, &mut Sink<'_>) -> Result<(), E>,
 ) -> Result<AlignResult, E> {
     validate(cfg)?;
-    let mut pre = PreCalibrator::new(dt, windows)?;
+    let mut pre =
+        PreCalibrator::new(dt, windows)?.with_odometer_sigma(cfg.noise.odo_speed_sigma_mps);
     pass(usize::MAX, &mut |s| pre.push(s))?;
     let precal = pre.finish()?;
     // A scale factor this far from 1 is a unit or axis error, not a tyre: the

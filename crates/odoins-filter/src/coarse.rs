@@ -266,7 +266,8 @@ impl CoarseAligner {
         if epoch {
             let t = (i + 1) as f64 * h;
             // Odometer speed at the epoch: mean of the two adjacent intervals.
-            let y_next = next.map_or(y, Sample::odo_speed_mps);
+            // (An excluded next reading is bridged by this one, as `push` does.)
+            let y_next = next.and_then(Sample::odometer).unwrap_or(y);
             let y_now = 0.5 * (y + y_next);
             let v_t_b0 = self.c_b_b0 * (u * (k * y_now));
             self.epochs.push(Epoch {
@@ -455,9 +456,18 @@ pub fn levelled_attitude(
     }
     let h = dt.seconds();
     let dv: Vector3<f64> = samples.iter().map(|s| s.imu().dv_b.as_vector()).sum();
-    let (y_first, y_last) = (samples[0].odo_speed_mps(), samples[n - 1].odo_speed_mps());
+    // The speed change between the first and the last reading the fault
+    // screen let through (none, or one: no acceleration known, taken as 0).
+    let reading = |(i, s): (usize, &Sample)| s.odometer().map(|y| (i, y));
+    let first = samples.iter().enumerate().find_map(reading);
+    let last = samples.iter().enumerate().rev().find_map(reading);
     let f_mean = dv / (n as f64 * h);
-    let accel_fwd = (y_last - y_first) / ((n - 1) as f64 * h);
+    let accel_fwd = match (first, last) {
+        (Some((i, y_first)), Some((j, y_last))) if j > i => {
+            (y_last - y_first) / ((j - i) as f64 * h)
+        }
+        _ => 0.0,
+    };
     let up = f_mean - Vector3::new(0.0, accel_fwd, 0.0);
     let norm = up.norm();
     if !(norm > 5.0 && norm < 15.0) {

@@ -37,7 +37,8 @@ pub enum StartMode {
     },
 }
 
-/// Priors of the odometer parameters (centred on the pre-calibration for `k`, `αx`, `αz`).
+/// Priors of the odometer parameters (centred on the pre-calibration for `k`, `αx`, `αz`;
+/// their σ as [`AlignConfig::calibration_prior`] says).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OdometerPrior {
@@ -45,9 +46,11 @@ pub struct OdometerPrior {
     pub lever_arm_b_m: [f64; 3],
     /// Lever arm prior 1σ per axis (m).
     pub lever_arm_sigma_m: f64,
-    /// 1σ of the pre-calibrated `k` (its formal σ is optimistic; give a margin).
+    /// 1σ of the pre-calibrated `k` with [`CalibrationPrior::Fixed`] (a
+    /// calibration known from elsewhere); unused with
+    /// [`CalibrationPrior::FromPreCalibration`].
     pub k_sigma: f64,
-    /// 1σ of the pre-calibrated `αx`, `αz` (rad).
+    /// 1σ of the pre-calibrated `αx`, `αz` (rad), as `k_sigma`.
     pub alpha_sigma_rad: f64,
     /// `αy` (unobservable; taken as known, rad).
     pub alpha_y_rad: f64,
@@ -74,17 +77,46 @@ pub struct AlignConfig {
     pub history_every_samples: usize,
     /// NIS gate (χ²(3) quantile); `f64::INFINITY` switches gating off.
     pub nis_gate: f64,
-    /// After this many consecutive rejected updates the next one is accepted
-    /// whatever its NIS (a slip is short; a long run means the filter is off).
+    /// After this many consecutive rejected updates the filter recovers (a
+    /// slip is short; a long run means the filter, not the wheel, is off): the
+    /// covariance of attitude and velocity is inflated until the update passes
+    /// the gate, and the recovery is reported ([`crate::fine::Recovery`]).
     pub max_consecutive_rejections: usize,
+    /// Where the EKF's prior σ of `k`, `αx`, `αz` come from.
+    pub calibration_prior: CalibrationPrior,
 }
+
+/// Where the EKF's prior σ of the pre-calibrated `k`, `αx`, `αz` come from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CalibrationPrior {
+    /// The pre-calibration's own formal σ, inflated: by
+    /// [`PRECAL_SIGMA_INFLATION`] (its residual is not white and the EKF reads
+    /// the same data again) and by its residual where that exceeds the
+    /// odometer noise ([`crate::precal::PreCalibration::prior_sigmas`]).
+    FromPreCalibration,
+    /// [`OdometerPrior::k_sigma`] and [`OdometerPrior::alpha_sigma_rad`] as
+    /// given (a calibration known from elsewhere).
+    Fixed,
+}
+
+/// Factor on the pre-calibration's formal σ for the EKF prior
+/// ([`CalibrationPrior::FromPreCalibration`]). Two reasons, both measured on
+/// the default drive (`tests/it/filter.rs::precalibration_formal_sigma_covers_its_errors`):
+/// the fit treats its residual as white while the accelerometer part is a
+/// random walk (the formal σ is optimistic: mean (error / formal σ)² of 6.6,
+/// 0.7 and 2.8 for k, αx, αz over seeds 1–8), and the EKF uses the TYPE1 data
+/// a second time, so a prior as tight as the fit would count it twice (with
+/// 10× the prior carries 1 % of the information).
+pub const PRECAL_SIGMA_INFLATION: f64 = 10.0;
 
 /// χ²(3) 99.9 % quantile: the default NIS gate.
 pub const CHI2_3_999: f64 = 16.266;
 
 impl AlignConfig {
     /// A configuration with the algorithm's own choices — 10 Hz updates,
-    /// 1 Hz histories, 99.9 % NIS gate — and the given sensor data, priors and start.
+    /// 1 Hz histories, 99.9 % NIS gate, recovery after 50 rejected updates,
+    /// calibration priors from the pre-calibration — and the given sensor
+    /// data, priors and start.
     pub fn new(
         location: Geodetic,
         noise: SensorNoise,
@@ -100,6 +132,7 @@ impl AlignConfig {
             history_every_samples: 100,
             nis_gate: CHI2_3_999,
             max_consecutive_rejections: 50,
+            calibration_prior: CalibrationPrior::FromPreCalibration,
         }
     }
 }

@@ -399,6 +399,94 @@ impl ErrorStateKf {
         )
     }
 
+    /// The NIS of innovation `z` with the covariance as it is (`None` when
+    /// `S` is not positive definite).
+    pub fn nis(
+        &self,
+        z: &Vector3<f64>,
+        h: &MeasurementMatrix,
+        r_diag: &Vector3<f64>,
+    ) -> Option<f64> {
+        let mut s = h * self.p * h.transpose();
+        for i in 0..NZ {
+            s[(i, i)] += r_diag[i];
+        }
+        let s = (s + s.transpose()) * 0.5;
+        let chol = s.cholesky()?;
+        Some(z.dot(&chol.solve(z)))
+    }
+
+    /// Inflates the attitude and velocity variances by `factor` (≥ 1), each
+    /// σ only up to its cap (`max_attitude_sigma_rad`, `max_velocity_sigma_mps`;
+    /// not at all when it is already larger): rows and columns scaled,
+    /// `P ← D P D`, which keeps `P` positive definite and the correlations as
+    /// they were.
+    pub fn inflate_navigation(
+        &mut self,
+        factor: f64,
+        max_attitude_sigma_rad: f64,
+        max_velocity_sigma_mps: f64,
+    ) {
+        let s = factor.max(1.0).sqrt();
+        let d: [f64; NX] = core::array::from_fn(|i| {
+            let cap = if idx::ATT.contains(&i) {
+                max_attitude_sigma_rad
+            } else if idx::VEL.contains(&i) {
+                max_velocity_sigma_mps
+            } else {
+                return 1.0;
+            };
+            let sigma = self.p[(i, i)].max(0.0).sqrt();
+            if sigma > 0.0 {
+                s.min(cap / sigma).max(1.0)
+            } else {
+                1.0
+            }
+        });
+        for i in 0..NX {
+            for j in 0..NX {
+                self.p[(i, j)] *= d[i] * d[j];
+            }
+        }
+    }
+
+    /// The recovery of [`crate::fine::Recovery`]: the smallest power of 4 (at
+    /// most [`crate::fine::MAX_RECOVERY_INFLATION`]) by which the attitude and
+    /// velocity variances must grow for `z` to pass `gate` (an attitude σ not
+    /// beyond [`crate::fine::MAX_RECOVERY_ATTITUDE_SIGMA_RAD`]); `P` is left
+    /// inflated by it (by the maximum when none suffices).
+    pub fn recover(
+        &mut self,
+        z: &Vector3<f64>,
+        h: &MeasurementMatrix,
+        r_diag: &Vector3<f64>,
+        gate: f64,
+        t_s: f64,
+        rejected_run: usize,
+    ) -> crate::fine::Recovery {
+        let nis_before = self.nis(z, h, r_diag).unwrap_or(f64::INFINITY);
+        let p0 = self.p;
+        let mut factor = 1.0;
+        let mut applied = nis_before <= gate;
+        while !applied && factor < crate::fine::MAX_RECOVERY_INFLATION {
+            factor *= 4.0;
+            self.p = p0;
+            self.inflate_navigation(
+                factor,
+                crate::fine::MAX_RECOVERY_ATTITUDE_SIGMA_RAD,
+                crate::align::UNKNOWN_SPEED_SIGMA_MPS,
+            );
+            applied = self.nis(z, h, r_diag).is_some_and(|n| n <= gate);
+        }
+        crate::fine::Recovery {
+            t_s,
+            rejected_run,
+            inflation: factor,
+            nis_before,
+            applied,
+        }
+    }
+
     /// 1σ of every state.
     pub fn sigma(&self) -> [f64; NX] {
         core::array::from_fn(|i| self.p[(i, i)].max(0.0).sqrt())

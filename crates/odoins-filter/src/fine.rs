@@ -97,6 +97,9 @@ pub struct UpdateStats {
     pub rejected: usize,
     /// Mean NIS of the accepted updates (≈ 3 when consistent).
     pub mean_nis: f64,
+    /// Recoveries from long runs of rejections ([`Recovery`]).
+    #[serde(default)]
+    pub recoveries: usize,
 }
 
 /// Running sums over one update interval (`v_b`, `c_n_b`, `c_n_b_vx`: twice
@@ -164,6 +167,44 @@ fn history_row(t_s: f64, s: &NavState, p: &Params, kf: &ErrorStateKf) -> History
     }
 }
 
+/// A recovery from a long run of rejected updates: after
+/// [`AlignConfig::max_consecutive_rejections`] the filter's own attitude and
+/// velocity, not the wheel, are the likely culprits (a slip is short), so
+/// their covariance is inflated by the smallest power of 4 (at most
+/// [`MAX_RECOVERY_INFLATION`]; an attitude σ at most to
+/// [`MAX_RECOVERY_ATTITUDE_SIGMA_RAD`]) with which the update passes the
+/// gate, and the update is applied with it: the σ then says how little the
+/// filter knows. This replaces accepting an update whatever its NIS, which
+/// absorbed a wrong innovation with the covariance of a filter that was right.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Recovery {
+    /// Time of the update (s).
+    pub t_s: f64,
+    /// Consecutive rejections before it.
+    pub rejected_run: usize,
+    /// Factor on the attitude and velocity variances (their σ × √factor).
+    pub inflation: f64,
+    /// NIS of the update before the inflation.
+    pub nis_before: f64,
+    /// Whether the inflated update passed the gate and was applied (false:
+    /// even [`MAX_RECOVERY_INFLATION`] did not reconcile it; the covariance is
+    /// left inflated and the rejections go on).
+    pub applied: bool,
+}
+
+/// Largest inflation of the attitude and velocity variances in a
+/// [`Recovery`]: 4⁷ (σ × 128).
+pub const MAX_RECOVERY_INFLATION: f64 = 16_384.0;
+
+/// An attitude σ a [`Recovery`] does not inflate beyond (rad, 10°): the
+/// EKF's small-angle error model is linear to about 1 % there (see
+/// [`FineStart::heading_hold_s`]); beyond, a larger σ would mean nothing.
+pub const MAX_RECOVERY_ATTITUDE_SIGMA_RAD: f64 = 10.0 * core::f64::consts::PI / 180.0;
+
+/// Recoveries kept in [`FineResult::recoveries`]; later ones are only counted
+/// ([`UpdateStats::recoveries`]).
+pub const MAX_RECOVERIES_KEPT: usize = 64;
+
 /// Initial state and covariance of the fine alignment.
 #[derive(Debug, Clone, Copy)]
 pub struct FineStart {
@@ -197,6 +238,8 @@ pub struct FineResult {
     pub stats: UpdateStats,
     /// Innovation statistics per measurement component (health checks).
     pub monitor: MonitorSummary,
+    /// The first [`MAX_RECOVERIES_KEPT`] recoveries.
+    pub recoveries: Vec<Recovery>,
 }
 
 /// The streaming EKF fine alignment from a given start: push the samples one
@@ -220,6 +263,7 @@ pub struct FineAligner {
     heading_hold_samples: usize,
     samples: usize,
     history: Vec<HistoryRow>,
+    recoveries: Vec<Recovery>,
 }
 
 impl FineAligner {
@@ -266,6 +310,7 @@ impl FineAligner {
             heading_hold_samples: (start.heading_hold_s / h).round().max(0.0) as usize,
             samples: 0,
             history,
+            recoveries: Vec::new(),
         })
     }
 
@@ -351,17 +396,20 @@ impl FineAligner {
                 z[1] = 0.0;
                 r[1] = 1e12;
             }
+            let t_s = self.dt.time_of((i + 1) as u64);
             // After a run of rejections the filter, not the wheel, is the likely
-            // culprit: accept the next update rather than freeze for good.
-            let gate = if self.consecutive_rejections >= cfg.max_consecutive_rejections {
-                f64::INFINITY
-            } else {
-                cfg.nis_gate
-            };
+            // culprit: say so in its covariance (see `Recovery`).
+            if self.consecutive_rejections >= cfg.max_consecutive_rejections {
+                let rec = kf.recover(&z, &hm, &r, cfg.nis_gate, t_s, self.consecutive_rejections);
+                self.stats.recoveries += 1;
+                if self.recoveries.len() < MAX_RECOVERIES_KEPT {
+                    self.recoveries.push(rec);
+                }
+                self.consecutive_rejections = 0;
+            }
             let mut consider = [false; NX];
             consider[idx::ATT.start + 2] = i < self.heading_hold_samples;
-            let (dx, outcome) = kf.update_considering(&z, &hm, &r, gate, &consider);
-            let t_s = self.dt.time_of((i + 1) as u64);
+            let (dx, outcome) = kf.update_considering(&z, &hm, &r, cfg.nis_gate, &consider);
             let innovation = [z[0], if odo_used { z[1] } else { f64::NAN }, z[2]];
             self.monitor
                 .record(t_s, &innovation, &outcome.s_diag, outcome.accepted);
@@ -421,6 +469,7 @@ impl FineAligner {
             history: self.history,
             stats,
             monitor: self.monitor.summary(),
+            recoveries: self.recoveries,
         }
     }
 }

@@ -120,6 +120,10 @@
 //!     windows_used: 1,
 //!     samples_used: 1000,
 //!     rms_residual_mps: 1e-3,
+//!     windows_refused: 0,
+//!     refused_only: false,
+//!     windows_excluded: 0,
+//!     samples_down_weighted: 0,
 //! };
 //! // Body axes = ENU (level, facing north): the gyros read the Earth rate.
 //! let omega_ie = odoins_strapdown::earth::earth_rate_n(location.lat_rad);
@@ -158,13 +162,18 @@ pub use coarse::{
     CoarseAligner, CoarseAlignment, CoarseConfig, LEVELLING_WINDOW_S, coarse_align,
     levelled_attitude,
 };
-pub use config::{AlignConfig, CHI2_3_999, COARSE_WINDOW_S, OdometerPrior, StartMode};
+pub use config::{
+    AlignConfig, CHI2_3_999, COARSE_WINDOW_S, CalibrationPrior, OdometerPrior,
+    PRECAL_SIGMA_INFLATION, StartMode,
+};
 pub use ekf::{
     Covariance, ErrorStateKf, LinearisationPoint, MeasurementMatrix, ProcessNoise, idx,
     initial_covariance, measurement_matrix, measurement_variances, process_noise,
 };
 pub use error::FilterError;
-pub use fine::{Estimate, FineAligner, FineResult, FineStart, HistoryRow, UpdateStats, fine_align};
+pub use fine::{
+    Estimate, FineAligner, FineResult, FineStart, HistoryRow, Recovery, UpdateStats, fine_align,
+};
 pub use lag::IntervalLag;
 pub use odoins_odometer::{Sample, SensorNoise};
 pub use precal::{PreCalibration, PreCalibrator, precalibrate};

@@ -105,6 +105,46 @@ pub struct PreCalibration {
     pub samples_used: usize,
     /// RMS of the fit residual of `V` (m/s).
     pub rms_residual_mps: f64,
+    /// Windows refused: their own fit's residual was above
+    /// [`MAX_WINDOW_RESIDUAL_RATIO`] × the odometer noise. When every window
+    /// is refused they are fitted all the same ([`PreCalibration::refused_only`]):
+    /// the residual then says how bad the fit is.
+    #[serde(default)]
+    pub windows_refused: usize,
+    /// Whether the fit is of refused windows only.
+    #[serde(default)]
+    pub refused_only: bool,
+    /// Windows in which an excluded reading was bridged by the last one let through.
+    #[serde(default)]
+    pub windows_excluded: usize,
+    /// Samples given a Huber weight below 1 ([`HUBER_K`]).
+    #[serde(default)]
+    pub samples_down_weighted: usize,
+}
+
+impl PreCalibration {
+    /// The EKF's prior 1σ of `(k, αx, αz)` (rad for the angles) from this fit
+    /// ([`crate::CalibrationPrior::FromPreCalibration`]): the formal σ times
+    /// [`crate::config::PRECAL_SIGMA_INFLATION`], times the residual's excess
+    /// over what the odometer noise explains where it exceeds it. A fit
+    /// consistent with white odometer noise `σ_y` per sample leaves an RMS
+    /// residual (over the three axes) of `σ_y/√3`: the reading's noise lies
+    /// along the forward axis only (measured: 0.0059 m/s for σ_y = 0.01 m/s
+    /// on the default drive, a ratio of 1.02).
+    pub fn prior_sigmas(&self, odo_speed_sigma_mps: f64) -> [f64; 3] {
+        let expected = odo_speed_sigma_mps / 3f64.sqrt();
+        let excess = if expected > 0.0 {
+            (self.rms_residual_mps / expected).max(1.0)
+        } else {
+            1.0
+        };
+        let f = crate::config::PRECAL_SIGMA_INFLATION * excess;
+        [
+            self.formal_sigma_k * f,
+            self.formal_sigma_alpha_x_rad * f,
+            self.formal_sigma_alpha_z_rad * f,
+        ]
+    }
 }
 
 /// One window's contribution to the pooled fit: the sums over the window of
@@ -133,6 +173,11 @@ struct WindowSums {
 /// a fixed number of sums, whatever the number of windows.
 #[derive(Debug, Clone, Copy, Default)]
 struct Normal {
+    /// The fit is of refused windows only (every window was refused).
+    fits_refused_only: bool,
+    refused: usize,
+    excluded: usize,
+    down_weighted: usize,
     fits: usize,
     samples: usize,
     energy: f64,
@@ -178,29 +223,141 @@ impl Normal {
     }
 }
 
+/// What became of one padded window.
+#[derive(Debug, Clone, Copy)]
+enum WindowFit {
+    /// Shorter than [`MIN_WINDOW_SAMPLES`].
+    Short,
+    /// Its own fit leaves a residual far above the odometer noise
+    /// ([`MAX_WINDOW_RESIDUAL_RATIO`]): the window does not obey eq. (20).
+    /// Its sums are kept for the case that every window is refused.
+    Refused(WindowSums),
+    /// Fitted (with `down_weighted` samples down-weighted; whether an
+    /// excluded reading was bridged).
+    Fitted(WindowSums, usize, bool),
+}
+
+/// A window whose own fit leaves an RMS residual (over the three axes) above
+/// this many times `σ_y/√3`, the residual white odometer noise `σ_y` leaves
+/// ([`PreCalibration::prior_sigmas`]), is refused: a stuck or slipping wheel,
+/// a turn the segmentation missed. Clean windows of the default drive sit at
+/// 1.0 ([`PreCalibrator::with_odometer_sigma`] gives `σ_y`; without it the
+/// window's own second-difference estimate is used).
+pub const MAX_WINDOW_RESIDUAL_RATIO: f64 = 3.0;
+
+/// Huber's constant for the per-sample weights of a window's fit: a sample
+/// whose residual exceeds this many robust σ is down-weighted in proportion
+/// (0.3 % of Gaussian residuals are; the loss of efficiency is negligible).
+pub const HUBER_K: f64 = 3.0;
+
+/// The projected series of one window and its sums for per-sample weights
+/// `wts` (`None`: all 1, the plain least-squares fit).
+fn window_sums(
+    d_raw: &[f64],
+    e_raw: &[f64],
+    p_raw: &[[f64; 3]],
+    wts: Option<&[f64]>,
+    noise_var: f64,
+    c: Matrix3<f64>,
+) -> (WindowSums, Vec<f64>, Vec<f64>, Vec<[f64; 3]>) {
+    let n = d_raw.len();
+    let basis = poly_basis(n, 2, wts);
+    let mut d = d_raw.to_vec();
+    let mut e = e_raw.to_vec();
+    let mut p = p_raw.to_vec();
+    project_out(&basis, &mut d, wts);
+    project_out(&basis, &mut e, wts);
+    for a in 0..3 {
+        let mut col: Vec<f64> = p.iter().map(|x| x[a]).collect();
+        project_out(&basis, &mut col, wts);
+        for (x, c) in p.iter_mut().zip(col) {
+            x[a] = c;
+        }
+    }
+    let weight = |i: usize| wts.map_or(1.0, |w| w[i]);
+    let sum_w: f64 = (0..n).map(weight).sum();
+    let mut f = WindowSums {
+        samples: n,
+        noise_energy: (sum_w - 2.0).max(0.0) * noise_var,
+        dd: 0.0,
+        dp: Vector3::zeros(),
+        de: 0.0,
+        ee: 0.0,
+        pe: Vector3::zeros(),
+        pp: 0.0,
+        c,
+    };
+    match wts {
+        // The plain fit, summed as it always was.
+        None => {
+            f.dd = d.iter().map(|x| x * x).sum::<f64>();
+            for i in 0..n {
+                let pi = Vector3::from(p[i]);
+                f.dp += pi * d[i];
+                f.de += d[i] * e[i];
+                f.ee += e[i] * e[i];
+                f.pe += pi * e[i];
+                f.pp += pi.norm_squared();
+            }
+        }
+        Some(w) => {
+            for i in 0..n {
+                let pi = Vector3::from(p[i]);
+                f.dd += w[i] * d[i] * d[i];
+                f.dp += pi * (w[i] * d[i]);
+                f.de += w[i] * d[i] * e[i];
+                f.ee += w[i] * e[i] * e[i];
+                f.pe += pi * (w[i] * e[i]);
+                f.pp += w[i] * pi.norm_squared();
+            }
+        }
+    }
+    (f, d, e, p)
+}
+
 /// The fit of one padded window `[lo, hi)` (its samples in order): interval
 /// means of the speed ȳ, of `V(t) = ∫ f̃` and of `D(t) = ∫ y` from the
 /// window's opening epoch, projected onto the complement of `{1, t}`, and
-/// their sums. `None` for a window shorter than [`MIN_WINDOW_SAMPLES`].
+/// their sums.
+///
+/// Robust within the window: the window is fitted alone (its own `w`, with
+/// the Coriolis term), each sample's residual `r_i = Ṽ_i − C w D̃_i − w ỹ_i`
+/// is compared with a robust scale (1.4826 × the median |r_i|, at least the
+/// odometer noise's `σ_y/√3`), and samples beyond [`HUBER_K`] of it get
+/// Huber weights `HUBER_K σ/|r_i|` in a refit (a wheel-slip sample, a
+/// reading spike); then a window whose own RMS residual is above
+/// [`MAX_WINDOW_RESIDUAL_RATIO`] × `σ_y/√3` is refused.
 fn fit_window<'a>(
     samples: impl Iterator<Item = &'a Sample>,
     n: usize,
     h: f64,
-) -> Option<WindowSums> {
+    odo_sigma_mps: Option<f64>,
+) -> WindowFit {
     if n < MIN_WINDOW_SAMPLES {
-        return None;
+        return WindowFit::Short;
     }
     let mut d = Vec::with_capacity(n);
     let mut e = Vec::with_capacity(n);
     let mut p = Vec::with_capacity(n);
     let (mut v, mut dd) = ([0.0; 3], 0.0);
     let mut theta = [0.0; 3];
+    let samples: Vec<&Sample> = samples.collect();
+    // An excluded reading is bridged by the last one let through (the first
+    // one after it at the window's start); the residual test then judges it.
+    let Some(mut held) = samples.iter().find_map(|s| s.odometer()) else {
+        return WindowFit::Short;
+    };
+    let mut bridged = false;
     for s in samples {
-        let (dv, dth, y) = (
-            s.imu().dv_b.to_array(),
-            s.imu().dtheta_b.to_array(),
-            s.odo_speed_mps(),
-        );
+        let y = match s.odometer() {
+            Some(y) => y,
+            None => {
+                bridged = true;
+                held
+            }
+        };
+        held = y;
+        let (dv, dth) = (s.imu().dv_b.to_array(), s.imu().dtheta_b.to_array());
         let mut v_mean = [0.0; 3];
         for a in 0..3 {
             let v_new = v[a] + dv[a];
@@ -226,44 +383,62 @@ fn fit_window<'a>(
         .sum::<f64>()
         / (n - 2) as f64;
     let noise_var = d2 / 6.0;
-    let basis = poly_basis(n, 2);
-    project_out(&basis, &mut d);
-    project_out(&basis, &mut e);
-    for a in 0..3 {
-        let mut col: Vec<f64> = p.iter().map(|x| x[a]).collect();
-        project_out(&basis, &mut col);
-        for (x, c) in p.iter_mut().zip(col) {
-            x[a] = c;
-        }
-    }
     let span = n as f64 * h;
     let omega = Vector3::new(theta[0] / span, theta[1] / span, theta[2] / span);
-    let mut f = WindowSums {
-        samples: n,
-        noise_energy: (n - 2) as f64 * noise_var,
-        dd: d.iter().map(|x| x * x).sum::<f64>(),
-        dp: Vector3::zeros(),
-        de: 0.0,
-        ee: 0.0,
-        pe: Vector3::zeros(),
-        pp: 0.0,
-        c: skew(&omega) * 2.0,
+    let c = skew(&omega) * 2.0;
+    let (plain, dp, ep, pp) = window_sums(&d, &e, &p, None, noise_var, c);
+    // Without the odometer's noise there is nothing to judge a window by (its
+    // own second-difference estimate is 0 for a stuck wheel): the plain fit.
+    let Some(odo_sigma_mps) = odo_sigma_mps else {
+        return WindowFit::Fitted(plain, 0, bridged);
     };
-    for i in 0..n {
-        let pi = Vector3::from(p[i]);
-        f.dp += pi * d[i];
-        f.de += d[i] * e[i];
-        f.ee += e[i] * e[i];
-        f.pe += pi * e[i];
-        f.pp += pi.norm_squared();
+    // The window alone: its own w and per-sample residuals.
+    let mut alone = Normal::default();
+    alone.fold(&plain);
+    if alone.energy.is_nan() || alone.energy <= 1e-6 * n as f64 {
+        // No excitation of its own (the pooled fit's degeneracy level):
+        // nothing to judge it by; the pooled fit decides whether the windows
+        // together are degenerate.
+        return WindowFit::Fitted(plain, 0, bridged);
     }
-    Some(f)
+    let w_own = alone.solve(Some(&alone.solve(Some(&alone.solve(None)))));
+    let cw = c * w_own;
+    let resid: Vec<f64> = (0..n)
+        .map(|i| (Vector3::from(pp[i]) - cw * ep[i] - w_own * dp[i]).norm())
+        .collect();
+    let floor = odo_sigma_mps / 3f64.sqrt();
+    let mut sorted = resid.clone();
+    sorted.sort_unstable_by(f64::total_cmp);
+    // |r| is the norm of a 3-vector: 1.4826 × median is the scale of each
+    // component only roughly; the floor keeps clean windows unweighted.
+    let scale = (1.4826 * sorted[n / 2] / 3f64.sqrt()).max(floor);
+    let cut = HUBER_K * scale * 3f64.sqrt();
+    let down = resid.iter().filter(|&&r| r > cut).count();
+    let (fit, ss_n) = if down == 0 {
+        (plain, alone.residual_ss(&w_own) / (3 * n) as f64)
+    } else {
+        let wts: Vec<f64> = resid
+            .iter()
+            .map(|&r| if r > cut { cut / r } else { 1.0 })
+            .collect();
+        let (weighted, ..) = window_sums(&d, &e, &p, Some(&wts), noise_var, c);
+        let mut nm = Normal::default();
+        nm.fold(&weighted);
+        let w = nm.solve(Some(&nm.solve(Some(&nm.solve(None)))));
+        let sum_w: f64 = wts.iter().sum();
+        (weighted, nm.residual_ss(&w) / (3.0 * sum_w))
+    };
+    if ss_n.sqrt() > MAX_WINDOW_RESIDUAL_RATIO * floor {
+        return WindowFit::Refused(plain);
+    }
+    WindowFit::Fitted(fit, down, bridged)
 }
 
-/// Orthonormal basis of the polynomials of degree < `order` over `n` equally spaced
-/// samples (Gram–Schmidt on a centred, scaled time, so it stays well conditioned
-/// for long windows).
-fn poly_basis(n: usize, order: usize) -> Vec<Vec<f64>> {
+/// Orthonormal basis of the polynomials of degree < `order` over `n` equally
+/// spaced samples, under the inner product weighted by `wts` (`None`: all 1)
+/// (Gram–Schmidt on a centred, scaled time, so it stays well conditioned for
+/// long windows).
+fn poly_basis(n: usize, order: usize, wts: Option<&[f64]>) -> Vec<Vec<f64>> {
     let mid = (n as f64 - 1.0) / 2.0;
     let scale = if mid > 0.0 { 1.0 / mid } else { 1.0 };
     let mut basis: Vec<Vec<f64>> = (0..order)
@@ -277,12 +452,12 @@ fn poly_basis(n: usize, order: usize) -> Vec<Vec<f64>> {
         let (done, rest) = basis.split_at_mut(j);
         let cur = &mut rest[0];
         for q in done.iter() {
-            let dot: f64 = q.iter().zip(cur.iter()).map(|(a, b)| a * b).sum();
+            let dot = inner(q, cur, wts);
             for (r, qi) in cur.iter_mut().zip(q.iter()) {
                 *r -= dot * qi;
             }
         }
-        let norm = cur.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let norm = inner(cur, cur, wts).sqrt();
         for x in cur.iter_mut() {
             *x /= norm;
         }
@@ -290,9 +465,17 @@ fn poly_basis(n: usize, order: usize) -> Vec<Vec<f64>> {
     basis
 }
 
-fn project_out(basis: &[Vec<f64>], x: &mut [f64]) {
+/// `Σ wᵢ aᵢ bᵢ` (`None`: all weights 1, summed as the plain dot product).
+fn inner(a: &[f64], b: &[f64], wts: Option<&[f64]>) -> f64 {
+    match wts {
+        None => a.iter().zip(b).map(|(x, y)| x * y).sum(),
+        Some(w) => a.iter().zip(b).zip(w).map(|((x, y), wi)| wi * x * y).sum(),
+    }
+}
+
+fn project_out(basis: &[Vec<f64>], x: &mut [f64], wts: Option<&[f64]>) {
     for q in basis {
-        let dot: f64 = q.iter().zip(x.iter()).map(|(a, b)| a * b).sum();
+        let dot = inner(q, x, wts);
         for (xi, qi) in x.iter_mut().zip(q.iter()) {
             *xi -= dot * qi;
         }
@@ -322,6 +505,9 @@ pub struct PreCalibrator {
     given: Vec<(usize, usize)>,
     max_window: usize,
     normal: Normal,
+    /// The refused windows' sums: used only when every window is refused.
+    refused: Normal,
+    odo_sigma_mps: Option<f64>,
     spent: bool,
 }
 
@@ -365,8 +551,21 @@ impl PreCalibrator {
             given: windows.to_vec(),
             max_window,
             normal: Normal::default(),
+            refused: Normal::default(),
+            odo_sigma_mps: None,
             spent: false,
         })
+    }
+
+    /// The odometer's white noise per sample (m/s, 1σ, from the sensor
+    /// specification) against which each window's residual is judged
+    /// ([`MAX_WINDOW_RESIDUAL_RATIO`], [`HUBER_K`]); without it, each window's
+    /// own second-difference estimate, which a stuck wheel makes too small and
+    /// a slipping one too large.
+    pub fn with_odometer_sigma(mut self, odo_speed_sigma_mps: f64) -> Self {
+        self.odo_sigma_mps = (odo_speed_sigma_mps.is_finite() && odo_speed_sigma_mps > 0.0)
+            .then_some(odo_speed_sigma_mps);
+        self
     }
 
     /// Samples held now.
@@ -409,8 +608,22 @@ impl PreCalibrator {
 
     fn fold_resolved(&mut self, len: Option<usize>) {
         while let Some((_, lo, hi)) = self.padder.resolve(len) {
-            if let Some(f) = fit_window(self.padder.samples(lo, hi), hi - lo, self.h) {
-                self.normal.fold(&f);
+            match fit_window(
+                self.padder.samples(lo, hi),
+                hi - lo,
+                self.h,
+                self.odo_sigma_mps,
+            ) {
+                WindowFit::Short => {}
+                WindowFit::Refused(f) => {
+                    self.normal.refused += 1;
+                    self.refused.fold(&f);
+                }
+                WindowFit::Fitted(f, down, bridged) => {
+                    self.normal.down_weighted += down;
+                    self.normal.excluded += usize::from(bridged);
+                    self.normal.fold(&f);
+                }
             }
         }
     }
@@ -423,6 +636,16 @@ impl PreCalibrator {
         let len = self.padder.n;
         check_windows(&self.given, len)?;
         self.fold_resolved(Some(len));
+        if self.normal.fits == 0 && self.refused.fits > 0 {
+            // Every window refused: fit them anyway, so that the run ends with
+            // a verdict (the residual check, an implausible k) rather than no
+            // calibration at all.
+            let mut nm = self.refused;
+            nm.refused = self.normal.refused;
+            nm.excluded = self.normal.excluded;
+            nm.fits_refused_only = true;
+            return solve(&nm);
+        }
         solve(&self.normal)
     }
 }
@@ -474,6 +697,10 @@ fn solve(nm: &Normal) -> Result<PreCalibration, FilterError> {
         windows_used: nm.fits,
         samples_used: samples,
         rms_residual_mps: (ss / (3 * samples) as f64).sqrt(),
+        windows_refused: nm.refused,
+        refused_only: nm.fits_refused_only,
+        windows_excluded: nm.excluded,
+        samples_down_weighted: nm.down_weighted,
     })
 }
 

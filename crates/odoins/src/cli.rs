@@ -728,7 +728,9 @@ fn cmd_montecarlo(a: MonteCarloArgs, out: &mut dyn Write) -> Result<(), CliError
         seeds
             .par_iter()
             .map(|&seed| {
-                let r = pipeline::run_scenario(&sc, seed).map(|(o, _)| o.report);
+                let run =
+                    montecarlo::scenario_for_run(&sc, seed, montecarlo::TruthDraw::FromPriors);
+                let r = pipeline::run_scenario(&run, seed).map(|(o, _)| o.report);
                 bar.inc(1);
                 r
             })

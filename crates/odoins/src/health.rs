@@ -129,6 +129,7 @@ pub const CHECK_NAMES: &[&str] = &[
     "innovation_bias_nhc_vertical",
     "rejected_fraction",
     "longest_rejection_run_s",
+    "filter_recoveries",
     "precal_residual_ratio",
     "scale_factor_plausible",
     "mounting_angles_plausible",
@@ -147,6 +148,9 @@ pub struct HealthInputs<'a> {
     pub monitor: &'a MonitorSummary,
     /// Update interval of the filter (s), to turn a run of updates into seconds.
     pub update_interval_s: f64,
+    /// Recoveries of the filter from long runs of rejections
+    /// (`odoins_filter::Recovery`), and the time of the first.
+    pub recoveries: (usize, Option<f64>),
     /// RMS residual of the pre-calibration fit (m/s) and the level a consistent
     /// fit reaches with the configured noise (m/s).
     pub precal_residual: Option<(f64, f64)>,
@@ -226,8 +230,8 @@ pub fn assess(h: &HealthInputs<'_>) -> Health {
             m.mean_nis[i],
             // One-sided: below the band the noise is overstated and the σ
             // pessimistic, which is honest; the shipped non-holonomic σ
-            // (0.02 m/s) against a drive with no side slip gives a mean NIS of
-            // 0.001 on the lateral and vertical components.
+            // (1 mm/s) against a simulated drive with no side slip gives a
+            // mean NIS of 0.016 on the lateral and vertical components.
             Limit::at_most(band.1 * MEAN_NIS_FACTOR),
             Status::Degraded,
             &format!(
@@ -307,6 +311,19 @@ pub fn assess(h: &HealthInputs<'_>) -> Health {
             "longest run of consecutive rejected updates (s), from t = {:.1} s: the odometer \
              was ignored that long, so the estimate coasted on the IMU",
             m.longest_rejection_run_start_s
+        ),
+    ));
+    let (recoveries, first) = h.recoveries;
+    checks.push(check(
+        "filter_recoveries",
+        Some(recoveries as f64),
+        Limit::at_most(0.0),
+        Status::Degraded,
+        &format!(
+            "times the filter recovered from a long run of rejected updates by inflating its \
+             attitude and velocity covariance{}: the data disagreed with the filter for that \
+             long, so its estimate before then was off; the σ after it is honest but wide",
+            first.map_or(String::new(), |t| format!(" (first at t = {t:.1} s)"))
         ),
     ));
     checks.push(check(
@@ -425,6 +442,7 @@ mod tests {
             sensors_file_given: true,
             monitor: m,
             update_interval_s: 0.1,
+            recoveries: (0, None),
             precal_residual: Some((0.01, 0.01)),
             k: 1.002,
             alpha_x_rad: 0.005,
@@ -474,6 +492,11 @@ mod tests {
             (
                 "accel_bias_vs_prior",
                 Box::new(|h| h.accel_bias_mps2[0] = 0.02),
+                Status::Degraded,
+            ),
+            (
+                "filter_recoveries",
+                Box::new(|h| h.recoveries = (1, Some(120.0))),
                 Status::Degraded,
             ),
             (

@@ -5,19 +5,24 @@
 //! `[χ²_{0.025}(N)/N, χ²_{0.975}(N)/N]` (Wilson–Hilferty approximation, good to
 //! < 1 % for N ≥ 10).
 //!
-//! **What the runs vary.** Every run uses the scenario's own sensor errors
-//! (biases, k, mounting, lever arm) and a new noise seed, so these NEES are
-//! *conditional on that fixed truth*. For states the drive determines well the
-//! prior's influence is gone and the interval applies; for weakly observable
-//! states (z-gyro drift, horizontal accelerometer bias) the error keeps a
-//! fixed share of (truth − prior mean), so their NEES reads low or high for
-//! this truth rather than testing consistency. The workspace test
-//! `filter::monte_carlo_rms_meets_targets_and_nees_is_consistent` draws the
-//! truth from the priors as well and is the consistency check proper.
+//! **What the runs vary.** Each run draws a new noise seed and, by default
+//! ([`TruthDraw::FromPriors`]), new truths for the states whose estimate
+//! keeps part of its prior on this drive: the gyro and accelerometer biases
+//! from the shipped priors (`N(0, σ²)`, [`crate::settings::DEFAULT_NOISE`]),
+//! the lever arm from its prior (`N(0, σ²)` per axis,
+//! [`crate::settings::LEVER_ARM_PRIOR_SIGMA_M`]). With a fixed truth the error
+//! of a weakly observable state (z-gyro drift, horizontal accelerometer bias,
+//! forward lever arm) keeps a fixed share of (truth − prior mean), so its NEES
+//! would read low or high for that truth rather than test consistency. `k`,
+//! the mounting angles and the attitude get their priors from the data
+//! (pre-calibration, coarse alignment), so the scenario's values stay.
+//! [`TruthDraw::Fixed`] keeps every truth of the scenario.
 
 use std::fmt::Write as _;
 
 use serde::{Deserialize, Serialize};
+
+use odoins_sim::Scenario;
 
 use crate::report::{Estimates, Report};
 
@@ -45,8 +50,76 @@ pub struct Summary {
     pub wall_s: f64,
     /// 95 % interval of a consistent filter's mean NEES.
     pub nees_interval_95: [f64; 2],
+    /// What the runs took as the truth ([`TruthDraw`]).
+    #[serde(default)]
+    pub truths: String,
     /// Per state.
     pub states: Vec<StateStats>,
+}
+
+/// What each Monte Carlo run takes as the truth (see the module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TruthDraw {
+    /// Biases and lever arm drawn from the priors, per seed.
+    FromPriors,
+    /// The scenario's own values in every run.
+    Fixed,
+}
+
+/// The scenario of run `seed`: `base` with the truths [`TruthDraw`] says,
+/// drawn from a generator of its own seeded by `seed` (so the sensor noise of
+/// the run, seeded by `seed` in the simulator, is not disturbed).
+pub fn scenario_for_run(base: &Scenario, seed: u64, draw: TruthDraw) -> Scenario {
+    let mut s = base.clone();
+    if draw == TruthDraw::Fixed {
+        return s;
+    }
+    let d = crate::settings::DEFAULT_NOISE;
+    let mut g = Normals::new(seed);
+    for a in 0..3 {
+        s.imu.gyro_drift_deg_per_h[a] = d.gyro_bias_sigma_deg_per_h * g.draw();
+        s.imu.accel_bias_ug[a] = d.accel_bias_sigma_ug * g.draw();
+        s.odometer.lever_arm_m[a] = crate::settings::LEVER_ARM_PRIOR_SIGMA_M * g.draw();
+    }
+    s.name = format!("{} (truths drawn from the priors, seed {seed})", base.name);
+    s
+}
+
+/// Standard normal draws: SplitMix64 (Steele, Lea & Flood 2014) into
+/// Box–Muller. Statistical quality far beyond what nine draws a run need;
+/// no dependency for it.
+struct Normals {
+    state: u64,
+    spare: Option<f64>,
+}
+
+impl Normals {
+    fn new(seed: u64) -> Self {
+        // A fixed offset keeps these draws apart from anything else seeded by `seed`.
+        Self {
+            state: seed ^ 0x6f64_6f69_6e73_7472,
+            spare: None,
+        }
+    }
+    fn uniform(&mut self) -> f64 {
+        self.state = self.state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^= z >> 31;
+        // 53 random bits in (0, 1].
+        ((z >> 11) as f64 + 1.0) / (1u64 << 53) as f64
+    }
+    fn draw(&mut self) -> f64 {
+        if let Some(x) = self.spare.take() {
+            return x;
+        }
+        let (u1, u2) = (self.uniform(), self.uniform());
+        let r = (-2.0 * u1.ln()).sqrt();
+        let (s, c) = (core::f64::consts::TAU * u2).sin_cos();
+        self.spare = Some(r * s);
+        r * c
+    }
 }
 
 type Pick = fn(&Estimates) -> Option<f64>;
@@ -131,14 +204,29 @@ fn picks() -> Vec<(&'static str, Pick, Pick)> {
     ]
 }
 
+/// One `run` report's error and 1σ per state (the states of the summary, in
+/// its order, units in the names); `None` where the report has no errors or σ.
+pub fn errors_and_sigmas(r: &Report) -> Vec<(&'static str, Option<f64>, Option<f64>)> {
+    picks()
+        .into_iter()
+        .map(|(name, value, sigma)| (name, r.errors.as_ref().and_then(value), sigma(&r.estimates)))
+        .collect()
+}
+
 /// Quantile of χ²(n)/n by Wilson–Hilferty, for the standard-normal quantile `z`.
 fn chi2_mean_quantile(n: f64, z: f64) -> f64 {
     let a = 2.0 / (9.0 * n);
     (1.0 - a + z * a.sqrt()).powi(3)
 }
 
-/// Summarises `run` reports (each must carry `errors`).
+/// Summarises `run` reports (each must carry `errors`) of runs whose truths
+/// were drawn as [`TruthDraw::FromPriors`], the `odoins montecarlo` default.
 pub fn summarise(reports: &[Report], wall_s: f64) -> Summary {
+    summarise_draw(reports, wall_s, TruthDraw::FromPriors)
+}
+
+/// [`summarise`] of runs whose truths were drawn as `draw`.
+pub fn summarise_draw(reports: &[Report], wall_s: f64, draw: TruthDraw) -> Summary {
     let n = reports.len().max(1) as f64;
     let lo = chi2_mean_quantile(n, -1.959_964);
     let hi = chi2_mean_quantile(n, 1.959_964);
@@ -167,6 +255,14 @@ pub fn summarise(reports: &[Report], wall_s: f64) -> Summary {
         runs: reports.len(),
         wall_s,
         nees_interval_95: [lo, hi],
+        truths: match draw {
+            TruthDraw::FromPriors => {
+                "biases and lever arm drawn from the priors per run; k, mounting and attitude \
+                 as in the scenario"
+            }
+            TruthDraw::Fixed => "the scenario's own truths in every run",
+        }
+        .to_owned(),
         states,
     }
 }
@@ -179,6 +275,7 @@ pub fn render(s: &Summary) -> String {
         "odoins montecarlo: {} runs in {:.2} s; a consistent filter's mean NEES lies in [{:.3}, {:.3}] (95 %)",
         s.runs, s.wall_s, s.nees_interval_95[0], s.nees_interval_95[1]
     );
+    let _ = writeln!(out, "truths: {}", s.truths);
     let _ = writeln!(
         out,
         "{:20} {:>12} {:>12} {:>10}  consistent",
@@ -200,7 +297,30 @@ pub fn render(s: &Summary) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::chi2_mean_quantile;
+    use super::*;
+
+    #[test]
+    fn drawn_truths_follow_the_priors_and_fixed_keeps_the_scenario() {
+        let base = Scenario::paper_table1();
+        assert_eq!(scenario_for_run(&base, 3, TruthDraw::Fixed), base);
+        let n = 400;
+        let (mut sum, mut sum_sq) = (0.0, 0.0);
+        for seed in 0..n {
+            let s = scenario_for_run(&base, seed, TruthDraw::FromPriors);
+            let z = s.odometer.lever_arm_m[1] / crate::settings::LEVER_ARM_PRIOR_SIGMA_M;
+            sum += z;
+            sum_sq += z * z;
+            assert_eq!(s.segments, base.segments);
+            assert_eq!(s.odometer.scale_factor_k, base.odometer.scale_factor_k);
+        }
+        let (mean, var) = (sum / n as f64, sum_sq / n as f64);
+        // 400 draws: mean within 4/√400 = 0.2, variance within 0.3 of 1.
+        assert!(mean.abs() < 0.2 && (var - 1.0).abs() < 0.3, "{mean} {var}");
+        assert_ne!(
+            scenario_for_run(&base, 1, TruthDraw::FromPriors),
+            scenario_for_run(&base, 2, TruthDraw::FromPriors)
+        );
+    }
 
     #[test]
     fn wilson_hilferty_matches_tabulated_chi_square() {

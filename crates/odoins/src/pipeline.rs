@@ -381,6 +381,10 @@ pub fn process(
         sensors_file_given: settings.sensors_file_given,
         monitor: &align.monitor,
         update_interval_s: cfg.update_every_samples as f64 * dt_s,
+        recoveries: (
+            align.stats.recoveries,
+            align.recoveries.first().map(|r| r.t_s),
+        ),
         precal_residual: Some((
             align.precal.rms_residual_mps,
             expected_precal_residual_mps(&settings.noise),
@@ -410,12 +414,38 @@ pub fn process(
         health,
     );
     report.events = screened.events.iter().map(Event::from_fault).collect();
+    report
+        .events
+        .extend(align.recoveries.iter().map(recovery_event));
     report.events_dropped = screened.events_dropped;
     Ok(Outcome {
         report,
         align,
         observed,
     })
+}
+
+/// A filter recovery ([`odoins_filter::Recovery`]) as a report event.
+fn recovery_event(r: &odoins_filter::Recovery) -> Event {
+    Event {
+        kind: "filter_recovery".to_owned(),
+        start_s: r.t_s,
+        end_s: r.t_s,
+        magnitude: Some(r.nis_before),
+        threshold: None,
+        samples: Some(r.rejected_run as u64),
+        action: format!(
+            "after {} rejected updates the attitude and velocity variances were inflated {}× \
+             ({}); magnitude: the NIS before",
+            r.rejected_run,
+            r.inflation,
+            if r.applied {
+                "the update then passed the gate"
+            } else {
+                "not enough: the update stayed rejected"
+            }
+        ),
+    }
 }
 
 /// The pre-calibration's RMS residual (m/s) a fit consistent with the configured

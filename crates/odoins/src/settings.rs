@@ -11,9 +11,22 @@ use odoins_strapdown::Geodetic;
 
 use crate::io::{LocationToml, NoiseToml, SensorsFile};
 
-/// 1σ of the non-holonomic constraint (eq. 5): the vehicle neither slides nor jumps,
-/// up to road roughness (project assumption).
-pub const NHC_SIGMA_MPS: f64 = 0.02;
+/// 1σ of the non-holonomic constraint (eq. 5) per 10 Hz update: the vehicle
+/// neither slides nor jumps. PROJECT ASSUMPTION, the one value the CLI and the
+/// tests use. The simulator's vehicle obeys the constraint exactly, so no σ is
+/// "right" against it: the mean NIS of the lateral and vertical rows falls
+/// with σ (measured on the default drive, seeds 1–4: 0.016 at 1 mm/s, 0.12 at
+/// 0.12 mm/s, 0.65–0.95 at 0.015 mm/s, where the odometer row's NIS rises to
+/// 1.1–1.6 and health degrades), i.e. the NHC rows' σ is pessimistic here, which
+/// the health check accepts. A real vehicle slips sideways by centimetres per
+/// second in turns; on recorded data the `mean_nis_nhc_*` checks say when this
+/// is too small.
+pub const NHC_SIGMA_MPS: f64 = 0.001;
+
+/// Prior 1σ of each lever-arm component (m), about 0: where the IMU sits
+/// relative to the front axle is not known beforehand (a car's wheelbase is
+/// under 5 m). `odoins montecarlo` draws the true lever arm from it.
+pub const LEVER_ARM_PRIOR_SIGMA_M: f64 = 5.0;
 
 /// The data sheet of the paper-class laser-gyro SINS, taken where a sensors file does
 /// not give a value. PROJECT ASSUMPTIONS (the paper gives no filter tuning): bias
@@ -79,9 +92,12 @@ impl Settings {
 
     /// The filter configuration.
     pub fn align_config(&self, start: Start) -> AlignConfig {
+        // k, αx, αz: the priors come from the pre-calibration's own σ
+        // (`CalibrationPrior::FromPreCalibration`, the filter's default); the
+        // fixed values below are only used with `CalibrationPrior::Fixed`.
         let odometer = OdometerPrior {
             lever_arm_b_m: [0.0; 3],
-            lever_arm_sigma_m: 5.0,
+            lever_arm_sigma_m: LEVER_ARM_PRIOR_SIGMA_M,
             k_sigma: 1e-3,
             alpha_sigma_rad: 5.0 * RAD_PER_ARCMIN,
             alpha_y_rad: 0.0,

@@ -86,6 +86,9 @@ pub(crate) struct Smoother {
     rec: Ring<Record>,
     next_ma: usize,
     next_rate: usize,
+    /// The last odometer reading the fault screen let through (0 before the
+    /// first): an excluded reading is bridged by it, not taken as 0 m/s.
+    held_y: f64,
 }
 
 impl Smoother {
@@ -100,6 +103,7 @@ impl Smoother {
             rec: Ring::new(cap),
             next_ma: 0,
             next_rate: 0,
+            held_y: 0.0,
         }
     }
 
@@ -132,10 +136,12 @@ impl Smoother {
         let dt = self.win.dt;
         let k = self.n;
         let inc = sample.imu();
+        let y = sample.odometer().unwrap_or(self.held_y);
+        self.held_y = y;
         let x = Raw {
             omega: *inc.dtheta_b.as_vector() / dt,
             f: *inc.dv_b.as_vector() / dt,
-            y: sample.odo_speed_mps(),
+            y,
         };
         *self.raw.get_mut(k) = x;
         self.sum.omega += x.omega;
