@@ -356,10 +356,11 @@ struct Scatter {
 impl Scatter {
     fn push(&mut self, x: &[f64; 6]) {
         self.n += 1;
-        for i in 0..6 {
-            let d = x[i] - self.mean[i];
-            self.mean[i] += d / self.n as f64;
-            self.m2_stretch[i] += d * (x[i] - self.mean[i]);
+        let n = self.n as f64;
+        for ((&xi, mean), m2) in x.iter().zip(&mut self.mean).zip(&mut self.m2_stretch) {
+            let d = xi - *mean;
+            *mean += d / n;
+            *m2 += d * (xi - *mean);
         }
     }
     fn break_stretch(&mut self) {
