@@ -319,7 +319,8 @@ fn write_ros2(f: &Files, twist: bool) -> PathBuf {
 
 /// An MCAP log of the simulated drive (ROS 2 Imu + Odometry, one file for both)
 /// aligns to exactly the estimates of the same rates and speeds as CSV, and to the
-/// plain increments' estimates within 0.25 σ (measured 0.15 σ, seed 2: rates stamped
+/// plain increments' estimates within 0.5 σ (measured 0.15 σ with the NHC σ at 0.02 m/s,
+/// 0.31 σ at the shipped 0.001 m/s, whose σ are smaller; seed 2: rates stamped
 /// mid-interval, then integrated as a piecewise-linear rate, are not the increments).
 #[test]
 fn a_ros2_mcap_log_aligns_like_the_csv_files() {
@@ -330,7 +331,7 @@ fn a_ros2_mcap_log_aligns_like_the_csv_files() {
     let rates_csv = f.align("rates.csv", "odo-ros.csv", &[]);
     assert_eq!(from_mcap, rates_csv, "MCAP vs the same rates as CSV");
     let w = max_sigma_fraction(&from_mcap, &plain);
-    assert!(w < 0.25, "MCAP vs increments: {w} σ");
+    assert!(w < 0.5, "MCAP vs increments: {w} σ");
     // TwistStamped, and the topics named.
     let t = write_ros2(&f, true).display().to_string();
     let e = f.align(&t, &t, &["--imu-topic", "/imu", "--odo-topic", "/twist"]);

@@ -530,9 +530,10 @@ fn check_history_outputs(
 /// What the EKF keeps: rows every `--history-every-s` if a history or plots are
 /// asked for, none otherwise (nothing then grows with the drive).
 fn history_mode(h: &HistoryArgs, plots: Option<&Path>, rate_hz: f64) -> Result<History, CliError> {
-    let every = history::every_samples(h.history_every_s, rate_hz)?;
+    // The interval is checked only when a history is asked for: a log at an odd
+    // rate (104.36 Hz) must not fail for an option it did not use.
     Ok(if h.history.is_some() || plots.is_some() {
-        History::EverySamples(every)
+        History::EverySamples(history::every_samples(h.history_every_s, rate_hz)?)
     } else {
         History::Drop
     })
@@ -1015,7 +1016,11 @@ fn cmd_observe(a: ObserveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Resu
     progress.stage("scan");
     let result = read_inputs(&a.input).and_then(|(drive, settings, source)| {
         let read_ms = t0.elapsed().as_secs_f64() * 1e3;
-        let every = history::every_samples(a.history.history_every_s, drive.info.rate_hz)?;
+        // Checked only when a history is asked for (see `history_mode`).
+        let every = match &a.history.history {
+            Some(_) => history::every_samples(a.history.history_every_s, drive.info.rate_hz)?,
+            None => 1,
+        };
         let watched = Watched::new(&drive, &progress);
         let t1 = std::time::Instant::now();
         let (obs, noise) = pipeline::observe(&watched, &settings)?;

@@ -197,18 +197,30 @@ pub fn smooth_drive(
     memory_limit_bytes: usize,
 ) -> Result<Smoothed, PipelineError> {
     let dt = drive.info().interval;
-    let cfg = settings.align_config(start);
+    // The EKF's start exactly as the aligner made it: its calibration priors came
+    // from the pre-calibration, and an excluded first reading widens the velocity prior.
+    let mut cfg = settings.align_config(start);
+    let [k_sigma, ax_sigma, az_sigma] = outcome.align.calibration_prior_sigma;
+    cfg.odometer.k_sigma = k_sigma;
+    cfg.odometer.alpha_sigma_rad = ax_sigma.max(az_sigma);
     let mut store = EpochFileStore::with_limit(memory_limit_bytes);
     let mut fine: Option<FineAligner> = None;
     let mut filtered_rows = Vec::new();
     crate::pipeline::screened_pass(drive, &settings.noise, usize::MAX, &mut |s| {
         if fine.is_none() {
+            let mut first_cfg = cfg;
+            if s.odometer().is_none() {
+                first_cfg.odometer.velocity_sigma_mps = first_cfg
+                    .odometer
+                    .velocity_sigma_mps
+                    .max(odoins_filter::align::UNKNOWN_SPEED_SIGMA_MPS);
+            }
             fine = Some(recording_fine_aligner(
                 dt,
-                &cfg,
+                &first_cfg,
                 &outcome.align.precal,
                 outcome.align.coarse.as_ref(),
-                s.odo_speed_mps(),
+                s.odometer().unwrap_or(0.0),
             )?);
         }
         let f = fine.as_mut().expect("set above");
