@@ -11,7 +11,7 @@
 //! - Messages are CDR-encoded (`message_encoding = "cdr"`, little- or big-endian);
 //!   time is `header.stamp` (seconds and nanoseconds) in seconds.
 //!
-//! The rows then go through the same checks and grid as a CSV file's ([`super::scan`]).
+//! The rows then go through the same checks and grid as a CSV file's (`io::scan`).
 //! The file is read whole into memory (the `mcap` crate reads from a byte slice), so
 //! an MCAP input is capped at [`MAX_MCAP_BYTES`]; a log holding camera images
 //! besides the IMU is better cut to the two topics first (`mcap filter`).
