@@ -861,26 +861,7 @@ fn check_output_path(
 fn read_inputs(a: &InputArgs) -> Result<(StreamedDrive, Settings, String), CliError> {
     let sensors_text = match &a.sensors {
         None => None,
-        Some(p) => {
-            let name = p.display().to_string();
-            let meta = std::fs::metadata(p).map_err(|source| IoError::File {
-                path: name.clone(),
-                source,
-            })?;
-            if meta.len() > 1 << 20 {
-                return Err(IoError::TooLarge {
-                    path: name,
-                    what: format!("{} bytes", meta.len()),
-                    limit: "1 MiB for a sensors file".to_owned(),
-                }
-                .into());
-            }
-            let text = std::fs::read_to_string(p).map_err(|source| IoError::File {
-                path: name.clone(),
-                source,
-            })?;
-            Some((text, name))
-        }
+        Some(p) => Some(read_sensors_text(p)?),
     };
     let sensors = match &sensors_text {
         None => SensorsFile::default(),
@@ -1137,4 +1118,27 @@ fn cmd_montecarlo(a: MonteCarloArgs, out: &mut dyn Write) -> Result<(), CliError
         let _ = write!(out, "{}", montecarlo::render(&summary));
     }
     Ok(())
+}
+
+/// A sensors file's text and name, refused above 1 MiB (shared by every command
+/// that takes `--sensors`).
+pub(crate) fn read_sensors_text(p: &Path) -> Result<(String, String), CliError> {
+    let name = p.display().to_string();
+    let meta = std::fs::metadata(p).map_err(|source| IoError::File {
+        path: name.clone(),
+        source,
+    })?;
+    if meta.len() > 1 << 20 {
+        return Err(IoError::TooLarge {
+            path: name,
+            what: format!("{} bytes", meta.len()),
+            limit: "1 MiB for a sensors file".to_owned(),
+        }
+        .into());
+    }
+    let text = std::fs::read_to_string(p).map_err(|source| IoError::File {
+        path: name.clone(),
+        source,
+    })?;
+    Ok((text, name))
 }

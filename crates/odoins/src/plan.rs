@@ -39,7 +39,7 @@ use odoins_strapdown::{Geodetic, SampleInterval};
 use serde::{Deserialize, Serialize};
 
 use crate::cli::{CliError, EXIT_OK};
-use crate::io::{self, IoError};
+use crate::io;
 use crate::pipeline::{self, PipelineError, Settings, Start};
 use crate::report::{Estimates, Segment, Verdict, truth_of};
 
@@ -484,23 +484,7 @@ pub struct PlanArgs {
 }
 
 fn read_sensors(p: &Path) -> Result<Settings, CliError> {
-    let name = p.display().to_string();
-    let meta = std::fs::metadata(p).map_err(|source| IoError::File {
-        path: name.clone(),
-        source,
-    })?;
-    if meta.len() > 1 << 20 {
-        return Err(IoError::TooLarge {
-            path: name,
-            what: format!("{} bytes", meta.len()),
-            limit: "1 MiB for a sensors file".to_owned(),
-        }
-        .into());
-    }
-    let text = std::fs::read_to_string(p).map_err(|source| IoError::File {
-        path: name.clone(),
-        source,
-    })?;
+    let (text, name) = crate::cli::read_sensors_text(p)?;
     Ok(Settings::from_sensors(&io::parse_sensors(&text, &name)?))
 }
 
