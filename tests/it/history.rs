@@ -164,6 +164,27 @@ fn align_history_ends_at_the_report_and_plots_any_run() {
         !figs.iter().any(|f| f.starts_with("errors")),
         "align has no truth"
     );
+    // Each figure also as PNG, rasterised from its SVG, where a font exists
+    // (the CI machine has DejaVu); the PNG's size is the SVG's at PNG_SCALE.
+    if odoins::plot::png_unavailable().is_none() {
+        for f in &figs {
+            let png = std::fs::read(p.join(f.replace(".svg", ".png"))).expect("png beside svg");
+            assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{f}");
+            let width = u32::from_be_bytes(png[16..20].try_into().expect("IHDR width"));
+            let text = std::fs::read_to_string(p.join(f)).expect("svg");
+            let svg_width: f64 = text
+                .split("width=\"")
+                .nth(1)
+                .and_then(|r| r.split('"').next())
+                .and_then(|w| w.parse().ok())
+                .expect("svg width");
+            assert_eq!(
+                f64::from(width),
+                (svg_width * f64::from(odoins::plot::PNG_SCALE)).ceil(),
+                "{f}"
+            );
+        }
+    }
 
     let again = dir.join("again");
     let again_s = again.display().to_string();

@@ -163,7 +163,7 @@ fn align<'py>(
     Ok((report, bytes_out(py, history)))
 }
 
-/// `odoins observe --report` on two tables: the analysis JSON.
+/// `odoins observe --report` on two tables: the report's JSON (`odoins-observe/1`).
 #[pyfunction]
 #[pyo3(signature = (
     imu, odo, sensors_kind, sensors_value=None, *, imu_axes=None, time_column=None,

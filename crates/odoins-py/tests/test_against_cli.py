@@ -112,8 +112,21 @@ def test_observe_equals_the_cli(cli, drive_files, drive, tmp_path):
         "--report", str(report_path),
     )
     want = json.loads(report_path.read_text())
-    assert_close(got, want, "observe")
-    assert shape(got) == shape(want)
+    assert got["schema"] == want["schema"] == "odoins-observe/1"
+    assert got["command"] == want["command"] == "observe"
+    # Everything but the wall-clock timings and the names of the inputs (tables
+    # here, files there) is the same, number for number.
+    for key in sorted(want.keys() - {"timings", "input"}):
+        assert_close(got[key], want[key], key)
+        assert shape(got[key]) == shape(want[key]), key
+    assert got.keys() == want.keys()
+    assert got["timings"].keys() == want["timings"].keys()
+    for key in want["input"].keys() - {"source"}:
+        if key == "noise_estimated":
+            assert_close(got["input"][key], want["input"][key], key)
+        else:
+            assert got["input"][key] == want["input"][key], key
+    assert got["observability"] and got["segments"]
 
 
 def test_simulate_equals_the_cli_files(cli, drive, tmp_path):

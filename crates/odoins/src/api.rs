@@ -478,18 +478,30 @@ pub fn align(
     })
 }
 
-/// `odoins observe --report` on two tables: the analysis as JSON (the text the
-/// CLI writes).
+/// `odoins observe --report` on two tables: the report as JSON, the text the
+/// CLI writes (schema [`crate::report::OBSERVE_SCHEMA`]).
 pub fn observe(
     imu: &Table,
     odo: &Table,
     sensors: &Sensors,
     opts: &InputOptions,
 ) -> Result<String, ApiError> {
+    let t0 = Instant::now();
     let input = read_input(imu, odo, sensors, opts)?;
-    let (obs, _noise) = pipeline::observe(&input.drive, &input.settings)
+    let read_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let t1 = Instant::now();
+    let (obs, noise) = pipeline::observe(&input.drive, &input.settings)
         .map_err(|e| pipeline_error(e, imu, odo))?;
-    Ok(serde_json::to_string_pretty(&obs.analysis).expect("plain data serialises"))
+    let observe_ms = t1.elapsed().as_secs_f64() * 1e3;
+    let report = crate::report::ObserveReport::of_drive(
+        &input.drive,
+        &obs,
+        noise,
+        input.source,
+        read_ms,
+        observe_ms,
+    );
+    Ok(report.to_json())
 }
 
 /// What [`simulate`] returns: the tables `odoins simulate` writes as CSV (same

@@ -584,12 +584,20 @@ fn cmd_plot(a: PlotArgs, out: &mut dyn Write) -> Result<(), CliError> {
         });
     }
     let written = crate::plot::write_figures(&a.out, &table)?;
+    let formats = if written.png.is_empty() {
+        "SVG"
+    } else {
+        "SVG and PNG"
+    };
     let _ = writeln!(
         out,
-        "wrote {} figures to {}",
-        written.len(),
+        "wrote {} figures ({formats}) to {}",
+        written.svg.len(),
         a.out.display()
     );
+    if let Some(why) = &written.png_skipped {
+        let _ = writeln!(out, "odoins: note: no PNG written: {why}");
+    }
     Ok(())
 }
 
@@ -1022,32 +1030,13 @@ fn cmd_observe(a: ObserveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Resu
     progress.finish();
     let (drive, obs, noise, source, signals, read_ms, observe_ms) = result?;
     note_events(&drive, err);
-    let info = drive.info;
-    let report = crate::report::ObserveReport::assemble(
-        crate::report::InputInfo {
-            source,
-            rate_hz: info.rate_hz,
-            samples: info.samples,
-            duration_s: info.samples as f64 / info.rate_hz,
-            imu_resampled: info.imu_resampled,
-            odo_resampled: info.odo_resampled,
-            noise_estimated: Some(noise.clone()),
-            odo_offset_estimated: None,
-            start_mode: "none".to_owned(),
-        },
+    let report = crate::report::ObserveReport::of_drive(
+        &drive,
         &obs,
-        drive
-            .events
-            .iter()
-            .map(crate::report::Event::from_input)
-            .collect(),
-        crate::report::Timings {
-            read_ms,
-            observe_ms,
-            total_ms: read_ms + observe_ms,
-            peak_rss_kib: peak_rss_kib(),
-            ..crate::report::Timings::default()
-        },
+        noise.clone(),
+        source,
+        read_ms,
+        observe_ms,
     );
     if let (Some(p), Some(table)) = (&a.history.history, &signals) {
         io::write_atomic(p, table.to_csv().as_bytes())?;

@@ -10,15 +10,18 @@
 //! [`ZOOM_FACTOR`] of its final value (earlier, wider parts are clipped), and its σ
 //! on a log axis over the whole drive.
 //!
-//! Only SVG is written. plotters draws text into bitmaps only with its `ttf`
-//! feature (font-kit, which links the system's FreeType and Fontconfig) or its
-//! `ab_glyph` feature (pure Rust, but every font must be registered from a font
-//! file at run time, and the feature replaces the SVG backend's text measurement
-//! too, which then fails without one); neither fits a tool that must build and run
-//! anywhere. Any SVG converter (`rsvg-convert -o f.png f.svg`) makes a PNG.
+//! Every figure is written as SVG, and as PNG rasterised from that same SVG by
+//! resvg (pure Rust), so the two never differ in content. plotters itself draws
+//! bitmap text only through font-kit (the system's FreeType and Fontconfig) or
+//! `ab_glyph` (which would also replace the SVG backend's text measurement and
+//! change every SVG); resvg instead needs only a TrueType font file at run time.
+//! It looks for one among the system's fonts (and in `ODOINS_FONT_DIR` if set);
+//! with none, the PNGs are skipped and [`Written::png_skipped`] says why, rather
+//! than written without their labels.
 
 use std::ops::Range;
 use std::path::Path;
+use std::sync::{Arc, OnceLock};
 
 use plotters::coord::Shift;
 use plotters::coord::ranged1d::{AsRangedCoord, Ranged, ValueFormatter};
@@ -1034,18 +1037,126 @@ pub fn figures(table: &HistoryTable) -> Result<Vec<(String, Figure)>, PlotError>
     }
 }
 
-/// Draws every figure of `table` into `dir` (created if missing) as `STEM.svg`;
-/// returns the paths written.
-pub fn write_figures(dir: &Path, table: &HistoryTable) -> Result<Vec<String>, PlotError> {
+/// PNGs are drawn at this many pixels per SVG unit, so their text stays legible.
+pub const PNG_SCALE: f32 = 2.0;
+
+/// The font families the SVGs' `sans-serif` text is drawn with, in order of preference.
+const SANS_FAMILIES: [&str; 5] = [
+    "DejaVu Sans",
+    "Liberation Sans",
+    "Noto Sans",
+    "Arial",
+    "Helvetica",
+];
+
+/// The fonts for PNG text, loaded once per process: the system's, plus
+/// `ODOINS_FONT_DIR`; `None` when there is no font at all.
+fn font_database() -> Option<&'static (Arc<resvg::usvg::fontdb::Database>, String)> {
+    static FONTS: OnceLock<Option<(Arc<resvg::usvg::fontdb::Database>, String)>> = OnceLock::new();
+    FONTS
+        .get_or_init(|| {
+            let mut db = resvg::usvg::fontdb::Database::new();
+            db.load_system_fonts();
+            if let Some(dir) = std::env::var_os("ODOINS_FONT_DIR") {
+                db.load_fonts_dir(dir);
+            }
+            let has = |family: &str| {
+                db.faces()
+                    .any(|f| f.families.iter().any(|(name, _)| name == family))
+            };
+            let family = SANS_FAMILIES
+                .iter()
+                .find(|f| has(f))
+                .map(|f| (*f).to_owned())
+                .or_else(|| {
+                    db.faces()
+                        .find_map(|f| f.families.first().map(|(name, _)| name.clone()))
+                })?;
+            db.set_sans_serif_family(family.clone());
+            Some((Arc::new(db), family))
+        })
+        .as_ref()
+}
+
+/// Why PNGs cannot be drawn on this machine, if they cannot.
+pub fn png_unavailable() -> Option<String> {
+    font_database().is_none().then(|| {
+        "no TrueType/OpenType font found among the system's fonts or in ODOINS_FONT_DIR \
+         (PNG text needs one; e.g. install fonts-dejavu-core or set ODOINS_FONT_DIR)"
+            .to_owned()
+    })
+}
+
+/// The PNG of an SVG text drawn by [`render_svg`]: white background,
+/// [`PNG_SCALE`] pixels per SVG unit; `None` when no font is available
+/// ([`png_unavailable`] says why).
+pub fn render_png(svg: &str, figure: &str) -> Result<Option<Vec<u8>>, PlotError> {
+    let Some((fonts, family)) = font_database() else {
+        return Ok(None);
+    };
+    let draw = |message: String| PlotError::Draw {
+        figure: figure.to_owned(),
+        message,
+    };
+    let options = resvg::usvg::Options {
+        font_family: family.clone(),
+        fontdb: Arc::clone(fonts),
+        ..resvg::usvg::Options::default()
+    };
+    let tree = resvg::usvg::Tree::from_str(svg, &options)
+        .map_err(|e| draw(format!("re-reading the SVG for PNG: {e}")))?;
+    let size = tree.size();
+    // Plain f32 → u32 of a figure's size in pixels (a few thousand at most).
+    let (w, h) = (
+        (size.width() * PNG_SCALE).ceil() as u32,
+        (size.height() * PNG_SCALE).ceil() as u32,
+    );
+    let mut pixmap = resvg::tiny_skia::Pixmap::new(w, h)
+        .ok_or_else(|| draw(format!("a {w}×{h} px PNG cannot be allocated")))?;
+    pixmap.fill(resvg::tiny_skia::Color::WHITE);
+    resvg::render(
+        &tree,
+        resvg::tiny_skia::Transform::from_scale(PNG_SCALE, PNG_SCALE),
+        &mut pixmap.as_mut(),
+    );
+    pixmap
+        .encode_png()
+        .map(Some)
+        .map_err(|e| draw(format!("encoding the PNG: {e}")))
+}
+
+/// What [`write_figures`] wrote.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Written {
+    /// The SVG files, one per figure.
+    pub svg: Vec<String>,
+    /// The PNG files, one per figure (empty when `png_skipped`).
+    pub png: Vec<String>,
+    /// Why no PNG was written ([`png_unavailable`]).
+    pub png_skipped: Option<String>,
+}
+
+/// Draws every figure of `table` into `dir` (created if missing) as `STEM.svg`
+/// and `STEM.png` (see the module doc for when PNGs are skipped).
+pub fn write_figures(dir: &Path, table: &HistoryTable) -> Result<Written, PlotError> {
     std::fs::create_dir_all(dir).map_err(|source| crate::io::IoError::File {
         path: dir.display().to_string(),
         source,
     })?;
-    let mut written = Vec::new();
+    let mut written = Written {
+        png_skipped: png_unavailable(),
+        ..Written::default()
+    };
     for (stem, fig) in figures(table)? {
+        let svg = render_svg(&fig)?;
         let path = dir.join(format!("{stem}.svg"));
-        crate::io::write_atomic(&path, render_svg(&fig)?.as_bytes())?;
-        written.push(path.display().to_string());
+        crate::io::write_atomic(&path, svg.as_bytes())?;
+        written.svg.push(path.display().to_string());
+        if let Some(png) = render_png(&svg, &stem)? {
+            let path = dir.join(format!("{stem}.png"));
+            crate::io::write_atomic(&path, &png)?;
+            written.png.push(path.display().to_string());
+        }
     }
     Ok(written)
 }
@@ -1053,6 +1164,33 @@ pub fn write_figures(dir: &Path, table: &HistoryTable) -> Result<Vec<String>, Pl
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The PNG carries the SVG's text: the same figure drawn with its labels
+    /// blanked out differs from it in many pixels (a PNG without a font would
+    /// not). Skipped, and says so, on a machine without any font.
+    #[test]
+    fn png_is_the_svg_with_its_text() {
+        if let Some(why) = png_unavailable() {
+            eprintln!("skipped: {why}");
+            return;
+        }
+        let svg = r##"<svg width="120" height="40" viewBox="0 0 120 40" xmlns="http://www.w3.org/2000/svg"><rect x="0" y="0" width="120" height="40" fill="#FFFFFF"/><text x="5" y="25" font-family="sans-serif" font-size="16">heading °</text></svg>"##;
+        let blank = svg.replace("heading °", "");
+        let png = render_png(svg, "t").expect("renders").expect("a font");
+        let empty = render_png(&blank, "t").expect("renders").expect("a font");
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+        let decode = |b: &[u8]| {
+            resvg::tiny_skia::Pixmap::decode_png(b)
+                .expect("decodes")
+                .data()
+                .to_vec()
+        };
+        let (a, b) = (decode(&png), decode(&empty));
+        assert_eq!(a.len(), 240 * 80 * 4, "2 px per SVG unit");
+        let differ = a.chunks(4).zip(b.chunks(4)).filter(|(x, y)| x != y).count();
+        assert!(differ > 200, "{differ} pixels of text");
+        assert!(b.iter().all(|&v| v == 255), "white background");
+    }
 
     #[test]
     fn headings_unwrap_across_north() {

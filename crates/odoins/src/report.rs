@@ -599,6 +599,41 @@ impl ObserveReport {
         }
     }
 
+    /// The report of `odoins observe` on a drive read from files (the CLI) or
+    /// tables (`odoins::api`): one constructor, so both write the same keys.
+    pub fn of_drive(
+        drive: &crate::io::StreamedDrive,
+        observed: &crate::observe_map::Observed,
+        noise: crate::measured::NoiseReport,
+        source: String,
+        read_ms: f64,
+        observe_ms: f64,
+    ) -> Self {
+        let info = drive.info;
+        Self::assemble(
+            InputInfo {
+                source,
+                rate_hz: info.rate_hz,
+                samples: info.samples,
+                duration_s: info.samples as f64 / info.rate_hz,
+                imu_resampled: info.imu_resampled,
+                odo_resampled: info.odo_resampled,
+                noise_estimated: Some(noise),
+                odo_offset_estimated: None,
+                start_mode: "none".to_owned(),
+            },
+            observed,
+            drive.events.iter().map(Event::from_input).collect(),
+            Timings {
+                read_ms,
+                observe_ms,
+                total_ms: read_ms + observe_ms,
+                peak_rss_kib: crate::cli::peak_rss_kib(),
+                ..Timings::default()
+            },
+        )
+    }
+
     /// Pretty JSON.
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).expect("the report holds only serialisable plain data")

@@ -159,7 +159,8 @@ def align(
 
 def observe(imu: Table, odo: Table, sensors: SensorsArg = None, **options: Any) -> dict:
     """Segments, observability metrics and per-state verdicts, as
-    ``odoins observe --report``: the analysis as a dict. ``sensors`` and the
+    ``odoins observe --report`` writes them (schema ``odoins-observe/1``), as a
+    dict. ``sensors`` and the
     reading ``options`` (the first six of ``align``'s) as for ``align``."""
     opts = _options(options, INPUT_OPTIONS, "observe")
     return json.loads(_run(_native.observe, imu, odo, sensors, opts))
