@@ -1,7 +1,9 @@
 //! Integration tests: `align --smooth` (the RTS pass over the EKF's epochs) on
 //! simulated drives against their truth.
 
-use odoins::pipeline::{Settings, drive_from_sim, run_scenario, sensors_for_scenario, start_for};
+use odoins::pipeline::{
+    History, Settings, drive_from_sim, process, run_scenario, sensors_for_scenario, start_for,
+};
 use odoins::smooth::smooth_drive;
 use odoins_attitude::Dcm;
 use odoins_attitude::frame::{B, N};
@@ -19,12 +21,10 @@ use odoins_sim::Scenario;
 #[test]
 fn smoothed_errors_are_within_three_sigma_and_sigma_never_grows() {
     let sc = Scenario::paper_table1();
-    let settings = Settings::from_sensors(&sensors_for_scenario(&sc));
     for (seed, limit) in [(1u64, 64usize << 20), (2, 64 << 10), (3, 64 << 20)] {
         let (outcome, sim) = run_scenario(&sc, seed).expect("run");
         let drive = drive_from_sim(&sim);
-        let sm =
-            smooth_drive(&drive, &settings, start_for(&sc, &sim), &outcome, limit).expect("smooth");
+        let sm = smooth_drive(&drive, &outcome, limit).expect("smooth");
         assert_eq!(sm.spilled, limit < 1 << 20, "seed {seed}");
         assert_eq!(sm.filtered_final, outcome.align.estimate, "seed {seed}");
         assert_eq!(sm.rows.len(), 601);
@@ -101,4 +101,24 @@ fn smoothed_errors_are_within_three_sigma_and_sigma_never_grows() {
         );
         assert!(h0.0 < h0.1 / 10.0, "the start is smoothed: {h0:?}");
     }
+}
+
+/// Without declared white noise the pipeline's estimators use the noise it
+/// measures in the data; the smoother's forward pass must re-run that filter,
+/// not one with the caller's settings (it once did: a different EKF).
+#[test]
+fn the_forward_pass_is_the_pipelines_filter_with_measured_noise() {
+    let sc = Scenario::paper_table1();
+    let sim = odoins_sim::simulate(&sc, 4).expect("simulate");
+    let drive = drive_from_sim(&sim);
+    let mut settings = Settings::from_sensors(&sensors_for_scenario(&sc));
+    settings.white_noise_declared = false;
+    let start = start_for(&sc, &sim);
+    let outcome = process(&drive, &settings, start, History::Drop, "align", "sim").expect("run");
+    assert_ne!(
+        outcome.settings.noise, settings.noise,
+        "the estimators run with the measured noise"
+    );
+    let sm = smooth_drive(&drive, &outcome, 64 << 20).expect("smooth");
+    assert_eq!(sm.filtered_final, outcome.align.estimate);
 }

@@ -182,9 +182,15 @@ impl Aligner {
         }
     }
 
-    /// The EKF from the first sample, whose odometer reading (`None`: excluded)
-    /// gives the initial velocity along the odometer's axis.
-    fn start_fine(&self, first_odo_speed_mps: Option<f64>) -> Result<FineAligner, FilterError> {
+    /// The EKF this aligner runs from the first sample, whose odometer reading
+    /// (`None`: excluded) gives the initial velocity along the odometer's axis:
+    /// the start (coarse or given attitude, pre-calibrated `k` and mounting) and
+    /// the configuration of [`Aligner::calibration_prior_sigma`]'s priors. It is
+    /// the one code path of the EKF's start: [`Aligner::push`] calls it at the
+    /// first sample, and a smoother's forward pass
+    /// ([`crate::smooth`], with [`FineAligner::record_epochs`]) starts from it, so
+    /// that both run the same filter bit for bit.
+    pub fn start_fine(&self, first_odo_speed_mps: Option<f64>) -> Result<FineAligner, FilterError> {
         let u_b = self.mounting.forward_axis_b();
         let (c_b_n0, sigma_level_rad, sigma_heading_rad, heading_hold_s) = match self.cfg.start {
             StartMode::SelfContained {

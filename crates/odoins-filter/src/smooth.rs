@@ -1,8 +1,8 @@
 //! Rauch–Tung–Striebel smoothing of the fine alignment's EKF (the error-state
 //! form, with the filter's closed-loop feedback undone epoch by epoch).
 //!
-//! The forward filter ([`crate::FineAligner`] with [`crate::FineAligner::record_epochs`])
-//! hands out one [`EpochRecord`] per update: the state after feedback, the
+//! The forward filter — the aligner's own EKF ([`crate::Aligner::start_fine`])
+//! with [`crate::FineAligner::record_epochs`] on — hands out one [`EpochRecord`] per update: the state after feedback, the
 //! covariance after the update (and after the velocity-feedback carry-over of
 //! [`crate::reset`]), the linearisation point and interval of the prediction
 //! that led to it, and the error estimate `δx̂` fed back. The backward pass
@@ -32,18 +32,11 @@ use nalgebra::{Matrix3, Vector3};
 use odoins_attitude::frame::N;
 use odoins_attitude::{NavAttitude, Vec3, skew};
 
-use odoins_attitude::MountingAngles;
-use odoins_odometer::OdometerModel;
-use odoins_strapdown::{NavState, SampleInterval};
-
-use crate::coarse::CoarseAlignment;
-use crate::config::{AlignConfig, StartMode};
 use crate::ekf::{
     Covariance, ErrorStateKf, LinearisationPoint, NX, ProcessNoise, StateVector, idx,
 };
 use crate::error::FilterError;
-use crate::fine::{FineAligner, FineStart, HistoryRow};
-use crate::precal::PreCalibration;
+use crate::fine::HistoryRow;
 
 /// What the forward filter keeps per update for the smoother.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -229,60 +222,6 @@ impl EpochStore for MemoryStore {
     }
 }
 
-/// The forward filter of a smoothed alignment: the EKF an [`crate::Aligner`]
-/// with `cfg` runs after the pre-calibration `precal` (and, self-contained, the
-/// coarse alignment `coarse`), started at the first sample's odometer speed
-/// `first_odo_speed_mps`, with [`FineAligner::record_epochs`] on. The same start
-/// as the aligner's (a test compares the two results bit for bit).
-pub fn recording_fine_aligner(
-    dt: SampleInterval,
-    cfg: &AlignConfig,
-    precal: &PreCalibration,
-    coarse: Option<&CoarseAlignment>,
-    first_odo_speed_mps: f64,
-) -> Result<FineAligner, FilterError> {
-    let mounting = MountingAngles {
-        alpha_x_rad: precal.mounting.alpha_x_rad,
-        alpha_y_rad: cfg.odometer.alpha_y_rad,
-        alpha_z_rad: precal.mounting.alpha_z_rad,
-    };
-    let (c_b_n0, sigma_level_rad, sigma_heading_rad, heading_hold_s) = match cfg.start {
-        StartMode::SelfContained {
-            sigma_level_rad,
-            sigma_heading_rad,
-            ..
-        } => {
-            let c = coarse.ok_or(FilterError::NeedsCoarseAlignment)?;
-            (c.c_b_n0, sigma_level_rad, sigma_heading_rad, 0.0)
-        }
-        StartMode::GivenAttitude {
-            c_b_n,
-            sigma_level_rad,
-            sigma_heading_rad,
-            heading_hold_s,
-        } => (c_b_n, sigma_level_rad, sigma_heading_rad, heading_hold_s),
-    };
-    let v_b0 = mounting.forward_axis_b() * (precal.k * first_odo_speed_mps);
-    let start = FineStart {
-        nav: NavState {
-            c_b_n: c_b_n0,
-            v_n: c_b_n0 * v_b0,
-            pos: cfg.location,
-        },
-        odometer: OdometerModel {
-            k: precal.k,
-            mounting,
-            lever_arm_b: Vec3::from_array(cfg.odometer.lever_arm_b_m),
-        },
-        sigma_level_rad,
-        sigma_heading_rad,
-        heading_hold_s,
-    };
-    let mut f = FineAligner::new(dt, cfg, &start)?;
-    f.record_epochs();
-    Ok(f)
-}
-
 /// One smoothed epoch: the state corrected by the smoothed error, with the
 /// smoothed σ in `sigma`.
 pub type SmoothedRow = HistoryRow;
@@ -393,7 +332,7 @@ pub fn smooth<S: EpochStore>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use odoins_strapdown::Geodetic;
+    use odoins_strapdown::{Geodetic, NavState};
 
     fn record(t: f64) -> EpochRecord {
         let m = Covariance::from_fn(|i, j| ((i * 7 + j * 13) % 11) as f64 * 0.1 - 0.5);

@@ -943,7 +943,7 @@ fn cmd_align(a: AlignArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<u
         let mut outcome = pipeline::process(&watched, &settings, start, history, "align", &source)?;
         if a.smooth {
             let limit = crate::smooth::MEMORY_LIMIT_BYTES;
-            let sm = crate::smooth::smooth_drive(&drive, &settings, start, &outcome, limit)?;
+            let sm = crate::smooth::smooth_drive(&drive, &outcome, limit)?;
             outcome.report.smoothed = Some(sm.report());
         }
         outcome

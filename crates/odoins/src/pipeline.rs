@@ -341,6 +341,13 @@ pub struct Outcome {
     pub align: AlignResult,
     /// The observability analysis.
     pub observed: Observed,
+    /// The settings the estimators used: the caller's, with the noise measured
+    /// in the data where none was declared ([`crate::measured::resolve`]).
+    pub settings: Settings,
+    /// The filter configuration the EKF ran with (from `settings`, the start
+    /// and the history interval): what a re-run of the same filter needs
+    /// ([`crate::smooth::smooth_drive`]).
+    pub config: AlignConfig,
 }
 
 /// Whether the EKF keeps its 1 Hz history (for the figures); without it nothing the
@@ -474,6 +481,8 @@ pub fn process(
         report,
         align,
         observed,
+        settings: *settings,
+        config: cfg,
     })
 }
 

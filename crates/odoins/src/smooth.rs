@@ -1,20 +1,21 @@
 //! `align --smooth`: a Rauch–Tung–Striebel pass ([`odoins_filter::smooth`]) over
 //! the EKF's stored epochs, after the pipeline: a fifth pass over the screened
-//! samples re-runs the fine alignment from the pipeline's own pre-calibration and
-//! coarse alignment with its epochs recorded (the same numbers: a test), into an
+//! samples re-runs the fine alignment — the aligner's own EKF start
+//! ([`Aligner::start_fine`]) from the pipeline's pre-calibration, coarse alignment
+//! and configuration — with its epochs recorded (the same numbers: a test), into an
 //! [`EpochFileStore`] — in memory up to [`MEMORY_LIMIT_BYTES`], in an unlinked
 //! temporary file beyond — which the backward pass reads in reverse.
 
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom, Write};
 
-use odoins_filter::smooth::{EpochRecord, EpochStore, RECORD_F64S, recording_fine_aligner};
-use odoins_filter::{FilterError, FineAligner, HistoryRow, process_noise};
+use odoins_filter::smooth::{EpochRecord, EpochStore, RECORD_F64S};
+use odoins_filter::{Aligner, FilterError, FineAligner, HistoryRow, process_noise};
 
 use serde::{Deserialize, Serialize};
 
 use crate::io::{DriveSource, IoError};
-use crate::pipeline::{Outcome, PipelineError, Settings, Start};
+use crate::pipeline::{Outcome, PipelineError};
 use crate::report::Attitude;
 
 /// Epoch records held in memory before the rest go to a temporary file (bytes):
@@ -187,43 +188,36 @@ fn whole_second(t: f64) -> bool {
     (t - t.round()).abs() < 1e-6
 }
 
-/// Smooths the drive `outcome` came from ([`crate::pipeline::process`] with the
-/// same `settings` and `start`), with the epoch store's memory limit.
+/// Smooths the drive `outcome` came from ([`crate::pipeline::process`] over
+/// `drive`), with the epoch store's memory limit. The forward pass is the
+/// pipeline's EKF re-run: the same screened samples, the same configuration
+/// and noise ([`Outcome::config`], [`Outcome::settings`]) and the aligner's own
+/// start ([`Aligner::start_fine`]) from the pipeline's pre-calibration and
+/// coarse alignment.
 pub fn smooth_drive(
     drive: &dyn DriveSource<PipelineError>,
-    settings: &Settings,
-    start: Start,
     outcome: &Outcome,
     memory_limit_bytes: usize,
 ) -> Result<Smoothed, PipelineError> {
     let dt = drive.info().interval;
-    // The EKF's start exactly as the aligner made it: its calibration priors came
-    // from the pre-calibration, and an excluded first reading widens the velocity prior.
-    let mut cfg = settings.align_config(start);
-    let [k_sigma, ax_sigma, az_sigma] = outcome.align.calibration_prior_sigma;
-    cfg.odometer.k_sigma = k_sigma;
-    cfg.odometer.alpha_sigma_rad = ax_sigma.max(az_sigma);
+    let cfg = &outcome.config;
+    let precal = &outcome.align.precal;
+    let aligner = match &outcome.align.coarse {
+        Some(c) => Aligner::with_coarse(dt, cfg, precal, c)?,
+        None => Aligner::new(dt, cfg, precal)?,
+    };
     let mut store = EpochFileStore::with_limit(memory_limit_bytes);
     let mut fine: Option<FineAligner> = None;
     let mut filtered_rows = Vec::new();
-    crate::pipeline::screened_pass(drive, &settings.noise, usize::MAX, &mut |s| {
-        if fine.is_none() {
-            let mut first_cfg = cfg;
-            if s.odometer().is_none() {
-                first_cfg.odometer.velocity_sigma_mps = first_cfg
-                    .odometer
-                    .velocity_sigma_mps
-                    .max(odoins_filter::align::UNKNOWN_SPEED_SIGMA_MPS);
+    crate::pipeline::screened_pass(drive, &outcome.settings.noise, usize::MAX, &mut |s| {
+        let f = match &mut fine {
+            Some(f) => f,
+            None => {
+                let mut f = aligner.start_fine(s.odometer())?;
+                f.record_epochs();
+                fine.insert(f)
             }
-            fine = Some(recording_fine_aligner(
-                dt,
-                &first_cfg,
-                &outcome.align.precal,
-                outcome.align.coarse.as_ref(),
-                s.odometer().unwrap_or(0.0),
-            )?);
-        }
-        let f = fine.as_mut().expect("set above");
+        };
         f.push(s)?;
         for r in f.drain_epochs() {
             if whole_second(r.state.t_s) {
