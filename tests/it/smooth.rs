@@ -13,11 +13,16 @@ use odoins_sim::Scenario;
 /// Three seeds (one with the epoch store forced onto disk): the forward re-run
 /// is the pipeline's EKF bit for bit, the smoothed σ is never above the
 /// filtered one, and the smoothed errors are within 3σ of the smoothed σ — for
-/// every constant state at t = 0 and the end, and for attitude at all but 1 %
-/// of the 1 Hz epochs. KNOWN DEFECT, printed and not asserted: the smoothed
-/// velocity is not consistent (seed 1: the north velocity 0.9–1.9 mm/s off
-/// against a smoothed σ of 0.23 mm/s around the first acceleration, 86–97 s,
-/// where the filtered one is within its σ).
+/// every constant state at t = 0 and the end, and for attitude and velocity at
+/// ≥ 99 % of the 1 Hz epoch components (601 × 3). A Gaussian error is beyond
+/// 3σ 0.27 % of the time; the 1 Hz epochs are far from independent (the
+/// heading error hardly changes over the drive), so a seed's count comes in
+/// lumps, and 1 % is the bound that holds on these seeds (attitude measured
+/// 11, 14, 0 of 1803; velocity 0, 0, 0) while failing the defect this test
+/// caught: with the odometer's reading at t_k taken for its interval mean (a
+/// half-sample lead, now the trapezoid of two readings, `crate::io`), the
+/// smoothed along-track velocity was 1–2 mm/s off against a σ of 0.25 mm/s
+/// around every acceleration (45–62 of 1803 beyond 3σ).
 #[test]
 fn smoothed_errors_are_within_three_sigma_and_sigma_never_grows() {
     let sc = Scenario::paper_table1();
@@ -65,8 +70,10 @@ fn smoothed_errors_are_within_three_sigma_and_sigma_never_grows() {
             (beyond as f64) <= 0.01 * checked as f64,
             "seed {seed}: {beyond} of {checked} attitude errors beyond 3σ"
         );
-        // Not asserted (a known defect, see the test's doc): velocity.
-        eprintln!("seed {seed}: {vel_beyond} of {checked} smoothed velocity errors beyond 3σ");
+        assert!(
+            (vel_beyond as f64) <= 0.01 * checked as f64,
+            "seed {seed}: {vel_beyond} of {checked} velocity errors beyond 3σ"
+        );
         for row in [&sm.initial, sm.rows.last().expect("rows")] {
             let l = tp.lever_arm_b_m.to_array();
             let bg = tp.gyro_bias_b_radps.to_array();
@@ -94,7 +101,7 @@ fn smoothed_errors_are_within_three_sigma_and_sigma_never_grows() {
         let h0 = (sm.initial.sigma[2], sm.filtered_initial.sigma[2]);
         eprintln!(
             "seed {seed}: initial heading σ smoothed {:.3}′ vs filtered {:.1}′; \
-             {beyond}/{checked} beyond 3σ; largest σ ratio {sigma_ratio_max:.6}; store on disk {}",
+             attitude {beyond}/{checked}, velocity {vel_beyond}/{checked} beyond 3σ; largest σ ratio {sigma_ratio_max:.6}; store on disk {}",
             h0.0 / odoins_attitude::RAD_PER_ARCMIN,
             h0.1 / odoins_attitude::RAD_PER_ARCMIN,
             sm.spilled
@@ -122,3 +129,4 @@ fn the_forward_pass_is_the_pipelines_filter_with_measured_noise() {
     let sm = smooth_drive(&drive, &outcome, 64 << 20).expect("smooth");
     assert_eq!(sm.filtered_final, outcome.align.estimate);
 }
+

@@ -27,8 +27,13 @@
 //! - Otherwise (jitter, gaps, or rates) the IMU is resampled: the cumulative integral of
 //!   the increments (or the integral of the linearly interpolated rates) is interpolated
 //!   at a uniform grid and differenced.
-//! - The odometer is used as is when its timestamps coincide with the IMU's (same
-//!   tolerance); otherwise its cumulative distance (given, summed from increments, or the
+//! - When its timestamps coincide with the IMU's (same tolerance) the odometer's
+//!   speed of each interval is the trapezoid mean of the readings at its two ends
+//!   (the first interval: its own reading), as the resampled path's trapezoid
+//!   integral of the speed has it: a reading at `t_k` taken for the mean over
+//!   `(t_{k−1}, t_k]` would lead it by half a sample (a velocity error of `a·dt/2`,
+//!   2.5 mm/s at 0.5 m/s² and 100 Hz, which the filter and smoother read as real).
+//!   Otherwise its cumulative distance (given, summed from increments, or the
 //!   trapezoid integral of speed) is interpolated at the grid, and the speed of each IMU
 //!   interval is `Δdistance / dt` (the mean speed over the interval).
 //! - The drive is the overlap of the two time ranges; no overlap is an error.

@@ -90,7 +90,18 @@ pub fn drive_from_sim(out: &SimOutput) -> Drive {
                 dv_b: s.dv_b,
             })
             .collect(),
-        odo_speed_mps: out.odo.iter().map(|o| o.speed_mps).collect(),
+        // The sample's speed is the mean over its interval: the trapezoid of the
+        // readings at its two ends (the first has only its own), as the CSV
+        // reader makes it of the same readings (`simulate` → `align` is bit-exact).
+        odo_speed_mps: out
+            .odo
+            .iter()
+            .scan(None, |prev: &mut Option<f64>, o| {
+                let mean = prev.map_or(o.speed_mps, |p| (p + o.speed_mps) * 0.5);
+                *prev = Some(o.speed_mps);
+                Some(mean)
+            })
+            .collect(),
         imu_resampled: false,
         odo_resampled: false,
     }

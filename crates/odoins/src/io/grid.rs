@@ -270,11 +270,13 @@ impl Layout<'_> {
         };
         let resampled_len = ((end - start) / dt).floor() as usize;
         let (mut odo_rows, mut odo_cursor, mut odo_prev) = (None, None, 0.0);
+        // On the IMU's stamps: the previous speed reading (the trapezoid's left end).
+        let mut reading_prev: Option<f64> = None;
         let odo_integral = self.odo_kind == OdoKind::Speed;
         if same {
             let mut r = odo.rows.reader()?;
             for _ in 0..skipped {
-                r.next_record()?;
+                reading_prev = r.next_record()?.map(|y| y[2]);
             }
             odo_rows = Some(r);
         } else {
@@ -318,7 +320,14 @@ impl Layout<'_> {
                     if (y[0] - t_row).abs() > tol {
                         return Ok(None);
                     }
-                    y[2]
+                    // A reading is the speed at t_k; the sample's speed is the mean
+                    // over (t_{k−1}, t_k], the trapezoid of the two readings (what the
+                    // resampled path's trapezoid integral gives on these stamps too).
+                    // The reading alone would lead the mean by half a sample: a
+                    // velocity error of a·dt/2, 2.5 mm/s at 0.5 m/s² and 100 Hz.
+                    let mean = reading_prev.map_or(y[2], |p| (p + y[2]) * 0.5);
+                    reading_prev = Some(y[2]);
+                    mean
                 }
                 (Some(c), _) => {
                     let d = c.at(x, odo_integral)?[0];
