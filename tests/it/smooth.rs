@@ -130,3 +130,44 @@ fn the_forward_pass_is_the_pipelines_filter_with_measured_noise() {
     assert_eq!(sm.filtered_final, outcome.align.estimate);
 }
 
+/// `align --smooth --history`: the history carries the smoothed states and σ
+/// as `smoothed_…` columns beside the filtered ones, at every whole second,
+/// and reads back to the smoother's own numbers.
+#[test]
+fn the_history_carries_the_smoothed_states() {
+    use odoins::history::HistoryTable;
+    let sc = Scenario::paper_table1();
+    let (outcome, sim) = run_scenario(&sc, 3).expect("run");
+    let sm = smooth_drive(&drive_from_sim(&sim), &outcome, 64 << 20).expect("smooth");
+    let table = HistoryTable::from_rows(&outcome.align.history, &outcome.report.segments, None)
+        .with_smoothed(&sm.rows);
+    let back = HistoryTable::parse(&table.to_csv(), "history.csv").expect("parse");
+    assert_eq!(back.rows.len(), 601);
+    for name in [
+        "heading_deg",
+        "v_n_mps",
+        "phi_u_sigma_arcmin",
+        "odometer_scale_k_sigma",
+    ] {
+        assert!(back.column_index(name).is_some(), "{name}");
+    }
+    assert!(
+        back.column_index("smoothed_lat_deg").is_none(),
+        "position is not smoothed"
+    );
+    let k = back.column("smoothed_odometer_scale_k").expect("k");
+    let hs = back.column("smoothed_phi_u_sigma_arcmin").expect("σ");
+    let hf = back.column("phi_u_sigma_arcmin").expect("σ");
+    assert_eq!(k[0], sm.initial.k);
+    assert_eq!(k[600], sm.rows[600].k);
+    assert_eq!(
+        hs[0],
+        sm.initial.sigma[idx::ATT.start + 2] / odoins_attitude::RAD_PER_ARCMIN
+    );
+    // Filtered at the start: the prior; smoothed: the whole drive's information.
+    assert!(hs[0] < hf[0] / 10.0, "{} vs {}", hs[0], hf[0]);
+    assert_eq!(
+        hs[600], hf[600],
+        "the last epoch's smoothed σ is the filtered one"
+    );
+}

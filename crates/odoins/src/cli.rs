@@ -270,7 +270,8 @@ struct AlignArgs {
     #[arg(long)]
     allow_degraded: bool,
     /// Also run a Rauch–Tung–Striebel smoother over the EKF's epochs; the report's
-    /// `smoothed` gives the smoothed initial attitude.
+    /// `smoothed` gives the smoothed initial attitude, and `--history` the smoothed
+    /// states and σ (`smoothed_…` columns, whole seconds).
     #[arg(long)]
     smooth: bool,
     #[command(flatten)]
@@ -451,7 +452,7 @@ fn cmd_run(a: RunArgs, out: &mut dyn Write) -> Result<u8, CliError> {
     let result = run_watched(&sc, a.seed, history, &progress);
     progress.finish();
     let (outcome, sim) = result?;
-    write_history_and_plots(&outcome, Some(&sim), &a.history, a.plots.as_deref())?;
+    write_history_and_plots(&outcome, Some(&sim), None, &a.history, a.plots.as_deref())?;
     emit(
         outcome.report,
         a.report.as_deref(),
@@ -543,13 +544,18 @@ fn history_mode(h: &HistoryArgs, plots: Option<&Path>, rate_hz: f64) -> Result<H
 fn write_history_and_plots(
     outcome: &pipeline::Outcome,
     truth: Option<&odoins_sim::SimOutput>,
+    smoothed: Option<&[odoins_filter::HistoryRow]>,
     h: &HistoryArgs,
     plots: Option<&Path>,
 ) -> Result<(), CliError> {
     if h.history.is_none() && plots.is_none() {
         return Ok(());
     }
-    let table = HistoryTable::from_rows(&outcome.align.history, &outcome.report.segments, truth);
+    let mut table =
+        HistoryTable::from_rows(&outcome.align.history, &outcome.report.segments, truth);
+    if let Some(rows) = smoothed {
+        table = table.with_smoothed(rows);
+    }
     if let Some(p) = &h.history {
         io::write_atomic(p, table.to_csv().as_bytes())?;
     }
@@ -941,10 +947,12 @@ fn cmd_align(a: AlignArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<u
             Some(h) => pipeline::levelled_start(&watched, h, a.initial_heading_sigma_deg)?,
         };
         let mut outcome = pipeline::process(&watched, &settings, start, history, "align", &source)?;
+        let mut smoothed_rows = None;
         if a.smooth {
             let limit = crate::smooth::MEMORY_LIMIT_BYTES;
             let sm = crate::smooth::smooth_drive(&drive, &outcome, limit)?;
             outcome.report.smoothed = Some(sm.report());
+            smoothed_rows = Some(sm.rows);
         }
         outcome
             .report
@@ -954,7 +962,7 @@ fn cmd_align(a: AlignArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<u
             .report
             .events
             .sort_by(|x, y| x.start_s.total_cmp(&y.start_s));
-        Ok((outcome, read_ms))
+        Ok((outcome, read_ms, smoothed_rows))
     });
     progress.finish();
     let result = result.map_err(|e| match e {
@@ -966,10 +974,16 @@ fn cmd_align(a: AlignArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<u
         },
         other => other,
     });
-    let (mut outcome, read_ms) = result?;
+    let (mut outcome, read_ms, smoothed_rows) = result?;
     outcome.report.timings.read_ms = read_ms;
     outcome.report.timings.total_ms += read_ms;
-    write_history_and_plots(&outcome, None, &a.history, a.plots.as_deref())?;
+    write_history_and_plots(
+        &outcome,
+        None,
+        smoothed_rows.as_deref(),
+        &a.history,
+        a.plots.as_deref(),
+    )?;
     emit(
         outcome.report,
         a.report.as_deref(),

@@ -129,6 +129,22 @@ fn local_enu_m(p: &Geodetic, origin: &Geodetic) -> [f64; 3] {
 }
 
 const XYZ: [&str; 3] = ["x", "y", "z"];
+
+/// Prefixes of the EKF history's columns that the smoother gives
+/// ([`HistoryTable::with_smoothed`]): the states and their σ.
+const SMOOTHED_COLUMNS: [&str; 11] = [
+    "heading_deg",
+    "pitch_deg",
+    "roll_deg",
+    "v_",
+    "phi_",
+    "gyro_bias_",
+    "accel_bias_",
+    "odometer_scale_k",
+    "alpha_x_",
+    "alpha_z_",
+    "lever_arm_",
+];
 const ENU: [&str; 3] = ["e", "n", "u"];
 
 /// Every numeric field of one EKF row, in column order: `put(name, value)`.
@@ -297,6 +313,43 @@ impl HistoryTable {
             t.segment.push(segment_at(segments, r.t_s).to_owned());
         }
         t
+    }
+
+    /// Adds the smoothed states and σ (`align --smooth`) as columns
+    /// `smoothed_<name>` beside the filtered ones: every state column of the EKF
+    /// history but position (no error state: the smoother leaves the filtered
+    /// one). `smoothed` holds the smoother's rows (whole seconds); a row of the
+    /// table at a time with none (an `--history-every-s` that is not a whole
+    /// second) has empty fields there.
+    pub fn with_smoothed(mut self, smoothed: &[HistoryRow]) -> Self {
+        let Some(first) = smoothed.first() else {
+            return self;
+        };
+        let origin = first.pos;
+        let wanted = |name: &str| SMOOTHED_COLUMNS.iter().any(|c| name.starts_with(c));
+        let mut names = Vec::new();
+        ekf_fields(first, &origin, &mut |name, _| {
+            if wanted(name) {
+                names.push(format!("smoothed_{name}"));
+            }
+        });
+        let by_time: std::collections::HashMap<u64, &HistoryRow> =
+            smoothed.iter().map(|r| (r.t_s.to_bits(), r)).collect();
+        let Some(ti) = self.column_index("t_s") else {
+            return self;
+        };
+        for row in &mut self.rows {
+            match by_time.get(&row[ti].to_bits()) {
+                Some(r) => ekf_fields(r, &origin, &mut |name, x| {
+                    if wanted(name) {
+                        row.push(x);
+                    }
+                }),
+                None => row.extend(std::iter::repeat_n(f64::NAN, names.len())),
+            }
+        }
+        self.columns.extend(names);
+        self
     }
 
     /// The index of a column.
