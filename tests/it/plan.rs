@@ -47,8 +47,11 @@ fn twice(sc: &Scenario) -> Scenario {
 /// The independent figures were computed with the tests' priors and
 /// noise ([`test_config`]); the planner's engine with that configuration is
 /// within 10 % of every one but roll, which it puts 14 % lower (0.0079′ against
-/// 0.0091′, at 20 Hz and at 100 Hz alike: the figure is not reproduced, and the
-/// test keeps the difference visible instead of widening the tolerance). With the
+/// 0.0091′, at 20 Hz and at 100 Hz alike; the test keeps the difference visible
+/// instead of widening the tolerance). The bound's roll is the EKF's own σ (both
+/// 0.00787′ with the shipped configuration over 12 seeds), and no prior or noise
+/// of the model gives roll/pitch the figure's 1.11 (0.91–0.96 throughout): the
+/// figure is not this model's (README, Plan, has the numbers). With the
 /// CLI's shipped configuration the same engine gives what `odoins plan`
 /// prints (e.g. NHC 0.02 m/s on main: k 36 ppm), and those follow the settings.
 #[test]
