@@ -90,7 +90,18 @@ pub fn drive_from_sim(out: &SimOutput) -> Drive {
                 dv_b: s.dv_b,
             })
             .collect(),
-        odo_speed_mps: out.odo.iter().map(|o| o.speed_mps).collect(),
+        // The sample's speed is the mean over its interval: the trapezoid of the
+        // readings at its two ends (the first has only its own), as the CSV
+        // reader makes it of the same readings (`simulate` → `align` is bit-exact).
+        odo_speed_mps: out
+            .odo
+            .iter()
+            .scan(None, |prev: &mut Option<f64>, o| {
+                let mean = prev.map_or(o.speed_mps, |p| (p + o.speed_mps) * 0.5);
+                *prev = Some(o.speed_mps);
+                Some(mean)
+            })
+            .collect(),
         imu_resampled: false,
         odo_resampled: false,
     }
@@ -341,6 +352,13 @@ pub struct Outcome {
     pub align: AlignResult,
     /// The observability analysis.
     pub observed: Observed,
+    /// The settings the estimators used: the caller's, with the noise measured
+    /// in the data where none was declared ([`crate::measured::resolve`]).
+    pub settings: Settings,
+    /// The filter configuration the EKF ran with (from `settings`, the start
+    /// and the history interval): what a re-run of the same filter needs
+    /// ([`crate::smooth::smooth_drive`]).
+    pub config: AlignConfig,
 }
 
 /// Whether the EKF keeps its 1 Hz history (for the figures); without it nothing the
@@ -474,6 +492,8 @@ pub fn process(
         report,
         align,
         observed,
+        settings: *settings,
+        config: cfg,
     })
 }
 
