@@ -323,6 +323,17 @@ struct MonteCarloArgs {
     /// No progress bar and no table.
     #[arg(long)]
     quiet: bool,
+    /// What each run takes as the truth: `priors` (biases and lever arm drawn
+    /// from the filter's priors per run) or `fixed` (the scenario's own values
+    /// in every run, e.g. to isolate one error source with a scenario TOML).
+    #[arg(long, value_enum, default_value_t = TruthsArg::Priors)]
+    truths: TruthsArg,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum TruthsArg {
+    Priors,
+    Fixed,
 }
 
 /// Runs the command line `args` (including the program name), writing to `out` and `err`.
@@ -1092,12 +1103,15 @@ fn cmd_montecarlo(a: MonteCarloArgs, out: &mut dyn Write) -> Result<(), CliError
         });
     };
     let seeds: Vec<u64> = (a.first_seed..last_seed).collect();
+    let draw = match a.truths {
+        TruthsArg::Priors => montecarlo::TruthDraw::FromPriors,
+        TruthsArg::Fixed => montecarlo::TruthDraw::Fixed,
+    };
     let results: Vec<Result<crate::report::Report, PipelineError>> = pool.install(|| {
         seeds
             .par_iter()
             .map(|&seed| {
-                let run =
-                    montecarlo::scenario_for_run(&sc, seed, montecarlo::TruthDraw::FromPriors);
+                let run = montecarlo::scenario_for_run(&sc, seed, draw);
                 let r = pipeline::run_scenario(&run, seed).map(|(o, _)| o.report);
                 bar.inc(1);
                 r
@@ -1109,7 +1123,7 @@ fn cmd_montecarlo(a: MonteCarloArgs, out: &mut dyn Write) -> Result<(), CliError
     for r in results {
         reports.push(r?);
     }
-    let summary = montecarlo::summarise(&reports, t0.elapsed().as_secs_f64());
+    let summary = montecarlo::summarise_draw(&reports, t0.elapsed().as_secs_f64(), draw);
     if let Some(p) = &a.report {
         let json = serde_json::to_string_pretty(&summary).expect("plain data serialises");
         io::write_atomic(p, json.as_bytes())?;

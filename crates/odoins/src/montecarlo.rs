@@ -35,6 +35,12 @@ pub struct StateStats {
     pub rms_sigma: f64,
     /// Mean of (error/σ)².
     pub mean_nees: f64,
+    /// Mean of error/σ: a consistent filter's is N(0, 1/N) over N runs, so
+    /// beyond ±1.96/√N it says the error has a part common to the runs (a
+    /// modelling error that the same drive repeats), which the NEES alone
+    /// cannot tell from a σ that is too small.
+    #[serde(default)]
+    pub mean_normalised_error: f64,
     /// Whether the mean NEES is inside the 95 % interval.
     pub consistent_95: bool,
 }
@@ -231,13 +237,14 @@ pub fn summarise_draw(reports: &[Report], wall_s: f64, draw: TruthDraw) -> Summa
     let states = picks()
         .into_iter()
         .map(|(name, value, sigma)| {
-            let (mut se, mut ss, mut nees) = (0.0, 0.0, 0.0);
+            let (mut se, mut ss, mut nees, mut z) = (0.0, 0.0, 0.0, 0.0);
             for r in reports {
                 let e = r.errors.as_ref().and_then(value).unwrap_or(f64::NAN);
                 let s = sigma(&r.estimates).unwrap_or(f64::NAN);
                 se += e * e;
                 ss += s * s;
                 nees += (e / s).powi(2);
+                z += e / s;
             }
             let mean_nees = nees / n;
             StateStats {
@@ -245,6 +252,7 @@ pub fn summarise_draw(reports: &[Report], wall_s: f64, draw: TruthDraw) -> Summa
                 rms_error: (se / n).sqrt(),
                 rms_sigma: (ss / n).sqrt(),
                 mean_nees,
+                mean_normalised_error: z / n,
                 consistent_95: mean_nees >= lo && mean_nees <= hi,
             }
         })

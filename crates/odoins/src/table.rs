@@ -481,13 +481,24 @@ pub fn montecarlo(s: &crate::montecarlo::Summary) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "odoins montecarlo: {} runs in {:.2} s; a consistent filter's mean NEES lies in [{:.3}, {:.3}] (95 %)",
-        s.runs, s.wall_s, s.nees_interval_95[0], s.nees_interval_95[1]
+        "odoins montecarlo: {} runs in {:.2} s; a consistent filter's mean NEES lies in [{:.3}, {:.3}], its mean err/σ within ±{:.3} (95 %)",
+        s.runs,
+        s.wall_s,
+        s.nees_interval_95[0],
+        s.nees_interval_95[1],
+        1.959_964 / (s.runs.max(1) as f64).sqrt()
     );
     let mut cells = vec![
-        ["state", "RMS error", "RMS 1σ", "mean NEES", "consistent"]
-            .map(str::to_owned)
-            .to_vec(),
+        [
+            "state",
+            "RMS error",
+            "RMS 1σ",
+            "mean NEES",
+            "mean err/σ",
+            "consistent",
+        ]
+        .map(str::to_owned)
+        .to_vec(),
     ];
     for st in &s.states {
         let d = decimals_for(Some(st.rms_sigma));
@@ -496,10 +507,11 @@ pub fn montecarlo(s: &crate::montecarlo::Summary) -> String {
             fixed(Some(st.rms_error), d),
             fixed(Some(st.rms_sigma), d),
             fixed(Some(st.mean_nees), 3),
+            fixed(Some(st.mean_normalised_error), 3),
             if st.consistent_95 { "yes" } else { "no" }.to_owned(),
         ]);
     }
-    out += &columns(&cells, &[false, true, true, true, false]);
+    out += &columns(&cells, &[false, true, true, true, true, false]);
     out
 }
 
