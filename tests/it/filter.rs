@@ -1106,3 +1106,54 @@ fn splitting_windows_bounds_memory_at_a_measured_cost() {
     // The split fit still meets the pre-calibration targets.
     assert!(worst.0 <= 0.02 && worst.1 <= 2.0, "{worst:?}");
 }
+
+/// Issue 12: the level attitude and the horizontal gyro and accelerometer
+/// biases were optimistic by ~1.25× in σ after the self-contained start
+/// (100-run `odoins montecarlo`, seeds 0–99: mean NEES 1.61/1.65, 1.54/1.56,
+/// 1.30/1.36). The cause was the EKF's 10° heading prior after the coarse
+/// alignment (whose heading is good to ~16′): the first standstill updates
+/// moved the heading by up to ~2°, and the neglected second-order term
+/// `ψ × C_b^n δb_a` went into the level states
+/// (`odoins::settings::Settings::coarse_heading_sigma_rad`). This runs the
+/// shipped pipeline on 30 seeds with truths drawn from the priors and pools
+/// the six level states' mean NEES (a consistent filter: ≈ 1, and the pooled
+/// mean of six χ²(30)/30 means lies below 1.3 unless the σ is optimistic).
+/// Measured on seeds 0–29: 1.53 with the 10° prior, 1.07 with the shipped one.
+#[test]
+fn level_states_are_consistent_after_the_self_contained_start() {
+    use odoins::montecarlo::{TruthDraw, scenario_for_run, summarise};
+    const LEVEL: [&str; 6] = [
+        "gyro_bias_x (°/h)",
+        "gyro_bias_y (°/h)",
+        "accel_bias_x (µg)",
+        "accel_bias_y (µg)",
+        "pitch (′)",
+        "roll (′)",
+    ];
+    let base = Scenario::paper_table1();
+    let reports: Vec<_> = (0..50u64)
+        .map(|seed| {
+            let s = scenario_for_run(&base, seed, TruthDraw::FromPriors);
+            odoins::pipeline::run_scenario(&s, seed)
+                .expect("the default drive runs")
+                .0
+                .report
+        })
+        .collect();
+    let summary = summarise(&reports, 0.0);
+    let level: Vec<f64> = summary
+        .states
+        .iter()
+        .filter(|s| LEVEL.contains(&s.state.as_str()))
+        .map(|s| s.mean_nees)
+        .collect();
+    assert_eq!(level.len(), LEVEL.len());
+    let pooled = level.iter().sum::<f64>() / level.len() as f64;
+    eprintln!("level states' mean NEES {level:.3?}, pooled {pooled:.3}");
+    assert!(
+        pooled < 1.4,
+        "pooled level NEES {pooled:.3} (per state {level:.3?})"
+    );
+    // Not pessimistic either: the same states' σ must not be inflated to pass.
+    assert!(pooled > 0.7, "pooled level NEES {pooled:.3}");
+}

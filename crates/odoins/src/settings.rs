@@ -113,7 +113,7 @@ impl Settings {
             Start::SelfContained => StartMode::SelfContained {
                 coarse_end_index: None,
                 sigma_level_rad: 1f64.to_radians(),
-                sigma_heading_rad: 10f64.to_radians(),
+                sigma_heading_rad: self.coarse_heading_sigma_rad(),
             },
             Start::Given {
                 c_b_n,
@@ -133,6 +133,46 @@ impl Settings {
             },
         };
         AlignConfig::new(self.location, self.noise, odometer, start)
+    }
+}
+
+/// Bounds of the EKF's heading prior after the self-contained coarse
+/// alignment ([`Settings::coarse_heading_sigma_rad`]), rad: 2° and 10°.
+pub const COARSE_HEADING_SIGMA_RANGE_RAD: (f64, f64) = (
+    2.0 * core::f64::consts::PI / 180.0,
+    10.0 * core::f64::consts::PI / 180.0,
+);
+
+/// Factor on the coarse alignment's gyrocompassing floor for the EKF's heading prior.
+pub const COARSE_HEADING_FLOOR_FACTOR: f64 = 3.0;
+
+impl Settings {
+    /// 1σ of the heading the EKF starts from after the self-contained coarse
+    /// alignment: [`COARSE_HEADING_FLOOR_FACTOR`] × its gyrocompassing floor
+    /// `σ_bg / (ω_ie cos L)` (the coarse solve's own accuracy, see
+    /// `odoins_filter::coarse`: 16′ for the shipped 0.05 °/h prior at 45.75° N),
+    /// kept within [`COARSE_HEADING_SIGMA_RANGE_RAD`].
+    ///
+    /// Why not looser: the EKF is linearised about its own heading. With a 10°
+    /// prior the first standstill updates move the heading estimate by up to ~2°
+    /// (default drive, seed 3: −112′ at 20 s from a coarse error of 1.7′; that
+    /// is 1σ of the prior, so the filter is right to do it), and while the
+    /// horizontal accelerometer bias is still at its prior the term the EKF
+    /// neglects, `ψ × C_b^n δb_a` (≈ 0.03 rad × 250 µg ≈ 8 µg), is read as
+    /// tilt and bias and carried through the turns. Measured with `odoins
+    /// montecarlo --runs 100 --first-seed 0`: at 10° the gyro bias x/y, accel
+    /// bias x/y, pitch and roll had mean NEES 1.61/1.65, 1.54/1.56, 1.30/1.36
+    /// (band [0.74, 1.30]); from the true attitude with 1° they were 1.01/1.04,
+    /// 1.29/1.25, 1.06/1.26. Why not tighter: the coarse heading error comes
+    /// from the same gyro bias the EKF estimates, a correlation an
+    /// uncorrelated prior ignores; at 0.3° gyro bias x read 1.34 with a mean
+    /// error of −0.33σ. 2° is the lower bound because both were inside the
+    /// band there (see `README.md`, "Consistency").
+    pub fn coarse_heading_sigma_rad(&self) -> f64 {
+        let omega_n = odoins_strapdown::earth::WGS84_OMEGA_IE_RADPS * self.location.lat_rad.cos();
+        let floor = self.noise.gyro_bias_sigma_radps / omega_n.max(f64::MIN_POSITIVE);
+        let (lo, hi) = COARSE_HEADING_SIGMA_RANGE_RAD;
+        (COARSE_HEADING_FLOOR_FACTOR * floor).clamp(lo, hi)
     }
 }
 
