@@ -116,9 +116,13 @@ def test_observe_equals_the_cli(cli, drive_files, drive, tmp_path):
     assert got["command"] == want["command"] == "observe"
     # Everything but the wall-clock timings and the names of the inputs (tables
     # here, files there) is the same, number for number.
+    compared = 0
     for key in sorted(want.keys() - {"timings", "input"}):
-        assert_close(got[key], want[key], key)
         assert shape(got[key]) == shape(want[key]), key
+        if dict(numbers(want[key])):
+            assert_close(got[key], want[key], key)
+            compared += 1
+    assert compared >= 3, "segments, indistinguishable set and analysis hold numbers"
     assert got.keys() == want.keys()
     assert got["timings"].keys() == want["timings"].keys()
     for key in want["input"].keys() - {"source"}:
