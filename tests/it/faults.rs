@@ -452,50 +452,5 @@ fn every_fault_is_recovered_flagged_or_refused() {
     assert!(problems.is_empty(), "{}\n{table}", problems.join("\n"));
 }
 
-/// The real phone-IMU drive (comma2k19, beside the project in `shared/`) gives no
-/// confident k: the run is refused with what is not observable and what would fix it.
-#[test]
-fn comma2k19_is_refused_with_what_would_fix_it() {
-    let d = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/comma2k19");
-    if !d.join("imu.csv").exists() {
-        eprintln!(
-            "comma2k19 not found at {} (outside CI): skipped",
-            d.display()
-        );
-        return;
-    }
-    let dir = scratch("comma2k19");
-    let report = dir.join("r.json").display().to_string();
-    let (imu, odo) = (
-        d.join("imu.csv").display().to_string(),
-        d.join("can_speed.csv").display().to_string(),
-    );
-    let sensors = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../figures/comma2k19/sensors.toml")
-        .display()
-        .to_string();
-    let (code, _, err) = odoins(&[
-        "align",
-        "--imu",
-        &imu,
-        "--odo",
-        &odo,
-        "--imu-axes",
-        "frd",
-        "--time-column",
-        "t_boot_s",
-        "--odo-speed-column",
-        "car_speed_mps",
-        "--sensors",
-        &sensors,
-        "--report",
-        &report,
-        "--quiet",
-    ]);
-    assert_eq!(code, odoins::cli::EXIT_FAILED, "{err}");
-    assert!(
-        err.contains("not observable") && err.contains("What would fix it"),
-        "{err}"
-    );
-    assert!(!Path::new(&report).exists(), "no report for a refused run");
-}
+// The real phone-IMU drive (comma2k19) is no longer refused: `tests/it/gnss.rs`
+// checks its MEMS-gyro result (heading unobservable, degraded) and the GNSS-aided one.

@@ -4,6 +4,7 @@ mod batch;
 mod cli;
 mod faults;
 mod filter;
+mod gnss;
 mod history;
 mod honest;
 mod input_files;

@@ -37,6 +37,8 @@ pub struct AlignResult {
     pub calibration_prior_sigma: [f64; 3],
     /// The filter's recoveries from long runs of rejected updates.
     pub recoveries: Vec<Recovery>,
+    /// The GNSS updates' statistics, when aided ([`Aiding::gnss`]).
+    pub gnss: Option<crate::gnss::GnssStats>,
 }
 
 impl AlignResult {
@@ -78,6 +80,7 @@ pub struct Aligner {
     coarse: Option<CoarseAlignment>,
     phase: Phase,
     samples: usize,
+    gnss: Option<crate::gnss::GnssAiding>,
 }
 
 impl Aligner {
@@ -127,7 +130,14 @@ impl Aligner {
             coarse,
             phase: Phase::Start,
             samples: 0,
+            gnss: None,
         })
+    }
+
+    /// GNSS velocity aiding of the EKF ([`crate::gnss`]).
+    pub fn with_gnss(mut self, gnss: crate::gnss::GnssAiding) -> Self {
+        self.gnss = Some(gnss);
+        self
     }
 
     /// Samples pushed so far.
@@ -241,6 +251,9 @@ impl Aligner {
         match core::mem::replace(&mut self.phase, Phase::Failed) {
             Phase::Start => {
                 let mut fine = self.start_fine(sample.odometer())?;
+                if let Some(g) = self.gnss.take() {
+                    fine = fine.with_gnss(g);
+                }
                 fine.push(sample)?;
                 self.phase = Phase::Fine(Box::new(fine));
             }
@@ -284,6 +297,7 @@ impl Aligner {
             monitor: fine.monitor,
             calibration_prior_sigma,
             recoveries: fine.recoveries,
+            gnss: fine.gnss,
         })
     }
 }
@@ -346,13 +360,47 @@ pub fn align_in_passes<E: From<FilterError>>(
     dt: SampleInterval,
     cfg: &AlignConfig,
     windows: &[(usize, usize)],
+    pass: impl FnMut(usize, &mut Sink<'_>) -> Result<(), E>,
+) -> Result<AlignResult, E> {
+    align_in_passes_aided(dt, cfg, windows, Aiding::default(), pass)
+}
+
+/// What [`align_in_passes_aided`] adds to [`align_in_passes`].
+#[derive(Debug, Clone, Default)]
+pub struct Aiding {
+    /// GNSS velocity aiding of the EKF.
+    pub gnss: Option<crate::gnss::GnssAiding>,
+    /// With no TYPE1 window, start the EKF from the nominal odometer
+    /// ([`PreCalibration::nominal`]: `k = 1`, `αx = αz = 0`) with the fixed
+    /// priors of `cfg.odometer` ([`CalibrationPrior::Fixed`]) instead of
+    /// failing with [`FilterError::NoCalibrationWindows`]: for drives where
+    /// the EKF alone (or GNSS) must find `k` and the mounting angles.
+    pub nominal_without_windows: bool,
+}
+
+/// [`align_in_passes`] with [`Aiding`].
+pub fn align_in_passes_aided<E: From<FilterError>>(
+    dt: SampleInterval,
+    cfg: &AlignConfig,
+    windows: &[(usize, usize)],
+    aiding: Aiding,
     mut pass: impl FnMut(usize, &mut Sink<'_>) -> Result<(), E>,
 ) -> Result<AlignResult, E> {
     validate(cfg)?;
-    let mut pre =
-        PreCalibrator::new(dt, windows)?.with_odometer_sigma(cfg.noise.odo_speed_sigma_mps);
-    pass(usize::MAX, &mut |s| pre.push(s))?;
-    let precal = pre.finish()?;
+    let nominal = windows.is_empty() && aiding.nominal_without_windows;
+    let fixed = AlignConfig {
+        calibration_prior: CalibrationPrior::Fixed,
+        ..*cfg
+    };
+    let cfg = if nominal { &fixed } else { cfg };
+    let precal = if nominal {
+        PreCalibration::nominal(cfg.odometer.alpha_y_rad)
+    } else {
+        let mut pre =
+            PreCalibrator::new(dt, windows)?.with_odometer_sigma(cfg.noise.odo_speed_sigma_mps);
+        pass(usize::MAX, &mut |s| pre.push(s))?;
+        pre.finish()?
+    };
     // A scale factor this far from 1 is a unit or axis error, not a tyre: the
     // EKF, linearised about it, would only diverge (to NaN with km/h speeds).
     if !(PLAUSIBLE_K.0..=PLAUSIBLE_K.1).contains(&precal.k) {
@@ -366,6 +414,9 @@ pub fn align_in_passes<E: From<FilterError>>(
         }
         StartMode::GivenAttitude { .. } => Aligner::new(dt, cfg, &precal)?,
     };
+    if let Some(g) = aiding.gnss {
+        a = a.with_gnss(g);
+    }
     pass(usize::MAX, &mut |s| a.push(s))?;
     Ok(a.finish()?)
 }

@@ -100,4 +100,10 @@ pub enum FilterError {
     /// A streaming object was used after it had returned an error.
     #[error("used after an earlier error; start a new one")]
     Spent,
+    /// The GNSS aiding's input is unusable ([`crate::gnss::GnssAiding::new`]).
+    #[error("GNSS aiding: {reason}")]
+    Gnss {
+        /// Why.
+        reason: &'static str,
+    },
 }

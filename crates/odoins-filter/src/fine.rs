@@ -281,6 +281,8 @@ pub struct FineResult {
     pub monitor: MonitorSummary,
     /// The first [`MAX_RECOVERIES_KEPT`] recoveries.
     pub recoveries: Vec<Recovery>,
+    /// The GNSS updates' statistics, when aided ([`FineAligner::with_gnss`]).
+    pub gnss: Option<crate::gnss::GnssStats>,
 }
 
 /// The streaming EKF fine alignment from a given start: push the samples one
@@ -308,6 +310,8 @@ pub struct FineAligner {
     epochs: Option<Vec<crate::smooth::EpochRecord>>,
     trace: Option<UpdateTrace>,
     recoveries: Vec<Recovery>,
+    /// GNSS velocity aiding ([`crate::gnss`]), if any.
+    gnss: Option<Box<crate::gnss::GnssAiding>>,
 }
 
 impl FineAligner {
@@ -357,7 +361,16 @@ impl FineAligner {
             epochs: None,
             trace: None,
             recoveries: Vec::new(),
+            gnss: None,
         })
+    }
+
+    /// GNSS velocity aiding from now on ([`crate::gnss`]): each fix is
+    /// applied at the first update epoch after it. (The smoother's epoch
+    /// records do not carry these updates.)
+    pub fn with_gnss(mut self, gnss: crate::gnss::GnssAiding) -> Self {
+        self.gnss = Some(Box::new(gnss));
+        self
     }
 
     /// Smoother hook: from now on keep an [`crate::smooth::EpochRecord`] per
@@ -415,6 +428,10 @@ impl FineAligner {
             dv_b: Vec3::from_vector(inc.dv_b.as_vector() - p.b_a * h),
         };
         nav.step(&corrected);
+        if let Some(g) = &mut self.gnss {
+            let t = self.dt.time_of((i + 1) as u64);
+            g.at_epoch(t, h, nav.state(), nav.omega_nb_b().as_vector());
+        }
         let cur = epoch_terms(nav.state());
         let prev = &self.prev;
         acc.n += 1;
@@ -517,6 +534,17 @@ impl FineAligner {
                     p: kf.p,
                 });
             }
+            // GNSS after the odometer update, with its velocity feedback.
+            if let Some(g) = &mut self.gnss {
+                let fed = if outcome.accepted {
+                    dx.fixed_rows::<3>(idx::VEL.start).into_owned()
+                } else {
+                    Vector3::zeros()
+                };
+                if g.update(kf, nav, p, &fed) {
+                    self.prev = epoch_terms(nav.state());
+                }
+            }
             if let Some((state, value)) = kf.first_non_positive() {
                 return Err(FilterError::NotPositiveDefinite {
                     sample: i,
@@ -572,6 +600,7 @@ impl FineAligner {
             stats,
             monitor: self.monitor.summary(),
             recoveries: self.recoveries,
+            gnss: self.gnss.map(|g| g.stats()),
         }
     }
 }

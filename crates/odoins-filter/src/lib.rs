@@ -152,6 +152,7 @@ pub mod ekf;
 pub mod error;
 pub mod faults;
 pub mod fine;
+pub mod gnss;
 pub mod lag;
 pub mod monitor;
 pub mod pad;
@@ -159,7 +160,9 @@ pub mod precal;
 pub mod reset;
 pub mod smooth;
 
-pub use align::{AlignResult, Aligner, Sink, align, align_in_passes};
+pub use align::{
+    Aiding, AlignResult, Aligner, Sink, align, align_in_passes, align_in_passes_aided,
+};
 pub use bound::{BoundResult, BoundRow, CovarianceBound, NominalEpoch};
 pub use coarse::{
     CoarseAligner, CoarseAlignment, CoarseConfig, LEVELLING_WINDOW_S, coarse_align,
@@ -177,6 +180,7 @@ pub use error::FilterError;
 pub use fine::{
     Estimate, FineAligner, FineResult, FineStart, HistoryRow, Recovery, UpdateStats, fine_align,
 };
+pub use gnss::{GnssAiding, GnssStats, GnssVelocityFix};
 pub use lag::IntervalLag;
 pub use odoins_odometer::{Sample, SensorNoise};
 pub use precal::{PreCalibration, PreCalibrator, precalibrate};

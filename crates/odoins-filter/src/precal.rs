@@ -123,6 +123,31 @@ pub struct PreCalibration {
 }
 
 impl PreCalibration {
+    /// No pre-calibration: the nominal odometer (`k = 1`, `αx = αz = 0`, the
+    /// given `αy`), no window used, formal σ 0 (the EKF then takes its priors
+    /// from [`crate::CalibrationPrior::Fixed`]; see [`crate::align::Aiding`]).
+    pub fn nominal(alpha_y_rad: f64) -> Self {
+        Self {
+            k: 1.0,
+            mounting: MountingAngles {
+                alpha_x_rad: 0.0,
+                alpha_y_rad,
+                alpha_z_rad: 0.0,
+            },
+            w_b: Vec3::new(0.0, 1.0, 0.0),
+            formal_sigma_k: 0.0,
+            formal_sigma_alpha_x_rad: 0.0,
+            formal_sigma_alpha_z_rad: 0.0,
+            windows_used: 0,
+            samples_used: 0,
+            rms_residual_mps: 0.0,
+            windows_refused: 0,
+            refused_only: false,
+            windows_excluded: 0,
+            samples_down_weighted: 0,
+        }
+    }
+
     /// The EKF's prior 1σ of `(k, αx, αz)` (rad for the angles) from this fit
     /// ([`crate::CalibrationPrior::FromPreCalibration`]): the formal σ times
     /// [`crate::config::PRECAL_SIGMA_INFLATION`], times the residual's excess

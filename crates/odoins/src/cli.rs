@@ -260,6 +260,13 @@ struct AlignArgs {
     /// 1σ of --initial-heading-deg (deg), finite and > 0.
     #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
     initial_heading_sigma_deg: f64,
+    /// GNSS fixes (CSV on the same --time-column): `lat_deg`, `lon_deg`, `alt_m` or
+    /// `height_m`, optional `speed_mps` with `bearing_deg` (course over ground, deg
+    /// clockwise from north) and per-row `speed_sigma_mps`, `bearing_sigma_deg`; σ
+    /// otherwise from the sensors file's `[gnss]`. Velocity updates in the EKF; the
+    /// location and (without --initial-heading-deg) the initial heading from it.
+    #[arg(long)]
+    gnss: Option<PathBuf>,
     /// Write the JSON report here.
     #[arg(long)]
     report: Option<PathBuf>,
@@ -940,7 +947,20 @@ fn cmd_align(a: AlignArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<u
             None => Start::SelfContained,
             Some(h) => pipeline::levelled_start(&watched, h, a.initial_heading_sigma_deg)?,
         };
-        let mut outcome = pipeline::process(&watched, &settings, start, history, "align", &source)?;
+        let gnss = read_gnss_input(&a, &drive)?;
+        let source = match &a.gnss {
+            Some(g) => format!("{source} + GNSS {}", g.display()),
+            None => source,
+        };
+        let mut outcome = pipeline::process_aided(
+            &watched,
+            &settings,
+            start,
+            history,
+            "align",
+            &source,
+            gnss.as_ref(),
+        )?;
         if a.smooth {
             let limit = crate::smooth::MEMORY_LIMIT_BYTES;
             let sm = crate::smooth::smooth_drive(&drive, &settings, start, &outcome, limit)?;
@@ -977,6 +997,48 @@ fn cmd_align(a: AlignArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<u
         a.allow_degraded,
         out,
     )
+}
+
+/// The `--gnss` file as the pipeline's input (`None` without one), read with the
+/// time column, units and delimiter of the other files and the `[gnss]` σ of
+/// the sensors file.
+fn read_gnss_input(
+    a: &AlignArgs,
+    drive: &StreamedDrive,
+) -> Result<Option<pipeline::GnssInput>, CliError> {
+    let Some(path) = &a.gnss else {
+        return Ok(None);
+    };
+    if a.smooth {
+        return Err(CliError::BadArgument {
+            name: "smooth",
+            value: "with --gnss".to_owned(),
+            why: "the smoother does not carry the GNSS updates yet; drop one of the two",
+        });
+    }
+    let sensors_text = match &a.input.sensors {
+        None => None,
+        Some(p) => Some(read_sensors_text(p)?),
+    };
+    let toml = match &sensors_text {
+        None => io::GnssToml::default(),
+        Some((text, name)) => io::parse_sensors(text, name)?.gnss,
+    };
+    let opts = read_options(
+        &a.input,
+        sensors_text.as_ref().map(|(t, n)| (t.as_str(), n.as_str())),
+    )?;
+    let name = path.display().to_string();
+    let rows = io::gnss::read_gnss(&name, &opts)?;
+    let duration_s = drive.info.samples as f64 / drive.info.rate_hz;
+    pipeline::gnss_input(&rows, drive.t0_s, duration_s, &toml)
+        .map(Some)
+        .ok_or(CliError::BadArgument {
+            name: "gnss",
+            value: name,
+            why: "no GNSS row lies within the drive's time span (the file must use the same \
+                  time column and unit as the IMU and odometer files)",
+        })
 }
 
 fn input_paths(a: &InputArgs) -> Vec<&Path> {

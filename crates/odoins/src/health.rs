@@ -138,6 +138,8 @@ pub const CHECK_NAMES: &[&str] = &[
     "gyro_bias_vs_prior",
     "accel_bias_vs_prior",
     "standstill_gravity_ratio",
+    "heading_observable",
+    "calibration_from_type1",
 ];
 
 /// What the checks look at: the filter's innovation statistics and the inputs
@@ -180,6 +182,13 @@ pub struct HealthInputs<'a> {
     /// (else the mean over the whole drive, judged against the wider
     /// [`MOVING_GRAVITY_RATIO_RANGE`]).
     pub standstill_gravity: Option<(f64, f64, bool)>,
+    /// Why the heading is not observable on this run (no Earth-rate sensing,
+    /// no heading given, no GNSS), or `None` when it is.
+    pub heading_unobservable: Option<&'a str>,
+    /// The EKF started from the nominal odometer (no TYPE1 stretch for the
+    /// pre-calibration) and no GNSS helped: `k` and the mounting angles rest
+    /// on the IMU and odometer alone.
+    pub calibration_without_type1: bool,
 }
 
 /// Coverage of the χ² bands of the NIS checks. Wide on purpose: a band that
@@ -424,6 +433,41 @@ pub fn assess(h: &HealthInputs<'_>) -> Health {
              gravity, in a wider band (manoeuvres add to it); about 0.1 means it is in g"
         },
     ));
+    let heading_why;
+    checks.push(check(
+        "heading_observable",
+        Some(f64::from(u8::from(h.heading_unobservable.is_none()))),
+        Limit::is_true(),
+        Status::Degraded,
+        match h.heading_unobservable {
+            None => {
+                "whether the heading is observable on this run (a gyro that senses Earth \
+                     rate, a given heading, or GNSS)"
+            }
+            Some(why) => {
+                heading_why = format!(
+                    "the heading is reported unobservable (its σ is not given): {why}; pitch, \
+                     roll, k and the mounting angles do not need it"
+                );
+                &heading_why
+            }
+        },
+    ));
+    checks.push(check(
+        "calibration_from_type1",
+        Some(f64::from(u8::from(!h.calibration_without_type1))),
+        Limit::is_true(),
+        Status::Degraded,
+        if h.calibration_without_type1 {
+            "no TYPE1 stretch (constant attitude while the speed changes) for the analytic \
+             pre-calibration and no GNSS: the EKF started from k = 1, αx = αz = 0 with wide \
+             priors, and k and the mounting angles come from the IMU and odometer alone, \
+             which several effects the EKF does not model (odometer latency, IMU scale \
+             factors) also move"
+        } else {
+            "whether k and the mounting angles had a TYPE1 pre-calibration or GNSS"
+        },
+    ));
     Health::from_checks(checks)
 }
 
@@ -484,6 +528,8 @@ mod tests {
             accel_bias_mps2: [1e-4; 3],
             accel_bias_prior_sigma_mps2: 2.5e-3,
             standstill_gravity: Some((9.80, 9.806, true)),
+            heading_unobservable: None,
+            calibration_without_type1: false,
         }
     }
 

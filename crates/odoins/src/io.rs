@@ -51,6 +51,7 @@ use std::io::Write;
 
 use odoins_strapdown::{ImuIncrement, SampleInterval};
 
+pub mod gnss;
 mod grid;
 pub mod mcap;
 mod options;

@@ -326,10 +326,15 @@ fn estimate(
     cfg: &AlignConfig,
     noise: &SensorNoise,
     windows: &[(usize, usize)],
+    aiding: odoins_filter::Aiding,
 ) -> Result<AlignResult, PipelineError> {
-    odoins_filter::align_in_passes(drive.info().interval, cfg, windows, |take, sink| {
-        screened_pass(drive, noise, take, &mut |s| Ok(sink(s)?)).map(|_| ())
-    })
+    odoins_filter::align_in_passes_aided(
+        drive.info().interval,
+        cfg,
+        windows,
+        aiding,
+        |take, sink| screened_pass(drive, noise, take, &mut |s| Ok(sink(s)?)).map(|_| ()),
+    )
 }
 
 /// Everything one pipeline pass produces.
@@ -365,6 +370,138 @@ pub fn process(
     command: &str,
     source: &str,
 ) -> Result<Outcome, PipelineError> {
+    process_aided(drive, settings, start, history, command, source, None)
+}
+
+/// 1σ (rad) of the heading the EKF carries when it is not observable: the
+/// start heading is arbitrary (0°, north) and held as a consider state for the
+/// whole drive, so this σ only keeps the error model's small-angle
+/// linearisation in its range; the report gives no heading σ.
+pub const UNOBSERVABLE_HEADING_SIGMA_RAD: f64 = 10.0 * core::f64::consts::PI / 180.0;
+/// Prior 1σ of `k` when the EKF starts from the nominal odometer (no TYPE1
+/// stretch): a tyre within a few per cent of its nominal size.
+pub const NOMINAL_K_SIGMA: f64 = 0.03;
+/// Prior 1σ of αx, αz (rad) then: a mounting within 5° (the linearisation
+/// holds there; issue 13 measured 3.8° on comma2k19).
+pub const NOMINAL_ALPHA_SIGMA_RAD: f64 = 5.0 * core::f64::consts::PI / 180.0;
+/// 1σ (rad) added in quadrature to a GNSS course to start the IMU heading
+/// from it: the IMU's forward axis is not the vehicle's course (mounting αz,
+/// a few degrees of crab).
+pub const COURSE_TO_HEADING_SIGMA_RAD: f64 = 3.0 * core::f64::consts::PI / 180.0;
+
+/// Least time (s) between the two fixes whose height difference gives a
+/// vertical velocity: at 10 Hz a u-blox height is smooth over a second
+/// (comma2k19: 0.09 m/s RMS against the reference over 1 s, 0.24 m/s over 0.1 s).
+pub const GNSS_VERTICAL_WINDOW_S: f64 = 1.0;
+
+/// GNSS aiding of one run (`align --gnss`), on the drive's time axis.
+#[derive(Debug, Clone)]
+pub struct GnssInput {
+    /// The velocity fixes fast enough for a course over ground.
+    pub fixes: Vec<odoins_filter::GnssVelocityFix>,
+    /// Antenna lever arm in the body frame (m).
+    pub lever_arm_b_m: [f64; 3],
+    /// The first fix in the drive's span fast enough for a course: its time
+    /// (s), course (rad, clockwise from north) and that course's 1σ (rad).
+    pub first_course: Option<(f64, f64, f64)>,
+    /// Position of the first fix (the location).
+    pub location: odoins_strapdown::Geodetic,
+}
+
+/// The GNSS rows of a file as the filter's input: times moved onto the drive's
+/// axis (`t0_s`: the drive's start on the files' time base), σ from the row
+/// where given, else from `[gnss]`. `None` when no row lies within the drive.
+pub fn gnss_input(
+    rows: &[crate::io::gnss::GnssRow],
+    t0_s: f64,
+    duration_s: f64,
+    toml: &crate::io::GnssToml,
+) -> Option<GnssInput> {
+    let sigma_speed = toml
+        .speed_sigma_mps
+        .unwrap_or(crate::io::DEFAULT_GNSS_SPEED_SIGMA_MPS);
+    let sigma_course = toml
+        .course_sigma_deg
+        .unwrap_or(crate::io::DEFAULT_GNSS_COURSE_SIGMA_DEG)
+        .to_radians();
+    // A late timestamp moves back by the declared latency.
+    let t0_s = t0_s + toml.delay_s.unwrap_or(0.0);
+    let inside: Vec<_> = rows
+        .iter()
+        .filter(|r| (0.0..=duration_s).contains(&(r.t_s - t0_s)))
+        .collect();
+    let first = inside.first()?;
+    let mut fixes = Vec::new();
+    let mut first_course = None;
+    for r in &inside {
+        let Some((speed, course)) = r.speed_course else {
+            continue;
+        };
+        if speed < odoins_filter::gnss::MIN_COURSE_SPEED_MPS {
+            continue;
+        }
+        let ss = r.sigma_speed_course.0.unwrap_or(sigma_speed);
+        let sc = r.sigma_speed_course.1.unwrap_or(sigma_course);
+        let t = r.t_s - t0_s;
+        first_course.get_or_insert((t, course, sc));
+        fixes.push(odoins_filter::GnssVelocityFix::from_speed_course(
+            t, speed, course, ss, sc,
+        ));
+    }
+    // Vertical velocity from the heights of fixes about a second apart, in
+    // windows that do not overlap (so their errors are not shared): with the
+    // horizontal velocity it separates a pitch error (a vertical velocity
+    // error while the car accelerates, f × φ) from a forward accelerometer bias.
+    let sigma_vertical = toml
+        .vertical_speed_sigma_mps
+        .unwrap_or(crate::io::DEFAULT_GNSS_VERTICAL_SPEED_SIGMA_MPS);
+    let mut anchor: &crate::io::gnss::GnssRow = first;
+    for r in inside.iter().skip(1) {
+        let dt = r.t_s - anchor.t_s;
+        if dt >= GNSS_VERTICAL_WINDOW_S {
+            fixes.push(odoins_filter::GnssVelocityFix::vertical(
+                0.5 * (r.t_s + anchor.t_s) - t0_s,
+                (r.height_m - anchor.height_m) / dt,
+                sigma_vertical,
+            ));
+            anchor = *r;
+        }
+    }
+    fixes.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+    Some(GnssInput {
+        fixes,
+        lever_arm_b_m: toml.lever_arm_m.unwrap_or([0.0; 3]),
+        first_course,
+        location: odoins_strapdown::Geodetic {
+            lat_rad: first.lat_rad,
+            lon_rad: first.lon_rad,
+            height_m: first.height_m,
+        },
+    })
+}
+
+/// [`process`] with optional GNSS aiding, and what a MEMS gyro needs: when it
+/// cannot gyrocompass ([`crate::measured::gyrocompass_refusal`]) and no heading
+/// is given, the start is levelled with an arbitrary heading held as a
+/// consider state ([`UNOBSERVABLE_HEADING_SIGMA_RAD`]) and the heading is
+/// reported unobservable; with GNSS and no heading given the heading starts
+/// from the first course over ground. Without a TYPE1 window (and either of
+/// those cases) the EKF starts from the nominal odometer
+/// ([`odoins_filter::Aiding::nominal_without_windows`]).
+pub fn process_aided(
+    drive: &dyn DriveSource<PipelineError>,
+    settings: &Settings,
+    start: Start,
+    history: History,
+    command: &str,
+    source: &str,
+    gnss: Option<&GnssInput>,
+) -> Result<Outcome, PipelineError> {
+    let mut given = *settings;
+    if let Some(g) = gnss {
+        given.location = g.location;
+    }
+    let settings = &given;
     let info = drive.info();
     let t0 = Instant::now();
     let measured = measure_noise(drive)?;
@@ -373,27 +510,70 @@ pub fn process(
     let declared = settings.white_noise_declared.then_some(&settings.noise);
     let noise_report =
         crate::measured::NoiseReport::new(&measured.noise, noise_use, declared, info.imu_resampled);
+    let mut resolved = resolved;
+    let dt_s = info.interval.seconds();
+    let duration_s = info.samples as f64 * dt_s;
+    let cannot_gyrocompass = crate::measured::gyrocompass_refusal(
+        &resolved.noise,
+        resolved.location.lat_rad,
+        duration_s,
+    );
+    let mut heading_unobservable = None;
+    let start = match (
+        start,
+        gnss.and_then(|g| g.first_course),
+        &cannot_gyrocompass,
+    ) {
+        (Start::SelfContained, Some((_, course, sigma)), _) => levelled_start(
+            drive,
+            course.to_degrees(),
+            sigma.hypot(COURSE_TO_HEADING_SIGMA_RAD).to_degrees(),
+        )?,
+        (Start::SelfContained, None, Some(why)) => {
+            heading_unobservable = Some(why.clone());
+            // The start heading is arbitrary, so Earth rate is projected onto
+            // the wrong horizontal axes by up to 2 Ω cos L: a constant error the
+            // gyro bias states must be free to absorb.
+            let misprojection = 2.0
+                * odoins_strapdown::earth::WGS84_OMEGA_IE_RADPS
+                * resolved.location.lat_rad.cos().abs();
+            resolved.noise.gyro_bias_sigma_radps =
+                resolved.noise.gyro_bias_sigma_radps.hypot(misprojection);
+            levelled_start(drive, 0.0, UNOBSERVABLE_HEADING_SIGMA_RAD.to_degrees())?
+        }
+        (s, _, _) => s,
+    };
     let settings = &resolved;
     let (observed, screened) = observe_screened(drive, settings, &thresholds)?;
     let t1 = Instant::now();
     let mut cfg = settings.align_config(start);
+    cfg.odometer.k_sigma = NOMINAL_K_SIGMA;
+    cfg.odometer.alpha_sigma_rad = NOMINAL_ALPHA_SIGMA_RAD;
+    if heading_unobservable.is_some()
+        && let odoins_filter::StartMode::GivenAttitude { heading_hold_s, .. } = &mut cfg.start
+    {
+        // Held for the whole drive: no update may move the heading.
+        *heading_hold_s = duration_s + 1.0;
+    }
     match history {
         History::Keep => {}
         History::EverySamples(n) => cfg.history_every_samples = n,
         History::Drop => cfg.history_every_samples = 0,
     }
-    let dt_s = info.interval.seconds();
     let windows = clear_windows(&observed.type1_windows, &screened.events, dt_s);
-    if matches!(start, Start::SelfContained)
-        && let Some(why) = crate::measured::gyrocompass_refusal(
-            &settings.noise,
-            settings.location.lat_rad,
-            info.samples as f64 * dt_s,
-        )
-    {
-        return Err(PipelineError::NotObservable(why));
-    }
-    let align = match estimate(drive, &cfg, &settings.noise, &windows) {
+    let aiding = odoins_filter::Aiding {
+        gnss: match gnss {
+            Some(g) if !g.fixes.is_empty() => Some(odoins_filter::GnssAiding::new(
+                g.fixes.clone(),
+                g.lever_arm_b_m,
+            )?),
+            _ => None,
+        },
+        nominal_without_windows: cannot_gyrocompass.is_some() || gnss.is_some(),
+    };
+    let gnss_aided = aiding.gnss.is_some();
+    let nominal = windows.is_empty() && aiding.nominal_without_windows;
+    let align = match estimate(drive, &cfg, &settings.noise, &windows, aiding) {
         Err(PipelineError::Filter(FilterError::NoCalibrationWindows { .. })) => {
             return Err(PipelineError::NotObservable(
                 crate::explain::no_calibration_window(
@@ -455,6 +635,8 @@ pub fn process(
                 still,
             )
         }),
+        heading_unobservable: heading_unobservable.as_deref(),
+        calibration_without_type1: nominal && !gnss_aided,
     });
     let mut report = Report::assemble(
         command,
@@ -470,6 +652,22 @@ pub fn process(
         .events
         .extend(align.recoveries.iter().map(recovery_event));
     report.events_dropped = screened.events_dropped;
+    report.gnss = align.gnss;
+    if let Some(why) = &heading_unobservable {
+        // The filter's heading is the arbitrary start's: no σ, and the verdict says so.
+        report.estimates.attitude_deg.sigma_heading = None;
+        report.observability.insert(
+            odoins_odometer::State::PhiU.name().to_owned(),
+            crate::report::Verdict {
+                verdict: "unobservable".to_owned(),
+                reason: format!(
+                    "{why}; no --initial-heading-deg and no --gnss, so the run started from an \
+                     arbitrary heading (0°) held fixed (a consider state): the reported heading \
+                     is that reference, not an estimate"
+                ),
+            },
+        );
+    }
     Ok(Outcome {
         report,
         align,

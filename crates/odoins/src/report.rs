@@ -381,6 +381,10 @@ pub struct Report {
     /// The smoother's results (`align --smooth` only).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub smoothed: Option<crate::smooth::SmoothedReport>,
+    /// The GNSS velocity updates (`align --gnss` only): fixes used, accepted,
+    /// rejected by the χ²(2) gate, mean NIS (2 when consistent).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub gnss: Option<odoins_filter::GnssStats>,
 }
 
 impl Report {
@@ -440,6 +444,7 @@ impl Report {
             truth: None,
             errors: None,
             smoothed: None,
+            gnss: None,
         }
     }
 

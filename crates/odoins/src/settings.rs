@@ -173,6 +173,7 @@ pub fn sensors_for_scenario(sc: &Scenario) -> SensorsFile {
             // The filter needs a positive measurement noise even for a noise-free drive.
             odo_speed_sigma_mps: Some(positive_or(sc.odometer.speed_noise_mps, 1e-3)),
         },
+        gnss: Default::default(),
     }
 }
 

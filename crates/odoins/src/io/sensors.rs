@@ -14,7 +14,44 @@ pub struct SensorsFile {
     /// Sensor noise and prior uncertainties; absent fields keep the pipeline's defaults.
     #[serde(default)]
     pub noise: NoiseToml,
+    /// GNSS σ and antenna lever arm (`--gnss`); absent fields take the defaults
+    /// of [`GnssToml`].
+    #[serde(default)]
+    pub gnss: GnssToml,
 }
+
+/// `[gnss]` of a sensors file: σ of a GNSS file (`align --gnss`) whose rows
+/// carry none, and the antenna's lever arm. All optional.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GnssToml {
+    /// Horizontal position 1σ (m; default [`DEFAULT_GNSS_POSITION_SIGMA_M`]).
+    /// Read and range-checked; positions are not measurements of the EKF
+    /// (position is not a state), only the location.
+    pub position_sigma_m: Option<f64>,
+    /// Speed over ground 1σ (m/s; default [`DEFAULT_GNSS_SPEED_SIGMA_MPS`]).
+    pub speed_sigma_mps: Option<f64>,
+    /// Course over ground 1σ (deg; default [`DEFAULT_GNSS_COURSE_SIGMA_DEG`]).
+    pub course_sigma_deg: Option<f64>,
+    /// 1σ of a vertical velocity from the heights of fixes 1 s apart (m/s;
+    /// default [`DEFAULT_GNSS_VERTICAL_SPEED_SIGMA_MPS`]).
+    pub vertical_speed_sigma_mps: Option<f64>,
+    /// Antenna position in the IMU body frame, right-forward-up (m; default 0).
+    pub lever_arm_m: Option<[f64; 3]>,
+    /// The fixes' latency (s; default 0): their timestamps are this much later
+    /// than the measurement, so they are moved back by it (as `--odo-delay-s`).
+    pub delay_s: Option<f64>,
+}
+
+/// Default of [`GnssToml::position_sigma_m`]: a u-blox fix without corrections.
+pub const DEFAULT_GNSS_POSITION_SIGMA_M: f64 = 2.5;
+/// Default of [`GnssToml::speed_sigma_mps`]: a consumer receiver's Doppler speed
+/// with the time-correlated part of its error (its own 1σ estimate is often 0.1–0.5).
+pub const DEFAULT_GNSS_SPEED_SIGMA_MPS: f64 = 0.2;
+/// Default of [`GnssToml::course_sigma_deg`] at driving speed.
+pub const DEFAULT_GNSS_COURSE_SIGMA_DEG: f64 = 1.0;
+/// Default of [`GnssToml::vertical_speed_sigma_mps`].
+pub const DEFAULT_GNSS_VERTICAL_SPEED_SIGMA_MPS: f64 = 0.15;
 
 /// `[location]` of a sensors file.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -105,6 +142,8 @@ struct WholeToml {
     #[serde(default)]
     noise: NoiseToml,
     #[serde(default)]
+    gnss: GnssToml,
+    #[serde(default)]
     columns: ColumnsToml,
     #[serde(default)]
     units: UnitsToml,
@@ -170,9 +209,43 @@ pub fn parse_sensors(text: &str, path: &str) -> Result<SensorsFile, IoError> {
             }
         }
     }
+    let g = s.gnss;
+    for (name, v) in [
+        ("gnss.position_sigma_m", g.position_sigma_m),
+        ("gnss.speed_sigma_mps", g.speed_sigma_mps),
+        ("gnss.course_sigma_deg", g.course_sigma_deg),
+        ("gnss.vertical_speed_sigma_mps", g.vertical_speed_sigma_mps),
+    ] {
+        if let Some(v) = v {
+            if !(v.is_finite() && v > 0.0 && v < 1e6) {
+                return Err(bad(name, v, "must be finite and > 0"));
+            }
+        }
+    }
+    if let Some(v) = g.delay_s
+        && !(v.is_finite() && v.abs() <= MAX_ODO_DELAY_S)
+    {
+        return Err(bad(
+            "gnss.delay_s",
+            v,
+            "must be a finite latency within ±1 s (as odo_delay_s)",
+        ));
+    }
+    if let Some(l) = g.lever_arm_m {
+        for v in l {
+            if !(v.is_finite() && v.abs() <= 100.0) {
+                return Err(bad(
+                    "gnss.lever_arm_m",
+                    v,
+                    "must be finite metres, at most 100 from the IMU",
+                ));
+            }
+        }
+    }
     Ok(SensorsFile {
         location: s.location,
         noise: s.noise,
+        gnss: s.gnss,
     })
 }
 

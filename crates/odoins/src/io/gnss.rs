@@ -1,0 +1,281 @@
+//! The GNSS file of `align --gnss`: one fix per row, on the IMU's time column.
+//!
+//! Columns (by name, any order, others ignored): the time column
+//! ([`Columns::time`], `--time-column`, in [`Units::time`]), `lat_deg`,
+//! `lon_deg`, `alt_m` or `height_m` (ellipsoidal or MSL height, m), and where
+//! present `speed_mps` (speed over ground) and `bearing_deg` (course over
+//! ground, degrees clockwise from north), which must come together, and
+//! `speed_sigma_mps`, `bearing_sigma_deg` (per-row 1σ; else the sensors
+//! file's `[gnss]`). comma2k19's `gnss_ublox_fix.csv` reads as it is.
+//! Each bad row is a named error (file, line, field), as in the other readers.
+
+use super::scan::open;
+use super::text::Lines;
+use super::*;
+
+/// One GNSS row, in SI (angles in radians), time on the files' time base.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GnssRow {
+    /// Time (s, the files' time base, as the IMU's).
+    pub t_s: f64,
+    /// Latitude (rad).
+    pub lat_rad: f64,
+    /// Longitude (rad).
+    pub lon_rad: f64,
+    /// Height (m).
+    pub height_m: f64,
+    /// Speed over ground (m/s) and course over ground (rad, clockwise from north).
+    pub speed_course: Option<(f64, f64)>,
+    /// Per-row 1σ of speed (m/s) and course (rad), where the file has them.
+    pub sigma_speed_course: (Option<f64>, Option<f64>),
+}
+
+/// Reads a GNSS file (`-`: standard input) with the time column and unit and
+/// the delimiter of `opts`.
+pub fn read_gnss(path: &str, opts: &ReadOptions) -> Result<Vec<GnssRow>, IoError> {
+    let mut lines = Lines::new(open(path)?, path, opts.delimiter);
+    if !lines.next_line()? {
+        return Err(IoError::Empty {
+            path: path.to_owned(),
+        });
+    }
+    let header = lines.names()?;
+    let expected = format!(
+        "`{}`, lat_deg, lon_deg, alt_m or height_m; optional speed_mps with bearing_deg, \
+         speed_sigma_mps, bearing_sigma_deg",
+        opts.columns.time
+    );
+    let missing = |column: &str| IoError::MissingColumn {
+        path: path.to_owned(),
+        column: column.to_owned(),
+        expected: expected.clone(),
+        found: text::shorten(&header.join(",")),
+    };
+    let col = |name: &str| -> Result<Option<usize>, IoError> {
+        let mut hits = header.iter().enumerate().filter(|(_, h)| *h == name);
+        match (hits.next(), hits.next()) {
+            (Some((i, _)), None) => Ok(Some(i)),
+            (Some(_), Some(_)) => Err(IoError::DuplicateColumn {
+                path: path.to_owned(),
+                column: name.to_owned(),
+            }),
+            _ => Ok(None),
+        }
+    };
+    let need = |name: &str| col(name)?.ok_or_else(|| missing(name));
+    let time_name = opts.columns.time.clone();
+    let t_i = need(&time_name)?;
+    let lat_i = need("lat_deg")?;
+    let lon_i = need("lon_deg")?;
+    let (h_i, h_name) = match (col("alt_m")?, col("height_m")?) {
+        (Some(i), None) => (i, "alt_m"),
+        (None, Some(i)) => (i, "height_m"),
+        (Some(_), Some(_)) => {
+            return Err(IoError::DuplicateColumn {
+                path: path.to_owned(),
+                column: "alt_m/height_m (give one height)".to_owned(),
+            });
+        }
+        (None, None) => return Err(missing("alt_m")),
+    };
+    let speed_i = col("speed_mps")?;
+    let course_i = col("bearing_deg")?;
+    let speed_course = match (speed_i, course_i) {
+        (Some(s), Some(c)) => Some((s, c)),
+        (None, None) => None,
+        (Some(_), None) => return Err(missing("bearing_deg")),
+        (None, Some(_)) => return Err(missing("speed_mps")),
+    };
+    let sig_s_i = col("speed_sigma_mps")?;
+    let sig_c_i = col("bearing_sigma_deg")?;
+    let width = header.len();
+    let mut rows: Vec<GnssRow> = Vec::new();
+    let range = |line: u64, field: &str, value: f64, limit: f64, quantity, unit, hint| {
+        IoError::Implausible {
+            path: path.to_owned(),
+            line,
+            field: field.to_owned(),
+            quantity,
+            value,
+            limit,
+            unit,
+            hint,
+        }
+    };
+    while lines.next_line()? {
+        lines.expect_fields(width)?;
+        let line = lines.line();
+        if rows.len() >= MAX_ROWS {
+            return Err(IoError::TooLarge {
+                path: path.to_owned(),
+                what: "the number of data rows".to_owned(),
+                limit: format!("{MAX_ROWS} rows"),
+            });
+        }
+        let t = lines.number(t_i, &time_name)? * opts.units.time;
+        if let Some(prev) = rows.last()
+            && !(t > prev.t_s)
+        {
+            return Err(IoError::NonMonotonicTime {
+                path: path.to_owned(),
+                line,
+                field: time_name.clone(),
+                prev_s: prev.t_s,
+                next_s: t,
+            });
+        }
+        let lat = lines.number(lat_i, "lat_deg")?;
+        if lat.abs() >= MAX_ABS_LAT_DEG {
+            return Err(range(
+                line,
+                "lat_deg",
+                lat.abs(),
+                MAX_ABS_LAT_DEG,
+                "|latitude|",
+                "deg",
+                "the navigation frame is singular at the poles; or a swapped column",
+            ));
+        }
+        let lon = lines.number(lon_i, "lon_deg")?;
+        if lon.abs() > 180.0 {
+            return Err(range(
+                line,
+                "lon_deg",
+                lon.abs(),
+                180.0,
+                "|longitude|",
+                "deg",
+                "radians or a swapped column?",
+            ));
+        }
+        let h = lines.number(h_i, h_name)?;
+        if !(HEIGHT_RANGE_M.0..=HEIGHT_RANGE_M.1).contains(&h) {
+            return Err(range(
+                line,
+                h_name,
+                h,
+                if h < 0.0 {
+                    HEIGHT_RANGE_M.0
+                } else {
+                    HEIGHT_RANGE_M.1
+                },
+                "height",
+                "m",
+                "a height in feet or millimetres?",
+            ));
+        }
+        let sc = match speed_course {
+            Some((si, ci)) => {
+                let s = lines.number(si, "speed_mps")?;
+                if !(0.0..=MAX_SPEED_MPS).contains(&s) {
+                    return Err(range(
+                        line,
+                        "speed_mps",
+                        s,
+                        MAX_SPEED_MPS,
+                        "speed over ground (>= 0)",
+                        "m/s",
+                        "km/h or knots instead of m/s?",
+                    ));
+                }
+                let c = lines.number(ci, "bearing_deg")?;
+                if c.abs() > 720.0 {
+                    return Err(range(
+                        line,
+                        "bearing_deg",
+                        c.abs(),
+                        720.0,
+                        "|course over ground|",
+                        "deg",
+                        "not an angle in degrees",
+                    ));
+                }
+                Some((s, c.to_radians()))
+            }
+            None => None,
+        };
+        let sigma = |i: Option<usize>, name: &str, scale: f64| -> Result<Option<f64>, IoError> {
+            match i {
+                None => Ok(None),
+                Some(i) => {
+                    let v = lines.number(i, name)?;
+                    if !(v > 0.0 && v < 1e6) {
+                        return Err(range(
+                            line,
+                            name,
+                            v,
+                            1e6,
+                            "1σ (> 0)",
+                            "",
+                            "a σ must be positive",
+                        ));
+                    }
+                    Ok(Some(v * scale))
+                }
+            }
+        };
+        let sig_s = sigma(sig_s_i, "speed_sigma_mps", 1.0)?;
+        let sig_c = sigma(sig_c_i, "bearing_sigma_deg", 1f64.to_radians())?;
+        rows.push(GnssRow {
+            t_s: t,
+            lat_rad: lat.to_radians(),
+            lon_rad: lon.to_radians(),
+            height_m: h,
+            speed_course: sc,
+            sigma_speed_course: (sig_s, sig_c),
+        });
+    }
+    if rows.is_empty() {
+        return Err(IoError::NoRows {
+            path: path.to_owned(),
+        });
+    }
+    Ok(rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn read(text: &str) -> Result<Vec<GnssRow>, IoError> {
+        let dir = std::env::temp_dir().join(format!("odoins-gnss-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("tmp");
+        let p = dir.join(format!("g{}.csv", text.len()));
+        std::fs::write(&p, text).expect("write");
+        let o = ReadOptions {
+            columns: Columns {
+                time: "t_boot_s".to_owned(),
+                ..Columns::default()
+            },
+            ..ReadOptions::default()
+        };
+        let r = read_gnss(p.to_str().expect("utf-8"), &o);
+        let _ = std::fs::remove_file(&p);
+        r
+    }
+
+    #[test]
+    fn a_ublox_file_reads_and_bad_rows_are_named() {
+        let head = "t_boot_s,lat_deg,lon_deg,speed_mps,utc_s,alt_m,bearing_deg\n";
+        let ok = read(&format!(
+            "{head}1.0,37.7,-122.4,8.0,0,33.3,2.0\n1.1,37.7,-122.4,8.1,0,33.3,2.1\n"
+        ))
+        .expect("reads");
+        assert_eq!(ok.len(), 2);
+        let (s, c) = ok[1].speed_course.expect("speed and course");
+        assert!((s - 8.1).abs() < 1e-12 && (c - 2.1f64.to_radians()).abs() < 1e-12);
+        for (row, field) in [
+            ("1.1,97.7,-122.4,8.1,0,33.3,2.1", "lat_deg"),
+            ("1.1,37.7,-122.4,-8.1,0,33.3,2.1", "speed_mps"),
+            ("1.1,37.7,-122.4,8.1,0,33.3,x", "bearing_deg"),
+            ("0.9,37.7,-122.4,8.1,0,33.3,2.1", "t_boot_s"),
+        ] {
+            let e = read(&format!("{head}1.0,37.7,-122.4,8.0,0,33.3,2.0\n{row}\n"))
+                .expect_err(field)
+                .to_string();
+            assert!(e.contains("line 3") && e.contains(field), "{e}");
+        }
+        let e = read("t_boot_s,lat_deg,lon_deg\n1,2,3\n").expect_err("no height");
+        assert!(e.to_string().contains("alt_m"), "{e}");
+    }
+}
