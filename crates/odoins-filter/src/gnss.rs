@@ -149,8 +149,17 @@ pub struct GnssStats {
     pub accepted: usize,
     /// Updates rejected by the χ²(2) gate.
     pub rejected: usize,
-    /// Mean NIS of the accepted updates (≈ 2 when consistent).
+    /// Mean NIS of the accepted horizontal updates (≈ 2 when consistent).
     pub mean_nis: f64,
+    /// Of `used`, the vertical fixes ([`GnssVelocityFix::vertical`]).
+    #[serde(default)]
+    pub vertical_used: usize,
+    /// Of `rejected`, the vertical ones.
+    #[serde(default)]
+    pub vertical_rejected: usize,
+    /// Mean NIS of the accepted vertical updates (≈ 1 when consistent).
+    #[serde(default)]
+    pub vertical_mean_nis: f64,
 }
 
 /// A fix taken at an epoch, waiting for the next update epoch.
@@ -171,6 +180,8 @@ pub struct GnssAiding {
     gate: f64,
     stats: GnssStats,
     nis_sum: f64,
+    vertical_nis_sum: f64,
+    vertical_accepted: usize,
 }
 
 impl GnssAiding {
@@ -212,14 +223,23 @@ impl GnssAiding {
             gate: CHI2_2_999,
             stats: GnssStats::default(),
             nis_sum: 0.0,
+            vertical_nis_sum: 0.0,
+            vertical_accepted: 0,
         })
     }
 
     /// The statistics so far.
     pub fn stats(&self) -> GnssStats {
         let mut s = self.stats;
-        s.mean_nis = if s.accepted > 0 {
-            self.nis_sum / s.accepted as f64
+        let v_acc = self.vertical_accepted;
+        let h_acc = s.accepted.saturating_sub(v_acc);
+        s.mean_nis = if h_acc > 0 {
+            self.nis_sum / h_acc as f64
+        } else {
+            0.0
+        };
+        s.vertical_mean_nis = if v_acc > 0 {
+            self.vertical_nis_sum / v_acc as f64
         } else {
             0.0
         };
@@ -246,6 +266,9 @@ impl GnssAiding {
                 h: velocity_jacobian(&c, omega_nb_b, &self.lever_arm_b_m),
             });
             self.stats.used += 1;
+            if f.v_u_mps.is_some() {
+                self.stats.vertical_used += 1;
+            }
         }
     }
 
@@ -279,17 +302,28 @@ impl GnssAiding {
                     update_rows(&mut kf.p, &z, &h, &r, CHI2_1_999)
                 }
             };
+            let vertical = q.fix.v_u_mps.is_some();
             match result {
                 Some((dx, nis)) => {
                     self.stats.accepted += 1;
-                    self.nis_sum += nis;
+                    if vertical {
+                        self.vertical_nis_sum += nis;
+                        self.vertical_accepted += 1;
+                    } else {
+                        self.nis_sum += nis;
+                    }
                     apply_feedback(nav, p, &dx);
                     let dv: Vector3<f64> = dx.fixed_rows::<3>(idx::VEL.start).into_owned();
                     carry_over_velocity_feedback(&mut kf.p, &dv);
                     fed += dv;
                     any = true;
                 }
-                None => self.stats.rejected += 1,
+                None => {
+                    self.stats.rejected += 1;
+                    if vertical {
+                        self.stats.vertical_rejected += 1;
+                    }
+                }
             }
         }
         any

@@ -21,7 +21,12 @@
 //!    histories for the paper's Figs. 5–10.
 //! 4. [`align`](mod@align) — the stages in order ([`Aligner`],
 //!    [`align_in_passes`], [`align()`]); [`config`] holds what they are told
-//!    besides the data.
+//!    besides the data. [`align_in_passes_aided`] adds [`Aiding`]: GNSS
+//!    velocity updates ([`gnss`]: `z = ṽ^n + C̃_b^n (ω̂_nb^b × l_ant) − v_GNSS`,
+//!    horizontal from speed and course, vertical from height differences;
+//!    Jacobian checked by finite differences) and, without a TYPE1 window, an
+//!    EKF started from the nominal odometer (`k = 1`, `αx = αz = 0`) with
+//!    fixed priors ([`PreCalibration::nominal`]).
 //!
 //! The entry point is [`align()`]; each stage is usable on its own
 //! ([`precalibrate`], [`coarse_align`], [`fine_align`], [`ErrorStateKf`]).

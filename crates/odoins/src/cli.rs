@@ -933,8 +933,8 @@ fn cmd_align(a: AlignArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<u
     let progress = Progress::new(
         a.quiet,
         &pipeline_passes(
-            a.initial_heading_deg.is_some(),
-            a.initial_heading_deg.is_none(),
+            a.initial_heading_deg.is_some() || a.gnss.is_some(),
+            a.initial_heading_deg.is_none() && a.gnss.is_none(),
         ),
     );
     progress.stage("scan");
