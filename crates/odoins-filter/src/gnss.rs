@@ -192,11 +192,6 @@ impl GnssAiding {
         if fixes.is_empty() {
             return Err(bad("no GNSS fix fast enough for a course over ground"));
         }
-        for w in fixes.windows(2) {
-            if !(w[1].t_s >= w[0].t_s) {
-                return Err(bad("GNSS fixes are not in increasing time order"));
-            }
-        }
         for f in &fixes {
             let c = f.cov_en_m2ps2;
             let det = c[0][0] * c[1][1] - c[0][1] * c[1][0];
@@ -206,11 +201,15 @@ impl GnssAiding {
             let vertical_ok = f
                 .v_u_mps
                 .is_none_or(|(v, s)| v.is_finite() && s.is_finite() && s > 0.0);
-            if !finite || !vertical_ok || !(c[0][0] > 0.0 && det > 0.0) {
+            if !finite || !vertical_ok || c[0][0] <= 0.0 || det <= 0.0 {
                 return Err(bad(
                     "a GNSS fix is not finite or its covariance is not positive definite",
                 ));
             }
+        }
+        // (Times are finite here.)
+        if fixes.windows(2).any(|w| w[1].t_s < w[0].t_s) {
+            return Err(bad("GNSS fixes are not in increasing time order"));
         }
         if !lever_arm_b_m.iter().all(|v| v.is_finite()) {
             return Err(bad("the GNSS antenna lever arm is not finite"));

@@ -113,8 +113,9 @@ pub fn read_gnss(path: &str, opts: &ReadOptions) -> Result<Vec<GnssRow>, IoError
             });
         }
         let t = lines.number(t_i, &time_name)? * opts.units.time;
+        // (`number` returns finite values, so `<=` is the whole test.)
         if let Some(prev) = rows.last()
-            && !(t > prev.t_s)
+            && t <= prev.t_s
         {
             return Err(IoError::NonMonotonicTime {
                 path: path.to_owned(),
