@@ -21,7 +21,12 @@
 //!    histories for the paper's Figs. 5–10.
 //! 4. [`align`](mod@align) — the stages in order ([`Aligner`],
 //!    [`align_in_passes`], [`align()`]); [`config`] holds what they are told
-//!    besides the data.
+//!    besides the data. [`align_in_passes_aided`] adds [`Aiding`]: GNSS
+//!    velocity updates ([`gnss`]: `z = ṽ^n + C̃_b^n (ω̂_nb^b × l_ant) − v_GNSS`,
+//!    horizontal from speed and course, vertical from height differences;
+//!    Jacobian checked by finite differences) and, without a TYPE1 window, an
+//!    EKF started from the nominal odometer (`k = 1`, `αx = αz = 0`) with
+//!    fixed priors ([`PreCalibration::nominal`]).
 //!
 //! The entry point is [`align()`]; each stage is usable on its own
 //! ([`precalibrate`], [`coarse_align`], [`fine_align`], [`ErrorStateKf`]).
@@ -152,6 +157,7 @@ pub mod ekf;
 pub mod error;
 pub mod faults;
 pub mod fine;
+pub mod gnss;
 pub mod lag;
 pub mod monitor;
 pub mod pad;
@@ -159,7 +165,9 @@ pub mod precal;
 pub mod reset;
 pub mod smooth;
 
-pub use align::{AlignResult, Aligner, Sink, align, align_in_passes};
+pub use align::{
+    Aiding, AlignResult, Aligner, Sink, align, align_in_passes, align_in_passes_aided,
+};
 pub use bound::{BoundResult, BoundRow, CovarianceBound, NominalEpoch};
 pub use coarse::{
     CoarseAligner, CoarseAlignment, CoarseConfig, LEVELLING_WINDOW_S, coarse_align,
@@ -177,6 +185,7 @@ pub use error::FilterError;
 pub use fine::{
     Estimate, FineAligner, FineResult, FineStart, HistoryRow, Recovery, UpdateStats, fine_align,
 };
+pub use gnss::{GnssAiding, GnssStats, GnssVelocityFix};
 pub use lag::IntervalLag;
 pub use odoins_odometer::{Sample, SensorNoise};
 pub use precal::{PreCalibration, PreCalibrator, precalibrate};
