@@ -449,6 +449,21 @@ pub fn gnss_input(
         .filter(|r| (0.0..=duration_s).contains(&(r.t_s - t0_s)))
         .collect();
     let first = inside.first()?;
+    // Fixes closer than the errors' correlation time are not independent: each
+    // one's σ grows by √(τ / interval), so τ's worth of them weighs as one fix
+    // (`[gnss] correlation_time_s`). The interval is the median of the rows'.
+    let tau = toml
+        .correlation_time_s
+        .unwrap_or(crate::io::DEFAULT_GNSS_CORRELATION_TIME_S);
+    let mut intervals: Vec<f64> = inside
+        .windows(2)
+        .map(|w| w[1].t_s - w[0].t_s)
+        .filter(|d| *d > 0.0)
+        .collect();
+    intervals.sort_by(f64::total_cmp);
+    let inflation = intervals
+        .get(intervals.len() / 2)
+        .map_or(1.0, |dt| (tau / dt).max(1.0).sqrt());
     let mut fixes = Vec::new();
     let mut first_course = None;
     for r in &inside {
@@ -458,8 +473,8 @@ pub fn gnss_input(
         if speed < odoins_filter::gnss::MIN_COURSE_SPEED_MPS {
             continue;
         }
-        let ss = r.sigma_speed_course.0.unwrap_or(sigma_speed);
-        let sc = r.sigma_speed_course.1.unwrap_or(sigma_course);
+        let ss = r.sigma_speed_course.0.unwrap_or(sigma_speed) * inflation;
+        let sc = r.sigma_speed_course.1.unwrap_or(sigma_course) * inflation;
         let t = r.t_s - t0_s;
         first_course.get_or_insert((t, course, sc));
         fixes.push(odoins_filter::GnssVelocityFix::from_speed_course(

@@ -41,6 +41,13 @@ pub struct GnssToml {
     /// The fixes' latency (s; default 0): their timestamps are this much later
     /// than the measurement, so they are moved back by it (as `--odo-delay-s`).
     pub delay_s: Option<f64>,
+    /// Correlation time of the speed and course errors (s; default
+    /// [`DEFAULT_GNSS_CORRELATION_TIME_S`]): fixes closer than this share most
+    /// of their error (the receiver's filter, multipath, its own latency), so
+    /// each one's σ is inflated by `√(τ / interval)` and a correlation time's
+    /// worth of fixes counts as one independent measurement. 0 treats every
+    /// fix as independent.
+    pub correlation_time_s: Option<f64>,
 }
 
 /// Default of [`GnssToml::position_sigma_m`]: a u-blox fix without corrections.
@@ -50,6 +57,11 @@ pub const DEFAULT_GNSS_POSITION_SIGMA_M: f64 = 2.5;
 pub const DEFAULT_GNSS_SPEED_SIGMA_MPS: f64 = 0.2;
 /// Default of [`GnssToml::course_sigma_deg`] at driving speed.
 pub const DEFAULT_GNSS_COURSE_SIGMA_DEG: f64 = 1.0;
+/// Default of [`GnssToml::correlation_time_s`]: a consumer receiver's speed
+/// and course errors are correlated over about a second (its navigation
+/// filter's time constant); treating 10 Hz fixes as independent would shrink
+/// σ(k) by √10 below what the data support (comma2k19, `figures/README.md`).
+pub const DEFAULT_GNSS_CORRELATION_TIME_S: f64 = 1.0;
 /// Default of [`GnssToml::vertical_speed_sigma_mps`].
 pub const DEFAULT_GNSS_VERTICAL_SPEED_SIGMA_MPS: f64 = 0.15;
 
@@ -229,6 +241,15 @@ pub fn parse_sensors(text: &str, path: &str) -> Result<SensorsFile, IoError> {
             "gnss.delay_s",
             v,
             "must be a finite latency within ±1 s (as odo_delay_s)",
+        ));
+    }
+    if let Some(v) = g.correlation_time_s
+        && !(v.is_finite() && (0.0..=600.0).contains(&v))
+    {
+        return Err(bad(
+            "gnss.correlation_time_s",
+            v,
+            "must be a finite time in seconds, 0 to 600",
         ));
     }
     if let Some(l) = g.lever_arm_m {
