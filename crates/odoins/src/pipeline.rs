@@ -833,6 +833,57 @@ mod tests {
     use odoins_attitude::Vec3;
     use odoins_attitude::frame::N;
 
+    /// 10 Hz fixes with a 1 s correlation time: each horizontal fix's along-
+    /// and cross-track variance is 10× the declared one; with τ = 0 (or fixes
+    /// slower than τ) it is the declared one.
+    #[test]
+    fn correlated_gnss_fixes_are_inflated_to_one_per_correlation_time() {
+        let rows: Vec<crate::io::gnss::GnssRow> = (0..50)
+            .map(|i| crate::io::gnss::GnssRow {
+                t_s: 100.0 + 0.1 * f64::from(i),
+                lat_rad: 0.6,
+                lon_rad: 2.0,
+                height_m: 10.0,
+                // Due north: East is cross-track, North along-track.
+                speed_course: Some((10.0, 0.0)),
+                sigma_speed_course: (None, None),
+            })
+            .collect();
+        let cov = |tau: Option<f64>, every: usize| {
+            let toml = crate::io::GnssToml {
+                speed_sigma_mps: Some(0.1),
+                course_sigma_deg: Some(1.0),
+                correlation_time_s: tau,
+                ..crate::io::GnssToml::default()
+            };
+            let rows: Vec<_> = rows.iter().step_by(every).cloned().collect();
+            let g = gnss_input(&rows, 100.0, 10.0, &toml).expect("fixes inside the drive");
+            let fix = g
+                .fixes
+                .iter()
+                .find(|f| f.v_u_mps.is_none())
+                .expect("horizontal");
+            fix.cov_en_m2ps2
+        };
+        let declared = [(10.0 * 1f64.to_radians()).powi(2), 0.1f64.powi(2)];
+        for (tau, every, factor) in [
+            (None, 1, 10.0),
+            (Some(1.0), 1, 10.0),
+            (Some(0.0), 1, 1.0),
+            (Some(1.0), 10, 1.0),
+            (Some(0.5), 1, 5.0),
+        ] {
+            let c = cov(tau, every);
+            for (axis, want) in [(0, declared[0]), (1, declared[1])] {
+                let got = c[axis][axis];
+                assert!(
+                    (got / (factor * want) - 1.0).abs() < 1e-9,
+                    "τ {tau:?}, every {every}: axis {axis} {got} vs {factor}×{want}"
+                );
+            }
+        }
+    }
+
     fn event(kind: FaultKind, start_s: f64, end_s: f64) -> FaultEvent {
         FaultEvent {
             kind,
