@@ -9,6 +9,7 @@ mod history;
 mod honest;
 mod input_files;
 mod io;
+mod latency;
 mod observe;
 mod odometer;
 mod plan;

@@ -74,6 +74,11 @@ pub struct TimeOffset {
     pub correlation: f64,
     /// Moving seconds used.
     pub moving_s: f64,
+    /// RMS of the odometer's smoothed longitudinal acceleration over those
+    /// seconds, each stretch about its own mean (m/s²): what turns a time error
+    /// into a speed error (`a·δt`).
+    #[serde(default)]
+    pub accel_rms_mps2: f64,
 }
 
 /// Running sums of one lag's pairs `(x = a_i(k−j), y = a_o(k))`.
@@ -284,6 +289,7 @@ impl OffsetEstimator {
             sigma_s,
             correlation: r_best,
             moving_s: n * self.dt_s,
+            accel_rms_mps2: (s.cyy / s.n).max(0.0).sqrt(),
         })
     }
 }

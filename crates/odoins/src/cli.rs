@@ -241,6 +241,12 @@ struct InputArgs {
     /// it is resampled onto the IMU's epochs.
     #[arg(long, allow_negative_numbers = true)]
     odo_delay_s: Option<f64>,
+    /// Do not remove a significant odometer latency measured in the data (only
+    /// report it: `input.odo_offset_estimated` and the `odometer_timing` check).
+    /// By default it is removed, also after a declared `--odo-delay-s`
+    /// (then the estimate is of what the declaration missed).
+    #[arg(long)]
+    no_odo_offset_compensation: bool,
     /// Sensors TOML: `[location]`, `[noise]`, and for the files `[columns]`, `[units]`,
     /// `[input]` (see README). Flags override `[columns]` and `[input]`.
     #[arg(long)]
@@ -914,6 +920,7 @@ fn read_inputs(a: &InputArgs) -> Result<(StreamedDrive, Settings, String), CliEr
     };
     let mut settings = Settings::from_sensors(&sensors);
     settings.sensors_file_given = a.sensors.is_some();
+    settings.compensate_odo_offset = !a.no_odo_offset_compensation;
     Ok((drive, settings, format!("{imu_name} + {odo_name}{assumed}")))
 }
 

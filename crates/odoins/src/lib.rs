@@ -40,6 +40,7 @@ pub mod explain;
 pub mod health;
 pub mod history;
 pub mod io;
+pub mod latency;
 pub mod measured;
 pub mod montecarlo;
 mod observe_map;

@@ -545,6 +545,35 @@ pub fn process_aided(
         crate::measured::NoiseReport::new(&measured.noise, noise_use, declared, info.imu_resampled);
     let mut resolved = resolved;
     let dt_s = info.interval.seconds();
+    // A significant measured latency is removed from every later pass
+    // (`crate::latency`); a well-timed drive is read exactly as before.
+    let compensation = measured
+        .odo_offset
+        .filter(|_| settings.compensate_odo_offset)
+        .and_then(|o| crate::latency::significant(&o, dt_s).map(|tau| (tau, o)));
+    let shifted = compensation.map(|(tau, _)| crate::latency::ShiftedOdometer::new(drive, tau));
+    let drive: &dyn DriveSource<PipelineError> = match &shifted {
+        Some(s) => s,
+        None => drive,
+    };
+    let odo_offset_applied = match compensation {
+        Some((tau, o)) => {
+            let added = crate::latency::added_speed_sigma_mps(&o);
+            resolved.noise.odo_speed_sigma_mps = resolved.noise.odo_speed_sigma_mps.hypot(added);
+            Some(crate::latency::OdoOffsetApplied {
+                applied_s: tau,
+                sigma_s: o.sigma_s,
+                odo_speed_sigma_added_mps: added,
+                residual: crate::latency::remeasure(drive)?,
+            })
+        }
+        None => None,
+    };
+    // The timing check judges what the estimators saw: the shifted stream's.
+    let odo_offset_judged = match &odo_offset_applied {
+        Some(a) => a.residual,
+        None => measured.odo_offset,
+    };
     let duration_s = info.samples as f64 * dt_s;
     let cannot_gyrocompass = crate::measured::gyrocompass_refusal(
         &resolved.noise,
@@ -629,6 +658,7 @@ pub fn process_aided(
         odo_resampled: info.odo_resampled,
         noise_estimated: Some(noise_report.clone()),
         odo_offset_estimated: measured.odo_offset,
+        odo_offset_applied,
         start_mode: match start {
             Start::SelfContained => "self_contained".to_owned(),
             Start::Given { .. } => "given_attitude".to_owned(),
@@ -643,7 +673,7 @@ pub fn process_aided(
     let health = crate::health::assess(&crate::health::HealthInputs {
         sensors_file_given: settings.sensors_file_given,
         noise_ratio: noise_report.declared_ratio.map(|[g, a]| g.max(a)),
-        odo_offset: measured.odo_offset.map(|o| (o.offset_s, o.sigma_s)),
+        odo_offset: odo_offset_judged.map(|o| (o.offset_s, o.sigma_s)),
         monitor: &align.monitor,
         update_interval_s: cfg.update_every_samples as f64 * dt_s,
         recoveries: (

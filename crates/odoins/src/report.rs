@@ -262,6 +262,10 @@ pub struct InputInfo {
     /// any declared `--odo-delay-s` (`odoins_observe::timing`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub odo_offset_estimated: Option<odoins_observe::timing::TimeOffset>,
+    /// The latency the pipeline removed from the odometer when the estimate was
+    /// significant (`crate::latency`); absent when nothing was shifted.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub odo_offset_applied: Option<crate::latency::OdoOffsetApplied>,
     /// Start mode of the fine alignment.
     pub start_mode: String,
 }
@@ -625,6 +629,7 @@ impl ObserveReport {
                 odo_resampled: info.odo_resampled,
                 noise_estimated: Some(noise),
                 odo_offset_estimated: None,
+                odo_offset_applied: None,
                 start_mode: "none".to_owned(),
             },
             observed,

@@ -78,6 +78,9 @@ pub struct Settings {
     /// (in a sensors file, or by the simulator); else the pipeline uses the ones
     /// it measures in the data (`crate::measured`).
     pub white_noise_declared: bool,
+    /// Whether a significant odometer latency measured in the data is
+    /// compensated (`crate::latency`); `--no-odo-offset-compensation` clears it.
+    pub compensate_odo_offset: bool,
 }
 
 impl Settings {
@@ -93,6 +96,7 @@ impl Settings {
             sensors_file_given: true,
             white_noise_declared: s.noise.gyro_arw_deg_per_sqrt_h.is_some()
                 && s.noise.accel_vrw_ug_per_sqrt_hz.is_some(),
+            compensate_odo_offset: true,
         }
     }
 

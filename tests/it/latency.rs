@@ -1,0 +1,117 @@
+//! Odometer latency measured in the data and removed (`odoins::latency`, issue 13
+//! item 3): the default simulated drive with a 50 ms late odometer.
+
+use odoins::health::Status;
+use odoins_sim::Scenario;
+
+/// The default drive with its odometer `delay_s` late.
+fn late(delay_s: f64) -> Scenario {
+    let mut sc = Scenario::paper_table1();
+    sc.odometer.delay_s = delay_s;
+    sc
+}
+
+fn table(r: &odoins::report::Report) -> (String, Vec<(String, f64, f64)>) {
+    let rows: Vec<(String, f64, f64)> = odoins::montecarlo::errors_and_sigmas(r)
+        .into_iter()
+        .map(|(n, e, s)| (n.to_string(), e.expect("errors"), s.expect("σ")))
+        .collect();
+    let t = rows
+        .iter()
+        .map(|(n, e, s)| format!("{n:>20}: err {e:+.5e} σ {s:.5e} ({:+.2}σ)\n", e / s))
+        .collect();
+    (t, rows)
+}
+
+/// 50 ms late, three seeds: the latency is found within 3σ of 50 ms and
+/// removed, every estimate (k, αx, αz, heading, pitch, roll, biases) is within
+/// 3σ of the truth, and the health is `ok` or `degraded` with the failed
+/// check named.
+#[test]
+fn a_50_ms_late_odometer_is_measured_and_removed() {
+    for seed in [1, 2, 3] {
+        let (o, _) = odoins::pipeline::run_scenario(&late(0.05), seed).expect("runs");
+        let r = &o.report;
+        let est = r.input.odo_offset_estimated.expect("the drive accelerates");
+        let applied = r.input.odo_offset_applied.expect("50 ms is significant");
+        let (t, rows) = table(r);
+        let failed: Vec<String> = r
+            .health
+            .failed()
+            .map(|c| format!("{} = {:?} (limit {:?})", c.name, c.value, c.limit))
+            .collect();
+        eprintln!(
+            "seed {seed}: estimated {est:?}\napplied {applied:?}\nhealth {:?} {failed:?}\n{t}",
+            r.health.status
+        );
+        assert!(
+            (applied.applied_s - 0.05).abs() <= 3.0 * applied.sigma_s,
+            "seed {seed}: {applied:?}"
+        );
+        // Shifted right, the stream reads as well timed (the dt/2 of interval means).
+        let res = applied.residual.expect("re-measured");
+        assert!(
+            (res.offset_s - 0.005).abs() <= 3.0 * res.sigma_s,
+            "seed {seed}: {res:?}"
+        );
+        for (name, e, s) in &rows {
+            assert!(e.abs() <= 3.0 * s, "seed {seed}: {name} beyond 3σ\n{t}");
+        }
+        match r.health.status {
+            Status::Ok => {}
+            Status::Degraded => assert!(!failed.is_empty()),
+            other => panic!("seed {seed}: health {other:?} {failed:?}"),
+        }
+    }
+}
+
+/// Without the compensation the same drive's k is far beyond its σ (the
+/// error the shift removes), and the timing check says why.
+#[test]
+fn without_compensation_the_latency_biases_k() {
+    let sc = late(0.05);
+    let out = odoins_sim::simulate(&sc, 1).expect("simulates");
+    let drive = odoins::pipeline::drive_from_sim(&out);
+    let mut settings =
+        odoins::pipeline::Settings::from_sensors(&odoins::pipeline::sensors_for_scenario(&sc));
+    settings.compensate_odo_offset = false;
+    let o = odoins::pipeline::process(
+        &drive,
+        &settings,
+        odoins::pipeline::start_for(&sc, &out),
+        odoins::pipeline::History::Drop,
+        "run",
+        "test",
+    )
+    .expect("runs");
+    assert!(o.report.input.odo_offset_applied.is_none());
+    let truth = odoins::report::truth_of(&out);
+    let e = o.report.estimates.minus(&truth);
+    let mut r = o.report.clone();
+    r.errors = Some(e);
+    r.truth = Some(truth);
+    let (t, rows) = table(&r);
+    eprintln!("uncompensated:\n{t}");
+    let worst = rows
+        .iter()
+        .map(|(_, e, s)| (e / s).abs())
+        .fold(0.0, f64::max);
+    assert!(worst > 3.0, "{t}");
+    assert!(
+        r.health.failed().any(|c| c.name == "odometer_timing"),
+        "{:?}",
+        r.health
+    );
+}
+
+/// The clean default drive is not shifted (its offset is the dt/2 of interval
+/// means, not significant), so its figures stay as they were.
+#[test]
+fn a_well_timed_drive_is_not_shifted() {
+    for seed in [1, 2] {
+        let (o, _) = odoins::pipeline::run_scenario(&late(0.0), seed).expect("runs");
+        let est = o.report.input.odo_offset_estimated.expect("accelerates");
+        eprintln!("clean seed {seed}: {est:?}");
+        assert!(o.report.input.odo_offset_applied.is_none(), "{est:?}");
+    }
+}
