@@ -115,3 +115,99 @@ fn a_well_timed_drive_is_not_shifted() {
         assert!(o.report.input.odo_offset_applied.is_none(), "{est:?}");
     }
 }
+
+/// `simulate` → `align` of the 50 ms late drive shifts as `run` does (the same
+/// estimates bit for bit); `--no-odo-offset-compensation` only reports (and the
+/// timing check fails); a declared `--odo-delay-s 0.05` leaves nothing
+/// significant to shift.
+#[test]
+fn align_shifts_as_run_does_and_the_switches_work() {
+    use crate::cli::{odoins, read_report, scratch};
+    use odoins::cli::EXIT_OK;
+    let dir = scratch("latency");
+    let p = |f: &str| dir.join(f).display().to_string();
+    std::fs::write(p("late.toml"), late(0.05).to_toml_string()).expect("write");
+    let r = odoins(&[
+        "simulate",
+        "--config",
+        &p("late.toml"),
+        "--seed",
+        "2",
+        "--out",
+        &p("d"),
+        "--quiet",
+    ]);
+    assert_eq!(r.code, EXIT_OK, "{}", r.err);
+    let r = odoins(&[
+        "run",
+        "--config",
+        &p("late.toml"),
+        "--seed",
+        "2",
+        "--report",
+        &p("run.json"),
+        "--quiet",
+    ]);
+    assert_eq!(r.code, EXIT_OK, "{}", r.err);
+    let align = |extra: &[&str], name: &str| {
+        let (imu, odo, sensors, out) =
+            (p("d/imu.csv"), p("d/odo.csv"), p("d/sensors.toml"), p(name));
+        let mut args = vec!["align", "--imu", &imu, "--odo", &odo, "--sensors", &sensors];
+        args.extend_from_slice(&["--report", &out, "--quiet", "--allow-degraded"]);
+        args.extend_from_slice(extra);
+        let r = odoins(&args);
+        (r.code, r.err, read_report(&out))
+    };
+    let run = read_report(&p("run.json"));
+    let (code, err, a) = align(&[], "align.json");
+    assert_eq!(code, EXIT_OK, "{err}");
+    assert_eq!(run["estimates"], a["estimates"]);
+    assert_eq!(
+        run["input"]["odo_offset_applied"],
+        a["input"]["odo_offset_applied"]
+    );
+    let applied = a["input"]["odo_offset_applied"]["applied_s"]
+        .as_f64()
+        .expect("applied");
+    assert!((applied - 0.05).abs() < 0.01, "{applied}");
+
+    let (code, err, off) = align(&["--no-odo-offset-compensation"], "off.json");
+    assert_eq!(code, EXIT_OK, "{err}");
+    assert_eq!(off["health"]["status"], "degraded");
+    assert!(off["input"]["odo_offset_applied"].is_null());
+    let timing = off["health"]["checks"]
+        .as_array()
+        .expect("checks")
+        .iter()
+        .find(|c| c["name"] == "odometer_timing")
+        .expect("timing check");
+    assert_eq!(timing["passed"], false, "{timing}");
+
+    let (code, err, declared) = align(&["--odo-delay-s", "0.05"], "declared.json");
+    assert_eq!(code, EXIT_OK, "{err}");
+    eprintln!("declared: {}", declared["input"]["odo_offset_estimated"]);
+    assert!(declared["input"]["odo_offset_applied"].is_null());
+}
+
+/// Well-timed drives with truths drawn from the priors (seeds 0–49): the
+/// estimator reads up to ~22 ms there, beyond its σ, so nothing may be shifted
+/// (`odoins::latency::MIN_COMPENSATED_OFFSET_S`); shifting by those estimates
+/// made seeds 11 and 27 diverge.
+#[test]
+fn drives_drawn_from_the_priors_are_not_shifted() {
+    use odoins::montecarlo::{TruthDraw, scenario_for_run};
+    let base = Scenario::paper_table1();
+    for seed in 0..50u64 {
+        let s = scenario_for_run(&base, seed, TruthDraw::FromPriors);
+        let r = odoins::pipeline::run_scenario(&s, seed)
+            .expect("runs")
+            .0
+            .report;
+        assert!(
+            r.input.odo_offset_applied.is_none(),
+            "seed {seed}: {:?} {:?}",
+            r.input.odo_offset_estimated,
+            r.input.odo_offset_applied
+        );
+    }
+}

@@ -258,8 +258,11 @@ pub fn assess(h: &HealthInputs<'_>) -> Health {
         ),
         Status::Degraded,
         "|odometer latency against the IMU| (s) measured by matching their accelerations \
-         (input.odo_offset_estimated), against the larger of 3σ and 10 ms: a late odometer \
-         biases k and the mounting angles; declare a known latency with --odo-delay-s",
+         (input.odo_offset_estimated; after an automatic shift, of the shifted stream: \
+         input.odo_offset_applied.residual), against the larger of 3σ and 10 ms: a late \
+         odometer biases k and the mounting angles; declare a known latency with \
+         --odo-delay-s, or leave it to the automatic shift (off with \
+         --no-odo-offset-compensation)",
     ));
     let m = h.monitor;
     for (i, name) in COMPONENT_NAMES.iter().enumerate() {

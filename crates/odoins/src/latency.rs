@@ -3,7 +3,8 @@
 //! The first pass measures the odometer–IMU time offset
 //! ([`odoins_observe::timing::OffsetEstimator`], `input.odo_offset_estimated`,
 //! after any declared `--odo-delay-s`). When it is significant
-//! ([`significant`]: beyond 3σ **and** beyond [`crate::measured::MAX_ODO_OFFSET_S`])
+//! ([`significant`]: beyond 3σ **and** beyond [`MIN_COMPENSATED_OFFSET_S`], 30 ms; the
+//! estimator has errors beyond its σ up to ~22 ms on some drives)
 //! and compensation is on ([`crate::settings::Settings::compensate_odo_offset`]),
 //! every later pass reads the drive through [`ShiftedOdometer`], which moves the
 //! odometer stream earlier by the estimate, and the report says so in
@@ -79,14 +80,23 @@ pub struct OdoOffsetApplied {
     pub residual: Option<TimeOffset>,
 }
 
+/// Smallest latency of the interval means (s) that is removed. The estimator's σ
+/// is not its whole error: on 50 well-timed default drives with truths drawn from
+/// the priors (`TruthDraw::FromPriors`, seeds 0–49) it read `τ` up to 22.2 ms at
+/// σ 3.4 ms (12 of them beyond 10 ms and 3σ), and shifting those by it made two
+/// runs diverge (errors of 240σ and 620σ; seeds 11 and 27). Below this limit the
+/// offset is only reported and judged by the `odometer_timing` check.
+pub const MIN_COMPENSATED_OFFSET_S: f64 = 0.03;
+
 /// The latency (s) of the interval means to remove, or `None` when the measured
-/// offset is not significant: within 3σ or within
-/// [`crate::measured::MAX_ODO_OFFSET_S`] (after the `dt/2` of the interval means).
+/// offset is not significant: within 3σ or within [`MIN_COMPENSATED_OFFSET_S`]
+/// (after the `dt/2` of the interval means).
 pub fn significant(o: &TimeOffset, dt_s: f64) -> Option<f64> {
     let tau = o.offset_s - 0.5 * dt_s;
     (tau.is_finite()
         && o.sigma_s.is_finite()
         && tau.abs() > 3.0 * o.sigma_s
+        && tau.abs() > MIN_COMPENSATED_OFFSET_S
         && tau.abs() > crate::measured::MAX_ODO_OFFSET_S)
         .then_some(tau)
 }
@@ -248,7 +258,7 @@ mod tests {
                 match g.odometer() {
                     Some(v) => assert!((v - x).abs() < 1e-9, "shift {shift_s} k {k}: {v}"),
                     // Only past the ends of the odometer stream.
-                    None => assert!(x < 0.0 || x > 49.0, "shift {shift_s} k {k}"),
+                    None => assert!(!(0.0..=49.0).contains(&x), "shift {shift_s} k {k}"),
                 }
             }
         }
@@ -267,9 +277,9 @@ mod tests {
         // Beyond 10 ms but within 3σ.
         let wide = TimeOffset { sigma_s: 0.02, ..o };
         assert!(significant(&wide, 0.01).is_none());
-        // Beyond 3σ but within 10 ms (the dt/2 of the interval means removed).
+        // Beyond 3σ and 10 ms but within 30 ms (the dt/2 of the interval means removed).
         let small = TimeOffset {
-            offset_s: 0.014,
+            offset_s: 0.034,
             sigma_s: 0.001,
             ..o
         };

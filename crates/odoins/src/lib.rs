@@ -10,6 +10,8 @@
 //! - [`pipeline`]: simulate or read → segments and verdicts (Theorem 1) → analytic
 //!   pre-calibration of `k, αx, αz` (eqs. 31–33) → coarse alignment (eqs. 24–29) → EKF with
 //!   the eq. (34) measurement; the same path for simulated and recorded data.
+//! - [`latency`]: the odometer latency measured in the data, removed by shifting the
+//!   odometer stream when it is significant (beyond 3σ and 10 ms).
 //! - [`settings`]: the location and the one sensor specification, resolved once from a
 //!   sensors file, and the filter configuration built from them.
 //! - [`report`] and [`table`]: the JSON report (schema `odoins-report/1`) and the human

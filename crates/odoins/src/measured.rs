@@ -14,7 +14,9 @@
 //!
 //! The report carries the measurement in data-sheet units as `input.noise_estimated`,
 //! and the odometer offset as `input.odo_offset_estimated`; the `odometer_timing`
-//! health check fails when the offset exceeds [`MAX_ODO_OFFSET_S`] and 3σ.
+//! health check fails when the offset exceeds [`MAX_ODO_OFFSET_S`] and 3σ. An offset
+//! beyond both is removed from the odometer stream ([`crate::latency`]), and the check
+//! then judges the shifted stream's.
 
 /// Odometer offset (s) left after any declared delay that always passes
 /// `odometer_timing`: 10 ms moves `k` by ~0.1 % only at the default drive's
