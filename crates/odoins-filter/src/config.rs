@@ -8,6 +8,7 @@ use odoins_odometer::SensorNoise;
 use odoins_strapdown::Geodetic;
 use serde::{Deserialize, Serialize};
 
+use crate::consider::ImuErrorPrior;
 use crate::error::FilterError;
 
 /// How the EKF gets its initial attitude.
@@ -84,6 +85,9 @@ pub struct AlignConfig {
     pub max_consecutive_rejections: usize,
     /// Where the EKF's prior σ of `k`, `αx`, `αz` come from.
     pub calibration_prior: CalibrationPrior,
+    /// IMU scale factors and misalignments carried as consider parameters
+    /// ([`crate::consider`]); [`ImuErrorPrior::OFF`] (the default) = none.
+    pub imu_errors: ImuErrorPrior,
 }
 
 /// Where the EKF's prior σ of the pre-calibrated `k`, `αx`, `αz` come from.
@@ -133,6 +137,7 @@ impl AlignConfig {
             nis_gate: CHI2_3_999,
             max_consecutive_rejections: 50,
             calibration_prior: CalibrationPrior::FromPreCalibration,
+            imu_errors: ImuErrorPrior::OFF,
         }
     }
 }
@@ -182,6 +187,9 @@ pub(crate) fn validate(cfg: &AlignConfig) -> Result<(), FilterError> {
     positive("k_sigma", o.k_sigma)?;
     positive("alpha_sigma_rad", o.alpha_sigma_rad)?;
     positive("velocity_sigma_mps", o.velocity_sigma_mps)?;
+    for (field, v) in cfg.imu_errors.fields() {
+        non_negative(field, v)?;
+    }
     // An infinite gate (no gating) is allowed.
     if cfg.nis_gate.is_nan() || cfg.nis_gate <= 0.0 {
         return Err(FilterError::InvalidConfig {

@@ -134,6 +134,8 @@ pub type StateVector = SVector<f64, NX>;
 pub type Covariance = SMatrix<f64, NX, NX>;
 /// Measurement matrix.
 pub type MeasurementMatrix = SMatrix<f64, NZ, NX>;
+/// Kalman gain of one update.
+pub type Gain = SMatrix<f64, NX, NZ>;
 
 /// The point the error dynamics are linearised about.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -334,6 +336,21 @@ impl ErrorStateKf {
         gate: f64,
         consider: &[bool; NX],
     ) -> (StateVector, UpdateOutcome) {
+        let (dx, outcome, _) = self.update_with_gain(z, h, r_diag, gate, consider);
+        (dx, outcome)
+    }
+
+    /// As [`ErrorStateKf::update_considering`], also returning the gain `K`
+    /// it applied (zero when rejected): what [`crate::consider`] needs to
+    /// carry its cross-covariance over the update, `P_xc ← (I − K H) P_xc`.
+    pub fn update_with_gain(
+        &mut self,
+        z: &Vector3<f64>,
+        h: &MeasurementMatrix,
+        r_diag: &Vector3<f64>,
+        gate: f64,
+        consider: &[bool; NX],
+    ) -> (StateVector, UpdateOutcome, Gain) {
         let ph_t: SMatrix<f64, NX, NZ> = self.p * h.transpose();
         let mut s = h * ph_t;
         for i in 0..NZ {
@@ -349,6 +366,7 @@ impl ErrorStateKf {
                     accepted: false,
                     s_diag: [f64::INFINITY; NZ],
                 },
+                Gain::zeros(),
             );
         };
         let s_inv_z = chol.solve(z);
@@ -362,6 +380,7 @@ impl ErrorStateKf {
                     accepted: false,
                     s_diag,
                 },
+                Gain::zeros(),
             );
         }
         // K = P Hᵀ S⁻¹ (S is 3×3: its inverse from the Cholesky factor).
@@ -396,6 +415,7 @@ impl ErrorStateKf {
                 accepted: true,
                 s_diag,
             },
+            k,
         )
     }
 

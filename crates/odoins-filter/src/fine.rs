@@ -37,6 +37,7 @@ use odoins_strapdown::{
 use serde::{Deserialize, Serialize};
 
 use crate::config::{AlignConfig, validate};
+use crate::consider::ConsiderStates;
 use crate::ekf::{
     Covariance, ErrorStateKf, LinearisationPoint, NX, Params, apply_feedback, idx,
     initial_covariance, measurement_matrix, measurement_variances, process_noise,
@@ -144,6 +145,8 @@ struct IntervalMeans {
     c_n_b: Matrix3<f64>,
     c_n_b_vx: Matrix3<f64>,
     omega_nb_b: Vector3<f64>,
+    /// Sum of `ω_ib^b` (for the consider parameters' `F_c`).
+    omega_ib_b: Vector3<f64>,
     f_n: Vector3<f64>,
     y: f64,
     /// Samples of the interval whose odometer reading was excluded.
@@ -159,6 +162,7 @@ impl IntervalMeans {
             c_n_b: Matrix3::zeros(),
             c_n_b_vx: Matrix3::zeros(),
             omega_nb_b: Vector3::zeros(),
+            omega_ib_b: Vector3::zeros(),
             f_n: Vector3::zeros(),
             y: 0.0,
             odo_missing: 0,
@@ -312,6 +316,9 @@ pub struct FineAligner {
     recoveries: Vec<Recovery>,
     /// GNSS velocity aiding ([`crate::gnss`]), if any.
     gnss: Option<Box<crate::gnss::GnssAiding>>,
+    /// IMU scale factors and misalignments as consider parameters
+    /// ([`crate::consider`]), when [`AlignConfig::imu_errors`] is on.
+    consider: Option<Box<ConsiderStates>>,
 }
 
 impl FineAligner {
@@ -362,6 +369,7 @@ impl FineAligner {
             trace: None,
             recoveries: Vec::new(),
             gnss: None,
+            consider: ConsiderStates::new(&cfg.imu_errors).map(Box::new),
         })
     }
 
@@ -440,6 +448,7 @@ impl FineAligner {
         acc.c_n_b += prev.c_n_b + cur.c_n_b;
         acc.c_n_b_vx += prev.c_n_b_vx + cur.c_n_b_vx;
         acc.omega_nb_b += nav.omega_nb_b().as_vector();
+        acc.omega_ib_b += nav.omega_ib_b().as_vector();
         let f_n = nav.state().c_b_n.as_matrix() * nav.f_b().as_vector();
         acc.f_n += f_n;
         acc.lag.push(h, &prev.c_n_b, &cur.c_n_b, &f_n);
@@ -459,6 +468,9 @@ impl FineAligner {
                 f_b: s.c_b_n.transpose() * Vec3::<N>::from_vector(acc.f_n * inv_n),
             };
             kf.predict(&lin, t_int);
+            if let Some(c) = &mut self.consider {
+                c.predict(kf, &lin, &(acc.omega_ib_b * inv_n), t_int);
+            }
 
             // Measurement: predicted mean output vs [0, ȳ, 0].
             let odo = p.odometer();
@@ -487,7 +499,11 @@ impl FineAligner {
             // After a run of rejections the filter, not the wheel, is the likely
             // culprit: say so in its covariance (see `Recovery`).
             if self.consecutive_rejections >= cfg.max_consecutive_rejections {
+                let before: [f64; NX] = core::array::from_fn(|i| kf.p[(i, i)]);
                 let rec = kf.recover(&z, &hm, &r, cfg.nis_gate, t_s, self.consecutive_rejections);
+                if let Some(c) = &mut self.consider {
+                    c.rescale(&before, &kf.p);
+                }
                 self.stats.recoveries += 1;
                 if self.recoveries.len() < MAX_RECOVERIES_KEPT {
                     self.recoveries.push(rec);
@@ -496,7 +512,7 @@ impl FineAligner {
             }
             let mut consider = [false; NX];
             consider[idx::ATT.start + 2] = i < self.heading_hold_samples;
-            let (dx, outcome) = kf.update_considering(&z, &hm, &r, cfg.nis_gate, &consider);
+            let (dx, outcome, gain) = kf.update_with_gain(&z, &hm, &r, cfg.nis_gate, &consider);
             let innovation = [z[0], if odo_used { z[1] } else { f64::NAN }, z[2]];
             self.monitor
                 .record(t_s, &innovation, &outcome.s_diag, outcome.accepted);
@@ -516,10 +532,12 @@ impl FineAligner {
                 self.stats.accepted += 1;
                 self.nis_sum += outcome.nis;
                 apply_feedback(nav, p, &dx);
-                carry_over_velocity_feedback(
-                    &mut kf.p,
-                    &dx.fixed_rows::<3>(idx::VEL.start).into_owned(),
-                );
+                let dv = dx.fixed_rows::<3>(idx::VEL.start).into_owned();
+                carry_over_velocity_feedback(&mut kf.p, &dv);
+                if let Some(c) = &mut self.consider {
+                    c.update(&gain, &hm);
+                    c.carry_over_velocity_feedback(&dv);
+                }
                 self.prev = epoch_terms(nav.state());
             } else {
                 self.stats.rejected += 1;

@@ -153,6 +153,7 @@ pub mod align;
 pub mod bound;
 pub mod coarse;
 pub mod config;
+pub mod consider;
 pub mod ekf;
 pub mod error;
 pub mod faults;
@@ -177,6 +178,7 @@ pub use config::{
     AlignConfig, CHI2_3_999, COARSE_WINDOW_S, CalibrationPrior, OdometerPrior,
     PRECAL_SIGMA_INFLATION, StartMode,
 };
+pub use consider::ImuErrorPrior;
 pub use ekf::{
     Covariance, ErrorStateKf, LinearisationPoint, MeasurementMatrix, ProcessNoise, idx,
     initial_covariance, measurement_matrix, measurement_variances, process_noise,

@@ -4,12 +4,12 @@
 
 use odoins_attitude::frame::{B, N};
 use odoins_attitude::{Dcm, RAD_PER_ARCMIN};
-use odoins_filter::{AlignConfig, OdometerPrior, StartMode};
+use odoins_filter::{AlignConfig, ImuErrorPrior, OdometerPrior, StartMode};
 use odoins_odometer::{Datasheet, SensorNoise};
 use odoins_sim::Scenario;
 use odoins_strapdown::Geodetic;
 
-use crate::io::{LocationToml, NoiseToml, SensorsFile};
+use crate::io::{ImuErrorsToml, LocationToml, NoiseToml, SensorsFile};
 
 /// 1σ of the non-holonomic constraint (eq. 5) per 10 Hz update: the vehicle
 /// neither slides nor jumps. PROJECT ASSUMPTION, the one value the CLI and the
@@ -78,6 +78,9 @@ pub struct Settings {
     /// (in a sensors file, or by the simulator); else the pipeline uses the ones
     /// it measures in the data (`crate::measured`).
     pub white_noise_declared: bool,
+    /// IMU scale factors and misalignments the filter carries as consider
+    /// parameters (`[imu_errors]`; off unless given).
+    pub imu_errors: ImuErrorPrior,
 }
 
 impl Settings {
@@ -93,6 +96,7 @@ impl Settings {
             sensors_file_given: true,
             white_noise_declared: s.noise.gyro_arw_deg_per_sqrt_h.is_some()
                 && s.noise.accel_vrw_ug_per_sqrt_hz.is_some(),
+            imu_errors: imu_error_prior(&s.imu_errors),
         }
     }
 
@@ -132,7 +136,10 @@ impl Settings {
                 },
             },
         };
-        AlignConfig::new(self.location, self.noise, odometer, start)
+        AlignConfig {
+            imu_errors: self.imu_errors,
+            ..AlignConfig::new(self.location, self.noise, odometer, start)
+        }
     }
 }
 
@@ -176,6 +183,17 @@ impl Settings {
     }
 }
 
+/// A sensors file's `[imu_errors]` in SI (absent = 0 = not carried).
+fn imu_error_prior(e: &ImuErrorsToml) -> ImuErrorPrior {
+    use odoins_attitude::RAD_PER_ARCSEC;
+    ImuErrorPrior {
+        gyro_scale_sigma: e.gyro_scale_ppm.unwrap_or(0.0) * 1e-6,
+        accel_scale_sigma: e.accel_scale_ppm.unwrap_or(0.0) * 1e-6,
+        gyro_misalignment_sigma_rad: e.gyro_misalignment_arcsec.unwrap_or(0.0) * RAD_PER_ARCSEC,
+        accel_misalignment_sigma_rad: e.accel_misalignment_arcsec.unwrap_or(0.0) * RAD_PER_ARCSEC,
+    }
+}
+
 /// A sensors file's `[noise]` with every absent field taken from [`DEFAULT_NOISE`].
 fn resolve(n: &NoiseToml) -> Datasheet {
     let d = DEFAULT_NOISE;
@@ -214,6 +232,24 @@ pub fn sensors_for_scenario(sc: &Scenario) -> SensorsFile {
             odo_speed_sigma_mps: Some(positive_or(sc.odometer.speed_noise_mps, 1e-3)),
         },
         gnss: Default::default(),
+        imu_errors: imu_errors_for_scenario(sc),
+    }
+}
+
+/// The simulator's scale-factor and misalignment errors as `[imu_errors]`
+/// σ (the RMS over the axes of each kind, as the simulator declares its
+/// noise densities); all absent when the scenario has none (the default),
+/// so a default drive's filter is unchanged.
+fn imu_errors_for_scenario(sc: &Scenario) -> ImuErrorsToml {
+    fn rms(v: &[f64]) -> Option<f64> {
+        let r = (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt();
+        (r > 0.0).then_some(r)
+    }
+    ImuErrorsToml {
+        gyro_scale_ppm: rms(&sc.imu.gyro_scale_factor_ppm),
+        accel_scale_ppm: rms(&sc.imu.accel_scale_factor_ppm),
+        gyro_misalignment_arcsec: rms(&sc.imu.gyro_misalignment_arcsec),
+        accel_misalignment_arcsec: rms(&sc.imu.accel_misalignment_arcsec),
     }
 }
 

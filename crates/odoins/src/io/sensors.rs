@@ -18,7 +18,35 @@ pub struct SensorsFile {
     /// of [`GnssToml`].
     #[serde(default)]
     pub gnss: GnssToml,
+    /// IMU scale-factor and misalignment σ carried as consider parameters;
+    /// absent = none (a navigation-grade IMU).
+    #[serde(default)]
+    pub imu_errors: ImuErrorsToml,
 }
+
+/// `[imu_errors]` of a sensors file: prior 1σ of the IMU's scale-factor and
+/// axis-misalignment errors, the same for every axis; the filter carries
+/// them as consider parameters (`odoins_filter::consider`: not estimated,
+/// but their uncertainty enters every σ). All optional; absent = 0 = not
+/// carried.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImuErrorsToml {
+    /// Gyro scale factor 1σ per axis (ppm).
+    pub gyro_scale_ppm: Option<f64>,
+    /// Accelerometer scale factor 1σ per axis (ppm).
+    pub accel_scale_ppm: Option<f64>,
+    /// Gyro axis misalignment 1σ, each of the six (arcsec).
+    pub gyro_misalignment_arcsec: Option<f64>,
+    /// Accelerometer axis misalignment 1σ, each of the six (arcsec).
+    pub accel_misalignment_arcsec: Option<f64>,
+}
+
+/// Largest σ `[imu_errors]` accepts for a scale factor (ppm): 10 % — beyond,
+/// the first-order error model is meaningless.
+pub const MAX_IMU_SCALE_PPM: f64 = 1e5;
+/// Largest σ `[imu_errors]` accepts for a misalignment (arcsec): 1°.
+pub const MAX_IMU_MISALIGNMENT_ARCSEC: f64 = 3600.0;
 
 /// `[gnss]` of a sensors file: σ of a GNSS file (`align --gnss`) whose rows
 /// carry none, and the antenna's lever arm. All optional.
@@ -144,6 +172,8 @@ struct WholeToml {
     #[serde(default)]
     gnss: GnssToml,
     #[serde(default)]
+    imu_errors: ImuErrorsToml,
+    #[serde(default)]
     columns: ColumnsToml,
     #[serde(default)]
     units: UnitsToml,
@@ -242,10 +272,44 @@ pub fn parse_sensors(text: &str, path: &str) -> Result<SensorsFile, IoError> {
             }
         }
     }
+    let e = s.imu_errors;
+    for (name, v, max) in [
+        (
+            "imu_errors.gyro_scale_ppm",
+            e.gyro_scale_ppm,
+            MAX_IMU_SCALE_PPM,
+        ),
+        (
+            "imu_errors.accel_scale_ppm",
+            e.accel_scale_ppm,
+            MAX_IMU_SCALE_PPM,
+        ),
+        (
+            "imu_errors.gyro_misalignment_arcsec",
+            e.gyro_misalignment_arcsec,
+            MAX_IMU_MISALIGNMENT_ARCSEC,
+        ),
+        (
+            "imu_errors.accel_misalignment_arcsec",
+            e.accel_misalignment_arcsec,
+            MAX_IMU_MISALIGNMENT_ARCSEC,
+        ),
+    ] {
+        if let Some(v) = v
+            && !(v.is_finite() && (0.0..=max).contains(&v))
+        {
+            return Err(bad(
+                name,
+                v,
+                &format!("must be a 1σ in [0, {max}] (0 = not carried)"),
+            ));
+        }
+    }
     Ok(SensorsFile {
         location: s.location,
         noise: s.noise,
         gnss: s.gnss,
+        imu_errors: s.imu_errors,
     })
 }
 
