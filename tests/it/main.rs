@@ -7,6 +7,7 @@ mod filter;
 mod gnss;
 mod history;
 mod honest;
+mod imu_errors;
 mod input_files;
 mod io;
 mod observe;

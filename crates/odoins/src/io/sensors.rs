@@ -19,8 +19,9 @@ pub struct SensorsFile {
     #[serde(default)]
     pub gnss: GnssToml,
     /// IMU scale-factor and misalignment σ carried as consider parameters;
-    /// absent = none (a navigation-grade IMU).
-    #[serde(default)]
+    /// absent = none (a navigation-grade IMU). Not written when empty, so a
+    /// sensors file written for a drive without them is as before.
+    #[serde(default, skip_serializing_if = "ImuErrorsToml::is_empty")]
     pub imu_errors: ImuErrorsToml,
 }
 
@@ -40,6 +41,13 @@ pub struct ImuErrorsToml {
     pub gyro_misalignment_arcsec: Option<f64>,
     /// Accelerometer axis misalignment 1σ, each of the six (arcsec).
     pub accel_misalignment_arcsec: Option<f64>,
+}
+
+impl ImuErrorsToml {
+    /// Whether no field is given.
+    pub fn is_empty(&self) -> bool {
+        *self == Self::default()
+    }
 }
 
 /// Largest σ `[imu_errors]` accepts for a scale factor (ppm): 10 % — beyond,

@@ -1,0 +1,123 @@
+//! Issue 13 item 4: IMU scale factors and misalignments as consider
+//! parameters (`odoins_filter::consider`, `[imu_errors]` of the sensors TOML).
+
+use odoins::io::parse_sensors;
+use odoins::montecarlo::{TruthDraw, errors_and_sigmas, scenario_for_run};
+use odoins::pipeline::{
+    History, Settings, drive_from_sim, process, sensors_for_scenario, start_for,
+};
+use odoins::report::Report;
+use odoins_filter::ImuErrorPrior;
+use odoins_sim::Scenario;
+
+/// The default drive with the issue's sensor errors: 10 ppm gyro and 50 ppm
+/// accelerometer scale factors, 10″ misalignments (signs alternating).
+fn with_imu_errors() -> Scenario {
+    let mut sc = Scenario::paper_table1();
+    sc.imu.gyro_scale_factor_ppm = [10.0, -10.0, 10.0];
+    sc.imu.accel_scale_factor_ppm = [50.0, -50.0, 50.0];
+    sc.imu.gyro_misalignment_arcsec = [10.0, -10.0, 10.0, -10.0, 10.0, -10.0];
+    sc.imu.accel_misalignment_arcsec = [10.0, -10.0, 10.0, -10.0, 10.0, -10.0];
+    sc
+}
+
+/// The run's report with truth and errors, the filter told `imu_errors`.
+fn run(sc: &Scenario, seed: u64, imu_errors: Option<ImuErrorPrior>) -> Report {
+    let sc = scenario_for_run(sc, seed, TruthDraw::FromPriors);
+    let out = odoins_sim::simulate(&sc, seed).expect("simulates");
+    let mut settings = Settings::from_sensors(&sensors_for_scenario(&sc));
+    if let Some(e) = imu_errors {
+        settings.imu_errors = e;
+    }
+    let o = process(
+        &drive_from_sim(&out),
+        &settings,
+        start_for(&sc, &out),
+        History::Drop,
+        "run",
+        "test",
+    )
+    .expect("runs");
+    let mut r = o.report;
+    let truth = odoins::report::truth_of(&out);
+    r.errors = Some(r.estimates.minus(&truth));
+    r
+}
+
+/// The largest |error| / σ over the states, and its state.
+fn worst(r: &Report) -> (&'static str, f64) {
+    errors_and_sigmas(r)
+        .into_iter()
+        .map(|(n, e, s)| (n, (e.expect("errors") / s.expect("σ")).abs()))
+        .fold(("", 0.0), |a, b| if b.1 > a.1 { b } else { a })
+}
+
+/// With the consider parameters declared (the simulator's sensors declare
+/// its scale factors and misalignments as `[imu_errors]` σ, as it declares
+/// its noise densities), every estimate is within 3σ; told nothing, the
+/// level attitude is not (the issue's 15σ).
+#[test]
+fn scale_factors_and_misalignments_within_3_sigma_as_consider_states() {
+    let sc = with_imu_errors();
+    let declared = Settings::from_sensors(&sensors_for_scenario(&sc)).imu_errors;
+    assert!((declared.accel_scale_sigma - 50e-6).abs() < 1e-15);
+    assert!(
+        (declared.gyro_misalignment_sigma_rad - 10.0 * odoins_attitude::RAD_PER_ARCSEC).abs()
+            < 1e-18
+    );
+    for seed in [0, 1, 2] {
+        let r = run(&sc, seed, None);
+        let (name, x) = worst(&r);
+        eprintln!("seed {seed}: worst {name} at {x:.2}σ");
+        assert!(x <= 3.0, "seed {seed}: {name} at {x:.2}σ");
+    }
+    let r = run(&sc, 0, Some(ImuErrorPrior::OFF));
+    let (name, x) = worst(&r);
+    eprintln!("without consider states: worst {name} at {x:.1}σ");
+    assert!(x > 10.0, "{name} at {x:.2}σ");
+}
+
+/// `[imu_errors]`: absent = off (the default's filter unchanged), given in
+/// ppm and arcsec, and a bad value a named error.
+#[test]
+fn sensors_toml_imu_errors_section() {
+    let off = parse_sensors("", "s.toml").expect("empty is valid");
+    assert_eq!(Settings::from_sensors(&off).imu_errors, ImuErrorPrior::OFF);
+    let on = parse_sensors(
+        "[imu_errors]\ngyro_scale_ppm = 10\naccel_scale_ppm = 50\n\
+         gyro_misalignment_arcsec = 10\naccel_misalignment_arcsec = 20\n",
+        "s.toml",
+    )
+    .expect("valid");
+    let e = Settings::from_sensors(&on).imu_errors;
+    assert!((e.gyro_scale_sigma - 1e-5).abs() < 1e-18);
+    assert!((e.accel_scale_sigma - 5e-5).abs() < 1e-18);
+    assert!(
+        (e.accel_misalignment_sigma_rad - 20.0 * odoins_attitude::RAD_PER_ARCSEC).abs() < 1e-18
+    );
+    assert!(!e.is_off());
+    for (text, key) in [
+        (
+            "[imu_errors]\ngyro_scale_ppm = -1\n",
+            "imu_errors.gyro_scale_ppm",
+        ),
+        (
+            "[imu_errors]\naccel_scale_ppm = 1e9\n",
+            "imu_errors.accel_scale_ppm",
+        ),
+        (
+            "[imu_errors]\naccel_misalignment_arcsec = nan\n",
+            "imu_errors.accel_misalignment_arcsec",
+        ),
+        ("[imu_errors]\nscale_ppm = 1\n", "scale_ppm"),
+    ] {
+        let err = parse_sensors(text, "bad.toml").expect_err(text).to_string();
+        assert!(
+            err.contains("bad.toml") && err.contains(key),
+            "{text}: {err}"
+        );
+    }
+    // A sensors file written for a drive without them has no such section.
+    let written = toml::to_string(&sensors_for_scenario(&Scenario::paper_table1())).expect("toml");
+    assert!(!written.contains("imu_errors"), "{written}");
+}
