@@ -1767,3 +1767,28 @@ fn every_health_check_is_in_the_readme_table() {
         assert!(table.contains(&row), "README's Health table lacks {name}");
     }
 }
+
+/// `align --smooth` or `--gnss` with `[imu_errors]` in the sensors file is
+/// refused, naming both (neither carries the consider parameters yet).
+#[test]
+fn imu_errors_with_smooth_or_gnss_are_refused() {
+    for (case, flag) in [("smooth", "--smooth"), ("gnss", "--gnss")] {
+        let dir = scratch(&format!("imu-errors-{case}"));
+        let imu = write(&dir, "imu.csv", IMU_HEADER, &imu_rows());
+        let odo = write(&dir, "odo.csv", "t_s,speed_mps,dist_m", &odo_rows());
+        let sensors = dir.join("s.toml");
+        std::fs::write(&sensors, "[imu_errors]\naccel_scale_ppm = 50\n").expect("writable");
+        let sensors = sensors.display().to_string();
+        let gnss = write(
+            &dir,
+            "gnss.csv",
+            "t_s,lat_deg,lon_deg,alt_m",
+            &["0.5,45.0,126.0,100.0".to_owned()],
+        );
+        let mut extra = vec!["--sensors", sensors.as_str(), flag];
+        if case == "gnss" {
+            extra.push(&gnss);
+        }
+        expect_bad(&dir, &imu, &odo, &extra, &[case, "imu_errors"]);
+    }
+}

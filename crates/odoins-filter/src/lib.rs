@@ -27,6 +27,16 @@
 //!    Jacobian checked by finite differences) and, without a TYPE1 window, an
 //!    EKF started from the nominal odometer (`k = 1`, `αx = αz = 0`) with
 //!    fixed priors ([`PreCalibration::nominal`]).
+//! 5. [`consider`] — optional (off by default, [`AlignConfig::imu_errors`]):
+//!    the IMU's scale factors and misalignments (18 parameters `c`: gyro and
+//!    accelerometer `s` ×3, `m` ×6) as Schmidt consider parameters, not
+//!    estimated but carried in the covariance: with
+//!    `F_c = [−C_b^n e_i ω_j (gyro ij); +C_b^n e_i f_j (accelerometer ij)]`
+//!    (finite-difference checked against the mechanization) and
+//!    `Γ = (I T + F T²/2) F_c`, the prediction adds
+//!    `Φ P_xc Γᵀ + Γ P_cx Φᵀ + Γ P_cc Γᵀ` to `P_xx` and sets
+//!    `P_xc ← Φ P_xc + Γ P_cc`, an update `P_xc ← (I − K H) P_xc`; the 18
+//!    filter states (`idx::N`) are unchanged.
 //!
 //! The entry point is [`align()`]; each stage is usable on its own
 //! ([`precalibrate`], [`coarse_align`], [`fine_align`], [`ErrorStateKf`]).

@@ -966,6 +966,17 @@ fn cmd_align(a: AlignArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<u
     let result = read_inputs(&a.input).and_then(|(drive, settings, source)| {
         progress.bar.suspend(|| note_events(&drive, err));
         let read_ms = t0.elapsed().as_secs_f64() * 1e3;
+        if !settings.imu_errors.is_off() && (a.smooth || a.gnss.is_some()) {
+            // Neither the smoother nor the GNSS update carries the consider
+            // parameters' cross-covariance (odoins_filter::consider): their σ
+            // would be wrong, so refuse rather than report them.
+            return Err(CliError::BadArgument {
+                name: if a.smooth { "smooth" } else { "gnss" },
+                value: "with [imu_errors] in the sensors file".to_owned(),
+                why: "the smoother and the GNSS updates do not carry the IMU-error consider \
+                      parameters yet; drop one of the two",
+            });
+        }
         let history = history_mode(&a.history, a.plots.as_deref(), drive.info.rate_hz)?;
         let watched = Watched::new(&drive, &progress);
         let start = match a.initial_heading_deg {
