@@ -77,6 +77,46 @@ fn scale_factors_and_misalignments_within_3_sigma_as_consider_states() {
     assert!(x > 10.0, "{name} at {x:.2}σ");
 }
 
+/// Issue 13's combined case: the scale factors and misalignments above and a
+/// 50 ms late odometer. The latency is measured and removed from the data
+/// (`odoins::latency`), the IMU errors carried as consider parameters: every
+/// estimate within 3σ (measured: worst 1.71σ, 1.22σ, 1.31σ on seeds 0–2;
+/// health `ok` on 1 and 2; seed 0 `degraded` by `odometer_timing`: the residual
+/// offset after the 58 ms shift is beyond its limit, flagged rather than hidden).
+#[test]
+fn scale_factors_misalignments_and_a_late_odometer_together_within_3_sigma() {
+    let mut sc = with_imu_errors();
+    sc.odometer.delay_s = 0.05;
+    for seed in [0, 1, 2] {
+        let r = run(&sc, seed, None);
+        let applied = r
+            .input
+            .odo_offset_applied
+            .as_ref()
+            .expect("a 50 ms latency is compensated");
+        assert!(
+            (applied.applied_s - 0.05).abs() < 3.0 * applied.sigma_s,
+            "seed {seed}: applied {} ± {}",
+            applied.applied_s,
+            applied.sigma_s
+        );
+        let (name, x) = worst(&r);
+        let failed: Vec<&str> = r
+            .health
+            .checks
+            .iter()
+            .filter(|c| !c.passed)
+            .map(|c| c.name.as_str())
+            .collect();
+        eprintln!(
+            "seed {seed}: latency {:.1} ms applied, worst {name} at {x:.2}σ, health {:?} {failed:?}",
+            applied.applied_s * 1e3,
+            r.health.status
+        );
+        assert!(x <= 3.0, "seed {seed}: {name} at {x:.2}σ");
+    }
+}
+
 /// `[imu_errors]`: absent = off (the default's filter unchanged), given in
 /// ppm and arcsec, and a bad value a named error.
 #[test]
