@@ -81,8 +81,8 @@ fn scale_factors_and_misalignments_within_3_sigma_as_consider_states() {
 /// 50 ms late odometer. The latency is measured and removed from the data
 /// (`odoins::latency`), the IMU errors carried as consider parameters: every
 /// estimate within 3σ (measured: worst 1.71σ, 1.22σ, 1.31σ on seeds 0–2;
-/// health `ok` on 1 and 2; seed 0 `degraded` by `odometer_timing`: the residual
-/// offset after the 58 ms shift is beyond its limit, flagged rather than hidden).
+/// health `ok` on 1 and 2; seed 0, shifted by 58 ms, is `degraded` by the
+/// `odometer_timing` check of the re-measured offset: flagged, not hidden).
 #[test]
 fn scale_factors_misalignments_and_a_late_odometer_together_within_3_sigma() {
     let mut sc = with_imu_errors();
