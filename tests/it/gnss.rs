@@ -217,6 +217,55 @@ fn comma2k19_with_gnss_finds_k_and_the_level() {
     );
 }
 
+/// A receiver that logs positions only (no speed or course columns, as an
+/// NMEA GGA log): the horizontal velocity comes from positions 2 s apart
+/// (`pipeline::GNSS_HORIZONTAL_WINDOW_S`), and the heading from their course.
+/// The same targets as with Doppler speed and course.
+#[test]
+fn comma2k19_with_gnss_positions_only_finds_k_and_the_level() {
+    let Some(d) = data() else { return };
+    let dir = scratch("positions");
+    let text = std::fs::read_to_string(d.join("gnss_ublox_fix.csv")).expect("readable");
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().expect("a header").split(',').collect();
+    let keep: Vec<usize> = (0..header.len())
+        .filter(|&i| !matches!(header[i], "speed_mps" | "bearing_deg"))
+        .collect();
+    let pick = |l: &str| {
+        let f: Vec<&str> = l.split(',').collect();
+        keep.iter().map(|&i| f[i]).collect::<Vec<_>>().join(",")
+    };
+    let mut out = vec![pick(&header.join(","))];
+    out.extend(lines.map(pick));
+    let positions = dir.join("positions.csv");
+    std::fs::write(&positions, out.join("\n") + "\n").expect("write");
+    let (code, r, stdout, err) = align(
+        &d,
+        "positions-run",
+        &["--gnss", &positions.display().to_string()],
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    let r = r.unwrap_or_else(|| panic!("a report; exit {code}: {err}"));
+    let reference = reference_pitch_roll_at_end(&d, num(&r, &["input", "duration_s"]));
+    let (dp, dr, k, sk) = summary("with GNSS positions only", &r, reference);
+    assert_eq!(code, EXIT_OK, "{err}\n{stdout}");
+    // 60 s of 2 s windows, horizontal and vertical.
+    assert!(num(&r, &["gnss", "accepted"]) > 40.0, "{}", r["gnss"]);
+    assert!(
+        r["estimates"]["attitude_deg"]["sigma_heading"].is_number(),
+        "the heading is observable"
+    );
+    assert!(sk <= 0.005, "σ_k {sk}");
+    assert!(
+        (k - K_REFERENCE).abs() <= 3.0 * sk,
+        "k {k} ± {sk} does not cover {K_REFERENCE} at 3σ"
+    );
+    assert!(
+        dp.abs() < 1.0 && dr.abs() < 1.0,
+        "pitch {dp}°, roll {dr}° off"
+    );
+}
+
 /// A bad GNSS row is a named error (file, line, field) with the bad-input exit code.
 #[test]
 fn a_bad_gnss_row_names_file_line_and_field() {

@@ -34,7 +34,9 @@
 //! ## Not done
 //! Position is not an EKF state (see [`crate::ekf`]), so GNSS positions are
 //! not used as measurements; the pipeline uses the first fix's position as
-//! the location (gravity, Earth rate). Fixes below [`MIN_COURSE_SPEED_MPS`]
+//! the location (gravity, Earth rate), and a receiver without speed and course
+//! gives velocities from position differences (a [`GnssVelocityFix`] like any
+//! other). Fixes below [`MIN_COURSE_SPEED_MPS`]
 //! are skipped: their course is noise.
 
 use nalgebra::{Matrix2, Matrix3, SMatrix, Vector2, Vector3};

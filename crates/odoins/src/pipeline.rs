@@ -412,6 +412,13 @@ pub const COURSE_TO_HEADING_SIGMA_RAD: f64 = 3.0 * core::f64::consts::PI / 180.0
 /// (comma2k19: 0.09 m/s RMS against the reference over 1 s, 0.24 m/s over 0.1 s).
 pub const GNSS_VERTICAL_WINDOW_S: f64 = 1.0;
 
+/// Least time (s) between the two fixes whose position difference gives a
+/// horizontal velocity, for a file without speed and course: a fix's time
+/// stamp jitters (comma2k19: ±30 ms of arrival time against its UTC), which
+/// over 1 s is 3 % of the speed along track (0.30 m/s RMS against the
+/// reference) and over 2 s 0.11–0.13 m/s.
+pub const GNSS_HORIZONTAL_WINDOW_S: f64 = 2.0;
+
 /// GNSS aiding of one run (`align --gnss`), on the drive's time axis.
 #[derive(Debug, Clone)]
 pub struct GnssInput {
@@ -500,6 +507,19 @@ pub fn gnss_input(
             anchor = *r;
         }
     }
+    if inside.iter().all(|r| r.speed_course.is_none()) {
+        let sigma = toml
+            .position_velocity_sigma_mps
+            .unwrap_or(crate::io::DEFAULT_GNSS_POSITION_VELOCITY_SIGMA_MPS);
+        for fix in velocities_from_positions(&inside, t0_s, sigma) {
+            let [v_e, v_n] = fix.v_en_mps;
+            let speed = v_e.hypot(v_n);
+            if speed >= odoins_filter::gnss::MIN_COURSE_SPEED_MPS {
+                first_course.get_or_insert((fix.t_s, v_e.atan2(v_n), sigma / speed));
+            }
+            fixes.push(fix);
+        }
+    }
     fixes.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
     Some(GnssInput {
         fixes,
@@ -511,6 +531,48 @@ pub fn gnss_input(
             height_m: first.height_m,
         },
     })
+}
+
+/// Horizontal antenna velocities (East, North) from the positions of fixes at
+/// least [`GNSS_HORIZONTAL_WINDOW_S`] apart, in windows that do not overlap
+/// (each position enters one difference only, so the velocities' errors are
+/// not shared), each the mean over its window, stamped at the window's middle
+/// (the same to second order in the jerk). Positions become velocity
+/// measurements because position is not an EKF state; unlike a course over
+/// ground the velocity is informative at any speed, standstill included.
+fn velocities_from_positions(
+    rows: &[&crate::io::gnss::GnssRow],
+    t0_s: f64,
+    sigma_mps: f64,
+) -> Vec<odoins_filter::GnssVelocityFix> {
+    let Some(mut anchor) = rows.first().copied() else {
+        return Vec::new();
+    };
+    let mut out = Vec::new();
+    for &r in &rows[1..] {
+        let dt = r.t_s - anchor.t_s;
+        if dt < GNSS_HORIZONTAL_WINDOW_S {
+            continue;
+        }
+        let mid_lat = 0.5 * (r.lat_rad + anchor.lat_rad);
+        let h = 0.5 * (r.height_m + anchor.height_m);
+        let rn_m = odoins_strapdown::earth::meridian_radius_m(mid_lat);
+        let re_m = odoins_strapdown::earth::transverse_radius_m(mid_lat);
+        let v_n = (r.lat_rad - anchor.lat_rad) * (rn_m + h) / dt;
+        let d_lon = (r.lon_rad - anchor.lon_rad + core::f64::consts::PI)
+            .rem_euclid(core::f64::consts::TAU)
+            - core::f64::consts::PI;
+        let v_e = d_lon * (re_m + h) * mid_lat.cos() / dt;
+        let var = sigma_mps * sigma_mps;
+        out.push(odoins_filter::GnssVelocityFix {
+            t_s: 0.5 * (r.t_s + anchor.t_s) - t0_s,
+            v_en_mps: [v_e, v_n],
+            cov_en_m2ps2: [[var, 0.0], [0.0, var]],
+            v_u_mps: None,
+        });
+        anchor = r;
+    }
+    out
 }
 
 /// [`process`] with optional GNSS aiding, and what a MEMS gyro needs: when it
@@ -862,6 +924,58 @@ mod tests {
     use super::*;
     use odoins_attitude::Vec3;
     use odoins_attitude::frame::N;
+
+    /// Positions only, 10 Hz, a car at 12 m/s heading 30° east of north that
+    /// crosses the antimeridian: one velocity per 2 s window, equal to the
+    /// car's to the fix positions' rounding; the first course is 30°.
+    #[test]
+    fn positions_only_give_velocities_across_the_antimeridian() {
+        let lat: f64 = 0.6;
+        let (v_e, v_n) = (
+            12.0 * 30f64.to_radians().sin(),
+            12.0 * 30f64.to_radians().cos(),
+        );
+        let rn = odoins_strapdown::earth::meridian_radius_m(lat);
+        let re = odoins_strapdown::earth::transverse_radius_m(lat);
+        let rows: Vec<crate::io::gnss::GnssRow> = (0..101)
+            .map(|i| {
+                let t = f64::from(i) / 10.0;
+                let lon = core::f64::consts::PI - 0.5e-5 + v_e * t / (re * lat.cos());
+                crate::io::gnss::GnssRow {
+                    t_s: t,
+                    lat_rad: lat + v_n * t / rn,
+                    // Wrapped into (−π, π] as a receiver writes it.
+                    lon_rad: (lon + core::f64::consts::PI).rem_euclid(core::f64::consts::TAU)
+                        - core::f64::consts::PI,
+                    height_m: 0.0,
+                    speed_course: None,
+                    sigma_speed_course: (None, None),
+                }
+            })
+            .collect();
+        assert!(
+            rows[0].lon_rad > 3.0 && rows[100].lon_rad < -3.0,
+            "crosses"
+        );
+        let g = gnss_input(&rows, 0.0, 10.0, &crate::io::GnssToml::default()).expect("fixes");
+        let horizontal: Vec<_> = g.fixes.iter().filter(|f| f.v_u_mps.is_none()).collect();
+        assert_eq!(horizontal.len(), 5);
+        for f in &horizontal {
+            // The rows keep cos L of the start while the latitude moves by
+            // 1.6e-5 rad: 1e-5 m/s of East velocity.
+            assert!((f.v_en_mps[0] - v_e).abs() < 1e-4, "{:?}", f.v_en_mps);
+            assert!((f.v_en_mps[1] - v_n).abs() < 1e-3, "{:?}", f.v_en_mps);
+            let var = crate::io::DEFAULT_GNSS_POSITION_VELOCITY_SIGMA_MPS.powi(2);
+            assert_eq!(f.cov_en_m2ps2, [[var, 0.0], [0.0, var]]);
+        }
+        assert!((horizontal[0].t_s - 1.0).abs() < 1e-9);
+        let (_, course, _) = g.first_course.expect("a course");
+        assert!(
+            (course.to_degrees() - 30.0).abs() < 1e-3,
+            "{}",
+            course.to_degrees()
+        );
+    }
 
     /// 10 Hz fixes with a 1 s correlation time: each horizontal fix's along-
     /// and cross-track variance is 10× the declared one; with τ = 0 (or fixes

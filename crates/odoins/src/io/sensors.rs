@@ -63,7 +63,9 @@ pub const MAX_IMU_MISALIGNMENT_ARCSEC: f64 = 3600.0;
 pub struct GnssToml {
     /// Horizontal position 1σ (m; default [`DEFAULT_GNSS_POSITION_SIGMA_M`]).
     /// Read and range-checked; positions are not measurements of the EKF
-    /// (position is not a state), only the location.
+    /// (position is not a state), only the location and, for a file without
+    /// speed and course, velocities from their differences
+    /// ([`GnssToml::position_velocity_sigma_mps`]).
     pub position_sigma_m: Option<f64>,
     /// Speed over ground 1σ (m/s; default [`DEFAULT_GNSS_SPEED_SIGMA_MPS`]).
     pub speed_sigma_mps: Option<f64>,
@@ -72,6 +74,11 @@ pub struct GnssToml {
     /// 1σ of a vertical velocity from the heights of fixes 1 s apart (m/s;
     /// default [`DEFAULT_GNSS_VERTICAL_SPEED_SIGMA_MPS`]).
     pub vertical_speed_sigma_mps: Option<f64>,
+    /// 1σ per horizontal axis of a velocity from the positions of two fixes
+    /// [`crate::pipeline::GNSS_HORIZONTAL_WINDOW_S`] apart, used when the file
+    /// has no speed and course columns (m/s; default
+    /// [`DEFAULT_GNSS_POSITION_VELOCITY_SIGMA_MPS`]).
+    pub position_velocity_sigma_mps: Option<f64>,
     /// Antenna position in the IMU body frame, right-forward-up (m; default 0).
     pub lever_arm_m: Option<[f64; 3]>,
     /// The fixes' latency (s; default 0): their timestamps are this much later
@@ -100,6 +107,10 @@ pub const DEFAULT_GNSS_COURSE_SIGMA_DEG: f64 = 1.0;
 pub const DEFAULT_GNSS_CORRELATION_TIME_S: f64 = 1.0;
 /// Default of [`GnssToml::vertical_speed_sigma_mps`].
 pub const DEFAULT_GNSS_VERTICAL_SPEED_SIGMA_MPS: f64 = 0.15;
+/// Default of [`GnssToml::position_velocity_sigma_mps`]: comma2k19's u-blox
+/// positions 2 s apart give 0.11–0.13 m/s RMS along track (the fixes' arrival
+/// times jitter by ±30 ms) and 0.025 m/s across, against the reference.
+pub const DEFAULT_GNSS_POSITION_VELOCITY_SIGMA_MPS: f64 = 0.2;
 
 /// `[location]` of a sensors file.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -265,6 +276,10 @@ pub fn parse_sensors(text: &str, path: &str) -> Result<SensorsFile, IoError> {
         ("gnss.speed_sigma_mps", g.speed_sigma_mps),
         ("gnss.course_sigma_deg", g.course_sigma_deg),
         ("gnss.vertical_speed_sigma_mps", g.vertical_speed_sigma_mps),
+        (
+            "gnss.position_velocity_sigma_mps",
+            g.position_velocity_sigma_mps,
+        ),
     ] {
         if let Some(v) = v {
             if !(v.is_finite() && v > 0.0 && v < 1e6) {
