@@ -189,10 +189,10 @@ fn align_shifts_as_run_does_and_the_switches_work() {
     assert!(declared["input"]["odo_offset_applied"].is_null());
 }
 
-/// Well-timed drives with truths drawn from the priors (seeds 0–49): the
-/// estimator reads up to ~22 ms there, beyond its σ, so nothing may be shifted
-/// (`odoins::latency::MIN_COMPENSATED_OFFSET_S`); shifting by those estimates
-/// made seeds 11 and 27 diverge.
+/// Well-timed drives with truths drawn from the priors (seeds 0–49, lever arms
+/// of metres): the estimate is within 3σ of a well-timed odometer (`dt/2`) on
+/// every one, so nothing is shifted. Before the timing matching fitted the
+/// wheel's lever-arm term it read up to 22.2 ms here (12 drives beyond 3σ).
 #[test]
 fn drives_drawn_from_the_priors_are_not_shifted() {
     use odoins::montecarlo::{TruthDraw, scenario_for_run};
@@ -209,5 +209,38 @@ fn drives_drawn_from_the_priors_are_not_shifted() {
             r.input.odo_offset_estimated,
             r.input.odo_offset_applied
         );
+        let o = r.input.odo_offset_estimated.expect("the drive accelerates");
+        assert!(
+            (o.offset_s - 0.005).abs() <= 3.0 * o.sigma_s,
+            "seed {seed}: {o:?}"
+        );
+    }
+}
+
+/// A latency between the check's 10 ms and the old 30 ms limit (20 ms, drawn
+/// truths and fixed): found, removed, every estimate within 3σ (tolerance 3.1σ:
+/// 15 states × 4 runs), health `ok`. It used to be left in place and flagged.
+#[test]
+fn a_20_ms_late_odometer_is_removed() {
+    use odoins::montecarlo::{TruthDraw, scenario_for_run};
+    for (seed, draw) in [
+        (1, TruthDraw::Fixed),
+        (2, TruthDraw::Fixed),
+        (3, TruthDraw::FromPriors),
+        (4, TruthDraw::FromPriors),
+    ] {
+        let sc = scenario_for_run(&late(0.02), seed, draw);
+        let (o, _) = odoins::pipeline::run_scenario(&sc, seed).expect("runs");
+        let r = &o.report;
+        let applied = r.input.odo_offset_applied.expect("20 ms is significant");
+        assert!(
+            (applied.applied_s - 0.02).abs() <= 3.0 * applied.sigma_s,
+            "seed {seed}: {applied:?}"
+        );
+        let (t, rows) = table(r);
+        for (name, e, s) in &rows {
+            assert!(e.abs() <= 3.1 * s, "seed {seed}: {name} beyond 3σ\n{t}");
+        }
+        assert_eq!(r.health.status, Status::Ok, "seed {seed}");
     }
 }

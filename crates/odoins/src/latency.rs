@@ -3,8 +3,8 @@
 //! The first pass measures the odometer–IMU time offset
 //! ([`odoins_observe::timing::OffsetEstimator`], `input.odo_offset_estimated`,
 //! after any declared `--odo-delay-s`). When it is significant
-//! ([`significant`]: beyond 3σ **and** beyond [`MIN_COMPENSATED_OFFSET_S`], 30 ms; the
-//! estimator has errors beyond its σ up to ~22 ms on some drives)
+//! ([`significant`]: beyond 3σ **and** beyond [`MIN_COMPENSATED_OFFSET_S`], 10 ms,
+//! the offset the `odometer_timing` check tolerates)
 //! and compensation is on ([`crate::settings::Settings::compensate_odo_offset`]),
 //! every later pass reads the drive through [`ShiftedOdometer`], which moves the
 //! odometer stream earlier by the estimate, and the report says so in
@@ -80,13 +80,16 @@ pub struct OdoOffsetApplied {
     pub residual: Option<TimeOffset>,
 }
 
-/// Smallest latency of the interval means (s) that is removed. The estimator's σ
-/// is not its whole error: on 50 well-timed default drives with truths drawn from
-/// the priors (`TruthDraw::FromPriors`, seeds 0–49) it read `τ` up to 22.2 ms at
-/// σ 3.4 ms (12 of them beyond 10 ms and 3σ), and shifting those by it made two
-/// runs diverge (errors of 240σ and 620σ; seeds 11 and 27). Below this limit the
-/// offset is only reported and judged by the `odometer_timing` check.
-pub const MIN_COMPENSATED_OFFSET_S: f64 = 0.03;
+/// Smallest latency of the interval means (s) that is removed: the offset the
+/// `odometer_timing` check tolerates ([`crate::measured::MAX_ODO_OFFSET_S`]).
+/// It was 30 ms while the estimator read a wheel's lever arm as latency (up to
+/// 22.2 ms at σ 3.4 ms on 50 well-timed drives with truths drawn from the
+/// priors; shifting by those estimates made seeds 11 and 27 diverge). With the
+/// lever-arm regressors (`odoins_observe::timing`) the same 50 drives read at
+/// most 4.4 ms (1.33σ), and 15, 20, 25 and 50 ms latencies on 12 drives (6
+/// drawn, 6 fixed truths) are all shifted, every run `ok`, worst error 3.0σ
+/// (the same seed's roll is 2.99σ without latency).
+pub const MIN_COMPENSATED_OFFSET_S: f64 = 0.01;
 
 /// The latency (s) of the interval means to remove, or `None` when the measured
 /// offset is not significant: within 3σ or within [`MIN_COMPENSATED_OFFSET_S`]
@@ -277,13 +280,19 @@ mod tests {
         // Beyond 10 ms but within 3σ.
         let wide = TimeOffset { sigma_s: 0.02, ..o };
         assert!(significant(&wide, 0.01).is_none());
-        // Beyond 3σ and 10 ms but within 30 ms (the dt/2 of the interval means removed).
+        // Beyond 3σ but within 10 ms (the dt/2 of the interval means removed).
         let small = TimeOffset {
-            offset_s: 0.034,
+            offset_s: 0.014,
             sigma_s: 0.001,
             ..o
         };
         assert!(significant(&small, 0.01).is_none());
+        let beyond = TimeOffset {
+            offset_s: 0.024,
+            sigma_s: 0.001,
+            ..o
+        };
+        assert!((significant(&beyond, 0.01).expect("19 ms") - 0.019).abs() < 1e-12);
         let early = TimeOffset {
             offset_s: -0.03,
             ..o

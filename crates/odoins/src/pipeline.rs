@@ -953,10 +953,7 @@ mod tests {
                 }
             })
             .collect();
-        assert!(
-            rows[0].lon_rad > 3.0 && rows[100].lon_rad < -3.0,
-            "crosses"
-        );
+        assert!(rows[0].lon_rad > 3.0 && rows[100].lon_rad < -3.0, "crosses");
         let g = gnss_input(&rows, 0.0, 10.0, &crate::io::GnssToml::default()).expect("fixes");
         let horizontal: Vec<_> = g.fixes.iter().filter(|f| f.v_u_mps.is_none()).collect();
         assert_eq!(horizontal.len(), 5);
