@@ -1766,6 +1766,10 @@ fn every_health_check_is_in_the_readme_table() {
         let row = format!("| `{name}` |");
         assert!(table.contains(&row), "README's Health table lacks {name}");
     }
+    for name in odoins::health::CAVEAT_NAMES {
+        let row = format!("| `{name}` |");
+        assert!(table.contains(&row), "README's caveat table lacks {name}");
+    }
 }
 
 /// `align --smooth` or `--gnss` with `[imu_errors]` in the sensors file is

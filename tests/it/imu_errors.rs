@@ -23,7 +23,17 @@ fn with_imu_errors() -> Scenario {
 
 /// The run's report with truth and errors, the filter told `imu_errors`.
 fn run(sc: &Scenario, seed: u64, imu_errors: Option<ImuErrorPrior>) -> Report {
-    let sc = scenario_for_run(sc, seed, TruthDraw::FromPriors);
+    run_drawn(sc, seed, imu_errors, TruthDraw::FromPriors)
+}
+
+/// [`run`] with the truths drawn as `draw` says.
+fn run_drawn(
+    sc: &Scenario,
+    seed: u64,
+    imu_errors: Option<ImuErrorPrior>,
+    draw: TruthDraw,
+) -> Report {
+    let sc = scenario_for_run(sc, seed, draw);
     let out = odoins_sim::simulate(&sc, seed).expect("simulates");
     let mut settings = Settings::from_sensors(&sensors_for_scenario(&sc));
     if let Some(e) = imu_errors {
@@ -160,4 +170,80 @@ fn sensors_toml_imu_errors_section() {
     // A sensors file written for a drive without them has no such section.
     let written = toml::to_string(&sensors_for_scenario(&Scenario::paper_table1())).expect("toml");
     assert!(!written.contains("imu_errors"), "{written}");
+}
+
+/// The names of the failed checks and of the caveats of a report.
+fn verdict(r: &Report) -> (Vec<&str>, Vec<&str>) {
+    (
+        r.health.failed().map(|c| c.name.as_str()).collect(),
+        r.health.caveats.iter().map(|c| c.name.as_str()).collect(),
+    )
+}
+
+/// Issue 13 item 4's silent failure, and why it stays a caveat: undeclared,
+/// the 10″ gyro misalignments towards z put pitch and roll ≈ 10″ (≈ 20σ)
+/// off, and the data cannot say so — the same seed's drive with a perfect
+/// triad gives the same verdict and every innovation statistic within the
+/// clean runs' own scatter (measured, seeds 0–2: |Δ| ≤ 0.006 in mean NIS,
+/// ≤ 0.017 in window NIS, ≤ 0.064σ in innovation bias, against limits of
+/// 1.33, 3.6 and 1σ; the clean runs' own innovation-bias values are
+/// 0.04–0.10σ). What the report can honestly do is say that the
+/// level σ assume a perfect triad (`imu_triad_not_declared`), on both; with
+/// `[imu_errors]` declared the caveat goes and the σ cover the error.
+#[test]
+fn undeclared_triad_errors_are_a_caveat_the_innovations_cannot_confirm() {
+    let sc = with_imu_errors();
+    let clean_sc = Scenario::paper_table1();
+    for seed in [0, 1, 2] {
+        let undeclared = run(&sc, seed, Some(ImuErrorPrior::OFF));
+        let clean = run(&clean_sc, seed, None);
+        let (name, x) = worst(&undeclared);
+        let (failed, caveats) = verdict(&undeclared);
+        eprintln!("seed {seed}: undeclared worst {name} at {x:.1}σ, failed {failed:?}");
+        assert!(x > 10.0, "seed {seed}: {name} at {x:.2}σ");
+        assert_eq!(caveats, ["imu_triad_not_declared"]);
+        let e = &undeclared.health.caveats[0].explanation;
+        assert!(e.contains("[imu_errors]") && e.contains("perfect"), "{e}");
+        // The perfect triad's run: the same verdict, the same caveat.
+        let (clean_failed, clean_caveats) = verdict(&clean);
+        assert_eq!(failed, clean_failed, "seed {seed}");
+        assert_eq!(clean_caveats, caveats, "seed {seed}");
+        let (cname, cx) = worst(&clean);
+        assert!(cx <= 3.0, "seed {seed}: clean {cname} at {cx:.2}σ");
+        for (a, b) in undeclared.health.checks.iter().zip(&clean.health.checks) {
+            assert_eq!(a.name, b.name);
+            let statistic = ["mean_nis_", "window_nis_", "innovation_bias_"]
+                .iter()
+                .any(|p| a.name.starts_with(p));
+            if let (true, Some(va), Some(vb)) = (statistic, a.value, b.value) {
+                eprintln!("  {}: {va:.4} vs clean {vb:.4}", a.name);
+                assert!(
+                    (va - vb).abs() < 0.15,
+                    "seed {seed}: {} {va} vs {vb}",
+                    a.name
+                );
+            }
+        }
+        // Declared: within 3σ and no caveat.
+        let declared = run(&sc, seed, None);
+        let (dname, dx) = worst(&declared);
+        assert!(dx <= 3.0, "seed {seed}: declared {dname} at {dx:.2}σ");
+        assert!(declared.health.caveats.is_empty());
+        assert_eq!(verdict(&declared).0, clean_failed, "seed {seed}");
+    }
+    // The clean default drive (its own truths): ok, with the caveat (its
+    // triad is perfect, but nothing said so). Drawn from the priors, 20 of
+    // 50 such drives are `degraded` by `odometer_timing` alone (measured
+    // 3.6–27.2 ms at σ 3.4 ms for a true 0), seed 5 among them: not this
+    // caveat's doing, which never changes the status.
+    for seed in 1..=5 {
+        let r = run_drawn(&clean_sc, seed, None, TruthDraw::Fixed);
+        assert_eq!(
+            r.health.status,
+            odoins::health::Status::Ok,
+            "seed {seed}: {:?}",
+            verdict(&r)
+        );
+        assert_eq!(verdict(&r).1, ["imu_triad_not_declared"]);
+    }
 }

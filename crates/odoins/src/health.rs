@@ -89,6 +89,17 @@ pub struct Check {
     pub explanation: String,
 }
 
+/// Something the σ of the run rest on that no check can test in the data:
+/// said beside the verdict, without changing it (a check that cannot tell
+/// the case from a clean run would fail both, or neither).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Caveat {
+    /// Stable name (see [`CAVEAT_NAMES`]).
+    pub name: String,
+    /// What is assumed, what it costs when wrong, and what to declare.
+    pub explanation: String,
+}
+
 /// The health of a run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Health {
@@ -96,10 +107,14 @@ pub struct Health {
     pub status: Status,
     /// Every check, passed or not.
     pub checks: Vec<Check>,
+    /// What the checks cannot see (README "Health"); absent in reports
+    /// written before it existed.
+    #[serde(default)]
+    pub caveats: Vec<Caveat>,
 }
 
 impl Health {
-    /// From the checks.
+    /// From the checks (no caveats).
     pub fn from_checks(checks: Vec<Check>) -> Self {
         let status = checks
             .iter()
@@ -107,7 +122,11 @@ impl Health {
             .map(|c| c.severity)
             .max()
             .unwrap_or(Status::Ok);
-        Self { status, checks }
+        Self {
+            status,
+            checks,
+            caveats: Vec::new(),
+        }
     }
     /// The failed checks.
     pub fn failed(&self) -> impl Iterator<Item = &Check> {
@@ -141,6 +160,9 @@ pub const CHECK_NAMES: &[&str] = &[
     "heading_observable",
     "calibration_from_type1",
 ];
+
+/// The names of every caveat [`assess`] can attach, in order.
+pub const CAVEAT_NAMES: &[&str] = &["imu_triad_not_declared"];
 
 /// What the checks look at: the filter's innovation statistics and the inputs
 /// and estimates of the run, all in SI.
@@ -189,6 +211,12 @@ pub struct HealthInputs<'a> {
     /// pre-calibration) and no GNSS helped: `k` and the mounting angles rest
     /// on the IMU and odometer alone.
     pub calibration_without_type1: bool,
+    /// Whether the sensors file declared the IMU's scale factors and
+    /// misalignments (`[imu_errors]`, carried as consider parameters).
+    pub imu_errors_declared: bool,
+    /// The larger 1σ of the two level-attitude error states (rad), for the
+    /// `imu_triad_not_declared` caveat.
+    pub level_sigma_rad: Option<f64>,
 }
 
 /// Coverage of the χ² bands of the NIS checks. Wide on purpose: a band that
@@ -471,7 +499,38 @@ pub fn assess(h: &HealthInputs<'_>) -> Health {
             "whether k and the mounting angles had a TYPE1 pre-calibration or GNSS"
         },
     ));
-    Health::from_checks(checks)
+    let mut health = Health::from_checks(checks);
+    if !h.imu_errors_declared {
+        health.caveats.push(triad_caveat(h.level_sigma_rad));
+    }
+    health
+}
+
+/// `imu_triad_not_declared`. Why a caveat and not a check (measured, README
+/// "Health"): a gyro whose x or y axis leans by `m` towards z reports a turn
+/// about z as one about an axis tilted by `m`; the turns are what separate
+/// tilt from accelerometer bias, so the filter takes that axis for the
+/// vertical and its level ends `m` off. To first order the data are those of
+/// a perfect triad mounted tilted by `m` with a bias `g·m` more, which the
+/// filter models exactly: on the default drive 10″ misalignments put pitch and
+/// roll 10″ (20σ) off while every innovation statistic moves by less than the
+/// seed-to-seed scatter of a clean run.
+fn triad_caveat(level_sigma_rad: Option<f64>) -> Caveat {
+    let sigma = level_sigma_rad.map_or(String::new(), |s| {
+        format!(" ({:.2}″)", s / odoins_attitude::RAD_PER_ARCSEC)
+    });
+    Caveat {
+        name: "imu_triad_not_declared".to_owned(),
+        explanation: format!(
+            "no [imu_errors] in the sensors file: the pitch and roll σ{sigma} assume a perfect \
+             IMU triad. A gyro misalignment m (x or y axis towards z) tilts the level the filter \
+             finds by about m, and no check can see it: in the turns the gyros report the \
+             rotation about an axis tilted by m, and the data are those of a perfect triad \
+             mounted tilted by m (measured on the default drive: 10″ misalignments put pitch \
+             and roll 10″ off, 20σ, with health ok). Declare the datasheet's scale factors and \
+             misalignments as [imu_errors] (ppm, arcsec) to have them in the σ"
+        ),
+    }
 }
 
 fn check(
@@ -533,6 +592,8 @@ mod tests {
             standstill_gravity: Some((9.80, 9.806, true)),
             heading_unobservable: None,
             calibration_without_type1: false,
+            imu_errors_declared: true,
+            level_sigma_rad: Some(2.4e-6),
         }
     }
 
@@ -609,6 +670,28 @@ mod tests {
             assert_eq!(failed, [name]);
             assert_eq!(h.status, severity, "{name}");
         }
+    }
+
+    /// Undeclared scale factors and misalignments are a caveat beside the
+    /// verdict, never a change of it: the data cannot tell them apart.
+    #[test]
+    fn an_undeclared_triad_is_a_caveat_not_a_verdict() {
+        let m = consistent_monitor();
+        let declared = assess(&inputs(&m));
+        assert!(declared.caveats.is_empty());
+        let mut i = inputs(&m);
+        i.imu_errors_declared = false;
+        let h = assess(&i);
+        assert_eq!(h.status, Status::Ok);
+        assert_eq!(h.checks, declared.checks);
+        let names: Vec<&str> = h.caveats.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(names, CAVEAT_NAMES);
+        let e = &h.caveats[0].explanation;
+        assert!(e.contains("[imu_errors]") && e.contains("0.50″"), "{e}");
+        // A report written before caveats existed still reads.
+        let old = r#"{"status":"ok","checks":[]}"#;
+        let back: Health = serde_json::from_str(old).expect("reads");
+        assert!(back.caveats.is_empty());
     }
 
     #[test]

@@ -700,6 +700,15 @@ pub fn process_aided(
         }),
         heading_unobservable: heading_unobservable.as_deref(),
         calibration_without_type1: nominal && !gnss_aided,
+        imu_errors_declared: !settings.imu_errors.is_off(),
+        level_sigma_rad: {
+            let sigma = align.sigma();
+            let (e, n) = (
+                sigma[odoins_filter::ekf::idx::ATT.start],
+                sigma[odoins_filter::ekf::idx::ATT.start + 1],
+            );
+            Some(e.max(n))
+        },
     });
     let mut report = Report::assemble(
         command,

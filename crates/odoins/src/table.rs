@@ -178,6 +178,12 @@ fn verdict(r: &Report) -> String {
         );
         let _ = writeln!(out, "{}", wrap(&line, WIDTH, 4));
     }
+    // What the checks cannot see, after them: it qualifies the verdict, it
+    // does not change it.
+    for c in &h.caveats {
+        let line = format!("  CAVEAT {}: {}", c.name, c.explanation);
+        let _ = writeln!(out, "{}", wrap(&line, WIDTH, 4));
+    }
     let total = r.events.len() as u64 + r.events_dropped;
     if total > 0 {
         let _ = writeln!(out, "events: {total}");
