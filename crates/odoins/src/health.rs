@@ -8,6 +8,13 @@
 //! The checks and their thresholds are the table in README.md ("Health"), which
 //! a test keeps in step with [`CHECK_NAMES`].
 //!
+//! Beside the checks, `caveats` ([`CAVEAT_NAMES`]) name what the σ rest on
+//! that the data cannot test: an IMU triad assumed perfect because no
+//! `[imu_errors]` were declared. Undeclared 10″ gyro misalignments put the
+//! level 20σ off while every innovation statistic stays within a perfect
+//! triad's scatter (README "Health"), so a check could only fail both or
+//! neither; a caveat qualifies the verdict without changing it.
+//!
 //! The thresholds are chosen so that a consistent filter on a clean drive passes
 //! with a wide margin (a false alarm rate far below 1 % per check on the default
 //! drive's Monte Carlo), while each fault class of the fault-injection tests
