@@ -103,11 +103,12 @@ mod trajectory;
 pub use earth::Position;
 pub use error::SimError;
 pub use output::{
-    ImuSample, ManoeuvreKind, ManoeuvreSpan, OdoSample, SimOutput, TruthParams, TruthSample,
+    GnssSample, ImuSample, ManoeuvreKind, ManoeuvreSpan, OdoSample, SimOutput, TruthParams,
+    TruthSample,
 };
 pub use scenario::{
-    AlignmentConfig, AlignmentMode, ImuErrors, InitialState, Location, OdometerConfig, Scenario,
-    Segment,
+    AlignmentConfig, AlignmentMode, GnssConfig, ImuErrors, InitialState, Location, OdometerConfig,
+    Scenario, Segment,
 };
 pub use simulate::simulate;
 

@@ -30,6 +30,26 @@ pub struct OdoSample {
     pub dist_m: f64,
 }
 
+/// One simulated GNSS fix ([`crate::GnssConfig`]): the antenna's position
+/// and horizontal velocity with their errors, in the units of a GNSS file
+/// (degrees at the edge).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GnssSample {
+    /// Time stamp (s), an IMU epoch.
+    pub t_s: f64,
+    /// Latitude of the antenna (deg).
+    pub lat_deg: f64,
+    /// Longitude of the antenna (deg).
+    pub lon_deg: f64,
+    /// Height of the antenna above the ellipsoid (m).
+    pub height_m: f64,
+    /// Speed over ground (m/s, ≥ 0).
+    pub speed_mps: f64,
+    /// Course over ground (deg clockwise from north, in [0, 360)); noise
+    /// about 0° at standstill.
+    pub course_deg: f64,
+}
+
 /// The truth at one epoch (`t = 0` and every IMU epoch).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TruthSample {
@@ -141,4 +161,6 @@ pub struct SimOutput {
     pub truth_params: TruthParams,
     /// The drive's manoeuvres, in order of start time.
     pub manoeuvres: Vec<ManoeuvreSpan>,
+    /// GNSS fixes (empty without a `[gnss]` section), `t = 0` first.
+    pub gnss: Vec<GnssSample>,
 }

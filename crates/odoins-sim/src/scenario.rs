@@ -30,8 +30,44 @@ pub struct Scenario {
     pub odometer: OdometerConfig,
     /// Pass-through settings for the alignment pipeline (ignored by the simulator).
     pub alignment: AlignmentConfig,
+    /// Simulated GNSS fixes (`[gnss]`); absent (the default): none, and the
+    /// scenario's TOML and every other output are as without the section.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gnss: Option<GnssConfig>,
     /// The drive, in order; each segment starts where the previous one ended.
     pub segments: Vec<Segment>,
+}
+
+/// Simulated GNSS receiver: fixes of the antenna's position and velocity from
+/// the truth with seeded white errors (their own noise stream, so switching
+/// GNSS on changes no other sensor's noise).
+///
+/// Per fix: horizontal position `+ σ_pos w` per axis (East, North); speed over
+/// ground `|v_EN| + σ_s w`, clamped at 0; course over ground
+/// `atan2(v_E, v_N) + σ_χ w` (so the cross-track velocity error is
+/// `s σ_χ`, the measurement model of `odoins_filter::gnss`); height a random
+/// walk whose increments are white, `σ_v √Δt` over `Δt`, so the height
+/// difference of two fixes `T` apart divided by `T` has σ `σ_v / √T` and is
+/// independent of any other disjoint pair's. At standstill the course is
+/// noise about 0° (north): readers must ignore it at low speed, as the
+/// pipeline does below `odoins_filter::gnss::MIN_COURSE_SPEED_MPS`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GnssConfig {
+    /// Fix rate (Hz); must divide the IMU's `rate_hz` (fixes at IMU epochs).
+    pub rate_hz: f64,
+    /// Horizontal position white noise, 1σ per axis (m).
+    pub position_sigma_m: f64,
+    /// Speed-over-ground white noise, 1σ (m/s).
+    pub speed_sigma_mps: f64,
+    /// Course-over-ground white noise, 1σ (deg).
+    pub course_sigma_deg: f64,
+    /// Vertical velocity noise density of the height's random walk (m/s over
+    /// 1 s: the 1 s height difference has this 1σ).
+    pub vertical_speed_sigma_mps: f64,
+    /// Antenna position in the IMU body frame, right-forward-up (m).
+    #[serde(default)]
+    pub lever_arm_m: [f64; 3],
 }
 
 /// Start position (geodetic, WGS-84).
@@ -142,6 +178,14 @@ pub struct AlignmentConfig {
     pub mode: AlignmentMode,
     /// Initial attitude error `[pitch, roll, heading]` (deg), the paper's Table 1.
     pub initial_attitude_error_deg: [f64; 3],
+    /// Prior 1σ of each gyro bias the estimator is told (°/h; the sensors
+    /// file's `gyro_bias_sigma_deg_per_h`); absent: the pipeline's default.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gyro_bias_prior_deg_per_h: Option<f64>,
+    /// Prior 1σ of each accelerometer bias the estimator is told (µg);
+    /// absent: the pipeline's default.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub accel_bias_prior_ug: Option<f64>,
 }
 
 /// How the pipeline starts the fine alignment.
@@ -257,6 +301,9 @@ pub mod limits {
 impl Scenario {
     /// The shipped TOML of [`Scenario::paper_table1`], with comments.
     pub const PAPER_TABLE1_TOML: &'static str = include_str!("../scenarios/paper_table1.toml");
+    /// The MEMS-grade IMU on the same drive with simulated GNSS (issue 13),
+    /// `scenarios/mems_gnss.toml`.
+    pub const MEMS_GNSS_TOML: &'static str = include_str!("../scenarios/mems_gnss.toml");
 
     /// The paper's simulation (Gao et al. 2018, §4, Figs. 2–3, Table 1):
     /// 600 s at 100 Hz near Harbin, a closed "回"-shaped loop of four right
@@ -368,7 +415,10 @@ impl Scenario {
             alignment: AlignmentConfig {
                 mode: AlignmentMode::SelfContained,
                 initial_attitude_error_deg: [1.0, 1.0, 10.0],
+                gyro_bias_prior_deg_per_h: None,
+                accel_bias_prior_ug: None,
             },
+            gnss: None,
             segments,
         }
     }
@@ -393,7 +443,7 @@ impl Scenario {
 
     /// The same drive and installation (`k`, mounting, lever arm) with every
     /// sensor error switched off: no biases, noise, bias instability, scale
-    /// factor, misalignment, quantisation or delay.
+    /// factor, misalignment, quantisation or delay (GNSS noise too, if any).
     pub fn noise_free(&self) -> Self {
         let mut s = self.clone();
         s.imu = ImuErrors {
@@ -415,6 +465,12 @@ impl Scenario {
         s.odometer.speed_noise_mps = 0.0;
         s.odometer.distance_per_pulse_m = 0.0;
         s.odometer.delay_s = 0.0;
+        if let Some(g) = &mut s.gnss {
+            g.position_sigma_m = 0.0;
+            g.speed_sigma_mps = 0.0;
+            g.course_sigma_deg = 0.0;
+            g.vertical_speed_sigma_mps = 0.0;
+        }
         s
     }
 
@@ -567,6 +623,36 @@ impl Scenario {
             "alignment.initial_attitude_error_deg",
             &self.alignment.initial_attitude_error_deg,
         )?;
+        for (name, v) in [
+            (
+                "alignment.gyro_bias_prior_deg_per_h",
+                self.alignment.gyro_bias_prior_deg_per_h,
+            ),
+            (
+                "alignment.accel_bias_prior_ug",
+                self.alignment.accel_bias_prior_ug,
+            ),
+        ] {
+            if let Some(v) = v {
+                field(name, v, v > 0.0, "must be finite and > 0")?;
+            }
+        }
+        if let Some(g) = &self.gnss {
+            let per_fix = self.rate_hz / g.rate_hz;
+            field(
+                "gnss.rate_hz",
+                g.rate_hz,
+                g.rate_hz > 0.0
+                    && g.rate_hz <= self.rate_hz
+                    && (per_fix - per_fix.round()).abs() < 1e-9 * per_fix,
+                "must be > 0 and divide rate_hz (fixes fall on IMU epochs)",
+            )?;
+            nonneg("gnss.position_sigma_m", g.position_sigma_m)?;
+            nonneg("gnss.speed_sigma_mps", g.speed_sigma_mps)?;
+            nonneg("gnss.course_sigma_deg", g.course_sigma_deg)?;
+            nonneg("gnss.vertical_speed_sigma_mps", g.vertical_speed_sigma_mps)?;
+            finite("gnss.lever_arm_m", &g.lever_arm_m)?;
+        }
         if self.segments.is_empty() {
             return Err(SimError::NoSegments);
         }

@@ -8,8 +8,10 @@ use rand_distr::StandardNormal;
 
 use crate::earth::{self, Position, STANDARD_GRAVITY_MPS2};
 use crate::error::SimError;
-use crate::output::{ImuSample, ManoeuvreSpan, OdoSample, SimOutput, TruthParams, TruthSample};
-use crate::scenario::{ImuErrors, Scenario};
+use crate::output::{
+    GnssSample, ImuSample, ManoeuvreSpan, OdoSample, SimOutput, TruthParams, TruthSample,
+};
+use crate::scenario::{GnssConfig, ImuErrors, Scenario};
 use crate::trajectory::{Kinematics, Trajectory};
 
 /// Gauss–Legendre 3-point nodes and weights on [−1, 1] (exact for degree 5).
@@ -33,6 +35,7 @@ const BOUNDARY_EPS_S: f64 = 1e-9;
 const STREAM_GYRO: u64 = 1;
 const STREAM_ACCEL: u64 = 2;
 const STREAM_ODO: u64 = 3;
+const STREAM_GNSS: u64 = 4;
 
 fn position(p: &Vector3<f64>) -> Position {
     Position {
@@ -450,6 +453,11 @@ pub fn simulate(s: &Scenario, seed: u64) -> Result<SimOutput, SimError> {
         pdot = pdot1;
     }
 
+    let gnss = match &s.gnss {
+        Some(g) => gnss_fixes(g, rate, &truth, seed),
+        None => Vec::new(),
+    };
+
     let to_rows = |m: &Matrix3<f64>| {
         let mut r = [[0.0; 3]; 3];
         for (i, row) in r.iter_mut().enumerate() {
@@ -497,5 +505,55 @@ pub fn simulate(s: &Scenario, seed: u64) -> Result<SimOutput, SimError> {
         truth,
         truth_params,
         manoeuvres,
+        gnss,
     })
+}
+
+/// The GNSS fixes of a drive from its truth (every `rate_hz / g.rate_hz`-th
+/// epoch from `t = 0`), with the errors of [`GnssConfig`]. The antenna sits at
+/// `r_P + C_b^n l` and moves at `v_P^n + C_b^n (ω_nb^b × l)`, the prediction of
+/// `odoins_filter::gnss` with true values.
+fn gnss_fixes(g: &GnssConfig, rate_hz: f64, truth: &[TruthSample], seed: u64) -> Vec<GnssSample> {
+    let mut rng = rng(seed, STREAM_GNSS);
+    let every = (rate_hz / g.rate_hz).round().max(1.0) as usize;
+    let dt_fix = every as f64 / rate_hz;
+    let l = Vector3::from(g.lever_arm_m);
+    let course_sigma = g.course_sigma_deg.to_radians();
+    // The height error: an offset of the position σ, then a random walk whose
+    // 1 s increment has σ `vertical_speed_sigma_mps` (see `GnssConfig`).
+    let mut dh: f64 = g.position_sigma_m * rng.sample::<f64, _>(StandardNormal);
+    let step_h = g.vertical_speed_sigma_mps * dt_fix.sqrt();
+    let mut out = Vec::with_capacity(truth.len() / every + 1);
+    for (k, tr) in truth.iter().enumerate().step_by(every) {
+        if k > 0 {
+            dh += step_h * rng.sample::<f64, _>(StandardNormal);
+        }
+        let c = *tr.c_b_n.as_matrix();
+        let arm_n = c * l;
+        let v = tr.v_n.as_vector() + c * tr.omega_nb_b.as_vector().cross(&l);
+        let (w_e, w_n, w_s, w_c): (f64, f64, f64, f64) = (
+            rng.sample(StandardNormal),
+            rng.sample(StandardNormal),
+            rng.sample(StandardNormal),
+            rng.sample(StandardNormal),
+        );
+        let east = arm_n.x + g.position_sigma_m * w_e;
+        let north = arm_n.y + g.position_sigma_m * w_n;
+        let (r_m, r_n) = earth::radii_m(tr.pos.lat_rad);
+        let h = tr.pos.height_m;
+        let lat = tr.pos.lat_rad + north / (r_m + h);
+        let lon = tr.pos.lon_rad + east / ((r_n + h) * tr.pos.lat_rad.cos());
+        let speed = (v.x.hypot(v.y) + g.speed_sigma_mps * w_s).max(0.0);
+        let course = (v.x.atan2(v.y) + course_sigma * w_c).rem_euclid(core::f64::consts::TAU);
+        out.push(GnssSample {
+            t_s: tr.t_s,
+            lat_deg: lat.to_degrees(),
+            lon_deg: lon.to_degrees(),
+            height_m: h + arm_n.z + dh,
+            speed_mps: speed,
+            // (`rem_euclid` can round up to exactly 2π.)
+            course_deg: course.to_degrees() % 360.0,
+        });
+    }
+    out
 }
