@@ -113,7 +113,7 @@ enum Command {
     /// Simulate a scenario and run the whole pipeline; prints estimates beside the truth.
     Run(RunArgs),
     /// Simulate a scenario and write imu.csv, odo.csv, truth.csv, truth.json,
-    /// scenario.toml and sensors.toml.
+    /// scenario.toml and sensors.toml (and gnss.csv when the scenario has `[gnss]`).
     Simulate(SimulateArgs),
     /// Run the pipeline on recorded data (reads no truth).
     Align(AlignArgs),
@@ -500,13 +500,15 @@ fn run_watched(
     let sim_ms = t0.elapsed().as_secs_f64() * 1e3;
     let drive = pipeline::drive_from_sim(&sim);
     let settings = Settings::from_sensors(&pipeline::sensors_for_scenario(sc));
-    let mut outcome = pipeline::process(
+    let gnss = pipeline::gnss_for_sim(sc, &sim);
+    let mut outcome = pipeline::process_aided(
         &Watched::new(&drive, progress),
         &settings,
         pipeline::start_for(sc, &sim),
         history,
         "run",
-        &format!("simulated `{}`, seed {seed}", sc.name),
+        &pipeline::sim_source(sc, seed),
+        gnss.as_ref(),
     )?;
     let truth = crate::report::truth_of(&sim);
     outcome.report.errors = Some(outcome.report.estimates.minus(&truth));
@@ -801,6 +803,9 @@ pub fn write_simulation(
     io::write_atomic(&name("truth.csv"), &buf)?;
     let truth = serde_json::to_string_pretty(&sim.truth_params).expect("plain data serialises");
     io::write_atomic(&name("truth.json"), truth.as_bytes())?;
+    if !sim.gnss.is_empty() {
+        io::write_atomic(&name("gnss.csv"), &gnss_csv(&sim.gnss))?;
+    }
     io::write_atomic(&name("scenario.toml"), sc.to_toml_string().as_bytes())?;
     let sensors =
         toml::to_string(&pipeline::sensors_for_scenario(sc)).expect("plain data serialises");
@@ -810,6 +815,26 @@ pub fn write_simulation(
         format!("{header}{sensors}").as_bytes(),
     )?;
     Ok(())
+}
+
+/// Header of the `gnss.csv` that `simulate` writes for a scenario with
+/// `[gnss]`: the columns `align --gnss` reads (with the IMU's `t_s`).
+pub const SIM_GNSS_HEADER: &str = "t_s,lat_deg,lon_deg,height_m,speed_mps,bearing_deg";
+
+/// The simulated GNSS fixes as CSV ([`SIM_GNSS_HEADER`]), numbers in Rust's
+/// shortest round-trip form, so reading them back gives the same `f64`s.
+fn gnss_csv(fixes: &[odoins_sim::GnssSample]) -> Vec<u8> {
+    use std::fmt::Write as _;
+    let mut s = String::with_capacity(64 * (fixes.len() + 1));
+    let _ = writeln!(s, "{SIM_GNSS_HEADER}");
+    for g in fixes {
+        let _ = writeln!(
+            s,
+            "{:?},{:?},{:?},{:?},{:?},{:?}",
+            g.t_s, g.lat_deg, g.lon_deg, g.height_m, g.speed_mps, g.course_deg
+        );
+    }
+    s.into_bytes()
 }
 
 /// The reading options: defaults, then the sensors file's `[columns]`, `[units]`,

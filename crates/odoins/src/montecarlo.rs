@@ -8,7 +8,8 @@
 //! **What the runs vary.** Each run draws a new noise seed and, by default
 //! ([`TruthDraw::FromPriors`]), new truths for the states whose estimate
 //! keeps part of its prior on this drive: the gyro and accelerometer biases
-//! from the shipped priors (`N(0, σ²)`, [`crate::settings::DEFAULT_NOISE`]),
+//! from the priors the estimator is told (`N(0, σ²)`: the scenario's
+//! `[alignment]` bias priors, else [`crate::settings::DEFAULT_NOISE`]),
 //! the lever arm from its prior (`N(0, σ²)` per axis,
 //! [`crate::settings::LEVER_ARM_PRIOR_SIGMA_M`]). With a fixed truth the error
 //! of a weakly observable state (z-gyro drift, horizontal accelerometer bias,
@@ -78,11 +79,13 @@ pub fn scenario_for_run(base: &Scenario, seed: u64, draw: TruthDraw) -> Scenario
     if draw == TruthDraw::Fixed {
         return s;
     }
-    let d = crate::settings::DEFAULT_NOISE;
+    // The priors the estimator is told for this scenario (`[alignment]`, else the defaults).
+    let gyro_sigma = crate::settings::gyro_bias_prior_deg_per_h(base);
+    let accel_sigma = crate::settings::accel_bias_prior_ug(base);
     let mut g = Normals::new(seed);
     for a in 0..3 {
-        s.imu.gyro_drift_deg_per_h[a] = d.gyro_bias_sigma_deg_per_h * g.draw();
-        s.imu.accel_bias_ug[a] = d.accel_bias_sigma_ug * g.draw();
+        s.imu.gyro_drift_deg_per_h[a] = gyro_sigma * g.draw();
+        s.imu.accel_bias_ug[a] = accel_sigma * g.draw();
         s.odometer.lever_arm_m[a] = crate::settings::LEVER_ARM_PRIOR_SIGMA_M * g.draw();
     }
     s.name = format!("{} (truths drawn from the priors, seed {seed})", base.name);

@@ -833,20 +833,64 @@ pub fn levelled_start(
     })
 }
 
-/// `odoins run`: simulate the scenario with `seed` and process it, with truth and errors.
+/// The simulated GNSS fixes as the rows [`crate::io::gnss::read_gnss`] reads
+/// from the `gnss.csv` that `odoins simulate` writes of them (degrees → radians
+/// as the reader converts, so `simulate` → `align --gnss` is `run`).
+pub fn gnss_rows_from_sim(out: &SimOutput) -> Vec<crate::io::gnss::GnssRow> {
+    out.gnss
+        .iter()
+        .map(|g| crate::io::gnss::GnssRow {
+            t_s: g.t_s,
+            lat_rad: g.lat_deg.to_radians(),
+            lon_rad: g.lon_deg.to_radians(),
+            height_m: g.height_m,
+            speed_course: Some((g.speed_mps, g.course_deg.to_radians())),
+            sigma_speed_course: (None, None),
+        })
+        .collect()
+}
+
+/// The GNSS input of a simulated drive whose scenario has `[gnss]`: its fixes
+/// with the σ and lever arm the scenario's sensors file declares
+/// ([`sensors_for_scenario`]), never the truth. `None` without `[gnss]`.
+pub fn gnss_for_sim(sc: &Scenario, out: &SimOutput) -> Option<GnssInput> {
+    sc.gnss?;
+    let duration_s = out.imu.len() as f64 / out.rate_hz;
+    gnss_input(
+        &gnss_rows_from_sim(out),
+        0.0,
+        duration_s,
+        &sensors_for_scenario(sc).gnss,
+    )
+}
+
+/// The report's source label of a simulated run.
+pub fn sim_source(sc: &Scenario, seed: u64) -> String {
+    let gnss = if sc.gnss.is_some() {
+        " + simulated GNSS"
+    } else {
+        ""
+    };
+    format!("simulated `{}`, seed {seed}{gnss}", sc.name)
+}
+
+/// `odoins run`: simulate the scenario with `seed` and process it, with truth and
+/// errors (and the simulated GNSS fixes when the scenario has `[gnss]`).
 pub fn run_scenario(sc: &Scenario, seed: u64) -> Result<(Outcome, SimOutput), PipelineError> {
     let t0 = Instant::now();
     let out = odoins_sim::simulate(sc, seed)?;
     let t1 = Instant::now();
     let drive = drive_from_sim(&out);
     let settings = Settings::from_sensors(&sensors_for_scenario(sc));
-    let mut outcome = process(
+    let gnss = gnss_for_sim(sc, &out);
+    let mut outcome = process_aided(
         &drive,
         &settings,
         start_for(sc, &out),
         History::Keep,
         "run",
-        &format!("simulated `{}`, seed {seed}", sc.name),
+        &sim_source(sc, seed),
+        gnss.as_ref(),
     )?;
     let truth = truth_of(&out);
     outcome.report.errors = Some(outcome.report.estimates.minus(&truth));

@@ -218,7 +218,8 @@ fn resolve(n: &NoiseToml) -> Datasheet {
 }
 
 /// The data sheet of a scenario's simulated sensors (what `odoins simulate` writes as
-/// `sensors.toml`): location and noise densities; bias priors stay [`DEFAULT_NOISE`]'s.
+/// `sensors.toml`): location, noise densities, the GNSS receiver's σ and lever
+/// arm; bias priors are the scenario's `[alignment]` ones, else [`DEFAULT_NOISE`]'s.
 pub fn sensors_for_scenario(sc: &Scenario) -> SensorsFile {
     let positive_or = |v: f64, floor: f64| if v > 0.0 { v } else { floor };
     SensorsFile {
@@ -230,13 +231,50 @@ pub fn sensors_for_scenario(sc: &Scenario) -> SensorsFile {
         noise: NoiseToml {
             gyro_arw_deg_per_sqrt_h: Some(positive_or(sc.imu.gyro_arw_deg_per_sqrt_h, 1e-4)),
             accel_vrw_ug_per_sqrt_hz: Some(positive_or(sc.imu.accel_vrw_ug_per_sqrt_hz, 1.0)),
-            gyro_bias_sigma_deg_per_h: Some(DEFAULT_NOISE.gyro_bias_sigma_deg_per_h),
-            accel_bias_sigma_ug: Some(DEFAULT_NOISE.accel_bias_sigma_ug),
+            gyro_bias_sigma_deg_per_h: Some(gyro_bias_prior_deg_per_h(sc)),
+            accel_bias_sigma_ug: Some(accel_bias_prior_ug(sc)),
             // The filter needs a positive measurement noise even for a noise-free drive.
             odo_speed_sigma_mps: Some(positive_or(sc.odometer.speed_noise_mps, 1e-3)),
         },
-        gnss: Default::default(),
+        gnss: gnss_for_scenario(sc),
         imu_errors: imu_errors_for_scenario(sc),
+    }
+}
+
+/// The gyro bias prior 1σ (°/h) a scenario declares for the estimator
+/// (`[alignment] gyro_bias_prior_deg_per_h`), else [`DEFAULT_NOISE`]'s.
+pub fn gyro_bias_prior_deg_per_h(sc: &Scenario) -> f64 {
+    sc.alignment
+        .gyro_bias_prior_deg_per_h
+        .unwrap_or(DEFAULT_NOISE.gyro_bias_sigma_deg_per_h)
+}
+
+/// The accelerometer bias prior 1σ (µg) a scenario declares
+/// (`[alignment] accel_bias_prior_ug`), else [`DEFAULT_NOISE`]'s.
+pub fn accel_bias_prior_ug(sc: &Scenario) -> f64 {
+    sc.alignment
+        .accel_bias_prior_ug
+        .unwrap_or(DEFAULT_NOISE.accel_bias_sigma_ug)
+}
+
+/// A scenario's simulated GNSS receiver as `[gnss]`: the simulator's own σ
+/// (as it declares its noise densities), floored where zero (the filter needs
+/// a positive measurement noise), and correlation time 0 — the simulated
+/// errors are white, so every fix is an independent measurement. Empty (all
+/// defaults) without `[gnss]`, so other drives' sensors files are unchanged.
+fn gnss_for_scenario(sc: &Scenario) -> crate::io::GnssToml {
+    let Some(g) = &sc.gnss else {
+        return crate::io::GnssToml::default();
+    };
+    let positive_or = |v: f64, floor: f64| if v > 0.0 { v } else { floor };
+    crate::io::GnssToml {
+        position_sigma_m: Some(positive_or(g.position_sigma_m, 1e-3)),
+        speed_sigma_mps: Some(positive_or(g.speed_sigma_mps, 1e-3)),
+        course_sigma_deg: Some(positive_or(g.course_sigma_deg, 1e-3)),
+        vertical_speed_sigma_mps: Some(positive_or(g.vertical_speed_sigma_mps, 1e-3)),
+        lever_arm_m: Some(g.lever_arm_m),
+        delay_s: None,
+        correlation_time_s: Some(0.0),
     }
 }
 
