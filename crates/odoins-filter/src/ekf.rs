@@ -569,6 +569,44 @@ pub fn process_noise(n: &SensorNoise) -> ProcessNoise {
     }
 }
 
+/// The gyro's white noise on an update's interval-mean body rate (rad/s, 1σ
+/// per axis): `N / √(samples · dt)`.
+pub fn mean_rate_noise_radps(n: &SensorNoise, samples: usize, dt_s: f64) -> f64 {
+    n.gyro_arw_rad_per_sqrt_s / (samples.max(1) as f64 * dt_s).sqrt()
+}
+
+/// The variances the gyro's white noise adds to the odometer/NHC rows through
+/// the lever-arm term of the prediction, for an update whose mean rate has
+/// noise `sigma_radps` ([`mean_rate_noise_radps`]): `ŷ` contains
+/// `(1/k) C_b^m (ω̄̃ × l̂)`, so the rows get the diagonal of
+/// `(σ_ω²/k²) C_b^m (|l̂|² I − l̂ l̂ᵀ) C_m^b`, the covariance of `δω × l̂`.
+///
+/// Off-diagonal terms are left out, as `R` is diagonal: on the MEMS scenario
+/// (`l` = [2, 5, −0.5] m) their correlation coefficients are 0.08
+/// (lateral–forward) and 0.02 (lateral–vertical), since the odometer's own
+/// noise dominates the forward row. Negligible for a laser gyro (0.001 °/√h:
+/// 2e-5 m/s at 5 m); for a MEMS gyro (0.2 °/√h) 0.9 mm/s at 5 m, as large as
+/// the NHC σ.
+///
+/// Known limit (issue 13, MEMS): `H` is formed with the measured rate, so
+/// the gyro noise is also a regressor of the lever arm (errors in
+/// variables). At a standstill, where the true rate is zero, the filter then
+/// "observes" the lever arm from noise: on `scenarios/mems_gnss.toml` its σ
+/// fell from 5 m to 0.1 m in the first 90 s about the prior mean (0; truth
+/// 5 m), and the first turn was then rejected for 30 s. Zeroing `H`'s
+/// lever-arm columns on axes whose rate is below 3σ (noise and bias σ) fixed
+/// five of the first eight drawn runs, but made the EKF optimistic on
+/// `tests/it/honest.rs`'s ARW 0.5 °/√h heading case (6′ against the
+/// reference's 24′) and moved comma2k19's level by 1–2°; it is not shipped.
+pub fn lever_arm_rate_noise_variances(odo: &OdometerModel, sigma_radps: f64) -> Vector3<f64> {
+    let s2 = sigma_radps * sigma_radps;
+    let l = *odo.lever_arm_b.as_vector();
+    let cov_b = (Matrix3::identity() * l.norm_squared() - l * l.transpose()) * s2;
+    let c = *odo.mounting.c_b_m().as_matrix();
+    let cov_m = c * cov_b * c.transpose() / (odo.k * odo.k);
+    Vector3::new(cov_m[(0, 0)], cov_m[(1, 1)], cov_m[(2, 2)])
+}
+
 /// Measurement variances of one update averaging `samples` odometer samples:
 /// `[σ_nhc², σ_y²/samples, σ_nhc²]`.
 pub fn measurement_variances(n: &SensorNoise, samples: usize) -> Vector3<f64> {

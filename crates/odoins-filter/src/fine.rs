@@ -40,7 +40,8 @@ use crate::config::{AlignConfig, validate};
 use crate::consider::ConsiderStates;
 use crate::ekf::{
     Covariance, ErrorStateKf, LinearisationPoint, NX, Params, apply_feedback, idx,
-    initial_covariance, measurement_matrix, measurement_variances, process_noise,
+    initial_covariance, lever_arm_rate_noise_variances, mean_rate_noise_radps, measurement_matrix,
+    measurement_variances, process_noise,
 };
 use crate::error::FilterError;
 use crate::monitor::{InnovationMonitor, MonitorSummary};
@@ -479,6 +480,7 @@ impl FineAligner {
             let v_n_equiv: Vec3<N> = s.c_b_n * Vec3::<B>::from_vector(v_b_mean);
             let y_hat = odo.predict_y_m(&s.c_b_n, &v_n_equiv, &omega_mean);
             let jac = odo.jacobians(&s.c_b_n, &v_n_equiv, &omega_mean);
+            let sigma_w = mean_rate_noise_radps(&cfg.noise, acc.n, h);
             let hm = measurement_matrix(
                 &odo,
                 &jac,
@@ -486,7 +488,8 @@ impl FineAligner {
                 &((acc.c_n_b_vx * 0.5) * inv_n),
             ) + acc.lag.correction(&odo);
             let mut z = y_hat.as_vector() - Vector3::new(0.0, acc.y * inv_n, 0.0);
-            let mut r = measurement_variances(&cfg.noise, acc.n);
+            let mut r = measurement_variances(&cfg.noise, acc.n)
+                + lever_arm_rate_noise_variances(&odo, sigma_w);
             // An interval with an excluded reading keeps only the two
             // non-holonomic pseudo-measurements: the odometer row carries no
             // information (a variance of 1e12 m²/s² is none for any vehicle).
