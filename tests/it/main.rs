@@ -11,6 +11,7 @@ mod imu_errors;
 mod input_files;
 mod io;
 mod latency;
+mod mems;
 mod observe;
 mod odometer;
 mod plan;

@@ -44,6 +44,12 @@ pub struct StateStats {
     pub mean_normalised_error: f64,
     /// Whether the mean NEES is inside the 95 % interval.
     pub consistent_95: bool,
+    /// Why the state has no NEES: no run reported a σ for it (e.g. a heading
+    /// that the gyro cannot observe, reported without σ), with the reports'
+    /// own observability verdict where they give one. Such a state is neither
+    /// consistent nor inconsistent; it is excluded, not hidden.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub excluded: Option<String>,
 }
 
 /// The Monte Carlo summary.
@@ -250,6 +256,10 @@ pub fn summarise_draw(reports: &[Report], wall_s: f64, draw: TruthDraw) -> Summa
                 z += e / s;
             }
             let mean_nees = nees / n;
+            let excluded = reports
+                .iter()
+                .all(|r| sigma(&r.estimates).is_none())
+                .then(|| excluded_reason(name, reports));
             StateStats {
                 state: name.to_owned(),
                 rms_error: (se / n).sqrt(),
@@ -257,6 +267,7 @@ pub fn summarise_draw(reports: &[Report], wall_s: f64, draw: TruthDraw) -> Summa
                 mean_nees,
                 mean_normalised_error: z / n,
                 consistent_95: mean_nees >= lo && mean_nees <= hi,
+                excluded,
             }
         })
         .collect();
@@ -276,14 +287,35 @@ pub fn summarise_draw(reports: &[Report], wall_s: f64, draw: TruthDraw) -> Summa
     }
 }
 
-/// The summary as a table ([`crate::table::montecarlo`]).
+/// Why a state without σ in every report is excluded: the first report's
+/// observability verdict for it, where the summary's state maps to one.
+fn excluded_reason(name: &str, reports: &[Report]) -> String {
+    let key = match name {
+        "heading (′)" => Some(odoins_odometer::State::PhiU.name()),
+        _ => None,
+    };
+    let verdict = key.and_then(|k| reports.first()?.observability.get(k));
+    match verdict {
+        Some(v) => format!("{}: {}", v.verdict, v.reason),
+        None => "no run reported a σ for it".to_owned(),
+    }
+}
+
+/// The summary as a table ([`crate::table::montecarlo`]), with the excluded
+/// states and why after it.
 pub fn render(s: &Summary) -> String {
     let table = crate::table::montecarlo(s);
     // The table's first line is its title; the truths drawn follow it.
-    match table.split_once('\n') {
+    let mut out = match table.split_once('\n') {
         Some((title, rest)) => format!("{title}\ntruths: {}\n{rest}", s.truths),
         None => table,
+    };
+    for st in &s.states {
+        if let Some(why) = &st.excluded {
+            out.push_str(&format!("excluded (no NEES): {}: {why}\n", st.state));
+        }
     }
+    out
 }
 
 #[cfg(test)]
