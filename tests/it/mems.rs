@@ -160,7 +160,7 @@ fn without_gnss_the_heading_is_reported_unobservable() {
 
 /// Issue 13's done-when: a 20-run Monte Carlo with GNSS, mean NEES of every
 /// reported state inside its 95 % band. NOT MET YET (see README "MEMS IMU
-/// with simulated GNSS" for the measured table): ignored so the suite stays
+/// and simulated GNSS" for the measured table): ignored so the suite stays
 /// green; run with `--ignored` to see where it stands.
 #[test]
 #[ignore = "issue 13 MEMS done-when not met yet: lever-arm and accelerometer-bias NEES out of band"]

@@ -62,6 +62,12 @@
 //! - Odometer (eq. 4): `speed = s(t − τ)/k + σ w`, distance increments
 //!   `(D(t_k − τ) − D(t_{k−1} − τ))/k + σ dt w'`, optionally quantised to whole
 //!   pulses with the remainder carried.
+//! - GNSS (optional [`GnssConfig`], `[gnss]`; off by default): fixes every
+//!   `rate_hz / gnss.rate_hz` epochs from `t = 0` of the antenna at
+//!   `r_P + C_b^n l`, moving at `v_P^n + C_b^n (ω_nb^b × l)`: position `+ σ_pos w`
+//!   (East, North), speed over ground `|v_EN| + σ_s w` (clamped at 0), course
+//!   `atan2(v_E, v_N) + σ_χ w`, height a random walk with `σ_v √Δt` per step
+//!   ([`GnssSample`], `SimOutput::gnss`; stream 4).
 //!
 //! ## How it is checked
 //!

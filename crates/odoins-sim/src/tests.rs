@@ -777,3 +777,62 @@ fn fused_navigation_terms_equal_the_separate_formulas() {
         assert!((g - earth::gravity_n(&pos)).norm() < 1e-14);
     }
 }
+
+/// `[gnss]` adds fixes on their own stream (IMU, odometer and truth are
+/// unchanged), at the configured rate, with the configured white errors:
+/// over the 600 s drive's fixes above 2 m/s the speed error's σ and the
+/// course error's σ match the declared ones within 10 %, and their means are
+/// within 4σ/√n of 0.
+#[test]
+fn gnss_fixes_have_the_declared_errors_and_disturb_nothing_else() {
+    let base = Scenario::paper_table1();
+    let mut sc = base.clone();
+    sc.gnss = Some(crate::GnssConfig {
+        rate_hz: 10.0,
+        position_sigma_m: 2.5,
+        speed_sigma_mps: 0.1,
+        course_sigma_deg: 0.5,
+        vertical_speed_sigma_mps: 0.15,
+        lever_arm_m: [0.0, 1.0, 1.0],
+    });
+    let back = Scenario::from_toml_str(&sc.to_toml_string()).unwrap();
+    assert_eq!(back, sc);
+    assert!(!base.to_toml_string().contains("[gnss]"), "off by default");
+    let a = simulate(&base, 4).unwrap();
+    let b = simulate(&sc, 4).unwrap();
+    assert!(a.gnss.is_empty());
+    assert_eq!(
+        (a.imu == b.imu, a.odo == b.odo, a.truth == b.truth),
+        (true, true, true)
+    );
+    assert_eq!(b.gnss.len(), 6001);
+    let (mut ds, mut dc) = (Vec::new(), Vec::new());
+    let l = nalgebra::Vector3::new(0.0, 1.0, 1.0);
+    for g in &b.gnss {
+        let k = (g.t_s * 100.0).round() as usize;
+        let t = &b.truth[k];
+        let v = t.v_n.as_vector() + t.c_b_n.as_matrix() * t.omega_nb_b.as_vector().cross(&l);
+        let speed = v.x.hypot(v.y);
+        if speed > 2.0 {
+            ds.push(g.speed_mps - speed);
+            let mut d = g.course_deg.to_radians() - v.x.atan2(v.y);
+            d = (d + core::f64::consts::PI).rem_euclid(core::f64::consts::TAU)
+                - core::f64::consts::PI;
+            dc.push(d.to_degrees());
+        }
+    }
+    let stats = |v: &[f64]| {
+        let n = v.len() as f64;
+        let m = v.iter().sum::<f64>() / n;
+        (
+            m,
+            (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt(),
+            n,
+        )
+    };
+    for ((m, s, n), want) in [(stats(&ds), 0.1), (stats(&dc), 0.5)] {
+        assert!(n > 4000.0, "{n} moving fixes");
+        assert!((s / want - 1.0).abs() < 0.1, "σ {s} vs {want}");
+        assert!(m.abs() < 4.0 * want / n.sqrt(), "mean {m}");
+    }
+}
