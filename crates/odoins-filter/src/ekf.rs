@@ -594,8 +594,9 @@ pub fn mean_rate_noise_radps(n: &SensorNoise, samples: usize, dt_s: f64) -> f64 
 /// "observes" the lever arm from noise: on `scenarios/mems_gnss.toml` its σ
 /// fell from 5 m to 0.1 m in the first 90 s about the prior mean (0; truth
 /// 5 m), and the first turn was then rejected for 30 s. Zeroing `H`'s
-/// lever-arm columns on axes whose rate is below 3σ (noise and bias σ) fixed
-/// five of the first eight drawn runs, but made the EKF optimistic on
+/// lever-arm columns on axes whose rate is below 3σ (noise and bias σ)
+/// removed the rejection runs in five of the first eight drawn runs (two of
+/// them still with lever-arm x errors of 28–35σ), but made the EKF optimistic on
 /// `tests/it/honest.rs`'s ARW 0.5 °/√h heading case (6′ against the
 /// reference's 24′) and moved comma2k19's level by 1–2°; it is not shipped.
 pub fn lever_arm_rate_noise_variances(odo: &OdometerModel, sigma_radps: f64) -> Vector3<f64> {
