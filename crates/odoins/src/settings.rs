@@ -272,6 +272,12 @@ fn gnss_for_scenario(sc: &Scenario) -> crate::io::GnssToml {
         speed_sigma_mps: Some(positive_or(g.speed_sigma_mps, 1e-3)),
         course_sigma_deg: Some(positive_or(g.course_sigma_deg, 1e-3)),
         vertical_speed_sigma_mps: Some(positive_or(g.vertical_speed_sigma_mps, 1e-3)),
+        // White position errors: a difference over the window has √2 σ.
+        position_velocity_sigma_mps: Some(positive_or(
+            core::f64::consts::SQRT_2 * g.position_sigma_m
+                / crate::pipeline::GNSS_HORIZONTAL_WINDOW_S,
+            1e-3,
+        )),
         lever_arm_m: Some(g.lever_arm_m),
         delay_s: None,
         correlation_time_s: Some(0.0),
