@@ -402,3 +402,160 @@ fn streaming_memory_does_not_grow_with_the_drive() {
         one.segments.len()
     );
 }
+
+/// A recorded drive for `observe`'s remedies: `sc` simulated, written to CSV
+/// and read back (the engine sees only the files; the directory is returned
+/// because a file-backed drive re-reads its files for every pass).
+fn recorded(
+    sc: &Scenario,
+    name: &str,
+) -> (
+    std::path::PathBuf,
+    odoins::io::StreamedDrive,
+    odoins::pipeline::Observed,
+    odoins::measured::NoiseReport,
+    odoins::pipeline::Settings,
+) {
+    let sim = simulate(sc, 5).expect("valid scenario");
+    let dir = std::env::temp_dir().join(format!("odoins-it-observe-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir is writable");
+    odoins::cli::write_simulation(&dir, sc, &sim).expect("write");
+    let p = |f: &str| dir.join(f).display().to_string();
+    let drive = odoins::io::read_drive(
+        &p("imu.csv"),
+        &p("odo.csv"),
+        &odoins::io::ReadOptions::default(),
+    )
+    .expect("reads");
+    let text = std::fs::read_to_string(dir.join("sensors.toml")).expect("sensors.toml");
+    let settings = odoins::pipeline::Settings::from_sensors(
+        &odoins::io::parse_sensors(&text, "sensors.toml").expect("parses"),
+    );
+    let (obs, noise, resolved) =
+        odoins::pipeline::observe_resolved(&drive, &settings).expect("observes");
+    (dir, drive, obs, noise, resolved)
+}
+
+/// Issue 17: `observe`'s remedies come from the bound. On a straight drive
+/// (no turn: the lever arm never enters the dynamics) recorded to CSV, the
+/// computed remedy for the horizontal lever arm is a turn driven after the
+/// drive's end, with the bound's σ before → after; appending exactly that
+/// continuation to the scenario, recording it again and re-running the bound on
+/// the new files gives the claimed σ. The recorded-data bound (linearised
+/// about the strapdown/odometer nominal) is also held against the
+/// truth-linearised bound `plan` computes for the same scenario.
+#[test]
+fn computed_remedy_names_a_turn_for_the_lever_arm_and_the_appended_drive_confirms_it() {
+    use odoins::plan::advice::Manoeuvre;
+    use odoins::plan::remedy;
+    use odoins_filter::idx;
+    use odoins_sim::Segment as S;
+    let mut sc = Scenario::paper_table1();
+    sc.name = "straight_remedy".to_owned();
+    sc.segments = vec![
+        S::hold(60.0),
+        S::speed_to(20.0, 10.0),
+        S::hold(240.0),
+        S::speed_to(20.0, 0.0),
+        S::hold(20.0),
+    ];
+    let (dir, drive, obs, noise, settings) = recorded(&sc, "straight");
+    let report = odoins::report::ObserveReport::of_drive(
+        &drive,
+        &settings,
+        &obs,
+        noise,
+        "test".to_owned(),
+        0.0,
+        0.0,
+    )
+    .expect("remedies");
+    let engine = report.analysis.remedy_engine.as_ref().expect("engine");
+    assert_eq!(
+        engine.heading_source,
+        remedy::HeadingSource::CoarseAlignment
+    );
+    let rb = remedy::recorded_bound(&drive, &settings, &obs).expect("bound");
+    // Against the truth-linearised bound of the same scenario and settings.
+    let truth = odoins::plan::predict(&sc, &settings).expect("plan");
+    let rec = rb.sigma();
+    let ea = rb.end_attitude();
+    let ta = truth.nominal.truth.last().expect("truth").attitude;
+    eprintln!(
+        "end attitude: nominal heading {:.3}° pitch {:.4}° roll {:.4}°, truth {:.3}° {:.4}° {:.4}°",
+        ea.heading_deg_0_360(),
+        ea.pitch_rad.to_degrees(),
+        ea.roll_rad.to_degrees(),
+        ta.heading_deg_0_360(),
+        ta.pitch_rad.to_degrees(),
+        ta.roll_rad.to_degrees()
+    );
+    let mut worst = 0.0f64;
+    for st in [
+        State::ScaleK,
+        State::AlphaX,
+        State::AlphaZ,
+        State::PhiE,
+        State::PhiU,
+        State::LeverX,
+        State::LeverY,
+        State::LeverZ,
+        State::GyroBiasX,
+        State::GyroBiasZ,
+        State::AccelBiasX,
+    ] {
+        let i = idx::at(st);
+        let r = rec[i] / truth.sigma[i];
+        eprintln!(
+            "{st}: recorded-data bound {:.4e}, truth-linearised {:.4e} (ratio {r:.4})",
+            rec[i], truth.sigma[i]
+        );
+        worst = worst.max((r - 1.0).abs());
+    }
+    // Measured: worst 0.3 % (l_y, 4.985 m against the 5 m prior).
+    assert!(worst < 0.01, "worst ratio off by {worst}");
+    let mut lever_y = None;
+    for axis in [State::LeverX, State::LeverY] {
+        let v = &report.observability[axis.name()];
+        assert_eq!(v.verdict, "unobservable", "{axis}: {}", v.reason);
+        assert!(v.reason.contains("remedy:"), "the written remedy is kept");
+        let r = v.remedy.as_ref().expect("a computed remedy");
+        eprintln!("{axis}: {}", r.summary);
+        assert!(
+            matches!(
+                r.manoeuvre,
+                Some(Manoeuvre::TurnLeft | Manoeuvre::TurnRight)
+            ),
+            "{axis}: {}",
+            r.summary
+        );
+        assert!(r.summary.contains("turn"), "{}", r.summary);
+        assert!(r.sigma_after < 0.5 * r.sigma_before, "{}", r.summary);
+        if axis == State::LeverY {
+            lever_y = Some(r.clone());
+        }
+    }
+    let r = lever_y.expect("l_y");
+    let m = r.manoeuvre.expect("a turn");
+    let (cont, _) = rb.continuation(m).expect("applies");
+    let mut appended = sc.clone();
+    appended.name = "straight_remedy_appended".to_owned();
+    appended.segments.extend(cont.segments);
+    let (dir2, drive2, obs2, _, settings2) = recorded(&appended, "appended");
+    let rb2 = remedy::recorded_bound(&drive2, &settings2, &obs2).expect("bound");
+    let (scale, _) = remedy::display_unit(State::LeverY);
+    let got = rb2.sigma()[idx::at(State::LeverY)] * scale;
+    eprintln!(
+        "l_y on the recorded appended drive: {got:.4} {} (claimed {:.4})",
+        r.unit, r.sigma_after
+    );
+    assert!(
+        (got / r.sigma_after - 1.0).abs() < 0.05,
+        "claimed {} {}, re-run {got}",
+        r.sigma_after,
+        r.unit
+    );
+    let _ = std::fs::remove_dir_all(dir);
+    let _ = std::fs::remove_dir_all(dir2);
+}

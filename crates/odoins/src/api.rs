@@ -490,17 +490,19 @@ pub fn observe(
     let input = read_input(imu, odo, sensors, opts)?;
     let read_ms = t0.elapsed().as_secs_f64() * 1e3;
     let t1 = Instant::now();
-    let (obs, noise) = pipeline::observe(&input.drive, &input.settings)
+    let (obs, noise, settings) = pipeline::observe_resolved(&input.drive, &input.settings)
         .map_err(|e| pipeline_error(e, imu, odo))?;
     let observe_ms = t1.elapsed().as_secs_f64() * 1e3;
     let report = crate::report::ObserveReport::of_drive(
         &input.drive,
+        &settings,
         &obs,
         noise,
         input.source,
         read_ms,
         observe_ms,
-    );
+    )
+    .map_err(|e| pipeline_error(e, imu, odo))?;
     Ok(report.to_json())
 }
 

@@ -1117,7 +1117,7 @@ fn cmd_observe(a: ObserveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Resu
         };
         let watched = Watched::new(&drive, &progress);
         let t1 = std::time::Instant::now();
-        let (obs, noise) = pipeline::observe(&watched, &settings)?;
+        let (obs, noise, settings) = pipeline::observe_resolved(&watched, &settings)?;
         let observe_ms = t1.elapsed().as_secs_f64() * 1e3;
         let signals = match &a.history.history {
             None => None,
@@ -1130,19 +1130,21 @@ fn cmd_observe(a: ObserveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Resu
                 Some(h.finish(&obs.segments))
             }
         };
-        Ok((drive, obs, noise, source, signals, read_ms, observe_ms))
+        progress.stage("remedies");
+        let report = crate::report::ObserveReport::of_drive(
+            &drive,
+            &settings,
+            &obs,
+            noise.clone(),
+            source,
+            read_ms,
+            observe_ms,
+        )?;
+        Ok((drive, noise, report, signals))
     });
     progress.finish();
-    let (drive, obs, noise, source, signals, read_ms, observe_ms) = result?;
+    let (drive, noise, report, signals) = result?;
     note_events(&drive, err);
-    let report = crate::report::ObserveReport::of_drive(
-        &drive,
-        &obs,
-        noise.clone(),
-        source,
-        read_ms,
-        observe_ms,
-    );
     if let (Some(p), Some(table)) = (&a.history.history, &signals) {
         io::write_atomic(p, table.to_csv().as_bytes())?;
     }

@@ -69,7 +69,14 @@ pub fn map(analysis: ObservabilityReport) -> Observed {
                 Some(r) => format!("{} (remedy: {r})", v.reason),
                 None => v.reason.clone(),
             };
-            (v.state.name().to_owned(), Verdict { verdict, reason })
+            (
+                v.state.name().to_owned(),
+                Verdict {
+                    verdict,
+                    reason,
+                    remedy: None,
+                },
+            )
         })
         .collect();
     let indistinguishable_set = analysis

@@ -113,13 +113,27 @@ pub fn observe(
     drive: &dyn DriveSource<PipelineError>,
     settings: &Settings,
 ) -> Result<(Observed, crate::measured::NoiseReport), PipelineError> {
+    observe_resolved(drive, settings).map(|(o, n, _)| (o, n))
+}
+
+/// [`observe`], with the settings the estimators would run with (the noise
+/// measured in the data where none was declared, [`crate::measured::resolve`]):
+/// what `observe`'s computed remedies ([`crate::plan::remedy`]) bound with.
+pub fn observe_resolved(
+    drive: &dyn DriveSource<PipelineError>,
+    settings: &Settings,
+) -> Result<(Observed, crate::measured::NoiseReport, Settings), PipelineError> {
     let measured = measure_noise(drive)?;
     let resampled = drive.info().imu_resampled;
     let (resolved, thresholds, used) =
         crate::measured::resolve(settings, &measured.noise, resampled);
     let declared = settings.white_noise_declared.then_some(&settings.noise);
     let noise = crate::measured::NoiseReport::new(&measured.noise, used, declared, resampled);
-    Ok((observe_screened(drive, &resolved, &thresholds)?.0, noise))
+    Ok((
+        observe_screened(drive, &resolved, &thresholds)?.0,
+        noise,
+        resolved,
+    ))
 }
 
 /// What the screened observability pass finds besides the analysis.
@@ -728,6 +742,7 @@ pub fn process_aided(
                      arbitrary heading (0°) held fixed (a consider state): the reported heading \
                      is that reference, not an estimate"
                 ),
+                remedy: None,
             },
         );
     }

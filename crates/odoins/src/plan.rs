@@ -21,6 +21,7 @@
 //! reaches `--targets`, each candidate scored by re-running the bound.
 
 pub mod advice;
+pub mod remedy;
 pub mod targets;
 
 use std::collections::BTreeMap;
@@ -155,27 +156,8 @@ pub fn predict_with(
         mounting: tp.mounting,
         lever_arm_b: tp.lever_arm_b_m,
     };
-    let epoch = |j: usize| {
-        let t = &nominal.truth[j];
-        NominalEpoch {
-            c_b_n: t.c_b_n,
-            v_n: t.v_n,
-            pos: Geodetic {
-                lat_rad: t.pos.lat_rad,
-                lon_rad: t.pos.lon_rad,
-                height_m: t.pos.height_m,
-            },
-            omega_nb_b: t.omega_nb_b,
-        }
-    };
-    let mut bound = CovarianceBound::new(&cfg, &odometer, dt, d, &epoch(0))?;
-    for (j, s) in nominal.imu.iter().enumerate() {
-        let end = epoch(j + 1);
-        // Noise-free increments: the mean specific force of the interval, put
-        // in the navigation frame with the end attitude as the EKF does.
-        let f_n = end.c_b_n.as_matrix() * (s.dv_b.as_vector() / h_sub);
-        bound.push(&end, &f_n)?;
-    }
+    let mut bound = CovarianceBound::new(&cfg, &odometer, dt, d, &epoch_of(&nominal.truth[0]))?;
+    remedy::push_simulation(&mut bound, &nominal, h_sub)?;
     let r = bound.finish();
     let t2 = Instant::now();
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
@@ -188,6 +170,20 @@ pub fn predict_with(
         simulate_ms: ms(t0, t1),
         bound_ms: ms(t1, t2),
     })
+}
+
+/// The bound's epoch of a noise-free truth sample.
+pub(crate) fn epoch_of(t: &odoins_sim::TruthSample) -> NominalEpoch {
+    NominalEpoch {
+        c_b_n: t.c_b_n,
+        v_n: t.v_n,
+        pos: Geodetic {
+            lat_rad: t.pos.lat_rad,
+            lon_rad: t.pos.lon_rad,
+            height_m: t.pos.height_m,
+        },
+        omega_nb_b: t.omega_nb_b,
+    }
 }
 
 /// One row of the σ history, in the report's units.

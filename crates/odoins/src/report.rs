@@ -206,8 +206,14 @@ pub struct Segment {
 pub struct Verdict {
     /// E.g. `observable`, `weakly_observable`, `unobservable`.
     pub verdict: String,
-    /// Why.
+    /// Why (with the analysis's written remedy, if any, in parentheses).
     pub reason: String,
+    /// `observe` only: the remedy computed by the bound — the manoeuvre of the
+    /// library that, driven after the recording's end, lowers this state's σ
+    /// most, with σ before → after ([`crate::plan::remedy`]); on weak and
+    /// unobservable states the filter carries.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub remedy: Option<crate::plan::remedy::ComputedRemedy>,
 }
 
 /// One member of the indistinguishable set of `[k αz αx]`.
@@ -234,6 +240,10 @@ pub struct Timings {
     pub align_ms: f64,
     /// Everything.
     pub total_ms: f64,
+    /// `observe` only: the bound on the recording and its continuations (the
+    /// computed remedies, `crate::plan::remedy`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub remedy_ms: Option<f64>,
     /// Peak resident memory of the process (KiB, Linux `VmHWM`), filled when the
     /// report is emitted; absent where the platform does not tell.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -579,6 +589,9 @@ pub struct ObserveDetails {
     pub local: Option<odoins_observe::LocalCheck>,
     /// Where the global verdicts and the local ranking disagree.
     pub disagreements: Vec<String>,
+    /// What the computed remedies ([`Verdict::remedy`]) were bound on.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub remedy_engine: Option<crate::plan::remedy::RemedyEngine>,
 }
 
 impl ObserveReport {
@@ -604,22 +617,31 @@ impl ObserveReport {
                 metrics: a.metrics.clone(),
                 local: a.local.clone(),
                 disagreements: a.disagreements.clone(),
+                remedy_engine: None,
             },
         }
     }
 
     /// The report of `odoins observe` on a drive read from files (the CLI) or
     /// tables (`odoins::api`): one constructor, so both write the same keys.
+    /// `settings` are the ones the analysis resolved
+    /// ([`crate::pipeline::observe_resolved`]); with them the bound computes the
+    /// remedies of the weak and unobservable states ([`crate::plan::remedy`]),
+    /// which is the one more pass over the drive this makes.
     pub fn of_drive(
         drive: &crate::io::StreamedDrive,
+        settings: &crate::pipeline::Settings,
         observed: &crate::observe_map::Observed,
         noise: crate::measured::NoiseReport,
         source: String,
         read_ms: f64,
         observe_ms: f64,
-    ) -> Self {
+    ) -> Result<Self, crate::pipeline::PipelineError> {
         let info = drive.info;
-        Self::assemble(
+        let t0 = std::time::Instant::now();
+        let (remedies, engine) = crate::plan::remedy::remedies(drive, settings, observed)?;
+        let remedy_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let mut r = Self::assemble(
             InputInfo {
                 source,
                 rate_hz: info.rate_hz,
@@ -637,11 +659,19 @@ impl ObserveReport {
             Timings {
                 read_ms,
                 observe_ms,
-                total_ms: read_ms + observe_ms,
+                total_ms: read_ms + observe_ms + remedy_ms,
+                remedy_ms: Some(remedy_ms),
                 peak_rss_kib: crate::cli::peak_rss_kib(),
                 ..Timings::default()
             },
-        )
+        );
+        for (name, remedy) in remedies {
+            if let Some(v) = r.observability.get_mut(&name) {
+                v.remedy = Some(remedy);
+            }
+        }
+        r.analysis.remedy_engine = Some(engine);
+        Ok(r)
     }
 
     /// Pretty JSON.

@@ -454,6 +454,12 @@ pub fn render_observe(r: &ObserveReport) -> String {
         for l in lines {
             let _ = writeln!(out, "{}{l}", " ".repeat(indent));
         }
+        if let Some(rm) = &v.remedy {
+            let text = format!("computed remedy: {}", rm.summary);
+            for l in wrap(&text, WIDTH.saturating_sub(indent).max(30), 0).lines() {
+                let _ = writeln!(out, "{}{l}", " ".repeat(indent));
+            }
+        }
     }
     let _ = writeln!(
         out,

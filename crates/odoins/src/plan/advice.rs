@@ -68,7 +68,12 @@ impl Manoeuvre {
     /// The segments to insert where the vehicle drives at `speed_mps` with
     /// `pitch_deg` and `roll_deg`; `None` where it makes no sense (a turn or a
     /// grade at a standstill).
-    fn segments(self, speed_mps: f64, pitch_deg: f64, roll_deg: f64) -> Option<Vec<Segment>> {
+    pub(crate) fn segments(
+        self,
+        speed_mps: f64,
+        pitch_deg: f64,
+        roll_deg: f64,
+    ) -> Option<Vec<Segment>> {
         let moving = speed_mps > 0.5;
         let l = |s: Segment, t: &str| s.labelled(&format!("plan: {t}"));
         Some(match self {
