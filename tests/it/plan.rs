@@ -404,3 +404,48 @@ fn test_config(s: &Scenario) -> odoins_filter::AlignConfig {
         },
     )
 }
+
+/// Issue 13 item 4: with `[imu_errors]` declared (issue 13's combined case:
+/// 10 ppm gyro and 50 ppm accelerometer scale factors, 10″ misalignments),
+/// `plan` gives each of the 18 IMU errors a verdict from the bound with them
+/// estimated from that prior: posterior/prior σ ≤ 0.5 observable, ≤ 0.9 weak,
+/// else unobservable. The reported σ of the filter states are those without
+/// them (the shipped filter only considers them).
+#[test]
+fn imu_error_verdicts_on_the_default_drive() {
+    use odoins::plan::{IMU_ERROR_NAMES, plan, settings_for};
+    use odoins_attitude::RAD_PER_ARCSEC;
+    let sc = odoins_sim::Scenario::paper_table1();
+    let base = settings_for(&sc);
+    let mut settings = base;
+    settings.imu_errors = odoins_filter::ImuErrorPrior {
+        gyro_scale_sigma: 10e-6,
+        accel_scale_sigma: 50e-6,
+        gyro_misalignment_sigma_rad: 10.0 * RAD_PER_ARCSEC,
+        accel_misalignment_sigma_rad: 10.0 * RAD_PER_ARCSEC,
+    };
+    let off = plan(&sc, &base, &[]).expect("plan");
+    let on = plan(&sc, &settings, &[]).expect("plan");
+    assert_eq!(off.predicted, on.predicted, "the reported σ do not change");
+    let mut counts = std::collections::BTreeMap::new();
+    for name in IMU_ERROR_NAMES {
+        assert!(
+            !off.observability.contains_key(name),
+            "{name} without [imu_errors]"
+        );
+        let v = &on.observability[name];
+        eprintln!("{name}: {} — {}", v.verdict, v.reason);
+        *counts.entry(v.verdict.clone()).or_insert(0usize) += 1;
+    }
+    eprintln!("{counts:?}");
+    // Measured: the forward accelerometer scale factor is observable (0.44:
+    // the accelerations against the odometer), the vertical one is not (0.93:
+    // against gravity it is the z bias), nor are the gyro scale factors
+    // (0.975–0.988: two 90° turns and Earth rate); nine are weak.
+    let v = |n: &str| on.observability[n].verdict.as_str();
+    assert_eq!(v("s_ay"), "observable");
+    for n in ["s_az", "s_gx", "s_gy", "s_gz"] {
+        assert_eq!(v(n), "unobservable", "{n}");
+    }
+    assert_eq!(counts.get("weakly_observable"), Some(&9));
+}

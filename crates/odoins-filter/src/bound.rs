@@ -24,19 +24,29 @@
 //! interval means are then trapezoid rules over fewer epochs; on the default
 //! drive 20 Hz and 100 Hz agree to 1 % in every σ (heading 0.5 %) (`tests/it/plan.rs`).
 //!
+//! With [`AlignConfig::imu_errors`] on, a second recursion carries the 18 IMU
+//! scale factors and misalignments of [`crate::consider`] as *estimated*
+//! states with that prior (the augmented `[x c]` filter, `ċ = 0`, the
+//! measurements independent of `c`): their posterior σ
+//! ([`CovarianceBound::imu_error_sigma`]) says what the drive can tell about
+//! them. The first recursion, whose σ are reported, is unchanged by it.
+//!
 //! Gating and feedback have no counterpart here: the nominal innovation is zero
 //! (every update is accepted) and there is no estimate to correct.
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 use odoins_attitude::frame::{B, N};
 use odoins_attitude::{Dcm, Vec3, euler_jacobian, skew};
 use odoins_odometer::OdometerModel;
 use odoins_strapdown::{Geodetic, NavState, SampleInterval};
 
+use odoins_strapdown::earth::earth_rate_n;
+
 use crate::config::{AlignConfig, StartMode, validate};
+use crate::consider::{CrossCovariance, NC, f_c};
 use crate::ekf::{
-    Covariance, ErrorStateKf, LinearisationPoint, NX, idx, initial_covariance, measurement_matrix,
-    measurement_variances, process_noise,
+    Covariance, ErrorStateKf, LinearisationPoint, MeasurementMatrix, NX, idx, initial_covariance,
+    measurement_matrix, measurement_variances, process_noise,
 };
 use crate::error::FilterError;
 use crate::lag::IntervalLag;
@@ -141,6 +151,64 @@ pub struct CovarianceBound {
     /// History every this many pushed intervals (0: none).
     history_every: usize,
     history: Vec<BoundRow>,
+    /// The IMU errors of `cfg.imu_errors` as *estimated* states (see
+    /// [`CovarianceBound::imu_error_sigma`]); `None` when the prior is off.
+    imu: Option<Box<EstimatedImuErrors>>,
+}
+
+/// The covariance of the filter states and the 18 IMU-error parameters of
+/// [`crate::consider`] when those are estimated (not merely considered): the
+/// augmented recursion `[x c]` with `ċ = 0`. `x` has its own covariance here
+/// (`kf`), since estimating `c` changes it.
+#[derive(Debug, Clone)]
+struct EstimatedImuErrors {
+    kf: ErrorStateKf,
+    p_xc: CrossCovariance,
+    p_cc: SMatrix<f64, NC, NC>,
+    prior_sigma: [f64; NC],
+}
+
+impl EstimatedImuErrors {
+    fn predict(&mut self, lin: &LinearisationPoint, omega_ib_b: &Vector3<f64>, t_s: f64) {
+        self.kf.predict(lin, t_s);
+        let ft = crate::ekf::f_matrix(lin) * t_s;
+        let mut phi = ft * ft * 0.5 + ft;
+        let mut half = ft * 0.5;
+        for i in 0..NX {
+            phi[(i, i)] += 1.0;
+            half[(i, i)] += 1.0;
+        }
+        let gamma: CrossCovariance =
+            half * f_c(lin.nav.c_b_n.as_matrix(), omega_ib_b, lin.f_b.as_vector()) * t_s;
+        let gamma_pcc: CrossCovariance = gamma * self.p_cc;
+        let phi_pxc: CrossCovariance = phi * self.p_xc;
+        let cross: Covariance = phi_pxc * gamma.transpose();
+        let add: Covariance = cross + cross.transpose() + gamma_pcc * gamma.transpose();
+        let p = self.kf.p + add;
+        self.kf.p = (p + p.transpose()) * 0.5;
+        self.p_xc = phi_pxc + gamma_pcc;
+    }
+
+    /// The augmented update: the measurement does not depend on `c`, so
+    /// `K_c = P_cx Hᵀ S⁻¹`, `P_cc ← P_cc − P_cx Hᵀ S⁻¹ H P_xc` and
+    /// `P_xc ← P_xc − K_x H P_xc` with the filter states' own gain `K_x`.
+    fn update(&mut self, hm: &MeasurementMatrix, r: &Vector3<f64>, consider: &[bool; NX]) {
+        let mut s: Matrix3<f64> = hm * self.kf.p * hm.transpose();
+        for i in 0..3 {
+            s[(i, i)] += r[i];
+        }
+        let Some(chol) = ((s + s.transpose()) * 0.5).cholesky() else {
+            return;
+        };
+        let hp: SMatrix<f64, 3, NC> = hm * self.p_xc;
+        let s_inv_hp: SMatrix<f64, 3, NC> = chol.solve(&hp);
+        let (_, _, k) = self
+            .kf
+            .update_with_gain(&Vector3::zeros(), hm, r, f64::INFINITY, consider);
+        let pcc = self.p_cc - hp.transpose() * s_inv_hp;
+        self.p_cc = (pcc + pcc.transpose()) * 0.5;
+        self.p_xc -= k * hp;
+    }
 }
 
 impl CovarianceBound {
@@ -179,6 +247,10 @@ impl CovarianceBound {
             } => (sigma_level_rad, sigma_heading_rad, heading_hold_s),
         };
         let h_s = dt.seconds() * decimation as f64;
+        let kf_imu = ErrorStateKf::new(
+            initial_covariance(cfg, sigma_level_rad, sigma_heading_rad),
+            process_noise(&cfg.noise),
+        );
         let kf = ErrorStateKf::new(
             initial_covariance(cfg, sigma_level_rad, sigma_heading_rad),
             process_noise(&cfg.noise),
@@ -202,6 +274,15 @@ impl CovarianceBound {
             updates: 0,
             history_every,
             history: Vec::new(),
+            imu: (!cfg.imu_errors.is_off()).then(|| {
+                let var = cfg.imu_errors.variances();
+                Box::new(EstimatedImuErrors {
+                    kf: kf_imu,
+                    p_xc: CrossCovariance::zeros(),
+                    p_cc: SMatrix::<f64, NC, NC>::from_diagonal(&SVector::from(var)),
+                    prior_sigma: var.map(f64::sqrt),
+                })
+            }),
         };
         if history_every > 0 {
             let row = s.row(0.0, &first.c_b_n);
@@ -250,16 +331,21 @@ impl CovarianceBound {
             pos: end.pos,
         };
         let t_block = b.n as f64 * self.h_s;
-        self.kf.predict(
-            &LinearisationPoint {
-                nav,
-                f_b: end.c_b_n.transpose() * Vec3::<N>::from_vector(b.f_n * inv_n),
-            },
-            t_block,
-        );
+        let lin = LinearisationPoint {
+            nav,
+            f_b: end.c_b_n.transpose() * Vec3::<N>::from_vector(b.f_n * inv_n),
+        };
+        self.kf.predict(&lin, t_block);
         let half = 0.5 * inv_n;
         let v_n_equiv = end.c_b_n * Vec3::<B>::from_vector(b.v_b * half);
         let omega = Vec3::<B>::from_vector(b.omega_nb_b * half);
+        if let Some(imu) = self.imu.as_mut() {
+            // ω_ib^b = ω_nb^b + C_n^b ω_ie^n (the transport rate, < 1e-5 of
+            // Earth rate's effect here, is left out).
+            let omega_ib = omega.as_vector()
+                + end.c_b_n.as_matrix().transpose() * earth_rate_n(end.pos.lat_rad).as_vector();
+            imu.predict(&lin, &omega_ib, t_block);
+        }
         let odo = &self.odometer;
         let jac = odo.jacobians(&end.c_b_n, &v_n_equiv, &omega);
         let hm = measurement_matrix(odo, &jac, &(b.c_n_b * half), &(b.c_n_b_vx * half))
@@ -270,6 +356,9 @@ impl CovarianceBound {
         let (_, outcome) =
             self.kf
                 .update_considering(&Vector3::zeros(), &hm, &r, f64::INFINITY, &consider);
+        if let Some(imu) = self.imu.as_mut() {
+            imu.update(&hm, &r, &consider);
+        }
         if outcome.accepted {
             self.updates += 1;
         }
@@ -295,6 +384,19 @@ impl CovarianceBound {
     /// 1σ of every error state now.
     pub fn sigma(&self) -> [f64; NX] {
         self.kf.sigma()
+    }
+
+    /// With `cfg.imu_errors` on, the posterior and prior 1σ of the 18 IMU
+    /// errors of [`crate::consider`] ([`NC`], in its order) when they are
+    /// *estimated* states with that prior (the augmented recursion: unlike the
+    /// shipped filter, which only considers them); `None` when the prior is off.
+    pub fn imu_error_sigma(&self) -> Option<([f64; NC], [f64; NC])> {
+        self.imu.as_ref().map(|imu| {
+            (
+                core::array::from_fn(|k| imu.p_cc[(k, k)].max(0.0).sqrt()),
+                imu.prior_sigma,
+            )
+        })
     }
 
     /// Intervals pushed so far.

@@ -19,6 +19,9 @@
 //!
 //! [`advice`] searches a library of manoeuvres for the shortest change that
 //! reaches `--targets`, each candidate scored by re-running the bound.
+//! [`remedy`] runs the same bound on a *recorded* drive (linearised about the
+//! trajectory its sensors give) and continues it with each manoeuvre: the
+//! computed remedies of `odoins observe`.
 
 pub mod advice;
 pub mod remedy;
@@ -33,6 +36,7 @@ use std::time::Instant;
 use clap::Args;
 use odoins_attitude::RAD_PER_ARCMIN;
 use odoins_attitude::units::{MPS2_PER_UG, RADPS_PER_DEG_PER_H};
+use odoins_filter::consider::NC;
 use odoins_filter::{AlignConfig, BoundRow, CovarianceBound, FilterError, NominalEpoch, idx};
 use odoins_odometer::{OdometerModel, State};
 use odoins_sim::{Scenario, SimError, SimOutput};
@@ -83,6 +87,9 @@ pub struct Prediction {
     pub simulate_ms: f64,
     /// Time of the recursion (ms).
     pub bound_ms: f64,
+    /// With `[imu_errors]` declared: posterior and prior 1σ of the 18 IMU
+    /// errors as estimated states ([`CovarianceBound::imu_error_sigma`]).
+    pub imu_error_sigma: Option<([f64; NC], [f64; NC])>,
 }
 
 impl Prediction {
@@ -158,6 +165,7 @@ pub fn predict_with(
     };
     let mut bound = CovarianceBound::new(&cfg, &odometer, dt, d, &epoch_of(&nominal.truth[0]))?;
     remedy::push_simulation(&mut bound, &nominal, h_sub)?;
+    let imu_error_sigma = bound.imu_error_sigma();
     let r = bound.finish();
     let t2 = Instant::now();
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
@@ -169,7 +177,54 @@ pub fn predict_with(
         bound_rate_hz: nf.rate_hz,
         simulate_ms: ms(t0, t1),
         bound_ms: ms(t1, t2),
+        imu_error_sigma,
     })
+}
+
+/// Names of the 18 IMU errors ([`odoins_filter::consider`]'s order): scale
+/// factors `s_g*`, `s_a*`; misalignments `m_g_ij`, `m_a_ij` (sensor axis `i`,
+/// body axis `j`).
+pub const IMU_ERROR_NAMES: [&str; NC] = [
+    "s_gx", "s_gy", "s_gz", "m_g_xy", "m_g_xz", "m_g_yx", "m_g_yz", "m_g_zx", "m_g_zy", "s_ax",
+    "s_ay", "s_az", "m_a_xy", "m_a_xz", "m_a_yx", "m_a_yz", "m_a_zx", "m_a_zy",
+];
+
+/// An IMU error is `observable` when the drive takes its σ to at most this
+/// fraction of the prior's (the bound, the errors estimated).
+pub const IMU_ERROR_OBSERVABLE_RATIO: f64 = 0.5;
+/// … `weakly_observable` up to this fraction, `unobservable` above it.
+pub const IMU_ERROR_WEAK_RATIO: f64 = 0.9;
+
+/// Verdicts of the IMU errors from their posterior and prior σ (see
+/// [`IMU_ERROR_OBSERVABLE_RATIO`], [`IMU_ERROR_WEAK_RATIO`]).
+pub fn imu_error_verdicts(posterior: &[f64; NC], prior: &[f64; NC]) -> Vec<(String, Verdict)> {
+    (0..NC)
+        .filter(|&k| prior[k] > 0.0)
+        .map(|k| {
+            let r = posterior[k] / prior[k];
+            let verdict = if r <= IMU_ERROR_OBSERVABLE_RATIO {
+                "observable"
+            } else if r <= IMU_ERROR_WEAK_RATIO {
+                "weakly_observable"
+            } else {
+                "unobservable"
+            };
+            (
+                IMU_ERROR_NAMES[k].to_owned(),
+                Verdict {
+                    verdict: verdict.to_owned(),
+                    reason: format!(
+                        "the bound with the IMU errors estimated from their declared prior \
+                         (σ {:.3e}): posterior/prior σ {r:.3} (observable ≤ \
+                         {IMU_ERROR_OBSERVABLE_RATIO}, weak ≤ {IMU_ERROR_WEAK_RATIO}, else \
+                         unobservable)",
+                        prior[k]
+                    ),
+                    remedy: None,
+                },
+            )
+        })
+        .collect()
 }
 
 /// The bound's epoch of a noise-free truth sample.
@@ -318,7 +373,12 @@ pub fn plan(
     let p = predict(sc, settings)?;
     let t1 = Instant::now();
     let drive = pipeline::drive_from_sim(&p.nominal);
-    let (observed, _noise) = pipeline::observe(&drive, settings)?;
+    let (mut observed, _noise) = pipeline::observe(&drive, settings)?;
+    if let Some((post, prior)) = &p.imu_error_sigma {
+        observed
+            .observability
+            .extend(imu_error_verdicts(post, prior));
+    }
     let t2 = Instant::now();
     let advice = if targets.is_empty() {
         None

@@ -639,7 +639,8 @@ impl ObserveReport {
     ) -> Result<Self, crate::pipeline::PipelineError> {
         let info = drive.info;
         let t0 = std::time::Instant::now();
-        let (remedies, engine) = crate::plan::remedy::remedies(drive, settings, observed)?;
+        let (remedies, engine, imu_verdicts) =
+            crate::plan::remedy::remedies(drive, settings, observed)?;
         let remedy_ms = t0.elapsed().as_secs_f64() * 1e3;
         let mut r = Self::assemble(
             InputInfo {
@@ -670,6 +671,7 @@ impl ObserveReport {
                 v.remedy = Some(remedy);
             }
         }
+        r.observability.extend(imu_verdicts);
         r.analysis.remedy_engine = Some(engine);
         Ok(r)
     }

@@ -352,6 +352,17 @@ impl RecordedBound {
         NavAttitude::from_dcm(&self.end.c_b_n)
     }
 
+    /// With `[imu_errors]` declared: posterior and prior 1σ of the 18 IMU
+    /// errors as estimated states at the end of the recording.
+    pub fn imu_error_sigma(
+        &self,
+    ) -> Option<(
+        [f64; odoins_filter::consider::NC],
+        [f64; odoins_filter::consider::NC],
+    )> {
+        self.bound.imu_error_sigma()
+    }
+
     /// Where the nominal's heading came from.
     pub fn heading_source(&self) -> HeadingSource {
         self.heading_source
@@ -564,13 +575,21 @@ pub fn remedy_of(
     })
 }
 
-/// Computed remedies of every weak or unobservable state of `observed`:
-/// (state name, remedy), and the engine's description.
+/// What [`remedies`] finds: (state name, remedy) of every weak or
+/// unobservable state, the engine's description, and with `[imu_errors]`
+/// declared the IMU errors' verdicts from the bound ([`super::imu_error_verdicts`]).
+pub type Remedies = (
+    Vec<(String, ComputedRemedy)>,
+    RemedyEngine,
+    Vec<(String, crate::report::Verdict)>,
+);
+
+/// Computed remedies of every weak or unobservable state of `observed` (see [`Remedies`]).
 pub fn remedies(
     drive: &dyn DriveSource<PipelineError>,
     settings: &Settings,
     observed: &crate::observe_map::Observed,
-) -> Result<(Vec<(String, ComputedRemedy)>, RemedyEngine), PipelineError> {
+) -> Result<Remedies, PipelineError> {
     let rb = recorded_bound(drive, settings, observed)?;
     let before = rb.sigma();
     let continued = rb.continue_all()?;
@@ -594,6 +613,9 @@ pub fn remedies(
             manoeuvres_tried: continued.len(),
             min_gain: MIN_GAIN,
         },
+        rb.imu_error_sigma()
+            .map(|(post, prior)| super::imu_error_verdicts(&post, &prior))
+            .unwrap_or_default(),
     ))
 }
 
