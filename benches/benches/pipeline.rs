@@ -1,7 +1,10 @@
 //! Benchmarks: pipeline. The whole `odoins run` on the default scenario (simulate +
 //! observe + pre-calibrate + coarse + EKF, 600 s at 100 Hz), the same without the
 //! simulation (the estimators alone), and `odoins align` streaming the CSV files that
-//! `odoins simulate` writes (read once into the sample store, which each estimator's pass reads).
+//! `odoins simulate` writes (read once into the sample store, which each estimator's pass
+//! reads), and that read alone. `estimate_default` and `align_csv` both drop the EKF
+//! history (what `odoins align` does without `--history`/`--plots`), so their ratio is
+//! the cost of reading the files against the estimation (issue 14's 1.3× target).
 
 use std::hint::black_box;
 use std::time::Duration;
@@ -28,7 +31,7 @@ pub fn register(c: &mut Criterion) {
                 black_box(&drive),
                 &settings,
                 Start::SelfContained,
-                History::Keep,
+                History::Drop,
                 "run",
                 "bench",
             )
@@ -42,6 +45,12 @@ pub fn register(c: &mut Criterion) {
         dir.join("imu.csv").display().to_string(),
         dir.join("odo.csv").display().to_string(),
     );
+    g.bench_function("read_csv", |b| {
+        b.iter(|| {
+            odoins::io::read_drive(black_box(&imu), &odo, &Default::default())
+                .expect("valid, overlapping files")
+        })
+    });
     g.bench_function("align_csv", |b| {
         b.iter(|| {
             let d = odoins::io::read_drive(&imu, &odo, &Default::default())
