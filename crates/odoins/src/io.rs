@@ -348,6 +348,35 @@ impl IoError {
     }
 }
 
+/// A plausibility limit and what to say when a value exceeds it: the one builder
+/// of [`IoError::Implausible`], for the IMU/odometer magnitudes and the GNSS rows.
+pub(crate) struct Bound {
+    /// What is checked (e.g. "angular rate").
+    pub(crate) quantity: &'static str,
+    /// The limit (in `unit`).
+    pub(crate) limit: f64,
+    /// Unit of value and limit.
+    pub(crate) unit: &'static str,
+    /// A likely cause.
+    pub(crate) hint: &'static str,
+}
+
+impl Bound {
+    /// The error for `value` found in `field` on `line` of `path`.
+    pub(crate) fn error(&self, path: &str, line: u64, field: &str, value: f64) -> IoError {
+        IoError::Implausible {
+            path: path.to_owned(),
+            line,
+            field: field.to_owned(),
+            quantity: self.quantity,
+            value,
+            limit: self.limit,
+            unit: self.unit,
+            hint: self.hint,
+        }
+    }
+}
+
 /// Reads the IMU and odometer files once each (`-`: standard input), validates them
 /// and writes the drive's samples into a store (the module's rules).
 pub fn read_drive(imu: &str, odo: &str, opts: &ReadOptions) -> Result<StreamedDrive, IoError> {

@@ -91,16 +91,13 @@ pub fn read_gnss(path: &str, opts: &ReadOptions) -> Result<Vec<GnssRow>, IoError
     let width = header.len();
     let mut rows: Vec<GnssRow> = Vec::new();
     let range = |line: u64, field: &str, value: f64, limit: f64, quantity, unit, hint| {
-        IoError::Implausible {
-            path: path.to_owned(),
-            line,
-            field: field.to_owned(),
+        let b = Bound {
             quantity,
-            value,
             limit,
             unit,
             hint,
-        }
+        };
+        b.error(path, line, field, value)
     };
     while lines.next_line()? {
         lines.expect_fields(width)?;

@@ -9,7 +9,7 @@ use std::io::Read;
 use super::store::RecordStore;
 use super::text::{Lines, shorten};
 use super::{
-    Delimiter, GAP_FACTOR, ImuAxes, ImuFormat, ImuKind, InputEvent, InputEventKind, IoError,
+    Bound, Delimiter, GAP_FACTOR, ImuAxes, ImuFormat, ImuKind, InputEvent, InputEventKind, IoError,
     MAX_RATE_RADPS, MAX_ROWS, MAX_SPECIFIC_FORCE_MPS2, MAX_SPEED_MPS, OdoKind, ReadOptions,
 };
 
@@ -325,15 +325,28 @@ pub(super) fn read_log(path: &str, imu: bool, o: &ReadOptions) -> Result<Log, Io
     };
     let mut b = LogBuilder::new(path, kind, names);
     let delay_s = if imu { 0.0 } else { o.odo_delay_s };
-    while lines.next_line()? {
-        match width {
-            Some(w) => lines.expect_fields(w)?,
-            None => lines.expect_at_least(7)?,
+    // Field j of a data line goes to slot `slots[j]` of `raw` (the order of `idx`).
+    let mut slots = vec![None; width.unwrap_or(0)];
+    for (k, &i) in idx.iter().enumerate() {
+        if let Some(s) = slots.get_mut(i) {
+            *s = Some(k);
         }
-        let t = lines.number(idx[0], &b.log.names[0])? * u.time - delay_s;
+    }
+    let mut raw = vec![0.0; idx.len()];
+    while lines.next_unsplit()? {
+        if width.is_none() || !lines.fast_row(&slots, &mut raw) {
+            lines.split()?;
+            match width {
+                Some(w) => lines.expect_fields(w)?,
+                None => lines.expect_at_least(7)?,
+            }
+            for (k, &i) in idx.iter().enumerate() {
+                raw[k] = lines.number(i, &b.log.names[k])?;
+            }
+        }
+        let t = raw[0] * u.time - delay_s;
         let mut v = [0.0; 6];
-        for (k, &i) in idx[1..].iter().enumerate() {
-            let x = lines.number(i, &b.log.names[k + 1])?;
+        for (k, &x) in raw[1..].iter().enumerate() {
             match kind {
                 Kind::Odo(_) => v[0] += x,
                 Kind::Imu(_) => v[k] = x * scale[k],
@@ -514,42 +527,30 @@ fn check_time_unit(log: &Log, imu: bool) -> Result<(), IoError> {
 
 /// The magnitude check of one row over an interval of `h` seconds.
 fn magnitude(log: &Log, row: &Raw, prev: Option<&Raw>, h: f64) -> Result<(), IoError> {
-    let bad = |field: &str, quantity, value, limit, unit, hint| {
-        Err(IoError::Implausible {
-            path: log.path.clone(),
-            line: row[1] as u64,
-            field: field.to_owned(),
-            quantity,
-            value,
-            limit,
-            unit,
-            hint,
-        })
-    };
+    let bad =
+        |field: &str, bound: Bound, value| Err(bound.error(&log.path, row[1] as u64, field, value));
     let v = &row[2..];
     match log.kind {
         Kind::Imu(kind) => {
             let s = if kind == ImuKind::Rates { 1.0 } else { 1.0 / h };
             let (w, f) = (norm(&v[0..3]) * s, norm(&v[3..6]) * s);
             if w > MAX_RATE_RADPS {
-                return bad(
-                    &log.names[1],
-                    "angular rate",
-                    w,
-                    MAX_RATE_RADPS,
-                    "rad/s",
-                    "deg/s given as rad/s?",
-                );
+                let b = Bound {
+                    quantity: "angular rate",
+                    limit: MAX_RATE_RADPS,
+                    unit: "rad/s",
+                    hint: "deg/s given as rad/s?",
+                };
+                return bad(&log.names[1], b, w);
             }
             if f > MAX_SPECIFIC_FORCE_MPS2 {
-                return bad(
-                    &log.names[4],
-                    "specific force",
-                    f,
-                    MAX_SPECIFIC_FORCE_MPS2,
-                    "m/s²",
-                    "mm/s² or a wrong unit?",
-                );
+                let b = Bound {
+                    quantity: "specific force",
+                    limit: MAX_SPECIFIC_FORCE_MPS2,
+                    unit: "m/s²",
+                    hint: "mm/s² or a wrong unit?",
+                };
+                return bad(&log.names[4], b, f);
             }
             Ok(())
         }
@@ -560,14 +561,13 @@ fn magnitude(log: &Log, row: &Raw, prev: Option<&Raw>, h: f64) -> Result<(), IoE
                 OdoKind::Distance => prev.map_or(0.0, |p| (v[0] - p[2]).abs() / h),
             };
             if speed > MAX_SPEED_MPS {
-                return bad(
-                    &log.names[1],
-                    "speed",
-                    speed,
-                    MAX_SPEED_MPS,
-                    "m/s",
-                    "km/h given as m/s?",
-                );
+                let b = Bound {
+                    quantity: "speed",
+                    limit: MAX_SPEED_MPS,
+                    unit: "m/s",
+                    hint: "km/h given as m/s?",
+                };
+                return bad(&log.names[1], b, speed);
             }
             Ok(())
         }

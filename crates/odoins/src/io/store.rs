@@ -110,6 +110,11 @@ impl<const N: usize> RecordStore<N> {
         self.len += 1;
         if self.file.is_none() {
             if self.mem.len() < self.limit {
+                if self.mem.capacity() == 0 {
+                    // The whole in-memory share at once: no copies as it grows, and
+                    // pages never written are not resident.
+                    self.mem.reserve_exact(self.limit);
+                }
                 self.mem.push(r);
                 return Ok(());
             }

@@ -144,6 +144,16 @@ impl<R: Read> Lines<R> {
     /// Reads the next line that is not blank and splits it; `false` at the end of the
     /// input. A byte-order mark on line 1 is skipped; UTF-16 is named.
     pub(super) fn next_line(&mut self) -> Result<bool, IoError> {
+        if !self.next_unsplit()? {
+            return Ok(false);
+        }
+        self.split()?;
+        Ok(true)
+    }
+
+    /// [`Self::next_line`] without the split: [`Self::fast_row`] reads most data lines
+    /// without one, and [`Self::split`] splits the others.
+    pub(super) fn next_unsplit(&mut self) -> Result<bool, IoError> {
         loop {
             let Some((s, mut e)) = self.raw_line()? else {
                 return Ok(false);
@@ -176,12 +186,63 @@ impl<R: Read> Lines<R> {
                         .to_owned(),
                 ));
             }
-            self.split()?;
             return Ok(true);
         }
     }
 
-    fn split(&mut self) -> Result<(), IoError> {
+    /// The numbers of the current line in one pass, without splitting it, when every
+    /// field is plain: `slots[j]` is where field `j`'s number goes (`None`: the field
+    /// is skipped), and there are exactly `slots.len()` fields. `false` (and `out`
+    /// partly written) when a field is not a plain number right between delimiters
+    /// (blanks, quotes, too long, not finite, not a number) or the count differs:
+    /// then the caller splits the line and reads it field by field, which accepts or
+    /// names the error as always. A plain field is parsed by the same parser as
+    /// [`Self::number`] on the same bytes (`fast_float2::parse` is `parse_partial`
+    /// consuming all), so the value is the same `f64`.
+    pub(super) fn fast_row(&self, slots: &[Option<usize>], out: &mut [f64]) -> bool {
+        if self.delimiter == Delimiter::Whitespace {
+            return false;
+        }
+        let d = self.delimiter.byte();
+        let b = self.current();
+        let mut i = 0;
+        for (j, slot) in slots.iter().enumerate() {
+            if j > 0 {
+                if b.get(i) != Some(&d) {
+                    return false;
+                }
+                i += 1;
+            }
+            let rest = &b[i..];
+            match slot {
+                Some(k) => {
+                    if rest
+                        .first()
+                        .is_none_or(|c| c.is_ascii_whitespace() || *c == b'"')
+                    {
+                        return false;
+                    }
+                    let Ok((v, n)) = fast_float2::parse_partial::<f64, _>(rest) else {
+                        return false;
+                    };
+                    if n > MAX_FIELD_BYTES || !v.is_finite() {
+                        return false;
+                    }
+                    out[*k] = v;
+                    i += n;
+                }
+                None => match memchr::memchr2(d, b'"', rest) {
+                    Some(n) if rest[n] == b'"' => return false,
+                    Some(n) => i += n,
+                    None => i = b.len(),
+                },
+            }
+        }
+        i == b.len()
+    }
+
+    /// Splits the current line into [`Self::fields`].
+    pub(super) fn split(&mut self) -> Result<(), IoError> {
         self.fields.clear();
         let b = &self.block[self.cur.0..self.cur.1];
         let n = b.len();
@@ -473,6 +534,52 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// `fast_row` either reads what `split` + `number` read, bit for bit, or declines.
+    #[test]
+    fn the_one_pass_row_reads_what_the_split_reads_or_declines() {
+        let slots = [Some(0), None, Some(1)];
+        let cases: [(&[u8], bool); 15] = [
+            (b"1.5,x,-2e-3", true),
+            (b"0.1000000000000000055511151231257827,q,7", true),
+            (b"1,\"q\",7", false),
+            (b"1,,2", true),
+            (b"1,2,3,", false),
+            (b"1,2", false),
+            (b" 1,2,3", false),
+            (b"1 ,2,3", false),
+            (b"\"1\",2,3", false),
+            (b"1,\"a,b\",3", false),
+            (b"inf,2,3", false),
+            (b"1e400,2,3", false),
+            (b"1.5x,2,3", false),
+            (b",2,3", false),
+            (b"1,2,3\r", true),
+        ];
+        for (text, fast) in cases {
+            let mut l = lines(text, Delimiter::Comma);
+            assert!(l.next_unsplit().expect("line"));
+            let mut out = [f64::NAN; 2];
+            assert_eq!(l.fast_row(&slots, &mut out), fast, "{text:?}");
+            if fast {
+                l.split().expect("split");
+                for (k, j) in [(0, 0), (1, 2)] {
+                    let want = l.number(j, "f").expect("a number");
+                    assert_eq!(out[k].to_bits(), want.to_bits(), "{text:?}");
+                }
+            }
+        }
+        let mut l = lines(b"1;2;3\n", Delimiter::Semicolon);
+        assert!(l.next_unsplit().expect("line"));
+        let mut out = [0.0; 2];
+        assert!(l.fast_row(&slots, &mut out) && out == [1.0, 3.0]);
+        let mut l = lines(b"1 2 3\n", Delimiter::Whitespace);
+        assert!(l.next_unsplit().expect("line"));
+        assert!(
+            !l.fast_row(&slots, &mut out),
+            "blank-delimited lines are split"
+        );
     }
 
     #[test]

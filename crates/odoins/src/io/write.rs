@@ -149,13 +149,6 @@ pub fn write_truth(
     w.flush().map_err(e)
 }
 
-/// Opens a file for reading, naming it in the error.
-pub fn open(path: &std::path::Path) -> Result<std::io::BufReader<std::fs::File>, IoError> {
-    std::fs::File::open(path)
-        .map(std::io::BufReader::new)
-        .map_err(|e| IoError::file(&path.display().to_string(), e))
-}
-
 /// Writes a file atomically: the content goes to a temporary file in the same directory,
 /// which is renamed over the target only once complete, so a failure leaves no partial file.
 pub fn write_atomic(path: &std::path::Path, content: &[u8]) -> Result<(), IoError> {
