@@ -43,7 +43,7 @@ use odoins_strapdown::{Geodetic, NavState, SampleInterval};
 use odoins_strapdown::earth::earth_rate_n;
 
 use crate::config::{AlignConfig, StartMode, validate};
-use crate::consider::{CrossCovariance, NC, f_c};
+use crate::consider::{CrossCovariance, NC};
 use crate::ekf::{
     Covariance, ErrorStateKf, LinearisationPoint, MeasurementMatrix, NX, idx, initial_covariance,
     measurement_matrix, measurement_variances, process_noise,
@@ -171,22 +171,9 @@ struct EstimatedImuErrors {
 impl EstimatedImuErrors {
     fn predict(&mut self, lin: &LinearisationPoint, omega_ib_b: &Vector3<f64>, t_s: f64) {
         self.kf.predict(lin, t_s);
-        let ft = crate::ekf::f_matrix(lin) * t_s;
-        let mut phi = ft * ft * 0.5 + ft;
-        let mut half = ft * 0.5;
-        for i in 0..NX {
-            phi[(i, i)] += 1.0;
-            half[(i, i)] += 1.0;
-        }
-        let gamma: CrossCovariance =
-            half * f_c(lin.nav.c_b_n.as_matrix(), omega_ib_b, lin.f_b.as_vector()) * t_s;
+        let (phi, gamma) = crate::consider::transition(lin, omega_ib_b, t_s);
         let gamma_pcc: CrossCovariance = gamma * self.p_cc;
-        let phi_pxc: CrossCovariance = phi * self.p_xc;
-        let cross: Covariance = phi_pxc * gamma.transpose();
-        let add: Covariance = cross + cross.transpose() + gamma_pcc * gamma.transpose();
-        let p = self.kf.p + add;
-        self.kf.p = (p + p.transpose()) * 0.5;
-        self.p_xc = phi_pxc + gamma_pcc;
+        crate::consider::add_cross_terms(&mut self.kf.p, &mut self.p_xc, &phi, &gamma, &gamma_pcc);
     }
 
     /// The augmented update: the measurement does not depend on `c`, so

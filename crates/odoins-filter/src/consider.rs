@@ -136,6 +136,45 @@ impl ImuErrorPrior {
     }
 }
 
+/// `Φ = I + F T + (F T)²/2` and `Γ = (I + F T/2) F_c T` of the augmented
+/// `[x c]` recursion over `t_s` (`ċ = 0`): shared by the consider states here
+/// and by the bound's estimated IMU errors (`crate::bound`).
+pub(crate) fn transition(
+    lin: &LinearisationPoint,
+    omega_ib_b: &Vector3<f64>,
+    t_s: f64,
+) -> (Covariance, CrossCovariance) {
+    let ft = crate::ekf::f_matrix(lin) * t_s;
+    let mut phi = ft * ft * 0.5 + ft;
+    let mut half = ft * 0.5;
+    for i in 0..NX {
+        phi[(i, i)] += 1.0;
+        half[(i, i)] += 1.0;
+    }
+    let gamma: CrossCovariance =
+        half * f_c(lin.nav.c_b_n.as_matrix(), omega_ib_b, lin.f_b.as_vector()) * t_s;
+    (phi, gamma)
+}
+
+/// The cross terms of the augmented prediction, after `P_xx ← Φ P_xx Φᵀ + Q`:
+/// `P_xx += Φ P_xc Γᵀ + Γ P_cx Φᵀ + Γ P_cc Γᵀ` (symmetrised) and
+/// `P_xc ← Φ P_xc + Γ P_cc`, with `gamma_pcc = Γ P_cc` given by the caller
+/// (diagonal `P_cc` for consider states, full for estimated ones).
+pub(crate) fn add_cross_terms(
+    p_xx: &mut Covariance,
+    p_xc: &mut CrossCovariance,
+    phi: &Covariance,
+    gamma: &CrossCovariance,
+    gamma_pcc: &CrossCovariance,
+) {
+    let phi_pxc: CrossCovariance = phi * *p_xc;
+    let cross: Covariance = phi_pxc * gamma.transpose();
+    let add: Covariance = cross + cross.transpose() + gamma_pcc * gamma.transpose();
+    let p = *p_xx + add;
+    *p_xx = (p + p.transpose()) * 0.5;
+    *p_xc = phi_pxc + gamma_pcc;
+}
+
 /// `F_c = ∂(φ̇, δv̇)/∂c` (rows of the 18 filter states; only attitude and
 /// velocity are non-zero) at attitude `C_b^n` with body rate `ω_ib^b` and
 /// specific force `f^b` (see the module doc for the signs).
@@ -193,22 +232,9 @@ impl ConsiderStates {
         omega_ib_b: &Vector3<f64>,
         t_s: f64,
     ) {
-        let ft = crate::ekf::f_matrix(lin) * t_s;
-        let mut phi = ft * ft * 0.5 + ft;
-        let mut half = ft * 0.5;
-        for i in 0..NX {
-            phi[(i, i)] += 1.0;
-            half[(i, i)] += 1.0;
-        }
-        let gamma: CrossCovariance =
-            half * f_c(lin.nav.c_b_n.as_matrix(), omega_ib_b, lin.f_b.as_vector()) * t_s;
+        let (phi, gamma) = transition(lin, omega_ib_b, t_s);
         let gamma_pcc = CrossCovariance::from_fn(|i, k| gamma[(i, k)] * self.p_cc[k]);
-        let phi_pxc = phi * self.p_xc;
-        let cross: Covariance = phi_pxc * gamma.transpose();
-        let add: Covariance = cross + cross.transpose() + gamma_pcc * gamma.transpose();
-        let p = kf.p + add;
-        kf.p = (p + p.transpose()) * 0.5;
-        self.p_xc = phi_pxc + gamma_pcc;
+        add_cross_terms(&mut kf.p, &mut self.p_xc, &phi, &gamma, &gamma_pcc);
     }
 
     /// After an update with gain `k` and matrix `h`: `P_xc ← (I − K H) P_xc`.
