@@ -34,8 +34,9 @@ use odoins_filter::{HistoryRow, idx};
 use odoins_odometer::State;
 use odoins_sim::{Scenario, SimError};
 
-use crate::io::{self, Delimiter, ImuAxes, IoError, ReadOptions, SensorsFile};
-use crate::pipeline::{self, History, PipelineError, Settings, Start, StreamedDrive};
+use crate::inputs::{self, InputFlags, Inputs};
+use crate::io::{self, IoError};
+use crate::pipeline::{self, History, PipelineError, Start};
 use crate::report::Report;
 
 /// A failure of an API call, classified as the CLI's exit codes are.
@@ -282,93 +283,47 @@ impl Drop for Scratch {
     }
 }
 
-/// The largest sensors file read (bytes), as for `--sensors`.
-const MAX_SENSORS_BYTES: u64 = 1 << 20;
-
 /// The sensors text and its name, as `--sensors` reads them.
 fn sensors_text(s: &Sensors) -> Result<Option<(String, String)>, ApiError> {
     match s {
         Sensors::None => Ok(None),
         Sensors::Toml { text, name } => Ok(Some((text.clone(), name.clone()))),
-        Sensors::File(p) => {
-            let name = p.display().to_string();
-            let file_err = |source| {
-                ApiError::input(
-                    IoError::File {
-                        path: name.clone(),
-                        source,
-                    }
-                    .to_string(),
-                )
-            };
-            let meta = std::fs::metadata(p).map_err(file_err)?;
-            if meta.len() > MAX_SENSORS_BYTES {
-                return Err(ApiError::input(
-                    IoError::TooLarge {
-                        path: name,
-                        what: format!("{} bytes", meta.len()),
-                        limit: "1 MiB for a sensors file".to_owned(),
-                    }
-                    .to_string(),
-                ));
-            }
-            let text = std::fs::read_to_string(p).map_err(file_err)?;
-            Ok(Some((text, name)))
+        Sensors::File(p) => inputs::read_sensors_text(p)
+            .map(Some)
+            .map_err(|e| ApiError::input(e.to_string())),
+    }
+}
+
+impl InputOptions {
+    /// The CLI's flags these options stand for; always comma-separated, as the
+    /// tables are written.
+    fn flags(&self) -> InputFlags {
+        InputFlags {
+            imu_axes: self.imu_axes.clone(),
+            time_column: self.time_column.clone(),
+            odo_speed_column: self.odo_speed_column.clone(),
+            wheels: self.wheels.clone(),
+            delimiter: Some("comma".to_owned()),
+            max_imu_gap_s: self.max_imu_gap_s,
+            max_odo_gap_s: self.max_odo_gap_s,
+            ..InputFlags::default()
         }
     }
 }
 
-/// Defaults, then the sensors file's `[columns]`, `[units]`, `[input]`, then the
-/// options (the CLI's order); always comma-separated, as the tables are written.
-fn read_options(o: &InputOptions, sensors: Option<(&str, &str)>) -> Result<ReadOptions, IoError> {
-    let mut r = ReadOptions::default();
-    if let Some((text, name)) = sensors {
-        r = io::read_options(text, name, r)?;
-    }
-    r.delimiter = Delimiter::Comma;
-    if let Some(axes) = &o.imu_axes {
-        r.axes = Some(ImuAxes::parse(axes)?);
-    }
-    if let Some(t) = &o.time_column {
-        r.columns.time.clone_from(t);
-    }
-    if let Some(c) = &o.odo_speed_column {
-        r.columns.speed.clone_from(c);
-    }
-    if !o.wheels.is_empty() {
-        r.columns.wheels.clone_from(&o.wheels);
-    }
-    if let Some(v) = o.max_imu_gap_s {
-        r.max_imu_gap_s = v;
-    }
-    if let Some(v) = o.max_odo_gap_s {
-        r.max_odo_gap_s = v;
-    }
-    Ok(r)
-}
-
-/// A drive read from two tables, with its settings and the report's source label.
-struct Input {
-    drive: StreamedDrive,
-    settings: Settings,
-    source: String,
-}
-
-/// Writes the tables, reads them with [`io::read_drive`] and resolves the
-/// sensors: the CLI's `read_inputs` on tables.
+/// Writes the tables and reads them as the CLI reads its files
+/// ([`inputs::prepare`], then [`inputs::Prepared::read`]), naming the tables
+/// instead of the scratch files.
 fn read_input(
     imu: &Table,
     odo: &Table,
     sensors: &Sensors,
     opts: &InputOptions,
-) -> Result<Input, ApiError> {
+) -> Result<Inputs, ApiError> {
     let text = sensors_text(sensors)?;
     let text_ref = text.as_ref().map(|(t, n)| (t.as_str(), n.as_str()));
-    let parsed = match text_ref {
-        None => SensorsFile::default(),
-        Some((t, n)) => io::parse_sensors(t, n).map_err(|e| ApiError::input(e.to_string()))?,
-    };
-    let ropts = read_options(opts, text_ref).map_err(|e| ApiError::input(e.to_string()))?;
+    let prepared =
+        inputs::prepare(text_ref, &opts.flags()).map_err(|e| ApiError::input(e.to_string()))?;
     let scratch = Scratch::new()?;
     let imu_path = scratch.write(imu, "imu.csv")?;
     let odo_path = scratch.write(odo, "odo.csv")?;
@@ -376,26 +331,17 @@ fn read_input(
         msg.replace(&imu_path, &imu.name)
             .replace(&odo_path, &odo.name)
     };
-    let drive = io::read_drive(&imu_path, &odo_path, &ropts)
+    let mut input = prepared
+        .read(&imu_path, &odo_path)
         .map_err(|e| ApiError::input(rename(e.to_string())))?;
-    // Events name the file they were found in: the table, as in errors.
-    let mut drive = drive;
-    for e in &mut drive.events {
+    drop(scratch);
+    // Events and the source label name the file they come from: the table, as
+    // in errors.
+    for e in &mut input.drive.events {
         e.file = rename(std::mem::take(&mut e.file));
     }
-    drop(scratch);
-    let assumed = if parsed.location.is_none() {
-        " (no [location] in a sensors file: assumed Harbin 45.75° N, 126.63° E, 150 m)"
-    } else {
-        ""
-    };
-    let mut settings = Settings::from_sensors(&parsed);
-    settings.sensors_file_given = text.is_some();
-    Ok(Input {
-        drive,
-        settings,
-        source: format!("{} + {}{assumed}", imu.name, odo.name),
-    })
+    input.source = rename(std::mem::take(&mut input.source));
+    Ok(input)
 }
 
 /// A pipeline error as the CLI classifies it (bad input or a failure).

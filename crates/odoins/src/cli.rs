@@ -12,7 +12,8 @@ use rayon::prelude::*;
 use odoins_sim::{Scenario, SimError};
 
 use crate::history::{self, HistoryError, HistoryTable};
-use crate::io::{self, Delimiter, ImuAxes, ImuFormat, IoError, ReadOptions, SensorsFile, TruthRow};
+use crate::inputs::{self, InputFlags};
+use crate::io::{self, IoError, TruthRow};
 use crate::montecarlo;
 use crate::pipeline::{
     self, DriveInfo, DriveSource, History, PipelineError, Settings, Start, StreamedDrive,
@@ -837,49 +838,6 @@ fn gnss_csv(fixes: &[odoins_sim::GnssSample]) -> Vec<u8> {
     s.into_bytes()
 }
 
-/// The reading options: defaults, then the sensors file's `[columns]`, `[units]`,
-/// `[input]`, then the flags.
-fn read_options(a: &InputArgs, sensors_text: Option<(&str, &str)>) -> Result<ReadOptions, IoError> {
-    let mut o = ReadOptions::default();
-    if let Some((text, name)) = sensors_text {
-        o = io::read_options(text, name, o)?;
-    }
-    if let Some(axes) = &a.imu_axes {
-        o.axes = Some(ImuAxes::parse(axes)?);
-    }
-    if let Some(f) = &a.imu_format {
-        o.imu_format = ImuFormat::parse(f)?;
-    }
-    if a.imu_topic.is_some() {
-        o.imu_topic.clone_from(&a.imu_topic);
-    }
-    if a.odo_topic.is_some() {
-        o.odo_topic.clone_from(&a.odo_topic);
-    }
-    if let Some(t) = &a.time_column {
-        o.columns.time.clone_from(t);
-    }
-    if let Some(c) = &a.odo_speed_column {
-        o.columns.speed.clone_from(c);
-    }
-    if !a.wheels.is_empty() {
-        o.columns.wheels.clone_from(&a.wheels);
-    }
-    if let Some(d) = &a.delimiter {
-        o.delimiter = Delimiter::parse(d)?;
-    }
-    if let Some(v) = a.max_imu_gap_s {
-        o.max_imu_gap_s = v;
-    }
-    if let Some(v) = a.max_odo_gap_s {
-        o.max_odo_gap_s = v;
-    }
-    if let Some(v) = a.odo_delay_s {
-        o.odo_delay_s = v;
-    }
-    Ok(o)
-}
-
 /// Refuses a report path that is one of the inputs or whose directory does not
 /// exist, before any work.
 fn check_report_path(report: Option<&Path>, inputs: &[&Path]) -> Result<(), CliError> {
@@ -919,34 +877,43 @@ fn check_output_path(
     Ok(())
 }
 
+impl InputArgs {
+    /// The flags that override the sensors file's reading options.
+    fn flags(&self) -> InputFlags {
+        InputFlags {
+            imu_axes: self.imu_axes.clone(),
+            imu_format: self.imu_format.clone(),
+            imu_topic: self.imu_topic.clone(),
+            odo_topic: self.odo_topic.clone(),
+            time_column: self.time_column.clone(),
+            odo_speed_column: self.odo_speed_column.clone(),
+            wheels: self.wheels.clone(),
+            delimiter: self.delimiter.clone(),
+            max_imu_gap_s: self.max_imu_gap_s,
+            max_odo_gap_s: self.max_odo_gap_s,
+            odo_delay_s: self.odo_delay_s,
+            no_odo_offset_compensation: self.no_odo_offset_compensation,
+        }
+    }
+
+    /// The sensors file parsed and the reading options resolved.
+    fn prepare(&self) -> Result<inputs::Prepared, CliError> {
+        let text = self
+            .sensors
+            .as_deref()
+            .map(inputs::read_sensors_text)
+            .transpose()?;
+        let text = text.as_ref().map(|(t, n)| (t.as_str(), n.as_str()));
+        Ok(inputs::prepare(text, &self.flags())?)
+    }
+}
+
 /// Reads the input files of `align`/`observe` once into a sample store, and the
-/// sensors file; the notes are the gaps bridged.
+/// sensors file ([`inputs`], shared with [`crate::api`]).
 fn read_inputs(a: &InputArgs) -> Result<(StreamedDrive, Settings, String), CliError> {
-    let sensors_text = match &a.sensors {
-        None => None,
-        Some(p) => Some(read_sensors_text(p)?),
-    };
-    let sensors = match &sensors_text {
-        None => SensorsFile::default(),
-        Some((text, name)) => io::parse_sensors(text, name)?,
-    };
-    let opts = read_options(
-        a,
-        sensors_text.as_ref().map(|(t, n)| (t.as_str(), n.as_str())),
-    )?;
     let (imu_name, odo_name) = (a.imu.display().to_string(), a.odo.display().to_string());
-    let drive = io::read_drive(&imu_name, &odo_name, &opts)?;
-    // Latitude sets gravity, Earth rate and the gyrocompass heading: say so in
-    // the report (and the table's first line) when it was not given.
-    let assumed = if sensors.location.is_none() {
-        " (no [location] in a sensors file: assumed Harbin 45.75° N, 126.63° E, 150 m)"
-    } else {
-        ""
-    };
-    let mut settings = Settings::from_sensors(&sensors);
-    settings.sensors_file_given = a.sensors.is_some();
-    settings.compensate_odo_offset = !a.no_odo_offset_compensation;
-    Ok((drive, settings, format!("{imu_name} + {odo_name}{assumed}")))
+    let i = a.prepare()?.read(&imu_name, &odo_name)?;
+    Ok((i.drive, i.settings, i.source))
 }
 
 /// Notes on stderr for the gaps bridged while reading.
@@ -1092,22 +1059,11 @@ fn read_gnss_input(
             why: "the smoother does not carry the GNSS updates yet; drop one of the two",
         });
     }
-    let sensors_text = match &a.input.sensors {
-        None => None,
-        Some(p) => Some(read_sensors_text(p)?),
-    };
-    let toml = match &sensors_text {
-        None => io::GnssToml::default(),
-        Some((text, name)) => io::parse_sensors(text, name)?.gnss,
-    };
-    let opts = read_options(
-        &a.input,
-        sensors_text.as_ref().map(|(t, n)| (t.as_str(), n.as_str())),
-    )?;
+    let prepared = a.input.prepare()?;
     let name = path.display().to_string();
-    let rows = io::gnss::read_gnss(&name, &opts)?;
+    let rows = io::gnss::read_gnss(&name, &prepared.options)?;
     let duration_s = drive.info.samples as f64 / drive.info.rate_hz;
-    pipeline::gnss_input(&rows, drive.t0_s, duration_s, &toml)
+    pipeline::gnss_input(&rows, drive.t0_s, duration_s, &prepared.sensors.gnss)
         .map(Some)
         .ok_or(CliError::BadArgument {
             name: "gnss",
@@ -1244,25 +1200,6 @@ fn cmd_montecarlo(a: MonteCarloArgs, out: &mut dyn Write) -> Result<(), CliError
     Ok(())
 }
 
-/// A sensors file's text and name, refused above 1 MiB (shared by every command
-/// that takes `--sensors`).
-pub(crate) fn read_sensors_text(p: &Path) -> Result<(String, String), CliError> {
-    let name = p.display().to_string();
-    let meta = std::fs::metadata(p).map_err(|source| IoError::File {
-        path: name.clone(),
-        source,
-    })?;
-    if meta.len() > 1 << 20 {
-        return Err(IoError::TooLarge {
-            path: name,
-            what: format!("{} bytes", meta.len()),
-            limit: "1 MiB for a sensors file".to_owned(),
-        }
-        .into());
-    }
-    let text = std::fs::read_to_string(p).map_err(|source| IoError::File {
-        path: name.clone(),
-        source,
-    })?;
-    Ok((text, name))
-}
+/// A sensors file's text and name (kept here for the commands that take
+/// `--sensors` beside `align`/`observe`).
+pub(crate) use crate::inputs::read_sensors_text;

@@ -41,6 +41,7 @@ pub mod cli;
 pub mod explain;
 pub mod health;
 pub mod history;
+mod inputs;
 pub mod io;
 pub mod latency;
 pub mod measured;
