@@ -2,17 +2,7 @@
 
 use std::path::Path;
 
-fn cli(args: &[&str]) -> (u8, String, String) {
-    let (mut out, mut err) = (Vec::new(), Vec::new());
-    let mut v = vec!["odoins"];
-    v.extend_from_slice(args);
-    let code = odoins::cli::run(v, &mut out, &mut err);
-    (
-        code,
-        String::from_utf8_lossy(&out).into_owned(),
-        String::from_utf8_lossy(&err).into_owned(),
-    )
-}
+use crate::support::{odoins as cli, scratch};
 
 fn s(p: &Path) -> &str {
     p.to_str().expect("utf-8 path")
@@ -22,8 +12,7 @@ fn s(p: &Path) -> &str {
 /// names the file, exit code 1; the good recorded drive's report is `align`'s.
 #[test]
 fn ten_drives_with_one_corrupt_file_give_nine_reports_and_one_error() {
-    let dir = std::env::temp_dir().join(format!("odoins-batch-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir = scratch("batch", "ten");
     let rec = dir.join("rec");
     let (code, _, err) = cli(&["simulate", "--seed", "4", "--out", s(&rec), "--quiet"]);
     assert_eq!(code, 0, "{err}");
@@ -115,8 +104,7 @@ fn ten_drives_with_one_corrupt_file_give_nine_reports_and_one_error() {
 
 #[test]
 fn an_unusable_manifest_is_refused_with_exit_2() {
-    let dir = std::env::temp_dir().join(format!("odoins-batch-bad-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("scratch");
+    let dir = scratch("batch", "bad");
     let m = dir.join("m.toml");
     for text in [
         "[[drive]]\nname = \"a\"\nscenario = \"default\"\n[[drive]]\nname = \"a\"\nscenario = \"default\"\n",

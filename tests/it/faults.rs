@@ -12,24 +12,10 @@ use std::path::{Path, PathBuf};
 use odoins::cli::{EXIT_BAD_INPUT, EXIT_DEGRADED, EXIT_OK};
 use serde_json::Value;
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("odoins-it-faults-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("temp dir is writable");
-    dir
-}
+use crate::support::odoins;
 
-fn odoins(args: &[&str]) -> (u8, String, String) {
-    let (mut out, mut err) = (Vec::new(), Vec::new());
-    let argv: Vec<&str> = std::iter::once("odoins")
-        .chain(args.iter().copied())
-        .collect();
-    let code = odoins::cli::run(argv, &mut out, &mut err);
-    (
-        code,
-        String::from_utf8_lossy(&out).into_owned(),
-        String::from_utf8_lossy(&err).into_owned(),
-    )
+fn scratch(name: &str) -> PathBuf {
+    crate::support::scratch("faults", name)
 }
 
 /// A simulated drive's files, parsed: `rows[i] = [t, values…]`.

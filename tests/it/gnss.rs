@@ -24,10 +24,7 @@ fn data() -> Option<PathBuf> {
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("odoins-it-gnss-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("temp dir is writable");
-    dir
+    crate::support::scratch("gnss", name)
 }
 
 /// `odoins align` on comma2k19 with the committed sensors file and `extra`
@@ -193,6 +190,21 @@ fn comma2k19_without_gnss_reports_the_heading_unobservable() {
     );
 }
 
+/// The done-when targets of a GNSS-aided comma2k19 run: σ_k ≤ 0.5 %, k within
+/// 3σ of [`K_REFERENCE`], and pitch and roll off the reference by less than 1°
+/// (`dp`, `dr` in degrees).
+fn assert_aided_targets(dp: f64, dr: f64, k: f64, sk: f64) {
+    assert!(sk <= 0.005, "σ_k {sk}");
+    assert!(
+        (k - K_REFERENCE).abs() <= 3.0 * sk,
+        "k {k} ± {sk} does not cover {K_REFERENCE} at 3σ"
+    );
+    assert!(
+        dp.abs() < 1.0 && dr.abs() < 1.0,
+        "pitch {dp}°, roll {dr}° off"
+    );
+}
+
 /// With the u-blox fixes: heading from the course over ground, velocity
 /// updates, k to better than 0.5 % and pitch and roll within 1° of the
 /// reference.
@@ -206,15 +218,7 @@ fn comma2k19_with_gnss_finds_k_and_the_level() {
     let (dp, dr, k, sk) = summary("with GNSS", &r, reference);
     assert_eq!(code, EXIT_OK, "{err}\n{out}");
     assert!(num(&r, &["gnss", "accepted"]) > 300.0, "{}", r["gnss"]);
-    assert!(sk <= 0.005, "σ_k {sk}");
-    assert!(
-        (k - K_REFERENCE).abs() <= 3.0 * sk,
-        "k {k} ± {sk} does not cover {K_REFERENCE} at 3σ"
-    );
-    assert!(
-        dp.abs() < 1.0 && dr.abs() < 1.0,
-        "pitch {dp}°, roll {dr}° off"
-    );
+    assert_aided_targets(dp, dr, k, sk);
 }
 
 /// A receiver that logs positions only (no speed or course columns, as an
@@ -255,15 +259,7 @@ fn comma2k19_with_gnss_positions_only_finds_k_and_the_level() {
         r["estimates"]["attitude_deg"]["sigma_heading"].is_number(),
         "the heading is observable"
     );
-    assert!(sk <= 0.005, "σ_k {sk}");
-    assert!(
-        (k - K_REFERENCE).abs() <= 3.0 * sk,
-        "k {k} ± {sk} does not cover {K_REFERENCE} at 3σ"
-    );
-    assert!(
-        dp.abs() < 1.0 && dr.abs() < 1.0,
-        "pitch {dp}°, roll {dr}° off"
-    );
+    assert_aided_targets(dp, dr, k, sk);
 }
 
 /// A bad GNSS row is a named error (file, line, field) with the bad-input exit code.

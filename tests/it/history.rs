@@ -6,24 +6,10 @@ use std::path::PathBuf;
 use odoins::cli::{EXIT_BAD_INPUT, EXIT_OK};
 use odoins::history::HistoryTable;
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("odoins-it-history-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("temp dir is writable");
-    dir
-}
+use crate::support::odoins;
 
-fn odoins(args: &[&str]) -> (u8, String, String) {
-    let (mut out, mut err) = (Vec::new(), Vec::new());
-    let argv: Vec<&str> = std::iter::once("odoins")
-        .chain(args.iter().copied())
-        .collect();
-    let code = odoins::cli::run(argv, &mut out, &mut err);
-    (
-        code,
-        String::from_utf8(out).expect("utf-8"),
-        String::from_utf8(err).expect("utf-8"),
-    )
+fn scratch(name: &str) -> PathBuf {
+    crate::support::scratch("history", name)
 }
 
 fn read_table(path: &std::path::Path) -> HistoryTable {

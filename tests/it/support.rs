@@ -1,6 +1,34 @@
 //! Helpers shared by the test modules.
 
+use std::path::PathBuf;
+
 use rand::Rng;
+
+/// A fresh scratch directory `odoins-it-<module>-<pid>-<name>` in the system's
+/// temp directory, emptied first (an earlier failed run leaves its files), so
+/// tests running in parallel never share one.
+pub fn scratch(module: &str, name: &str) -> PathBuf {
+    let dir =
+        std::env::temp_dir().join(format!("odoins-it-{module}-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir is writable");
+    dir
+}
+
+/// `odoins ARGS…` run in-process ([`odoins::cli::run`]): the exit code, stdout
+/// and stderr, which must be UTF-8.
+pub fn odoins(args: &[&str]) -> (u8, String, String) {
+    let (mut out, mut err) = (Vec::new(), Vec::new());
+    let argv: Vec<&str> = std::iter::once("odoins")
+        .chain(args.iter().copied())
+        .collect();
+    let code = odoins::cli::run(argv, &mut out, &mut err);
+    (
+        code,
+        String::from_utf8(out).expect("utf-8"),
+        String::from_utf8(err).expect("utf-8"),
+    )
+}
 
 /// One random corruption of the data rows of a CSV file: a field replaced by one of
 /// `junk`, a row dropped, duplicated or swapped with another, or the file cut in the
