@@ -525,6 +525,30 @@ fn check_time_unit(log: &Log, imu: bool) -> Result<(), IoError> {
     })
 }
 
+/// The IMU's angular rate (norm of the three axes), with the likely unit mistake.
+const RATE_BOUND: Bound = Bound {
+    quantity: "angular rate",
+    limit: MAX_RATE_RADPS,
+    unit: "rad/s",
+    hint: "deg/s given as rad/s?",
+};
+
+/// The IMU's specific force (norm of the three axes), with the likely unit mistake.
+const SPECIFIC_FORCE_BOUND: Bound = Bound {
+    quantity: "specific force",
+    limit: MAX_SPECIFIC_FORCE_MPS2,
+    unit: "m/s²",
+    hint: "mm/s² or a wrong unit?",
+};
+
+/// The odometer's speed (however the file gives it), with the likely unit mistake.
+const SPEED_BOUND: Bound = Bound {
+    quantity: "speed",
+    limit: MAX_SPEED_MPS,
+    unit: "m/s",
+    hint: "km/h given as m/s?",
+};
+
 /// The magnitude check of one row over an interval of `h` seconds.
 fn magnitude(log: &Log, row: &Raw, prev: Option<&Raw>, h: f64) -> Result<(), IoError> {
     let bad =
@@ -535,22 +559,10 @@ fn magnitude(log: &Log, row: &Raw, prev: Option<&Raw>, h: f64) -> Result<(), IoE
             let s = if kind == ImuKind::Rates { 1.0 } else { 1.0 / h };
             let (w, f) = (norm(&v[0..3]) * s, norm(&v[3..6]) * s);
             if w > MAX_RATE_RADPS {
-                let b = Bound {
-                    quantity: "angular rate",
-                    limit: MAX_RATE_RADPS,
-                    unit: "rad/s",
-                    hint: "deg/s given as rad/s?",
-                };
-                return bad(&log.names[1], b, w);
+                return bad(&log.names[1], RATE_BOUND, w);
             }
             if f > MAX_SPECIFIC_FORCE_MPS2 {
-                let b = Bound {
-                    quantity: "specific force",
-                    limit: MAX_SPECIFIC_FORCE_MPS2,
-                    unit: "m/s²",
-                    hint: "mm/s² or a wrong unit?",
-                };
-                return bad(&log.names[4], b, f);
+                return bad(&log.names[4], SPECIFIC_FORCE_BOUND, f);
             }
             Ok(())
         }
@@ -561,13 +573,7 @@ fn magnitude(log: &Log, row: &Raw, prev: Option<&Raw>, h: f64) -> Result<(), IoE
                 OdoKind::Distance => prev.map_or(0.0, |p| (v[0] - p[2]).abs() / h),
             };
             if speed > MAX_SPEED_MPS {
-                let b = Bound {
-                    quantity: "speed",
-                    limit: MAX_SPEED_MPS,
-                    unit: "m/s",
-                    hint: "km/h given as m/s?",
-                };
-                return bad(&log.names[1], b, speed);
+                return bad(&log.names[1], SPEED_BOUND, speed);
             }
             Ok(())
         }
