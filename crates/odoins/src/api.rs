@@ -9,7 +9,9 @@
 //! [`crate::io`]: columns by name (`t_s`, `dtheta_{x,y,z}_rad`, `dv_{x,y,z}_mps` or
 //! rates `gyro_{x,y,z}_radps`, `acc_{x,y,z}_mps2`; `speed_mps`, `dist_m` or
 //! `cum_dist_m`), the time-base rule, gap bridging, units and axes from a sensors
-//! file, and every validation with its message. The files are removed as soon as
+//! file, and every validation with its message; the sensors file, the options'
+//! precedence and the settings come from the same function as the CLI's (the
+//! crate's private `inputs` module). The files are removed as soon as
 //! the reader has its sample store (which is itself bounded in memory). Then
 //! [`pipeline::process`] runs exactly as for `odoins align`, with
 //! [`History::Keep`]. `align` on the same values as the CLI's files therefore
@@ -404,16 +406,7 @@ pub fn align(
     )
     .map_err(perr)?;
     let mut report = outcome.report;
-    report.events.extend(
-        input
-            .drive
-            .events
-            .iter()
-            .map(crate::report::Event::from_input),
-    );
-    report
-        .events
-        .sort_by(|x, y| x.start_s.total_cmp(&y.start_s));
+    inputs::add_input_events(&mut report, &input.drive);
     report.timings.read_ms = read_ms;
     report.timings.total_ms += read_ms;
     report.timings.peak_rss_kib = crate::cli::peak_rss_kib();

@@ -7,6 +7,7 @@ use std::path::Path;
 
 use crate::io::{self, Delimiter, ImuAxes, ImuFormat, IoError, ReadOptions, SensorsFile};
 use crate::pipeline::{Settings, StreamedDrive};
+use crate::report::{Event, Report};
 
 /// The largest sensors file read (bytes): a data sheet, not a data file.
 pub(crate) const MAX_SENSORS_BYTES: u64 = 1 << 20;
@@ -178,4 +179,15 @@ impl Prepared {
             source: format!("{imu} + {odo}{assumed}"),
         })
     }
+}
+
+/// Adds the reader's events (the gaps it bridged) to a report of the drive,
+/// beside the pipeline's own, in time order.
+pub(crate) fn add_input_events(report: &mut Report, drive: &StreamedDrive) {
+    report
+        .events
+        .extend(drive.events.iter().map(Event::from_input));
+    report
+        .events
+        .sort_by(|x, y| x.start_s.total_cmp(&y.start_s));
 }

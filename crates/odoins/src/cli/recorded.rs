@@ -101,14 +101,7 @@ pub(super) fn cmd_align(
             outcome.report.smoothed = Some(sm.report());
             smoothed_rows = Some(sm.rows);
         }
-        outcome
-            .report
-            .events
-            .extend(drive.events.iter().map(crate::report::Event::from_input));
-        outcome
-            .report
-            .events
-            .sort_by(|x, y| x.start_s.total_cmp(&y.start_s));
+        inputs::add_input_events(&mut outcome.report, &drive);
         Ok((outcome, read_ms, smoothed_rows))
     });
     progress.finish();
