@@ -5,6 +5,7 @@ mod cli;
 mod faults;
 mod filter;
 mod gnss;
+mod gnss_faults;
 mod history;
 mod honest;
 mod imu_errors;

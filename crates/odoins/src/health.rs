@@ -166,6 +166,7 @@ pub const CHECK_NAMES: &[&str] = &[
     "standstill_gravity_ratio",
     "heading_observable",
     "calibration_from_type1",
+    "gnss_rejected_fraction",
 ];
 
 /// The names of every caveat [`assess`] can attach, in order.
@@ -224,6 +225,8 @@ pub struct HealthInputs<'a> {
     /// The larger 1σ of the two level-attitude error states (rad), for the
     /// `imu_triad_not_declared` caveat.
     pub level_sigma_rad: Option<f64>,
+    /// The GNSS updates' counts, when GNSS aided the run.
+    pub gnss: Option<odoins_filter::GnssStats>,
 }
 
 /// Coverage of the χ² bands of the NIS checks. Wide on purpose: a band that
@@ -243,6 +246,13 @@ pub const MEAN_NIS_FACTOR: f64 = 1.25;
 pub const MAX_INNOVATION_BIAS_SIGMA: f64 = 1.0;
 /// Largest fraction of updates the gate may reject.
 pub const MAX_REJECTED_FRACTION: f64 = 0.05;
+/// Largest fraction of the GNSS velocity updates the gate may reject. Measured
+/// on comma2k19 (`figures/README.md`): 0 of 633 with speed and course, 0 of 85
+/// from positions only, 2 of 85 (2.4 %) with a 30 m position jump for 10 s
+/// (both windows across the jump rejected, the estimates unmoved); a receiver
+/// whose output froze for 20 s of the 60 s had 115 of 633 (18 %) rejected and,
+/// from the frozen fixes it let through, k 5σ off.
+pub const MAX_GNSS_REJECTED_FRACTION: f64 = 0.05;
 /// Longest run of rejected updates (s).
 pub const MAX_REJECTION_RUN_S: f64 = 5.0;
 /// Largest ratio of the pre-calibration residual to its expected level.
@@ -506,6 +516,26 @@ pub fn assess(h: &HealthInputs<'_>) -> Health {
             "whether k and the mounting angles had a TYPE1 pre-calibration or GNSS"
         },
     ));
+    checks.push(check(
+        "gnss_rejected_fraction",
+        h.gnss
+            .filter(|g| g.used > 0)
+            .map(|g| g.rejected as f64 / g.used as f64),
+        Limit::at_most(MAX_GNSS_REJECTED_FRACTION),
+        Status::Degraded,
+        &match h.gnss {
+            Some(g) => format!(
+                "fraction of the {} GNSS velocity updates the NIS gate rejected ({} of them \
+                 vertical): a jump or two is an outlier, many mean the receiver's output froze \
+                 or jumped for a while, and the fixes the gate let through then moved the \
+                 estimates",
+                g.used, g.vertical_rejected
+            ),
+            None => "fraction of the GNSS velocity updates the NIS gate rejected (no GNSS \
+                     on this run)"
+                .to_owned(),
+        },
+    ));
     let mut health = Health::from_checks(checks);
     if !h.imu_errors_declared {
         health.caveats.push(triad_caveat(h.level_sigma_rad));
@@ -601,6 +631,7 @@ mod tests {
             calibration_without_type1: false,
             imu_errors_declared: true,
             level_sigma_rad: Some(2.4e-6),
+            gnss: None,
         }
     }
 
@@ -667,6 +698,18 @@ mod tests {
                 "standstill_gravity_ratio",
                 Box::new(|h| h.standstill_gravity = Some((1.0, 9.806, true))),
                 Status::Failed,
+            ),
+            (
+                "gnss_rejected_fraction",
+                Box::new(|h| {
+                    h.gnss = Some(odoins_filter::GnssStats {
+                        used: 633,
+                        accepted: 518,
+                        rejected: 115,
+                        ..Default::default()
+                    })
+                }),
+                Status::Degraded,
             ),
         ];
         for (name, spoil, severity) in cases {

@@ -785,6 +785,7 @@ pub fn process_aided(
             );
             Some(e.max(n))
         },
+        gnss: align.gnss,
     });
     let mut report = Report::assemble(
         command,
