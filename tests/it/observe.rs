@@ -559,3 +559,53 @@ fn computed_remedy_names_a_turn_for_the_lever_arm_and_the_appended_drive_confirm
     let _ = std::fs::remove_dir_all(dir);
     let _ = std::fs::remove_dir_all(dir2);
 }
+
+/// Issue 17's "repeat the loop" for recorded data: on the default drive (a
+/// closed loop) no manoeuvre of the library lowers the heading σ by 10 %, and
+/// the computed remedy is to drive the recording once more, its σ from a
+/// second pass of the recorded nominal. Recording the scenario with its
+/// segments twice and re-running the bound on those files gives the claimed σ.
+#[test]
+fn the_heading_remedy_of_the_default_loop_is_to_drive_it_again_and_the_doubled_drive_confirms_it() {
+    use odoins::plan::advice::Manoeuvre;
+    use odoins::plan::remedy;
+    use odoins_filter::idx;
+    let sc = Scenario::paper_table1();
+    let (dir, drive, obs, noise, settings) = recorded(&sc, "loop");
+    let report = odoins::report::ObserveReport::of_drive(
+        &drive,
+        &settings,
+        &obs,
+        noise,
+        "test".to_owned(),
+        0.0,
+        0.0,
+    )
+    .expect("remedies");
+    let v = &report.observability[State::PhiU.name()];
+    let r = v.remedy.as_ref().expect("a computed remedy");
+    eprintln!("phi_u: {}", r.summary);
+    assert_eq!(r.manoeuvre, Some(Manoeuvre::RepeatLoop), "{}", r.summary);
+    assert!((r.added_s - sc.duration_s()).abs() < 0.1, "{}", r.added_s);
+    assert!(r.sigma_after < 0.9 * r.sigma_before, "{}", r.summary);
+    let mut twice = sc.clone();
+    twice.name = "loop_twice".to_owned();
+    twice.segments.extend(sc.segments.clone());
+    let (dir2, drive2, obs2, _, settings2) = recorded(&twice, "loop-twice");
+    let rb2 = remedy::recorded_bound(&drive2, &settings2, &obs2).expect("bound");
+    let (scale, _) = remedy::display_unit(State::PhiU);
+    let got = rb2.sigma()[idx::at(State::PhiU)] * scale;
+    eprintln!(
+        "phi_u on the recorded doubled drive: {got:.4} {} (claimed {:.4})",
+        r.unit, r.sigma_after
+    );
+    assert!(
+        // Measured: 0.7185′ against 0.7186′ claimed.
+        (got / r.sigma_after - 1.0).abs() < 0.01,
+        "claimed {} {}, re-run {got}",
+        r.sigma_after,
+        r.unit
+    );
+    let _ = std::fs::remove_dir_all(dir);
+    let _ = std::fs::remove_dir_all(dir2);
+}

@@ -49,7 +49,10 @@
 //! vehicle first drives off to 10 m/s and stops again after it), at the bound's
 //! rate: the σ after it is what the same recursion gives for the recording
 //! with the manoeuvre appended. A state's remedy is the manoeuvre with the
-//! lowest σ after, if it lowers the σ by at least [`MIN_GAIN`].
+//! lowest σ after, if it lowers the σ by at least [`MIN_GAIN`]. "Repeat the
+//! loop" ([`RecordedBound::repeated`]) is no simulation: the same nominal is
+//! pushed a second time from the recording itself (one more pass over the
+//! stored samples, so memory stays flat in drive length).
 
 use std::fmt::Write as _;
 
@@ -98,6 +101,8 @@ pub struct RecordedBound {
     odometer: OdometerModel,
     /// Whether it is the pre-calibration's (else the nominal `k = 1`, zero angles).
     precalibrated: bool,
+    /// The nominal's attitude at the drive's start.
+    start_attitude: NavAttitude,
     /// The last nominal epoch.
     end: NominalEpoch,
     /// The odometer speed at the end (m/s).
@@ -217,10 +222,39 @@ pub fn recorded_bound(
     let info = drive.info();
     let cfg: AlignConfig = settings.align_config(Start::SelfContained);
     let d = decimation(info.rate_hz, cfg.update_every_samples);
-    let dt = info.interval;
-    let h = dt.seconds();
     let (odo, precalibrated) = installation(drive, settings, &observed.type1_windows)?;
     let (att0, heading_source) = initial_attitude(drive, settings, &odo)?;
+    let (bound, end, end_speed_mps) = nominal_pass(drive, settings, &cfg, &odo, &att0, d, None)?;
+    Ok(RecordedBound {
+        bound,
+        odometer: odo,
+        precalibrated,
+        start_attitude: att0,
+        end,
+        end_speed_mps,
+        decimation: d,
+        rate_hz: info.rate_hz,
+        heading_source,
+    })
+}
+
+/// One pass of the nominal (see the module doc) over `drive` from `att0` at the
+/// sensors file's location, pushed into `bound` (a new one from the first
+/// epoch when `None`): the bound, its last epoch and the odometer speed there.
+/// A given `bound` continues from wherever it ended: the nominal jumps back
+/// to the drive's start, which moves no covariance (the recursion takes each
+/// epoch's own nominal) and stands for a return to the start not counted.
+fn nominal_pass(
+    drive: &dyn DriveSource<PipelineError>,
+    settings: &Settings,
+    cfg: &AlignConfig,
+    odo: &OdometerModel,
+    att0: &NavAttitude,
+    d: usize,
+    mut bound: Option<CovarianceBound>,
+) -> Result<(CovarianceBound, NominalEpoch, f64), PipelineError> {
+    let dt = drive.info().interval;
+    let h = dt.seconds();
     let c0 = att0.to_dcm();
     // v^b = k y C_m^b e₂ (eq. 16 without the lever-arm term).
     let w_b = odo.mounting.forward_axis_b() * odo.k;
@@ -243,7 +277,6 @@ pub fn recorded_bound(
         pos: settings.location,
         omega_nb_b: Vec3::zeros(),
     };
-    let mut bound: Option<CovarianceBound> = None;
     let mut held = 0.0f64;
     let mut k = 0usize;
     let mut omega = Vector3::zeros();
@@ -263,7 +296,9 @@ pub fn recorded_bound(
             let mut e = first;
             e.v_n = v;
             v_prev = *v.as_vector();
-            bound = Some(CovarianceBound::new(&cfg, &odo, dt, d, &e)?);
+            if bound.is_none() {
+                bound = Some(CovarianceBound::new(cfg, odo, dt, d, &e)?);
+            }
         }
         strap.step(s.imu());
         let c = strap.state().c_b_n;
@@ -306,16 +341,7 @@ pub fn recorded_bound(
             value: 0.0,
         },
     ))?;
-    Ok(RecordedBound {
-        bound,
-        odometer: odo,
-        precalibrated,
-        end,
-        end_speed_mps: held,
-        decimation: d,
-        rate_hz: info.rate_hz,
-        heading_source,
-    })
+    Ok((bound, end, held))
 }
 
 /// Pushes a noise-free simulation (at the bound's interval) into `bound`,
@@ -374,8 +400,8 @@ impl RecordedBound {
     }
 
     /// The noise-free scenario that continues the recording with `m`; `None`
-    /// where `m` makes no sense here ([`Manoeuvre::RepeatLoop`]: the recording
-    /// is not kept).
+    /// where `m` is not a simulated continuation ([`Manoeuvre::RepeatLoop`]:
+    /// see [`RecordedBound::repeated`]).
     pub fn continuation(&self, m: Manoeuvre) -> Option<(Scenario, String)> {
         if m == Manoeuvre::RepeatLoop {
             return None;
@@ -446,6 +472,35 @@ impl RecordedBound {
             description,
             sigma: b.sigma(),
         }))
+    }
+
+    /// The bound after the recorded `drive` (the one this bound was made from,
+    /// with the same `settings`) is driven once more from its start
+    /// ([`Manoeuvre::RepeatLoop`]): a second pass of the same nominal over the
+    /// recording, with no added manoeuvre. A return to the start, where the
+    /// drive is not a loop, is not counted.
+    pub fn repeated(
+        &self,
+        drive: &dyn DriveSource<PipelineError>,
+        settings: &Settings,
+    ) -> Result<Continued, PipelineError> {
+        let cfg = settings.align_config(Start::SelfContained);
+        let (b, _, _) = nominal_pass(
+            drive,
+            settings,
+            &cfg,
+            &self.odometer,
+            &self.start_attitude,
+            self.decimation,
+            Some(self.bound.clone()),
+        )?;
+        let info = drive.info();
+        Ok(Continued {
+            manoeuvre: Manoeuvre::RepeatLoop,
+            added_s: info.samples as f64 * info.interval.seconds(),
+            description: "the recorded drive once more from its start".to_owned(),
+            sigma: b.sigma(),
+        })
     }
 
     /// [`RecordedBound::continued`] for every manoeuvre of the library that
@@ -536,14 +591,21 @@ pub fn remedy_of(
     let i = idx::of(state)?;
     let (scale, unit) = display_unit(state);
     let s0 = before[i];
-    let best = continued
-        .iter()
-        .filter(|c| c.sigma[i] <= MIN_GAIN * s0)
-        .min_by(|a, b| {
-            a.sigma[i]
-                .total_cmp(&b.sigma[i])
-                .then(a.added_s.total_cmp(&b.added_s))
-        });
+    // The repeat of the whole drive is the fallback: it adds the drive's
+    // length, so it would win on σ alone over any short manoeuvre on a long
+    // recording; it is named only where no manoeuvre of the library helps.
+    let best_of = |repeat: bool| {
+        continued
+            .iter()
+            .filter(|c| (c.manoeuvre == Manoeuvre::RepeatLoop) == repeat)
+            .filter(|c| c.sigma[i] <= MIN_GAIN * s0)
+            .min_by(|a, b| {
+                a.sigma[i]
+                    .total_cmp(&b.sigma[i])
+                    .then(a.added_s.total_cmp(&b.added_s))
+            })
+    };
+    let best = best_of(false).or_else(|| best_of(true));
     let name = state.name();
     Some(match best {
         Some(c) => ComputedRemedy {
@@ -592,7 +654,8 @@ pub fn remedies(
 ) -> Result<Remedies, PipelineError> {
     let rb = recorded_bound(drive, settings, observed)?;
     let before = rb.sigma();
-    let continued = rb.continue_all()?;
+    let mut continued = rb.continue_all()?;
+    continued.push(rb.repeated(drive, settings)?);
     let mut out = Vec::new();
     for v in &observed.analysis.verdicts {
         let needs = matches!(
