@@ -231,9 +231,131 @@ pub fn read_gnss(path: &str, opts: &ReadOptions) -> Result<Vec<GnssRow>, IoError
     Ok(rows)
 }
 
+/// Least distance (m) the reported speeds must add up to over a run of fixes
+/// with one position before the run counts as a frozen output: far above any
+/// receiver's position resolution (comma2k19's 1e-7° is 1.1 cm), so a receiver
+/// that holds its position at a standstill (static hold, speed ≈ 0) is never
+/// taken for a frozen one.
+pub const STALE_MIN_DISTANCE_M: f64 = 1.0;
+
+/// A run of fixes repeating one position while their own speeds say the
+/// receiver moved: a receiver that kept sending its last solution.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StaleRun {
+    /// Index of the first repeat (the fix before it is the last fresh one).
+    pub first: usize,
+    /// Index one past the last repeat.
+    pub end: usize,
+    /// Time of the first and the last repeat (s, the files' time base).
+    pub t_s: (f64, f64),
+    /// Distance the fresh fix's and the repeats' speeds add up to over the run (m).
+    pub distance_m: f64,
+}
+
+/// The frozen-output runs of `rows` (see [`StaleRun`]): fixes whose position is
+/// bit-for-bit the one before while the speeds over ground the fixes report add
+/// up to at least [`STALE_MIN_DISTANCE_M`]. A frozen output is not an outlier
+/// the χ² gate can be left to remove: its first repeats agree with the filter
+/// and pass, and on comma2k19 they moved k by 6σ (`tests/it/gnss_faults.rs`).
+/// Files without speed over ground give no runs (a standstill there looks the
+/// same); their frozen stretches are left to the gate and the health check.
+pub fn stale_runs(rows: &[GnssRow]) -> Vec<StaleRun> {
+    let same = |a: &GnssRow, b: &GnssRow| {
+        a.lat_rad.to_bits() == b.lat_rad.to_bits()
+            && a.lon_rad.to_bits() == b.lon_rad.to_bits()
+            && a.height_m.to_bits() == b.height_m.to_bits()
+    };
+    let mut out = Vec::new();
+    let mut i = 1;
+    while i < rows.len() {
+        if !same(&rows[i - 1], &rows[i]) {
+            i += 1;
+            continue;
+        }
+        let first = i;
+        while i < rows.len() && same(&rows[first - 1], &rows[i]) {
+            i += 1;
+        }
+        // Trapezoid of the reported speeds from the last fresh fix to the last repeat.
+        let distance_m: Option<f64> = (first..i)
+            .map(|j| {
+                let (a, b) = (&rows[j - 1], &rows[j]);
+                Some(0.5 * (a.speed_course?.0 + b.speed_course?.0) * (b.t_s - a.t_s))
+            })
+            .sum();
+        if let Some(d) = distance_m
+            && d >= STALE_MIN_DISTANCE_M
+        {
+            out.push(StaleRun {
+                first,
+                end: i,
+                t_s: (rows[first].t_s, rows[i - 1].t_s),
+                distance_m: d,
+            });
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn row(t_s: f64, lat_deg: f64, speed_mps: Option<f64>) -> GnssRow {
+        GnssRow {
+            t_s,
+            lat_rad: lat_deg.to_radians(),
+            lon_rad: 0.5,
+            height_m: 10.0,
+            speed_course: speed_mps.map(|v| (v, 0.0)),
+            sigma_speed_course: (None, None),
+        }
+    }
+
+    /// A frozen output while moving is a run; the same repeats at a standstill,
+    /// or without a speed column, or a short repeat at walking pace, are not.
+    #[test]
+    fn a_position_repeated_while_the_speed_says_moving_is_a_stale_run() {
+        // 10 Hz at 8 m/s; rows 5..25 repeat row 4's position.
+        let moving: Vec<GnssRow> = (0..40)
+            .map(|k| {
+                let lat = 37.0
+                    + 8.0 * (k.min(4).max(k * usize::from(!(5..25).contains(&k)))) as f64 * 0.1
+                        / 111_320.0;
+                row(k as f64 * 0.1, lat, Some(8.0))
+            })
+            .collect();
+        let runs = stale_runs(&moving);
+        assert_eq!(runs.len(), 1, "{runs:?}");
+        assert_eq!((runs[0].first, runs[0].end), (5, 25));
+        assert!((runs[0].distance_m - 16.0).abs() < 1e-9, "{runs:?}");
+        assert!((runs[0].t_s.0 - 0.5).abs() < 1e-12 && (runs[0].t_s.1 - 2.4).abs() < 1e-12);
+        // Static hold: one position, speed 0.
+        let parked: Vec<GnssRow> = (0..40)
+            .map(|k| row(k as f64 * 0.1, 37.0, Some(0.0)))
+            .collect();
+        assert!(stale_runs(&parked).is_empty());
+        // Without speed over ground nothing can be told.
+        let positions: Vec<GnssRow> = moving
+            .iter()
+            .map(|r| GnssRow {
+                speed_course: None,
+                ..*r
+            })
+            .collect();
+        assert!(stale_runs(&positions).is_empty());
+        // Two repeats at 1 m/s: 0.2 m, within a slow receiver's rounding.
+        let slow: Vec<GnssRow> = (0..10)
+            .map(|k| {
+                row(
+                    k as f64 * 0.1,
+                    37.0 + (k.min(3).max(k * usize::from(k > 5))) as f64 * 1e-6,
+                    Some(1.0),
+                )
+            })
+            .collect();
+        assert!(stale_runs(&slow).is_empty(), "{:?}", stale_runs(&slow));
+    }
 
     fn read(text: &str) -> Result<Vec<GnssRow>, IoError> {
         let dir = std::env::temp_dir().join(format!("odoins-gnss-{}", std::process::id()));
