@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use odoins::cli::{EXIT_BAD_INPUT, EXIT_OK};
+use odoins::cli::{EXIT_BAD_INPUT, EXIT_DEGRADED, EXIT_OK};
 
 /// A fresh scratch directory for one test.
 pub(crate) fn scratch(name: &str) -> PathBuf {
@@ -783,6 +783,60 @@ fn align_handles_rates_frd_axes_and_an_asynchronous_jittery_odometer() {
         let e = (num(&ea["attitude_deg"][k]) - num(&truth["attitude_deg"][k])) * 60.0;
         assert!(e.abs() < tol_arcmin, "{k} error {e}′");
     }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// An IMU read with the wrong axes: FRD rates read as FLU (x kept, y and z
+/// reversed: the IMU turned 180° about x). An upside-down IMU is a model the
+/// filter fits exactly, so every innovation check passes; the tilt check is
+/// what refuses the result.
+#[test]
+fn an_imu_read_upside_down_fails_the_tilt_check() {
+    let dir = scratch("upside-down");
+    let d = dir.display().to_string();
+    assert_eq!(
+        odoins(&["simulate", "--seed", "3", "--out", &d, "--quiet"]).code,
+        EXIT_OK
+    );
+    let (_, imu) = read_columns(&dir.join("imu.csv"));
+    crate::support::write_frd_rates(&dir, &imu, 0.01);
+    // The odometer file on the same time column name as the rates' file.
+    let odo = std::fs::read_to_string(dir.join("odo.csv")).expect("odo.csv");
+    let odo = odo.replacen("t_s,", "time,", 1);
+    std::fs::write(dir.join("odo_time.csv"), odo).expect("write");
+    let p = |f: &str| dir.join(f).display().to_string();
+    let report = p("flu.json");
+    let r = odoins(&[
+        "align",
+        "--imu",
+        &p("imu_frd.csv"),
+        "--odo",
+        &p("odo_time.csv"),
+        "--imu-axes",
+        "flu",
+        "--time-column",
+        "time",
+        "--sensors",
+        &p("sensors.toml"),
+        "--report",
+        &report,
+        "--quiet",
+    ]);
+    let v = read_report(&report);
+    let failed: Vec<&str> = v["health"]["checks"]
+        .as_array()
+        .expect("checks")
+        .iter()
+        .filter(|c| c["passed"] == false)
+        .map(|c| c["name"].as_str().expect("name"))
+        .collect();
+    eprintln!(
+        "FRD read as FLU: exit {}, roll {}°, failed {failed:?}",
+        r.code, v["estimates"]["attitude_deg"]["roll"]
+    );
+    assert_eq!(r.code, EXIT_DEGRADED, "{}", r.err);
+    assert_eq!(v["health"]["status"], "failed");
+    assert!(failed.contains(&"level_attitude_plausible"), "{failed:?}");
     let _ = std::fs::remove_dir_all(dir);
 }
 

@@ -161,6 +161,7 @@ pub const CHECK_NAMES: &[&str] = &[
     "precal_residual_ratio",
     "scale_factor_plausible",
     "mounting_angles_plausible",
+    "level_attitude_plausible",
     "gyro_bias_vs_prior",
     "accel_bias_vs_prior",
     "standstill_gravity_ratio",
@@ -199,6 +200,8 @@ pub struct HealthInputs<'a> {
     pub alpha_x_rad: f64,
     /// See `alpha_x_rad`.
     pub alpha_z_rad: f64,
+    /// Estimated pitch and roll of the IMU at the end of the drive (rad).
+    pub pitch_roll_rad: (f64, f64),
     /// Estimated gyro bias (rad/s) and its prior 1σ (rad/s).
     pub gyro_bias_radps: [f64; 3],
     /// See `gyro_bias_radps`.
@@ -262,6 +265,13 @@ pub const K_RANGE: (f64, f64) = (0.7, 1.3);
 /// Largest plausible mounting angle (rad): the odometer axes of a vehicle are
 /// its own; tens of degrees means an axis or sign mix-up.
 pub const MAX_MOUNTING_RAD: f64 = 0.35;
+/// Largest plausible |pitch| or |roll| of the IMU (rad): a land vehicle's grades
+/// and banks stay far below 30° and the mounting angles within 10°, so an IMU
+/// that ends a drive tilted by more than 45° has axes the reader mapped wrong.
+/// Measured: comma2k19's FRD phone IMU read with `--imu-axes flu` (x kept, y and
+/// z reversed, i.e. 180° about x) ends at roll −179.5°, with every innovation
+/// check passing and k 1.7σ off — the filter models an upside-down IMU exactly.
+pub const MAX_TILT_RAD: f64 = std::f64::consts::FRAC_PI_4;
 /// Largest estimated bias in prior σ.
 pub const MAX_BIAS_PRIOR_SIGMAS: f64 = 5.0;
 /// Accepted ratio of the standstill specific force to normal gravity.
@@ -445,6 +455,20 @@ pub fn assess(h: &HealthInputs<'_>) -> Health {
             .map(|v| v.abs() / s.max(f64::MIN_POSITIVE))
             .fold(0.0, f64::max)
     };
+    let (pitch, roll) = h.pitch_roll_rad;
+    checks.push(check(
+        "level_attitude_plausible",
+        Some(pitch.abs().max(roll.abs())),
+        Limit::at_most(MAX_TILT_RAD),
+        Status::Failed,
+        &format!(
+            "largest |pitch|, |roll| of the IMU at the end (rad; pitch {:.1}°, roll {:.1}°): a \
+             land vehicle is not tilted by more than 45°, so a roll near ±180° (or a pitch \
+             near ±90°) means the IMU axes are mapped wrong (--imu-axes, [columns], a sign)",
+            pitch.to_degrees(),
+            roll.to_degrees()
+        ),
+    ));
     checks.push(check(
         "gyro_bias_vs_prior",
         Some(ratio(&h.gyro_bias_radps, h.gyro_bias_prior_sigma_radps)),
@@ -622,6 +646,7 @@ mod tests {
             k: 1.002,
             alpha_x_rad: 0.005,
             alpha_z_rad: -0.003,
+            pitch_roll_rad: (0.03, -0.02),
             gyro_bias_radps: [1e-7; 3],
             gyro_bias_prior_sigma_radps: 2.4e-7,
             accel_bias_mps2: [1e-4; 3],
@@ -672,6 +697,11 @@ mod tests {
             (
                 "mounting_angles_plausible",
                 Box::new(|h| h.alpha_z_rad = 0.8),
+                Status::Failed,
+            ),
+            (
+                "level_attitude_plausible",
+                Box::new(|h| h.pitch_roll_rad = (-0.02, -3.132)),
                 Status::Failed,
             ),
             (

@@ -763,6 +763,10 @@ pub fn process_aided(
         k: align.estimate.odometer.k,
         alpha_x_rad: align.estimate.odometer.mounting.alpha_x_rad,
         alpha_z_rad: align.estimate.odometer.mounting.alpha_z_rad,
+        pitch_roll_rad: (
+            align.estimate.attitude.pitch_rad,
+            align.estimate.attitude.roll_rad,
+        ),
         gyro_bias_radps: align.estimate.gyro_bias_b.to_array(),
         gyro_bias_prior_sigma_radps: settings.noise.gyro_bias_sigma_radps,
         accel_bias_mps2: align.estimate.accel_bias_b.to_array(),
