@@ -1,8 +1,8 @@
-//! A GNSS receiver that misbehaves for a while (issue 13's "degraded results
+//! A GNSS receiver that misbehaves (issue 13's "faults found, degraded results
 //! flagged"): comma2k19 (`../shared/data/comma2k19`, skipped where absent) with
-//! its fix file spoiled. A frozen output lets a few stale fixes through the gate
-//! that pull k off; the run must say so. An isolated position jump is an
-//! outlier the gate removes, and the run stays `ok`.
+//! its fix file spoiled — a frozen output, a position jump, a latency the
+//! sensors file does not declare. Each is removed where the data show it and
+//! flagged where they cannot.
 
 use std::path::{Path, PathBuf};
 
@@ -87,8 +87,39 @@ fn k_and_sigma(r: &Value) -> (f64, f64) {
     )
 }
 
+/// Drops the speed and course columns of the file at `p` (a positions-only
+/// file, as an NMEA GGA log gives), written beside it as `name`.
+fn positions_only(p: &Path, name: &str) -> PathBuf {
+    let t = std::fs::read_to_string(p).expect("readable");
+    let header: Vec<&str> = t.lines().next().expect("a header").split(',').collect();
+    let drop: Vec<usize> = (0..header.len())
+        .filter(|&i| matches!(header[i], "speed_mps" | "bearing_deg"))
+        .collect();
+    let rows: Vec<String> = t
+        .lines()
+        .map(|l| {
+            l.split(',')
+                .enumerate()
+                .filter(|(i, _)| !drop.contains(i))
+                .map(|(_, v)| v)
+                .collect::<Vec<_>>()
+                .join(",")
+        })
+        .collect();
+    let out = p.with_file_name(name);
+    std::fs::write(&out, rows.join("\n") + "\n").expect("write");
+    out
+}
+
+/// A receiver that repeats its last solution for 20 s of the 60 s (latitude,
+/// longitude, speed and course held; the height left moving): with speed over
+/// ground in the file the repeats contradict themselves (one position, 8 m/s)
+/// and are left out as a `gnss_stale` event — k is then the clean run's.
+/// Without speed over ground nothing in the file says so: the gate rejects
+/// the windows that disagree and the run is `degraded`. A 30 m position jump
+/// for 10 s (positions only) is an outlier the gate removes; the run stays `ok`.
 #[test]
-fn a_frozen_receiver_degrades_the_run_and_a_position_jump_does_not() {
+fn a_frozen_receiver_is_left_out_or_flagged_and_a_position_jump_is_removed() {
     let Some(d) = data() else {
         eprintln!("comma2k19 not found (outside CI): skipped");
         return;
@@ -105,9 +136,6 @@ fn a_frozen_receiver_degrades_the_run_and_a_position_jump_does_not() {
         col("speed_mps"),
         col("bearing_deg"),
     ];
-
-    // Position, speed and course held at their t = 20 s values for 20 s, as a
-    // receiver that keeps repeating its last solution.
     let held = std::cell::RefCell::new(None::<Vec<String>>);
     let frozen = spoiled_fixes(&d, &dir, "frozen.csv", |t, f| {
         if (20.0..40.0).contains(&t) {
@@ -120,8 +148,35 @@ fn a_frozen_receiver_degrades_the_run_and_a_position_jump_does_not() {
     });
     let (code, r, err) = align_with(&d, &dir, &frozen);
     let (k, sk) = k_and_sigma(&r);
+    let stale: Vec<&Value> = r["events"]
+        .as_array()
+        .expect("events")
+        .iter()
+        .filter(|e| e["kind"] == "gnss_stale")
+        .collect();
     eprintln!(
-        "frozen receiver: exit {code}, k {k:.5} ± {sk:.5} ({:+.1}σ), gnss {}, failed {:?}",
+        "frozen receiver: exit {code}, k {k:.5} ± {sk:.5} ({:+.1}σ), gnss {}, stale {stale:?}",
+        (k - K_REFERENCE) / sk,
+        r["gnss"],
+    );
+    assert_eq!(code, EXIT_OK, "{err}: {:?}", failed_checks(&r));
+    assert_eq!(stale.len(), 1, "{stale:?}");
+    let span = (
+        stale[0]["start_s"].as_f64().expect("start"),
+        stale[0]["end_s"].as_f64().expect("end"),
+    );
+    // The file's first fix is at the drive's start to within a fix interval.
+    assert!(
+        (span.0 - 20.0).abs() < 0.5 && (span.1 - 40.0).abs() < 0.5,
+        "{span:?}"
+    );
+    assert!((k - K_REFERENCE).abs() <= 3.0 * sk, "k {k} ± {sk}");
+
+    let (code, r, err) = align_with(&d, &dir, &positions_only(&frozen, "frozen_positions.csv"));
+    let (k, sk) = k_and_sigma(&r);
+    eprintln!(
+        "frozen receiver, positions only: exit {code}, k {k:.5} ± {sk:.5} ({:+.1}σ), gnss {}, \
+         failed {:?}",
         (k - K_REFERENCE) / sk,
         r["gnss"],
         failed_checks(&r)
@@ -133,36 +188,15 @@ fn a_frozen_receiver_degrades_the_run_and_a_position_jump_does_not() {
         failed_checks(&r)
     );
 
-    // Positions only, 30 m north for 10 s: the windows across the jump are
-    // rejected, the rest is the clean run.
     let lat = col("lat_deg");
-    let keep = |f: &mut [String], t: f64| {
+    let jumped = spoiled_fixes(&d, &dir, "jumped.csv", |t, f| {
         if (25.0..35.0).contains(&t) {
             let v: f64 = f[lat].parse().expect("a latitude");
             f[lat] = format!("{:.9}", v + 30.0 / 111_320.0);
         }
-    };
-    let jumped = spoiled_fixes(&d, &dir, "jumped.csv", |t, f| keep(f, t));
+    });
     // The speed and course columns would carry the truth through the jump.
-    let positions = {
-        let t = std::fs::read_to_string(&jumped).expect("readable");
-        let drop = [col("speed_mps"), col("bearing_deg")];
-        let rows: Vec<String> = t
-            .lines()
-            .map(|l| {
-                l.split(',')
-                    .enumerate()
-                    .filter(|(i, _)| !drop.contains(i))
-                    .map(|(_, v)| v)
-                    .collect::<Vec<_>>()
-                    .join(",")
-            })
-            .collect();
-        let p = dir.join("jumped_positions.csv");
-        std::fs::write(&p, rows.join("\n") + "\n").expect("write");
-        p
-    };
-    let (code, r, err) = align_with(&d, &dir, &positions);
+    let (code, r, err) = align_with(&d, &dir, &positions_only(&jumped, "jumped_positions.csv"));
     let (k, sk) = k_and_sigma(&r);
     eprintln!(
         "position jump: exit {code}, k {k:.5} ± {sk:.5} ({:+.1}σ), gnss {}",
@@ -173,4 +207,136 @@ fn a_frozen_receiver_degrades_the_run_and_a_position_jump_does_not() {
     assert_eq!(code, EXIT_OK, "{err}: {:?}", failed_checks(&r));
     assert!(r["gnss"]["rejected"].as_f64().expect("counts") >= 1.0);
     assert!((k - K_REFERENCE).abs() <= 3.0 * sk, "k {k} ± {sk}");
+}
+
+/// The GNSS–odometer timing estimator (`odoins::gnss_timing`) on comma2k19:
+/// with the declared 0.18 s the fixes line up with the CAN speed (offset
+/// within 3σ of 0), and fixes shifted later by hand by 0.3 s and 0.6 s are
+/// found late by that much, within 3σ.
+#[test]
+fn gnss_timing_finds_a_late_receiver_on_comma2k19() {
+    use odoins::gnss_timing::GnssTimingEstimator;
+    let Some(d) = data() else {
+        eprintln!("comma2k19 not found (outside CI): skipped");
+        return;
+    };
+    let s = |p: &Path| p.display().to_string();
+    let mut opts = odoins::io::ReadOptions::default();
+    opts.columns.time = "t_boot_s".to_owned();
+    opts.columns.speed = "car_speed_mps".to_owned();
+    opts.axes = Some(odoins::io::ImuAxes::FRD);
+    let drive = odoins::io::read_drive(&s(&d.join("imu.csv")), &s(&d.join("can_speed.csv")), &opts)
+        .expect("reads");
+    let sensors = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../figures/comma2k19/sensors.toml"),
+    )
+    .expect("sensors");
+    let sensors = odoins::io::parse_sensors(&sensors, "sensors.toml").expect("parses");
+    let settings = odoins::pipeline::Settings::from_sensors(&sensors);
+    let rows =
+        odoins::io::gnss::read_gnss(&s(&d.join("gnss_ublox_fix.csv")), &opts).expect("reads");
+    let duration_s = drive.info.samples as f64 / drive.info.rate_hz;
+    let dt = 1.0 / drive.info.rate_hz;
+    let mut found = Vec::new();
+    for late_s in [0.0, 0.3, 0.6] {
+        let shifted: Vec<_> = rows
+            .iter()
+            .map(|r| odoins::io::gnss::GnssRow {
+                t_s: r.t_s + late_s,
+                ..*r
+            })
+            .collect();
+        let input = odoins::pipeline::gnss_input(&shifted, drive.t0_s, duration_s, &sensors.gnss)
+            .expect("fixes in the drive");
+        let tau = sensors
+            .gnss
+            .correlation_time_s
+            .unwrap_or(odoins::io::DEFAULT_GNSS_CORRELATION_TIME_S);
+        let mut est = GnssTimingEstimator::new(&input.fixes, dt, tau);
+        odoins::pipeline::screened_pass(&drive, &settings.noise, usize::MAX, &mut |x| {
+            est.push(x.odometer());
+            Ok(())
+        })
+        .expect("a pass");
+        let g = est.finish().expect("an estimate");
+        eprintln!("fixes {late_s} s late: {g:?}");
+        found.push((late_s, g));
+    }
+    let (_, base) = found[0];
+    for (late_s, g) in &found {
+        assert!(g.sigma_s < 0.02, "{g:?}");
+        assert!(
+            (g.offset_s - base.offset_s - late_s).abs() <= 3.0 * g.sigma_s,
+            "{late_s}: {g:?} against {base:?}"
+        );
+        assert!((g.scale - 1.0087).abs() < 0.002, "{g:?}");
+    }
+}
+
+/// The pipeline removes a measured GNSS lateness: fixes 0.6 s late (beyond
+/// the declared 0.18 s) put k 2.4σ off before; now the offset is measured,
+/// removed and reported, and k is the clean run's. Fixes 2 s late lie beyond
+/// the ±1 s search: nothing is removed and the run is `degraded`.
+#[test]
+fn a_late_gnss_is_measured_and_removed_and_one_beyond_the_search_is_flagged() {
+    let Some(d) = data() else {
+        eprintln!("comma2k19 not found (outside CI): skipped");
+        return;
+    };
+    let dir = std::env::temp_dir().join(format!("odoins-it-gnss-late-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir is writable");
+    let text = std::fs::read_to_string(d.join("gnss_ublox_fix.csv")).expect("readable");
+    let t_i = text
+        .lines()
+        .next()
+        .expect("a header")
+        .split(',')
+        .position(|c| c == "t_boot_s")
+        .expect("a time column");
+    let late = |s: f64, name: &str| {
+        spoiled_fixes(&d, &dir, name, |_, f| {
+            let t: f64 = f[t_i].parse().expect("a time");
+            f[t_i] = format!("{:.9}", t + s);
+        })
+    };
+    let num = |v: &Value| v.as_f64().expect("a number");
+    let (code, clean, err) = align_with(&d, &dir, &d.join("gnss_ublox_fix.csv"));
+    assert_eq!(code, EXIT_OK, "{err}");
+    let base = &clean["input"]["gnss_offset_estimated"];
+    assert!(
+        clean["input"]["gnss_offset_applied_s"].is_null(),
+        "the clean file is within the limit: {base}"
+    );
+    let (k0, _) = k_and_sigma(&clean);
+
+    let (code, r, err) = align_with(&d, &dir, &late(0.6, "late.csv"));
+    let (k, sk) = k_and_sigma(&r);
+    let est = &r["input"]["gnss_offset_estimated"];
+    let applied = num(&r["input"]["gnss_offset_applied_s"]);
+    eprintln!(
+        "0.6 s late: exit {code}, applied {applied:.4} s ({est}), k {k:.5} ± {sk:.5} (clean {k0:.5})"
+    );
+    assert_eq!(code, EXIT_OK, "{err}: {:?}", failed_checks(&r));
+    let expected = num(&base["offset_s"]) + 0.6;
+    assert!(
+        (applied - expected).abs() <= 3.0 * num(&est["sigma_s"]),
+        "{applied} against {expected}"
+    );
+    assert!((k - K_REFERENCE).abs() <= 3.0 * sk, "k {k} ± {sk}");
+    assert!(
+        (k - k0).abs() <= 0.25 * sk,
+        "k {k} against the clean run's {k0}"
+    );
+
+    let (code, r, _) = align_with(&d, &dir, &late(2.0, "later.csv"));
+    let _ = std::fs::remove_dir_all(&dir);
+    eprintln!(
+        "2 s late: exit {code}, {}, failed {:?}",
+        r["input"]["gnss_offset_estimated"],
+        failed_checks(&r)
+    );
+    assert_eq!(code, EXIT_DEGRADED);
+    assert!(failed_checks(&r).contains(&"gnss_timing".to_owned()));
+    assert_eq!(r["input"]["gnss_offset_estimated"]["at_grid_edge"], true);
 }

@@ -168,6 +168,7 @@ pub const CHECK_NAMES: &[&str] = &[
     "heading_observable",
     "calibration_from_type1",
     "gnss_rejected_fraction",
+    "gnss_timing",
 ];
 
 /// The names of every caveat [`assess`] can attach, in order.
@@ -230,6 +231,9 @@ pub struct HealthInputs<'a> {
     pub level_sigma_rad: Option<f64>,
     /// The GNSS updates' counts, when GNSS aided the run.
     pub gnss: Option<odoins_filter::GnssStats>,
+    /// The timing error left in the GNSS fixes the filter used (s,
+    /// `crate::gnss_timing`), when GNSS aided the run.
+    pub gnss_timing_residual_s: Option<f64>,
 }
 
 /// Coverage of the χ² bands of the NIS checks. Wide on purpose: a band that
@@ -250,11 +254,14 @@ pub const MAX_INNOVATION_BIAS_SIGMA: f64 = 1.0;
 /// Largest fraction of updates the gate may reject.
 pub const MAX_REJECTED_FRACTION: f64 = 0.05;
 /// Largest fraction of the GNSS velocity updates the gate may reject. Measured
-/// on comma2k19 (`figures/README.md`): 0 of 633 with speed and course, 0 of 85
-/// from positions only, 2 of 85 (2.4 %) with a 30 m position jump for 10 s
-/// (both windows across the jump rejected, the estimates unmoved); a receiver
-/// whose output froze for 20 s of the 60 s had 115 of 633 (18 %) rejected and,
-/// from the frozen fixes it let through, k 5σ off.
+/// on comma2k19 (`tests/it/gnss_faults.rs`): 0 of 633 with speed and course, 0
+/// of 85 from positions only, 2 of 85 (2.4 %) with a 30 m position jump for 10
+/// s (both windows across the jump rejected, the estimates unmoved). A
+/// receiver whose output froze for 20 s of the 60 s had 115 of 633 (18 %)
+/// rejected and, from the frozen fixes the gate let through, k 6σ off; such
+/// fixes are now left out where the file has speed over ground
+/// (`crate::io::gnss::stale_runs`), and a positions-only file frozen the same
+/// way has 11 of 85 (13 %) rejected.
 pub const MAX_GNSS_REJECTED_FRACTION: f64 = 0.05;
 /// Longest run of rejected updates (s).
 pub const MAX_REJECTION_RUN_S: f64 = 5.0;
@@ -560,6 +567,16 @@ pub fn assess(h: &HealthInputs<'_>) -> Health {
                 .to_owned(),
         },
     ));
+    checks.push(check(
+        "gnss_timing",
+        h.gnss_timing_residual_s.map(f64::abs),
+        Limit::at_most(crate::gnss_timing::MIN_COMPENSATED_OFFSET_S),
+        Status::Degraded,
+        "GNSS timing error left after the declared [gnss] delay_s and any offset the \
+         pipeline removed (s; input.gnss_offset_estimated): the fixes' speed matches the \
+         odometer's best at that lag; a value at the ±1 s edge of the search means a larger \
+         latency or another time base, which is not removed",
+    ));
     let mut health = Health::from_checks(checks);
     if !h.imu_errors_declared {
         health.caveats.push(triad_caveat(h.level_sigma_rad));
@@ -657,6 +674,7 @@ mod tests {
             imu_errors_declared: true,
             level_sigma_rad: Some(2.4e-6),
             gnss: None,
+            gnss_timing_residual_s: None,
         }
     }
 
@@ -739,6 +757,11 @@ mod tests {
                         ..Default::default()
                     })
                 }),
+                Status::Degraded,
+            ),
+            (
+                "gnss_timing",
+                Box::new(|h| h.gnss_timing_residual_s = Some(-1.0)),
                 Status::Degraded,
             ),
         ];

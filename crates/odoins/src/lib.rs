@@ -39,6 +39,7 @@ pub mod api;
 pub mod batch;
 pub mod cli;
 pub mod explain;
+pub mod gnss_timing;
 pub mod health;
 pub mod history;
 pub mod io;

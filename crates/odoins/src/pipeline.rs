@@ -445,6 +445,12 @@ pub struct GnssInput {
     pub first_course: Option<(f64, f64, f64)>,
     /// Position of the first fix (the location).
     pub location: odoins_strapdown::Geodetic,
+    /// Time over which the fixes' errors are correlated (s, `[gnss]
+    /// correlation_time_s`), for the timing estimate's σ.
+    pub correlation_time_s: f64,
+    /// Runs of fixes left out as a frozen output
+    /// ([`crate::io::gnss::stale_runs`]), times on the drive's axis.
+    pub stale: Vec<crate::io::gnss::StaleRun>,
 }
 
 /// The GNSS rows of a file as the filter's input: times moved onto the drive's
@@ -465,11 +471,24 @@ pub fn gnss_input(
         .to_radians();
     // A late timestamp moves back by the declared latency.
     let t0_s = t0_s + toml.delay_s.unwrap_or(0.0);
-    let inside: Vec<_> = rows
+    let inside: Vec<crate::io::gnss::GnssRow> = rows
         .iter()
         .filter(|r| (0.0..=duration_s).contains(&(r.t_s - t0_s)))
+        .copied()
         .collect();
-    let first = inside.first()?;
+    // A frozen output is left out before anything else sees it.
+    let mut stale = crate::io::gnss::stale_runs(&inside);
+    let mut keep = vec![true; inside.len()];
+    for run in &mut stale {
+        keep[run.first..run.end].fill(false);
+        run.t_s = (run.t_s.0 - t0_s, run.t_s.1 - t0_s);
+    }
+    let inside: Vec<&crate::io::gnss::GnssRow> = inside
+        .iter()
+        .zip(&keep)
+        .filter_map(|(r, k)| k.then_some(r))
+        .collect();
+    let first = *inside.first()?;
     // Fixes closer than the errors' correlation time are not independent: each
     // one's σ grows by √(τ / interval), so τ's worth of them weighs as one fix
     // (`[gnss] correlation_time_s`). The interval is the median of the rows'.
@@ -544,6 +563,8 @@ pub fn gnss_input(
             lon_rad: first.lon_rad,
             height_m: first.height_m,
         },
+        correlation_time_s: tau,
+        stale,
     })
 }
 
@@ -650,6 +671,13 @@ pub fn process_aided(
         Some(a) => a.residual,
         None => measured.odo_offset,
     };
+    // The fixes' timing against the odometer the filter will see
+    // (`crate::gnss_timing`): a significant offset is removed.
+    let gnss_timed = match gnss {
+        Some(g) => Some(crate::gnss_timing::judge(drive, &resolved.noise, g)?),
+        None => None,
+    };
+    let gnss = gnss_timed.as_ref().map(|t| &t.input);
     let duration_s = info.samples as f64 * dt_s;
     let cannot_gyrocompass = crate::measured::gyrocompass_refusal(
         &resolved.noise,
@@ -735,6 +763,8 @@ pub fn process_aided(
         noise_estimated: Some(noise_report.clone()),
         odo_offset_estimated: measured.odo_offset,
         odo_offset_applied,
+        gnss_offset_estimated: gnss_timed.as_ref().and_then(|t| t.estimated),
+        gnss_offset_applied_s: gnss_timed.as_ref().and_then(|t| t.applied_s),
         start_mode: match start {
             Start::SelfContained => "self_contained".to_owned(),
             Start::Given { .. } => "given_attitude".to_owned(),
@@ -790,6 +820,9 @@ pub fn process_aided(
             Some(e.max(n))
         },
         gnss: align.gnss,
+        gnss_timing_residual_s: gnss_timed
+            .as_ref()
+            .map(crate::gnss_timing::TimedGnss::residual_s),
     });
     let mut report = Report::assemble(
         command,
@@ -804,6 +837,21 @@ pub fn process_aided(
     report
         .events
         .extend(align.recoveries.iter().map(recovery_event));
+    if let Some(g) = gnss {
+        report.events.extend(g.stale.iter().map(|run| {
+            Event {
+                kind: "gnss_stale".to_owned(),
+                start_s: run.t_s.0,
+                end_s: run.t_s.1,
+                magnitude: Some(run.distance_m),
+                threshold: Some(crate::io::gnss::STALE_MIN_DISTANCE_M),
+                samples: Some((run.end - run.first) as u64),
+                action: "fixes left out: one position repeated while the fixes' speeds add up to \
+                     that many metres (a receiver repeating its last solution)"
+                    .to_owned(),
+            }
+        }));
+    }
     report.events_dropped = screened.events_dropped;
     report.gnss = align.gnss;
     if let Some(why) = &heading_unobservable {

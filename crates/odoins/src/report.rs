@@ -276,6 +276,14 @@ pub struct InputInfo {
     /// significant (`crate::latency`); absent when nothing was shifted.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub odo_offset_applied: Option<crate::latency::OdoOffsetApplied>,
+    /// The GNSS fixes' lateness against the odometer measured in the data,
+    /// after the declared `[gnss] delay_s` (`crate::gnss_timing`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gnss_offset_estimated: Option<crate::gnss_timing::GnssTiming>,
+    /// The lateness removed from the fixes (s) when the estimate was
+    /// significant; absent when nothing was shifted.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gnss_offset_applied_s: Option<f64>,
     /// Start mode of the fine alignment.
     pub start_mode: String,
 }
@@ -296,7 +304,8 @@ pub struct FilterStats {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Event {
     /// `gyro_spike`, `accel_spike`, `odometer_dropout`, `odometer_stuck`,
-    /// `wheel_slip` (fault screen); `imu_gap`, `odometer_gap` (reading).
+    /// `wheel_slip` (fault screen); `imu_gap`, `odometer_gap` (reading);
+    /// `gnss_stale` (GNSS fixes of a frozen receiver, left out).
     pub kind: String,
     /// First affected time (s from the first sample; reading gaps: the file's time base).
     pub start_s: f64,
@@ -653,6 +662,8 @@ impl ObserveReport {
                 noise_estimated: Some(noise),
                 odo_offset_estimated: None,
                 odo_offset_applied: None,
+                gnss_offset_estimated: None,
+                gnss_offset_applied_s: None,
                 start_mode: "none".to_owned(),
             },
             observed,

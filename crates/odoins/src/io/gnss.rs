@@ -238,8 +238,8 @@ pub fn read_gnss(path: &str, opts: &ReadOptions) -> Result<Vec<GnssRow>, IoError
 /// taken for a frozen one.
 pub const STALE_MIN_DISTANCE_M: f64 = 1.0;
 
-/// A run of fixes repeating one position while their own speeds say the
-/// receiver moved: a receiver that kept sending its last solution.
+/// A run of fixes repeating one horizontal position while their own speeds
+/// say the receiver moved: a receiver that kept sending its last solution.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StaleRun {
     /// Index of the first repeat (the fix before it is the last fresh one).
@@ -252,18 +252,19 @@ pub struct StaleRun {
     pub distance_m: f64,
 }
 
-/// The frozen-output runs of `rows` (see [`StaleRun`]): fixes whose position is
-/// bit-for-bit the one before while the speeds over ground the fixes report add
+/// The frozen-output runs of `rows` (see [`StaleRun`]): fixes whose latitude
+/// and longitude are bit-for-bit the ones before while the speeds over ground the fixes report add
 /// up to at least [`STALE_MIN_DISTANCE_M`]. A frozen output is not an outlier
 /// the χ² gate can be left to remove: its first repeats agree with the filter
 /// and pass, and on comma2k19 they moved k by 6σ (`tests/it/gnss_faults.rs`).
 /// Files without speed over ground give no runs (a standstill there looks the
 /// same); their frozen stretches are left to the gate and the health check.
 pub fn stale_runs(rows: &[GnssRow]) -> Vec<StaleRun> {
+    // Latitude and longitude only: a receiver may keep filtering its height
+    // while the horizontal solution is frozen, and a horizontal position
+    // repeated to the last bit while the speed says moving is stale either way.
     let same = |a: &GnssRow, b: &GnssRow| {
-        a.lat_rad.to_bits() == b.lat_rad.to_bits()
-            && a.lon_rad.to_bits() == b.lon_rad.to_bits()
-            && a.height_m.to_bits() == b.height_m.to_bits()
+        a.lat_rad.to_bits() == b.lat_rad.to_bits() && a.lon_rad.to_bits() == b.lon_rad.to_bits()
     };
     let mut out = Vec::new();
     let mut i = 1;
