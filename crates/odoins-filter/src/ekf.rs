@@ -588,17 +588,12 @@ pub fn mean_rate_noise_radps(n: &SensorNoise, samples: usize, dt_s: f64) -> f64 
 /// 2e-5 m/s at 5 m); for a MEMS gyro (0.2 °/√h) 0.9 mm/s at 5 m, as large as
 /// the NHC σ.
 ///
-/// Known limit (issue 13, MEMS): `H` is formed with the measured rate, so
-/// the gyro noise is also a regressor of the lever arm (errors in
-/// variables). At a standstill, where the true rate is zero, the filter then
-/// "observes" the lever arm from noise: on `scenarios/mems_gnss.toml` its σ
-/// fell from 5 m to 0.1 m in the first 90 s about the prior mean (0; truth
-/// 5 m), and the first turn was then rejected for 30 s. Zeroing `H`'s
-/// lever-arm columns on axes whose rate is below 3σ (noise and bias σ)
-/// removed the rejection runs in five of the first eight drawn runs (two of
-/// them still with lever-arm x errors of 28–35σ), but made the EKF optimistic on
-/// `tests/it/honest.rs`'s ARW 0.5 °/√h heading case (6′ against the
-/// reference's 24′) and moved comma2k19's level by 1–2°; it is not shipped.
+/// `H`'s lever-arm columns take the rate through
+/// [`lever_arm_regressor_rate`]'s deadband (errors in variables); the
+/// mismatch this leaves, `(ω̄̃ − regressor) × δl`, is not added here: with the
+/// lever arm's prior covariance it made the EKF pessimistic enough on
+/// comma2k19's phone gyro (deadband 0.8 °/s) to move its roll by 2°, see
+/// that function.
 pub fn lever_arm_rate_noise_variances(odo: &OdometerModel, sigma_radps: f64) -> Vector3<f64> {
     let s2 = sigma_radps * sigma_radps;
     let l = *odo.lever_arm_b.as_vector();
@@ -607,6 +602,51 @@ pub fn lever_arm_rate_noise_variances(odo: &OdometerModel, sigma_radps: f64) -> 
     let cov_m = c * cov_b * c.transpose() / (odo.k * odo.k);
     Vector3::new(cov_m[(0, 0)], cov_m[(1, 1)], cov_m[(2, 2)])
 }
+
+/// The rate `H`'s lever-arm columns are formed with, per axis: the measured
+/// interval-mean rate `ω̄̃` through a soft deadband of 3σ,
+/// `sign(ω̄̃) max(|ω̄̃| − 3σ, 0)`, with `σ² = σ_ω² + P_bg` the variance of the
+/// rate's error (white noise over the interval, [`mean_rate_noise_radps`],
+/// and the gyro-bias estimate's variance, the diagonal `p_bg_radps2`).
+///
+/// Why (errors in variables, issue 13): with the measured rate as the
+/// regressor, the rate's error is in `H` (`∂ŷ/∂l = (1/k) C_b^m [ω̄̃×]`) and in
+/// the innovation (`δω × l`) alike. Where the true rate is zero (a
+/// standstill, a straight road) the innovation is `δω × l̂` and a regression
+/// on `[δω×]` reads it as "no lever-arm effect seen", i.e. as information
+/// that the lever arm is its estimate: on `scenarios/mems_gnss.toml`
+/// (0.2 °/√h, 50 °/h) the lever-arm σ fell from 5 m to 0.1 m in the first
+/// 90 s at a standstill, about 0 with the truth at 5 m. More `R` cannot
+/// remove that, since the false information grows with the number of
+/// updates; a rate within its error is no evidence of rotation, so here it
+/// gives none. The prediction `ŷ` keeps the measured rate (deadbanding it too
+/// removed real moderate rates on comma2k19's phone gyro, where 3σ_ω is
+/// 0.8 °/s, and moved its roll by 0.6°).
+///
+/// Measured (20-run Monte Carlo of `mems_gnss.toml`, truths from the priors,
+/// seeds 0–19; mean NEES, 95 % band [0.48, 1.71]): the lever arm from
+/// 4e4/2.4e5/3.4e3 to 38/7.8/34, roll from 1947 to 1.9, the accelerometer
+/// biases from 1.1e4/2.4e3/29 to 3.1/8.8/1.7, `k` from 3666 to 400; the
+/// deadband at 3σ_ω alone (no `P_bg`) left the z gyro bias at 2.2, at 2σ_ω
+/// or less most states hundreds of times out. A hard threshold (the measured
+/// rate above 3σ, 0 below) left the lever arm 1e5 out: above the threshold
+/// the regressor still carries the full error.
+pub fn lever_arm_regressor_rate(
+    measured_radps: &Vector3<f64>,
+    sigma_noise_radps: f64,
+    p_bg_radps2: &Vector3<f64>,
+) -> Vector3<f64> {
+    Vector3::from_fn(|a, _| {
+        let w = measured_radps[a];
+        let dead = LEVER_ARM_DEADBAND_SIGMAS
+            * (sigma_noise_radps * sigma_noise_radps + p_bg_radps2[a].max(0.0)).sqrt();
+        w.signum() * (w.abs() - dead).max(0.0)
+    })
+}
+
+/// Half-width of [`lever_arm_regressor_rate`]'s deadband in σ of the rate's
+/// error: 3σ leaves a non-rotating axis out 99.7 % of the time.
+pub const LEVER_ARM_DEADBAND_SIGMAS: f64 = 3.0;
 
 /// Measurement variances of one update averaging `samples` odometer samples:
 /// `[σ_nhc², σ_y²/samples, σ_nhc²]`.
@@ -820,5 +860,20 @@ mod tests {
         assert!(!out.accepted && out.nis > 16.27);
         assert_eq!(dx, StateVector::zeros());
         assert_eq!(kf.p, p);
+    }
+
+    /// The lever-arm regressor: zero within 3σ (noise and bias variance
+    /// combined per axis), shifted towards zero by 3σ outside, sign kept.
+    #[test]
+    fn lever_arm_regressor_rate_is_a_soft_deadband_of_the_rate_error() {
+        let (s_n, p_bg) = (3e-4, Vector3::new(0.0, 16e-8, 0.0)); // σ_y = 5e-4
+        let w = Vector3::new(-1.0e-3, 1.0e-3, 8.9e-4);
+        let r = lever_arm_regressor_rate(&w, s_n, &p_bg);
+        assert!((r[0] + 1.0e-4).abs() < 1e-15, "{r}");
+        assert_eq!(r[1], 0.0, "|ω| 1e-3 < 3 × 5e-4");
+        assert_eq!(r[2], 0.0, "|ω| 8.9e-4 < 3 × 3e-4");
+        let big = lever_arm_regressor_rate(&Vector3::new(0.3, -0.2, 0.0), s_n, &p_bg);
+        assert!((big[0] - (0.3 - 9e-4)).abs() < 1e-15);
+        assert!((big[1] + (0.2 - 1.5e-3)).abs() < 1e-15);
     }
 }

@@ -40,8 +40,8 @@ use crate::config::{AlignConfig, validate};
 use crate::consider::ConsiderStates;
 use crate::ekf::{
     Covariance, ErrorStateKf, LinearisationPoint, NX, Params, apply_feedback, idx,
-    initial_covariance, lever_arm_rate_noise_variances, mean_rate_noise_radps, measurement_matrix,
-    measurement_variances, process_noise,
+    initial_covariance, lever_arm_rate_noise_variances, lever_arm_regressor_rate,
+    mean_rate_noise_radps, measurement_matrix, measurement_variances, process_noise,
 };
 use crate::error::FilterError;
 use crate::monitor::{InnovationMonitor, MonitorSummary};
@@ -476,11 +476,19 @@ impl FineAligner {
             // Measurement: predicted mean output vs [0, ȳ, 0].
             let odo = p.odometer();
             let v_b_mean = (acc.v_b * 0.5) * inv_n;
-            let omega_mean = Vec3::<B>::from_vector(acc.omega_nb_b * inv_n);
+            let measured = acc.omega_nb_b * inv_n;
+            let omega_mean = Vec3::<B>::from_vector(measured);
             let v_n_equiv: Vec3<N> = s.c_b_n * Vec3::<B>::from_vector(v_b_mean);
             let y_hat = odo.predict_y_m(&s.c_b_n, &v_n_equiv, &omega_mean);
-            let jac = odo.jacobians(&s.c_b_n, &v_n_equiv, &omega_mean);
+            let mut jac = odo.jacobians(&s.c_b_n, &v_n_equiv, &omega_mean);
             let sigma_w = mean_rate_noise_radps(&cfg.noise, acc.n, h);
+            // The prediction keeps the measured rate; the lever-arm columns
+            // of H take it through a deadband (errors in variables: see
+            // `lever_arm_regressor_rate`).
+            let p_bg = Vector3::from_fn(|a, _| kf.p[(idx::BG.start + a, idx::BG.start + a)]);
+            jac.d_lever_arm_b = odo.mounting.c_b_m().as_matrix()
+                * skew(&lever_arm_regressor_rate(&measured, sigma_w, &p_bg))
+                / odo.k;
             let hm = measurement_matrix(
                 &odo,
                 &jac,
