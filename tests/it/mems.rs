@@ -159,11 +159,26 @@ fn without_gnss_the_heading_is_reported_unobservable() {
 }
 
 /// Issue 13's done-when: a 20-run Monte Carlo with GNSS, mean NEES of every
-/// reported state inside its 95 % band. NOT MET YET (see README "MEMS IMU
-/// and simulated GNSS" for the measured table): ignored so the suite stays
-/// green; run with `--ignored` to see where it stands.
+/// reported state inside its 95 % band. NOT MET YET: ignored so the suite
+/// stays green; run with `--ignored` to see where it stands (≈ 20 s).
+///
+/// Measured on seeds 0–19 (band [0.48, 1.71]), with the lever-arm deadband
+/// (`odoins_filter::ekf::lever_arm_regressor_rate`): k 400, αx 2.7, αz 1.9,
+/// lever 38/7.8/34, b_a 3.1/8.8/1.7, pitch 1.8, roll 1.9; gyro biases and
+/// heading in band. The k and lever-arm outliers come from the fault
+/// screen (`odoins_filter::faults`), not the EKF: in 17 of the 20 runs it
+/// reports a `wheel_slip` from 72–355 s to the end of the drive and the
+/// odometer is excluded from there on (in 4 runs before the pre-calibration,
+/// which then has no window; k ends at 1.67–2.23). The likely cause (not
+/// isolated yet): its IMU-only speed reference drifts with the MEMS biases
+/// (ċ = g ω_x: 50 °/h gives 2.4e-3 m/s³; 5 mg is the whole
+/// `reference_drift_mps2` of 0.05 m/s²), so a fault never ends. With the screen's odometer test switched off (a local
+/// experiment) the same runs give k 1.18, lever 9.6/305/2.0, b_a 6.8/77/2.0,
+/// pitch 17.8, αz 8.9 — all but lever y, b_az, lever z (2.4, 1.95, 2.0) in
+/// band without seed 18, whose drawn lever arm (5.8, −14.4, −5.4 m, 2.9σ in
+/// y) has 509 rejected updates.
 #[test]
-#[ignore = "issue 13 MEMS done-when not met yet: lever-arm and accelerometer-bias NEES out of band"]
+#[ignore = "issue 13 MEMS done-when not met yet: the fault screen excludes the odometer (false wheel slip) in 17 of 20 runs"]
 fn mems_gnss_montecarlo_is_consistent() {
     let dir = scratch("mc");
     let rep = dir.join("mc.json");

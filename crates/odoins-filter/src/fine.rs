@@ -13,7 +13,9 @@
 //! The measurement is the 3-vector `[0, ȳ, 0]`: the odometer (forward) and the
 //! two non-holonomic pseudo-measurements (lateral and vertical speed of Q zero).
 //! `H` comes from [`odoins_odometer::OdometerModel::jacobians`] for the
-//! calibration and lever-arm columns and from the interval means of
+//! calibration and lever-arm columns (the latter with the rate through
+//! [`crate::ekf::lever_arm_regressor_rate`]'s deadband, while `ŷ` keeps the
+//! measured rate: errors in variables) and from the interval means of
 //! `C_n^b` and `C_n^b [v^n×]` for the attitude and velocity columns, plus
 //! [`crate::lag`]'s term for the error state's motion within the interval
 //! (the update refers to the state at the interval's end).

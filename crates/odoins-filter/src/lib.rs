@@ -17,8 +17,10 @@
 //!    feedback) beside the prediction and the Joseph-form update; full
 //!    mechanization from `odoins-strapdown` (eqs. 1–2), constant biases and
 //!    odometer parameters (eqs. 8–9), the eq. (34) odometer + non-holonomic
-//!    measurement with the Jacobians of `odoins-odometer`, NIS gating,
-//!    histories for the paper's Figs. 5–10.
+//!    measurement with the Jacobians of `odoins-odometer` (the lever-arm
+//!    columns from the rate through a 3σ deadband,
+//!    [`ekf::lever_arm_regressor_rate`]: a rate within its noise and bias
+//!    error is no regressor), NIS gating, histories for the paper's Figs. 5–10.
 //! 4. [`align`](mod@align) — the stages in order ([`Aligner`],
 //!    [`align_in_passes`], [`align()`]); [`config`] holds what they are told
 //!    besides the data. [`align_in_passes_aided`] adds [`Aiding`]: GNSS
