@@ -169,10 +169,13 @@ fn without_gnss_the_heading_is_reported_unobservable() {
 /// screen (`odoins_filter::faults`), not the EKF: in 17 of the 20 runs it
 /// reports a `wheel_slip` from 72–355 s to the end of the drive and the
 /// odometer is excluded from there on (in 4 runs before the pre-calibration,
-/// which then has no window; k ends at 1.67–2.23). The likely cause (not
-/// isolated yet): its IMU-only speed reference drifts with the MEMS biases
-/// (ċ = g ω_x: 50 °/h gives 2.4e-3 m/s³; 5 mg is the whole
-/// `reference_drift_mps2` of 0.05 m/s²), so a fault never ends. With the screen's odometer test switched off (a local
+/// which then has no window; k ends at 1.67–2.23). Cause, isolated on seed 6
+/// (slip from 79 s on, k 2.23): its x gyro bias. With the drawn x bias
+/// (96 °/h) set to 0 the event is gone and the k error is 1.8e-5; with the
+/// accelerometer biases or the lever arm set to 0 it stays. The screen's
+/// forward gravity term follows the pitch with the raw gyro (ċ = g ω_x:
+/// 96 °/h is 4.6e-3 m/s³); a larger `reference_drift_mps2` (0.5 against
+/// 0.05 m/s²) only splits the event into 2 s pieces that fire again. With the screen's odometer test switched off (a local
 /// experiment) the same runs give k 1.18, lever 9.6/305/2.0, b_a 6.8/77/2.0,
 /// pitch 17.8, αz 8.9 — all but lever y, b_az, lever z (2.4, 1.95, 2.0) in
 /// band without seed 18, whose drawn lever arm (5.8, −14.4, −5.4 m, 2.9σ in
