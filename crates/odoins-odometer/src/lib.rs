@@ -65,7 +65,7 @@ pub use indistinguishable::{
 pub use jacobian::MeasurementJacobians;
 pub use model::OdometerModel;
 pub use noise::{Datasheet, SensorNoise};
-pub use sample::Sample;
+pub use sample::{Bridge, Sample};
 pub use state::State;
 
 #[cfg(test)]
