@@ -1,11 +1,16 @@
 //! The logs laid onto the IMU grid: cumulative integrals of the IMU (increments or
 //! trapezoid-integrated rates) and of the odometer distance, read at the grid's epochs
-//! to give one `Sample` per IMU interval.
+//! to give one `Sample` per IMU interval. A grid step that overlaps a bridged IMU
+//! gap (a segment between two rows longer than [`GAP_FACTOR`] nominal intervals) is
+//! marked: [`Bridge::Spread`] for an increment log, [`Bridge::Interpolated`] for a
+//! rate log, so the estimator can widen its covariance there.
 
 use super::store::{RecordStore, StreamedDrive};
 use super::{
-    DriveInfo, ImuKind, InputEventKind, IoError, MIN_OVERLAP_SAMPLES, OdoKind, ReadOptions,
+    DriveInfo, GAP_FACTOR, ImuKind, InputEventKind, IoError, MIN_OVERLAP_SAMPLES, OdoKind,
+    ReadOptions,
 };
+use odoins_odometer::Bridge;
 use odoins_strapdown::SampleInterval;
 
 use super::scan::*;
@@ -37,10 +42,24 @@ struct Cursor<'a> {
     a: Knot,
     b: Knot,
     done: bool,
+    /// A segment longer than this is a gap (ns, as [`super::scan::gaps`] counts them).
+    gap_ns: i64,
+    /// An overlap of a step with a gap shorter than this is rounding (s).
+    overlap_tol_s: f64,
+    /// The abscissa asked for last (the start of the current step).
+    last_x: f64,
+    /// Whether the step from the previous abscissa to the last one overlaps a gap.
+    crossed_gap: bool,
 }
 
 impl<'a> Cursor<'a> {
-    fn new(rows: super::store::Reader<'a, 8>, mode: Mode) -> Result<Self, IoError> {
+    /// A cursor over `rows`; segments longer than [`GAP_FACTOR`] × `nominal_ns`
+    /// are gaps.
+    fn new(
+        rows: super::store::Reader<'a, 8>,
+        mode: Mode,
+        nominal_ns: i64,
+    ) -> Result<Self, IoError> {
         let zero = Knot {
             t: 0.0,
             cum: [0.0; 6],
@@ -53,6 +72,10 @@ impl<'a> Cursor<'a> {
             a: zero,
             b: zero,
             done: false,
+            gap_ns: GAP_FACTOR * nominal_ns,
+            overlap_tol_s: nominal_ns as f64 * 1e-12,
+            last_x: f64::NEG_INFINITY,
+            crossed_gap: false,
         };
         let first = c.next_knot(None)?;
         let second = c.next_knot(first)?;
@@ -112,17 +135,29 @@ impl<'a> Cursor<'a> {
 
     /// Moves to the segment holding `x` (non-decreasing between calls); returns the
     /// weight of `b` (clamped to the ends: grid points lie in the range up to rounding).
+    /// Also records whether the step from the previous `x` overlaps a gap segment.
     fn locate(&mut self, x: f64) -> Result<f64, IoError> {
+        let from = self.last_x;
+        let mut crossed = self.overlaps_gap(from, x);
         while self.b.t < x && !self.done {
             match self.next_knot(Some(self.b))? {
                 Some(k) => {
                     self.a = self.b;
                     self.b = k;
+                    crossed |= self.overlaps_gap(from, x);
                 }
                 None => self.done = true,
             }
         }
+        self.last_x = x;
+        self.crossed_gap = crossed;
         Ok(((x - self.a.t) / (self.b.t - self.a.t)).clamp(0.0, 1.0))
+    }
+
+    /// Whether the current segment is a gap that `(from, x]` overlaps.
+    fn overlaps_gap(&self, from: f64, x: f64) -> bool {
+        let (a, b) = (self.a.t, self.b.t);
+        ((b - a) * 1e9).round() as i64 > self.gap_ns && x.min(b) - from.max(a) > self.overlap_tol_s
     }
 
     /// The cumulative value at `x`: linear interpolation of the knots, or for rates
@@ -218,7 +253,7 @@ impl Layout<'_> {
     /// whether the odometer rows were used as they are (`same`); `None` when `same`
     /// was assumed and a stamp differs.
     #[allow(clippy::type_complexity)]
-    fn write(&self, same: bool) -> Result<Option<(RecordStore<7>, f64, usize, bool)>, IoError> {
+    fn write(&self, same: bool) -> Result<Option<(RecordStore<8>, f64, usize, bool)>, IoError> {
         let (imu, odo, dt, tol) = (self.imu, self.odo, self.dt, self.tol);
         let imu_start = match self.imu_kind {
             ImuKind::Increments => imu.t_first - dt,
@@ -244,7 +279,7 @@ impl Layout<'_> {
         if end - start < MIN_OVERLAP_SAMPLES as f64 * dt {
             return Err(no_overlap());
         }
-        let mut store = RecordStore::<7>::default();
+        let mut store = RecordStore::<8>::default();
         // Uniform: the rows whose whole interval lies in the overlap, used unchanged.
         let (mut rows, mut next, mut skipped) = (None, None, 0usize);
         let (mut cursor, mut imu_prev, rates) = (None, [0.0; 6], self.imu_kind == ImuKind::Rates);
@@ -263,7 +298,7 @@ impl Layout<'_> {
             } else {
                 Mode::Increment { offset: dt }
             };
-            let mut c = Cursor::new(imu.rows.reader()?, mode)?;
+            let mut c = Cursor::new(imu.rows.reader()?, mode, imu.nominal_ns)?;
             imu_prev = c.at(start, rates)?;
             cursor = Some(c);
             start
@@ -287,7 +322,7 @@ impl Layout<'_> {
                     offset: odo.nominal_s,
                 },
             };
-            let mut c = Cursor::new(odo.rows.reader()?, mode)?;
+            let mut c = Cursor::new(odo.rows.reader()?, mode, odo.nominal_ns)?;
             odo_prev = c.at(t0, odo_integral)?[0];
             odo_cursor = Some(c);
         }
@@ -295,11 +330,12 @@ impl Layout<'_> {
         let mut k = 0usize;
         loop {
             let x = t0 + (k + 1) as f64 * dt;
-            let (v, t_row): ([f64; 6], f64) = match (&mut cursor, &mut rows) {
+            // Uniform rows have no gap; a resampled step that overlaps one is bridged.
+            let (v, t_row, bridge): ([f64; 6], f64, Bridge) = match (&mut cursor, &mut rows) {
                 (None, Some(r)) => match next.filter(|n| n[0] <= end + tol) {
                     Some(n) => {
                         next = r.next_record()?;
-                        (std::array::from_fn(|i| n[2 + i]), n[0])
+                        (std::array::from_fn(|i| n[2 + i]), n[0], Bridge::Measured)
                     }
                     None => break,
                 },
@@ -307,7 +343,12 @@ impl Layout<'_> {
                     let now = c.at(x, rates)?;
                     let d: [f64; 6] = std::array::from_fn(|i| now[i] - imu_prev[i]);
                     imu_prev = now;
-                    (d, x)
+                    let bridge = match (c.crossed_gap, rates) {
+                        (false, _) => Bridge::Measured,
+                        (true, false) => Bridge::Spread,
+                        (true, true) => Bridge::Interpolated,
+                    };
+                    (d, x, bridge)
                 }
                 (Some(_), _) => break,
                 (None, None) => return Err(IoError::Internal("one IMU reader")),
@@ -340,7 +381,8 @@ impl Layout<'_> {
             for i in 0..3 {
                 dv_sum[i] += v[3 + i];
             }
-            store.push([v[0], v[1], v[2], v[3], v[4], v[5], speed])?;
+            let code = super::store::bridge_code(bridge);
+            store.push([v[0], v[1], v[2], v[3], v[4], v[5], speed, code])?;
             k += 1;
         }
         if k < MIN_OVERLAP_SAMPLES {

@@ -8,7 +8,7 @@ use std::sync::Mutex;
 
 use odoins_attitude::Vec3;
 use odoins_attitude::frame::B;
-use odoins_odometer::Sample;
+use odoins_odometer::{Bridge, Sample};
 use odoins_strapdown::{ImuIncrement, SampleInterval};
 
 use super::{Drive, InputEvent, IoError};
@@ -274,12 +274,15 @@ pub struct StreamedDrive {
     pub t0_s: f64,
     /// Gaps bridged while reading.
     pub events: Vec<InputEvent>,
-    /// Per sample: Δθ (3, rad), Δv (3, m/s), odometer mean speed (m/s).
-    pub(super) store: RecordStore<7>,
+    /// Per sample: Δθ (3, rad), Δv (3, m/s), odometer mean speed (m/s), and how
+    /// the increment was made ([`bridge_code`]).
+    pub(super) store: RecordStore<8>,
 }
 
 impl StreamedDrive {
-    /// All the samples in memory (for tests and small drives).
+    /// All the samples in memory (for tests and small drives). A [`Drive`] has no
+    /// place for [`Bridge`] marks: a bridged gap's samples read from it are
+    /// measured ones (use the streamed drive, [`DriveSource`], to keep them).
     pub fn to_drive(&self) -> Result<Drive, IoError> {
         let mut d = Drive {
             rate_hz: self.info.rate_hz,
@@ -303,7 +306,26 @@ impl StreamedDrive {
     }
 }
 
-pub(super) fn increment(r: &[f64; 7]) -> ImuIncrement {
+/// The store's number for how a sample's increment was made (exact in `f64`).
+pub(super) fn bridge_code(b: Bridge) -> f64 {
+    match b {
+        Bridge::Measured => 0.0,
+        Bridge::Spread => 1.0,
+        Bridge::Interpolated => 2.0,
+    }
+}
+
+fn bridge_of(code: f64) -> Bridge {
+    if code == 1.0 {
+        Bridge::Spread
+    } else if code == 2.0 {
+        Bridge::Interpolated
+    } else {
+        Bridge::Measured
+    }
+}
+
+pub(super) fn increment(r: &[f64; 8]) -> ImuIncrement {
     ImuIncrement {
         dtheta_b: Vec3::<B>::new(r[0], r[1], r[2]),
         dv_b: Vec3::<B>::new(r[3], r[4], r[5]),
@@ -318,7 +340,7 @@ impl<E: From<IoError>> DriveSource<E> for StreamedDrive {
     fn pass(&self, take: usize, f: &mut dyn FnMut(&Sample) -> Result<(), E>) -> Result<(), E> {
         let mut i = 0usize;
         self.store.for_each(take, |r| {
-            let s = sample(increment(r), r[6], i)?;
+            let s = sample(increment(r), r[6], i)?.bridged(bridge_of(r[7]));
             i += 1;
             f(&s)
         })
