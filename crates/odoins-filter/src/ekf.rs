@@ -518,6 +518,16 @@ impl ErrorStateKf {
             .map(|i| (i, self.p[(i, i)]))
             .find(|(_, v)| v.is_nan() || *v <= 0.0)
     }
+    /// Adds `q` (symmetric, positive semi-definite) to the attitude and velocity
+    /// block of `P`: process noise that is not white, e.g. a bridged IMU gap's
+    /// ([`crate::bridge`]).
+    pub fn add_nav_noise(&mut self, q: &SMatrix<f64, 6, 6>) {
+        for i in 0..6 {
+            for j in 0..6 {
+                self.p[(i, j)] += 0.5 * (q[(i, j)] + q[(j, i)]);
+            }
+        }
+    }
 }
 
 /// The initial error covariance: attitude from the start mode's σ (level on

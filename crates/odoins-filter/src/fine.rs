@@ -36,6 +36,7 @@ use odoins_strapdown::{
 };
 use serde::{Deserialize, Serialize};
 
+use crate::bridge::BridgeNoise;
 use crate::config::{AlignConfig, validate};
 use crate::consider::ConsiderStates;
 use crate::ekf::{
@@ -320,6 +321,8 @@ pub struct FineAligner {
     /// IMU scale factors and misalignments as consider parameters
     /// ([`crate::consider`]), when [`AlignConfig::imu_errors`] is on.
     consider: Option<Box<ConsiderStates>>,
+    /// Bridged IMU gaps: their noise, and no updates in their intervals ([`crate::bridge`]).
+    bridge: BridgeNoise,
 }
 
 impl FineAligner {
@@ -371,6 +374,7 @@ impl FineAligner {
             recoveries: Vec::new(),
             gnss: None,
             consider: ConsiderStates::new(&cfg.imu_errors).map(Box::new),
+            bridge: BridgeNoise::new(&cfg.noise, h),
         })
     }
 
@@ -429,6 +433,7 @@ impl FineAligner {
         let i = self.samples;
         let inc = sample.imu();
         self.samples += 1;
+        self.bridge.push(sample);
         let h = self.dt.seconds();
         let cfg = &self.cfg;
         let (nav, p, kf, acc) = (&mut self.nav, &mut self.p, &mut self.kf, &mut self.acc);
@@ -459,19 +464,28 @@ impl FineAligner {
         }
         self.prev = cur;
 
+        // An interval with a bridged IMU gap: the prediction, no update (its
+        // mechanized state is off by a transient the update would make lasting).
+        if acc.n == cfg.update_every_samples && self.bridge.interval_bridged() {
+            let (s, t_int) = (*nav.state(), acc.n as f64 * h);
+            let lin = predict_interval(kf, &mut self.consider, &mut self.bridge, acc, &s, t_int);
+            if let Some(e) = &mut self.epochs {
+                e.push(crate::smooth::EpochRecord {
+                    state: history_row(self.dt.time_of((i + 1) as u64), &s, p, kf, None),
+                    lin: Some(lin),
+                    interval_s: t_int,
+                    dx: crate::ekf::StateVector::zeros(),
+                    p: kf.p,
+                });
+            }
+            *acc = IntervalMeans::zero();
+        }
         if acc.n == cfg.update_every_samples {
             let inv_n = 1.0 / acc.n as f64;
             let s = *nav.state();
             let t_int = acc.n as f64 * h;
-            // Covariance propagation over the interval.
-            let lin = LinearisationPoint {
-                nav: s,
-                f_b: s.c_b_n.transpose() * Vec3::<N>::from_vector(acc.f_n * inv_n),
-            };
-            kf.predict(&lin, t_int);
-            if let Some(c) = &mut self.consider {
-                c.predict(kf, &lin, &(acc.omega_ib_b * inv_n), t_int);
-            }
+            // Covariance propagation over the interval (and a bridged gap's noise).
+            let lin = predict_interval(kf, &mut self.consider, &mut self.bridge, acc, &s, t_int);
 
             // Measurement: predicted mean output vs [0, ȳ, 0].
             let odo = p.odometer();
@@ -624,6 +638,32 @@ impl FineAligner {
             gnss: self.gnss.map(|g| g.stats()),
         }
     }
+}
+
+/// The covariance prediction over an update interval of `t_int` ending at `s`
+/// (with the consider parameters' terms), then the noise of a bridged IMU gap
+/// that ended in it ([`crate::bridge`]).
+fn predict_interval(
+    kf: &mut ErrorStateKf,
+    consider: &mut Option<Box<ConsiderStates>>,
+    bridge: &mut BridgeNoise,
+    acc: &IntervalMeans,
+    s: &NavState,
+    t_int: f64,
+) -> LinearisationPoint {
+    let inv_n = 1.0 / acc.n as f64;
+    let lin = LinearisationPoint {
+        nav: *s,
+        f_b: s.c_b_n.transpose() * Vec3::<N>::from_vector(acc.f_n * inv_n),
+    };
+    kf.predict(&lin, t_int);
+    if let Some(c) = consider {
+        c.predict(kf, &lin, &(acc.omega_ib_b * inv_n), t_int);
+    }
+    if let Some(q) = bridge.take(s.c_b_n.as_matrix()) {
+        kf.add_nav_noise(&q);
+    }
+    lin
 }
 
 /// The EKF fine alignment alone, from a given start (usable on its own: e.g. with

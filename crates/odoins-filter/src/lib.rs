@@ -37,6 +37,16 @@
 //!    `Φ P_xc Γᵀ + Γ P_cx Φᵀ + Γ P_cc Γᵀ` to `P_xx` and sets
 //!    `P_xc ← Φ P_xc + Γ P_cc`, an update `P_xc ← (I − K H) P_xc`; the 18
 //!    filter states (`idx::N`) are unchanged.
+//! 6. [`bridge`] — a short IMU gap a reader bridged ([`Sample::bridge`]: an
+//!    increment log's total spread over the gap, a rate log's ends
+//!    interpolated) gets no measurement update in its intervals and, at the
+//!    first prediction after it, the covariance of the attitude and velocity
+//!    error it leaves, `φ = C_b^n E`, `δv^n = −C_b^n V` with
+//!    `E = Σ R_j u_ω,j`, `V = Σ R_j u_f,j + Ẽ_j × R_j Δv_j` over the unknown
+//!    within-gap deviations `u` (a manoeuvre at an unknown instant sized by the
+//!    change of the increments either side, a pulse sized by the gap mean's
+//!    departure from them, a white-noise floor), checked against mechanized
+//!    manoeuvres in its tests. A gap-free drive is unchanged bit for bit.
 //!
 //! The entry point is [`align()`]; each stage is usable on its own
 //! ([`precalibrate`], [`coarse_align`], [`fine_align`], [`ErrorStateKf`]).
@@ -161,6 +171,7 @@
 
 pub mod align;
 pub mod bound;
+pub mod bridge;
 pub mod coarse;
 pub mod config;
 pub mod consider;
