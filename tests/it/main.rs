@@ -4,6 +4,7 @@ mod batch;
 mod cli;
 mod faults;
 mod filter;
+mod gaps;
 mod gnss;
 mod history;
 mod honest;
