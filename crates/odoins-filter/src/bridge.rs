@@ -27,8 +27,9 @@
 //! (`Ẽ_j` the attitude error accumulated to the middle of step `j`, `Δv_j` the
 //! bridged increment: gravity's reaction in it turns a tilt error into a
 //! horizontal velocity error; the attitude's second-order term is kept because
-//! for a spread increment log the first-order sum nearly cancels), and in the filter's error state (estimate −
-//! truth, [`crate::ekf`]) `φ = C_b^n E`, `δv^n = −C_b^n V`.
+//! for a spread increment log the first-order sum nearly cancels), and in the
+//! filter's error state (estimate − truth, [`crate::ekf`]) `φ = C_b^n E`,
+//! `δv^n = −C_b^n V`.
 //!
 //! `u` is unknown; its size is what the data either side give: the change
 //! `D = x_b − x_a` of the increments (per channel) between the last measured
@@ -37,18 +38,21 @@
 //!
 //! - **a manoeuvre at an unknown instant**: the truth steps from `x_a` to `x_b`
 //!   (all six channels together, so a turn's rate and its centripetal force
-//!   keep their correlation) at step `J`, `J = 0 … n` equally likely. Spread:
-//!   `u_j = D (1[j ≥ J] − (n − J)/n)` (the spread of such a truth is its mean, so
-//!   `Σ u = 0`: the gap's total is exact); interpolated:
-//!   `u_j = D (1[j ≥ J] − (j + ½)/n)`. For the attitude integral this gives
-//!   `Var ∫u = D² G²/12` (gap length `G`), the same as a Brownian bridge between
-//!   the two ends whose diffusion the change `D` sets, so the figure does not
-//!   hang on the step shape; a linear ramp (what a smooth manoeuvre is to first
-//!   order) is inside it;
-//! - **a pulse inside the gap** (increment logs): the gap's mean departs from
-//!   the ends' midpoint by `c = x̄ − (x_a + x_b)/2` when something happened
-//!   within it (a brake tap); the truth is a one-step pulse of area `n c` at
-//!   any step on top of the spread;
+//!   keep their correlation) at step `J`, `J = 0 … n` equally likely.
+//!   Interpolated (rate log): `u_j = D (1[j ≥ J] − (j + ½)/n)`; for the
+//!   attitude integral this gives `Var ∫u = D² G²/12` (gap length `G`), the
+//!   same as a Brownian bridge between the two ends whose diffusion the change
+//!   `D` sets, so the figure does not hang on the step's shape, and a linear
+//!   ramp (a smooth manoeuvre to first order) is inside it. Spread (increment
+//!   log): the gap's total is known too, so each such truth also carries, at
+//!   step `J`, a pulse of what the step leaves of it,
+//!   `r = n x̄ − (J x_a + (n − J) x_b)` (`x̄` the spread increment): every truth
+//!   of the family has the data's ends *and* mean, and `Σ u = 0`. The pulse is
+//!   what shows a manoeuvre that begins and ends within the gap (a brake's nod);
+//!   with it at the step's instant the errors of the two together (a nod while
+//!   the turn begins) are in the family. Measured on the unit test's
+//!   manoeuvres: separate step and pulse families left the roll-axis attitude
+//!   error at 1.25σ rms; the joint one at ≤ 0.95σ rms, worst 2.0σ;
 //! - **a floor**: per channel on its own, the step of size `√2 σ` with `σ`
 //!   the white noise of one increment (`N √dt`): a change the noisy ends
 //!   cannot show;
@@ -64,9 +68,10 @@
 //!
 //! Not covered: what begins and ends within a rate log's gap (a nod of the
 //! body over a bump): its ends do not show it, and nothing else in the data
-//! does; an increment log's total does (the pulse family). A gap at the very start (no sample before it: `x_a = x_b`, the
-//! floor and the pulse remain) or still open at the end of the drive (its noise
-//! is never added: nothing after it is estimated). The smoother's re-prediction
+//! does (an increment log's total does: the first family's pulse). A gap at
+//! the very start has no sample before it (`x_a = x_b`: the pulse and the
+//! floor remain); one still open at the end of the drive never adds its noise
+//! (nothing after it is estimated). The smoother's re-prediction
 //! ([`crate::smooth`]) does not know the added noise.
 
 use nalgebra::{Matrix3, SMatrix, Vector3};
@@ -184,25 +189,30 @@ pub fn span_covariance(
             *q += e * e.transpose() * weight;
         }
     };
-    // A manoeuvre at an unknown instant, all channels together.
-    add_steps(&d, &mut q);
+    if interp {
+        // A manoeuvre at an unknown instant, all channels together.
+        add_steps(&d, &mut q);
+    } else {
+        // The same, with a pulse at that instant carrying what the step leaves of
+        // the gap's known total: every such truth has the data's ends and mean.
+        let mean: Inc = core::array::from_fn(|k| span.iter().map(|x| x[k]).sum::<f64>() / nf);
+        for jj in 0..=n {
+            let at = jj.min(n - 1);
+            let r: Inc =
+                core::array::from_fn(|k| nf * (mean[k] - xa[k] - d[k] * (n - jj) as f64 / nf));
+            let e = errors(span, &rot, |j| {
+                let u = step(&d, jj, j);
+                let p = if j == at { 1.0 } else { 0.0 };
+                core::array::from_fn(|k| u[k] + r[k] * (p - 1.0 / nf))
+            });
+            q += e * e.transpose() / (nf + 1.0);
+        }
+    }
     // The floor: each channel on its own.
     for k in 0..6 {
         let mut dk = [0.0; 6];
         dk[k] = core::f64::consts::SQRT_2 * sigma[k];
         add_steps(&dk, &mut q);
-    }
-    // A pulse inside the gap: the mean's departure from the ends' midpoint.
-    let mean: Inc = core::array::from_fn(|k| span.iter().map(|x| x[k]).sum::<f64>() / nf);
-    let c: Inc = core::array::from_fn(|k| mean[k] - 0.5 * (xa[k] + after[k]));
-    if c.iter().any(|x| *x != 0.0) {
-        for jj in 0..n {
-            let e = errors(span, &rot, |j| {
-                let p = if j == jj { nf } else { 0.0 };
-                core::array::from_fn(|k| c[k] * (p - 1.0))
-            });
-            q += e * e.transpose() / nf;
-        }
     }
     // A rate log: the two ends' noise carried over the gap.
     if interp {
@@ -395,8 +405,8 @@ mod tests {
         )
     }
 
-    /// Measured: spread, error/σ worst [2.58, 0.89, 1.66, 1.56, 1.13, 2.51] (φ x y z,
-    /// δv x y z), rms [1.25, 0.47, 0.79, 0.82, 0.70, 1.22]; interpolated, worst
+    /// Measured: spread, error/σ worst [1.57, 0.76, 0.92, 1.32, 0.57, 2.02] (φ x y z,
+    /// δv x y z), rms [0.75, 0.45, 0.44, 0.64, 0.37, 0.95]; interpolated, worst
     /// 1.68, rms 0.87 (the components the manoeuvre moves).
     #[test]
     fn a_manoeuvre_during_a_gap_leaves_errors_within_the_added_sigma() {

@@ -44,9 +44,9 @@
 //!    error it leaves, `φ = C_b^n E`, `δv^n = −C_b^n V` with
 //!    `E = Σ R_j u_ω,j`, `V = Σ R_j u_f,j + Ẽ_j × R_j Δv_j` over the unknown
 //!    within-gap deviations `u` (a manoeuvre at an unknown instant sized by the
-//!    change of the increments either side, a pulse sized by the gap mean's
-//!    departure from them, a white-noise floor), checked against mechanized
-//!    manoeuvres in its tests. A gap-free drive is unchanged bit for bit.
+//!    change of the increments either side, with the pulse that keeps an
+//!    increment log's known total, and a white-noise floor), checked against
+//!    mechanized manoeuvres in its tests. A gap-free drive is unchanged bit for bit.
 //!
 //! The entry point is [`align()`]; each stage is usable on its own
 //! ([`precalibrate`], [`coarse_align`], [`fine_align`], [`ErrorStateKf`]).
