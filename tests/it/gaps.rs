@@ -191,7 +191,11 @@ fn marks(imu: &Path, odo: &Path) -> [usize; 3] {
 /// Four 0.4 s gaps, increment log and rate log: within 3σ of the truth, reported,
 /// health ok. Measured (seed 2): increments worst 1.82σ (accelerometer bias x, as
 /// without gaps: 1.76σ), rates worst 2.16σ (accelerometer bias x); before the
-/// filter was told of the gaps the rate log's gyro bias x was 10.6σ off.
+/// filter was told of the gaps the rate log's gyro bias x was 10.6σ off. The same
+/// gaps on seeds 1, 3–6 (CLI, not in this test): rate logs 8.1, 9.3, 8.5, 11.5,
+/// 9.8σ before → 1.4, 1.3, 2.7, 2.9, 3.0σ after (seeds 5 and 6: roll, 2.9σ and
+/// 3.0σ on the gap-free files too); increment logs unchanged (1.4–3.0σ, each as
+/// its gap-free drive to 0.2σ).
 #[test]
 fn four_short_gaps_keep_every_estimate_within_three_sigma() {
     let dir = scratch("gaps4");
