@@ -167,11 +167,8 @@ impl DriveSource<PipelineError> for ShiftedOdometer<'_> {
                         base: usize,
                         k: usize|
          -> Result<(), PipelineError> {
-            let imu = *held[k - base].imu();
-            let s = match speed_at(held, base, k as f64 + lag) {
-                Some(v) => Sample::new(imu, v)?,
-                None => Sample::without_odometer(imu)?,
-            };
+            // `with_odometer` keeps the reader's bridge mark of an IMU gap.
+            let s = held[k - base].with_odometer(speed_at(held, base, k as f64 + lag))?;
             f(&s)
         };
         self.inner

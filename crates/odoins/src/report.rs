@@ -350,7 +350,10 @@ impl Event {
     /// From a gap bridged while reading.
     pub fn from_input(e: &InputEvent) -> Self {
         let (kind, action) = match e.kind {
-            InputEventKind::ImuGap => ("imu_gap", "IMU increments spread over it"),
+            InputEventKind::ImuGap => (
+                "imu_gap",
+                "bridged (an increment log's total spread over it, a rate log's rates interpolated); no odometer update inside it and the process noise of the motion it may hide added (odoins_filter::bridge)",
+            ),
             InputEventKind::OdometerGap => ("odometer_gap", "distance interpolated linearly"),
         };
         Self {

@@ -305,7 +305,9 @@ pub struct InputEvent {
 impl std::fmt::Display for InputEvent {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let what = match self.kind {
-            InputEventKind::ImuGap => "IMU gap bridged (increments spread over it)",
+            InputEventKind::ImuGap => {
+                "IMU gap bridged (increments spread or rates interpolated over it)"
+            }
             InputEventKind::OdometerGap => {
                 "odometer dropout bridged (distance interpolated linearly)"
             }
