@@ -1103,7 +1103,9 @@ mod tests {
         let rows: Vec<crate::io::gnss::GnssRow> = (0..50)
             .map(|i| crate::io::gnss::GnssRow {
                 t_s: 100.0 + 0.1 * f64::from(i),
-                lat_rad: 0.6,
+                // 1 m north per fix (a repeated position at 10 m/s would be
+                // left out as a frozen receiver's).
+                lat_rad: 0.6 + 1.57e-7 * f64::from(i),
                 lon_rad: 2.0,
                 height_m: 10.0,
                 // Due north: East is cross-track, North along-track.
