@@ -13,7 +13,9 @@
 //! The measurement is the 3-vector `[0, ȳ, 0]`: the odometer (forward) and the
 //! two non-holonomic pseudo-measurements (lateral and vertical speed of Q zero).
 //! `H` comes from [`odoins_odometer::OdometerModel::jacobians`] for the
-//! calibration and lever-arm columns and from the interval means of
+//! calibration and lever-arm columns (the latter with the rate through
+//! [`crate::ekf::lever_arm_regressor_rate`]'s deadband, while `ŷ` keeps the
+//! measured rate: errors in variables) and from the interval means of
 //! `C_n^b` and `C_n^b [v^n×]` for the attitude and velocity columns, plus
 //! [`crate::lag`]'s term for the error state's motion within the interval
 //! (the update refers to the state at the interval's end).
@@ -36,12 +38,13 @@ use odoins_strapdown::{
 };
 use serde::{Deserialize, Serialize};
 
+use crate::bridge::BridgeNoise;
 use crate::config::{AlignConfig, validate};
 use crate::consider::ConsiderStates;
 use crate::ekf::{
     Covariance, ErrorStateKf, LinearisationPoint, NX, Params, apply_feedback, idx,
-    initial_covariance, lever_arm_rate_noise_variances, mean_rate_noise_radps, measurement_matrix,
-    measurement_variances, process_noise,
+    initial_covariance, lever_arm_rate_noise_variances, lever_arm_regressor_rate,
+    mean_rate_noise_radps, measurement_matrix, measurement_variances, process_noise,
 };
 use crate::error::FilterError;
 use crate::monitor::{InnovationMonitor, MonitorSummary};
@@ -320,6 +323,8 @@ pub struct FineAligner {
     /// IMU scale factors and misalignments as consider parameters
     /// ([`crate::consider`]), when [`AlignConfig::imu_errors`] is on.
     consider: Option<Box<ConsiderStates>>,
+    /// Bridged IMU gaps: their noise, and no updates in their intervals ([`crate::bridge`]).
+    bridge: BridgeNoise,
 }
 
 impl FineAligner {
@@ -371,6 +376,7 @@ impl FineAligner {
             recoveries: Vec::new(),
             gnss: None,
             consider: ConsiderStates::new(&cfg.imu_errors).map(Box::new),
+            bridge: BridgeNoise::new(&cfg.noise, h),
         })
     }
 
@@ -429,6 +435,7 @@ impl FineAligner {
         let i = self.samples;
         let inc = sample.imu();
         self.samples += 1;
+        self.bridge.push(sample);
         let h = self.dt.seconds();
         let cfg = &self.cfg;
         let (nav, p, kf, acc) = (&mut self.nav, &mut self.p, &mut self.kf, &mut self.acc);
@@ -459,28 +466,45 @@ impl FineAligner {
         }
         self.prev = cur;
 
+        // An interval with a bridged IMU gap: the prediction, no update (its
+        // mechanized state is off by a transient the update would make lasting).
+        if acc.n == cfg.update_every_samples && self.bridge.interval_bridged() {
+            let (s, t_int) = (*nav.state(), acc.n as f64 * h);
+            let lin = predict_interval(kf, &mut self.consider, &mut self.bridge, acc, &s, t_int);
+            if let Some(e) = &mut self.epochs {
+                e.push(crate::smooth::EpochRecord {
+                    state: history_row(self.dt.time_of((i + 1) as u64), &s, p, kf, None),
+                    lin: Some(lin),
+                    interval_s: t_int,
+                    dx: crate::ekf::StateVector::zeros(),
+                    p: kf.p,
+                });
+            }
+            *acc = IntervalMeans::zero();
+        }
         if acc.n == cfg.update_every_samples {
             let inv_n = 1.0 / acc.n as f64;
             let s = *nav.state();
             let t_int = acc.n as f64 * h;
-            // Covariance propagation over the interval.
-            let lin = LinearisationPoint {
-                nav: s,
-                f_b: s.c_b_n.transpose() * Vec3::<N>::from_vector(acc.f_n * inv_n),
-            };
-            kf.predict(&lin, t_int);
-            if let Some(c) = &mut self.consider {
-                c.predict(kf, &lin, &(acc.omega_ib_b * inv_n), t_int);
-            }
+            // Covariance propagation over the interval (and a bridged gap's noise).
+            let lin = predict_interval(kf, &mut self.consider, &mut self.bridge, acc, &s, t_int);
 
             // Measurement: predicted mean output vs [0, ȳ, 0].
             let odo = p.odometer();
             let v_b_mean = (acc.v_b * 0.5) * inv_n;
-            let omega_mean = Vec3::<B>::from_vector(acc.omega_nb_b * inv_n);
+            let measured = acc.omega_nb_b * inv_n;
+            let omega_mean = Vec3::<B>::from_vector(measured);
             let v_n_equiv: Vec3<N> = s.c_b_n * Vec3::<B>::from_vector(v_b_mean);
             let y_hat = odo.predict_y_m(&s.c_b_n, &v_n_equiv, &omega_mean);
-            let jac = odo.jacobians(&s.c_b_n, &v_n_equiv, &omega_mean);
+            let mut jac = odo.jacobians(&s.c_b_n, &v_n_equiv, &omega_mean);
             let sigma_w = mean_rate_noise_radps(&cfg.noise, acc.n, h);
+            // The prediction keeps the measured rate; the lever-arm columns
+            // of H take it through a deadband (errors in variables: see
+            // `lever_arm_regressor_rate`).
+            let p_bg = Vector3::from_fn(|a, _| kf.p[(idx::BG.start + a, idx::BG.start + a)]);
+            jac.d_lever_arm_b = odo.mounting.c_b_m().as_matrix()
+                * skew(&lever_arm_regressor_rate(&measured, sigma_w, &p_bg))
+                / odo.k;
             let hm = measurement_matrix(
                 &odo,
                 &jac,
@@ -624,6 +648,32 @@ impl FineAligner {
             gnss: self.gnss.map(|g| g.stats()),
         }
     }
+}
+
+/// The covariance prediction over an update interval of `t_int` ending at `s`
+/// (with the consider parameters' terms), then the noise of a bridged IMU gap
+/// that ended in it ([`crate::bridge`]).
+fn predict_interval(
+    kf: &mut ErrorStateKf,
+    consider: &mut Option<Box<ConsiderStates>>,
+    bridge: &mut BridgeNoise,
+    acc: &IntervalMeans,
+    s: &NavState,
+    t_int: f64,
+) -> LinearisationPoint {
+    let inv_n = 1.0 / acc.n as f64;
+    let lin = LinearisationPoint {
+        nav: *s,
+        f_b: s.c_b_n.transpose() * Vec3::<N>::from_vector(acc.f_n * inv_n),
+    };
+    kf.predict(&lin, t_int);
+    if let Some(c) = consider {
+        c.predict(kf, &lin, &(acc.omega_ib_b * inv_n), t_int);
+    }
+    if let Some(q) = bridge.take(s.c_b_n.as_matrix()) {
+        kf.add_nav_noise(&q);
+    }
+    lin
 }
 
 /// The EKF fine alignment alone, from a given start (usable on its own: e.g. with

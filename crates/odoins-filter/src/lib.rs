@@ -17,8 +17,10 @@
 //!    feedback) beside the prediction and the Joseph-form update; full
 //!    mechanization from `odoins-strapdown` (eqs. 1–2), constant biases and
 //!    odometer parameters (eqs. 8–9), the eq. (34) odometer + non-holonomic
-//!    measurement with the Jacobians of `odoins-odometer`, NIS gating,
-//!    histories for the paper's Figs. 5–10.
+//!    measurement with the Jacobians of `odoins-odometer` (the lever-arm
+//!    columns from the rate through a 3σ deadband,
+//!    [`ekf::lever_arm_regressor_rate`]: a rate within its noise and bias
+//!    error is no regressor), NIS gating, histories for the paper's Figs. 5–10.
 //! 4. [`align`](mod@align) — the stages in order ([`Aligner`],
 //!    [`align_in_passes`], [`align()`]); [`config`] holds what they are told
 //!    besides the data. [`align_in_passes_aided`] adds [`Aiding`]: GNSS
@@ -37,6 +39,16 @@
 //!    `Φ P_xc Γᵀ + Γ P_cx Φᵀ + Γ P_cc Γᵀ` to `P_xx` and sets
 //!    `P_xc ← Φ P_xc + Γ P_cc`, an update `P_xc ← (I − K H) P_xc`; the 18
 //!    filter states (`idx::N`) are unchanged.
+//! 6. [`bridge`] — a short IMU gap a reader bridged ([`Sample::bridge`]: an
+//!    increment log's total spread over the gap, a rate log's ends
+//!    interpolated) gets no measurement update in its intervals and, at the
+//!    first prediction after it, the covariance of the attitude and velocity
+//!    error it leaves, `φ = C_b^n E`, `δv^n = −C_b^n V` with
+//!    `E = Σ R_j u_ω,j`, `V = Σ R_j u_f,j + Ẽ_j × R_j Δv_j` over the unknown
+//!    within-gap deviations `u` (a manoeuvre at an unknown instant sized by the
+//!    change of the increments either side, with the pulse that keeps an
+//!    increment log's known total, and a white-noise floor), checked against
+//!    mechanized manoeuvres in its tests. A gap-free drive is unchanged bit for bit.
 //!
 //! The entry point is [`align()`]; each stage is usable on its own
 //! ([`precalibrate`], [`coarse_align`], [`fine_align`], [`ErrorStateKf`]).
@@ -161,6 +173,7 @@
 
 pub mod align;
 pub mod bound;
+pub mod bridge;
 pub mod coarse;
 pub mod config;
 pub mod consider;

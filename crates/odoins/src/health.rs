@@ -161,11 +161,14 @@ pub const CHECK_NAMES: &[&str] = &[
     "precal_residual_ratio",
     "scale_factor_plausible",
     "mounting_angles_plausible",
+    "level_attitude_plausible",
     "gyro_bias_vs_prior",
     "accel_bias_vs_prior",
     "standstill_gravity_ratio",
     "heading_observable",
     "calibration_from_type1",
+    "gnss_rejected_fraction",
+    "gnss_timing",
 ];
 
 /// The names of every caveat [`assess`] can attach, in order.
@@ -198,6 +201,8 @@ pub struct HealthInputs<'a> {
     pub alpha_x_rad: f64,
     /// See `alpha_x_rad`.
     pub alpha_z_rad: f64,
+    /// Estimated pitch and roll of the IMU at the end of the drive (rad).
+    pub pitch_roll_rad: (f64, f64),
     /// Estimated gyro bias (rad/s) and its prior 1σ (rad/s).
     pub gyro_bias_radps: [f64; 3],
     /// See `gyro_bias_radps`.
@@ -224,6 +229,11 @@ pub struct HealthInputs<'a> {
     /// The larger 1σ of the two level-attitude error states (rad), for the
     /// `imu_triad_not_declared` caveat.
     pub level_sigma_rad: Option<f64>,
+    /// The GNSS updates' counts, when GNSS aided the run.
+    pub gnss: Option<odoins_filter::GnssStats>,
+    /// The timing error left in the GNSS fixes the filter used (s,
+    /// `crate::gnss_timing`), when GNSS aided the run.
+    pub gnss_timing_residual_s: Option<f64>,
 }
 
 /// Coverage of the χ² bands of the NIS checks. Wide on purpose: a band that
@@ -243,6 +253,16 @@ pub const MEAN_NIS_FACTOR: f64 = 1.25;
 pub const MAX_INNOVATION_BIAS_SIGMA: f64 = 1.0;
 /// Largest fraction of updates the gate may reject.
 pub const MAX_REJECTED_FRACTION: f64 = 0.05;
+/// Largest fraction of the GNSS velocity updates the gate may reject. Measured
+/// on comma2k19 (`tests/it/gnss_faults.rs`): 0 of 633 with speed and course, 0
+/// of 85 from positions only, 2 of 85 (2.4 %) with a 30 m position jump for 10
+/// s (both windows across the jump rejected, the estimates unmoved). A
+/// receiver whose output froze for 20 s of the 60 s had 115 of 633 (18 %)
+/// rejected and, from the frozen fixes the gate let through, k 6σ off; such
+/// fixes are now left out where the file has speed over ground
+/// (`crate::io::gnss::stale_runs`), and a positions-only file frozen the same
+/// way has 11 of 85 (13 %) rejected.
+pub const MAX_GNSS_REJECTED_FRACTION: f64 = 0.05;
 /// Longest run of rejected updates (s).
 pub const MAX_REJECTION_RUN_S: f64 = 5.0;
 /// Largest ratio of the pre-calibration residual to its expected level.
@@ -252,6 +272,13 @@ pub const K_RANGE: (f64, f64) = (0.7, 1.3);
 /// Largest plausible mounting angle (rad): the odometer axes of a vehicle are
 /// its own; tens of degrees means an axis or sign mix-up.
 pub const MAX_MOUNTING_RAD: f64 = 0.35;
+/// Largest plausible |pitch| or |roll| of the IMU (rad): a land vehicle's grades
+/// and banks stay far below 30° and the mounting angles within 10°, so an IMU
+/// that ends a drive tilted by more than 45° has axes the reader mapped wrong.
+/// Measured: comma2k19's FRD phone IMU read with `--imu-axes flu` (x kept, y and
+/// z reversed, i.e. 180° about x) ends at roll −179.5°, with every innovation
+/// check passing and k 1.7σ off — the filter models an upside-down IMU exactly.
+pub const MAX_TILT_RAD: f64 = std::f64::consts::FRAC_PI_4;
 /// Largest estimated bias in prior σ.
 pub const MAX_BIAS_PRIOR_SIGMAS: f64 = 5.0;
 /// Accepted ratio of the standstill specific force to normal gravity.
@@ -435,6 +462,20 @@ pub fn assess(h: &HealthInputs<'_>) -> Health {
             .map(|v| v.abs() / s.max(f64::MIN_POSITIVE))
             .fold(0.0, f64::max)
     };
+    let (pitch, roll) = h.pitch_roll_rad;
+    checks.push(check(
+        "level_attitude_plausible",
+        Some(pitch.abs().max(roll.abs())),
+        Limit::at_most(MAX_TILT_RAD),
+        Status::Failed,
+        &format!(
+            "largest |pitch|, |roll| of the IMU at the end (rad; pitch {:.1}°, roll {:.1}°): a \
+             land vehicle is not tilted by more than 45°, so a roll near ±180° (or a pitch \
+             near ±90°) means the IMU axes are mapped wrong (--imu-axes, [columns], a sign)",
+            pitch.to_degrees(),
+            roll.to_degrees()
+        ),
+    ));
     checks.push(check(
         "gyro_bias_vs_prior",
         Some(ratio(&h.gyro_bias_radps, h.gyro_bias_prior_sigma_radps)),
@@ -505,6 +546,36 @@ pub fn assess(h: &HealthInputs<'_>) -> Health {
         } else {
             "whether k and the mounting angles had a TYPE1 pre-calibration or GNSS"
         },
+    ));
+    checks.push(check(
+        "gnss_rejected_fraction",
+        h.gnss
+            .filter(|g| g.used > 0)
+            .map(|g| g.rejected as f64 / g.used as f64),
+        Limit::at_most(MAX_GNSS_REJECTED_FRACTION),
+        Status::Degraded,
+        &match h.gnss {
+            Some(g) => format!(
+                "fraction of the {} GNSS velocity updates the NIS gate rejected ({} of them \
+                 vertical): a jump or two is an outlier, many mean the receiver's output froze \
+                 or jumped for a while, and the fixes the gate let through then moved the \
+                 estimates",
+                g.used, g.vertical_rejected
+            ),
+            None => "fraction of the GNSS velocity updates the NIS gate rejected (no GNSS \
+                     on this run)"
+                .to_owned(),
+        },
+    ));
+    checks.push(check(
+        "gnss_timing",
+        h.gnss_timing_residual_s.map(f64::abs),
+        Limit::at_most(crate::gnss_timing::MIN_COMPENSATED_OFFSET_S),
+        Status::Degraded,
+        "GNSS timing error left after the declared [gnss] delay_s and any offset the \
+         pipeline removed (s; input.gnss_offset_estimated): the fixes' speed matches the \
+         odometer's best at that lag; a value at the ±1 s edge of the search means a larger \
+         latency or another time base, which is not removed",
     ));
     let mut health = Health::from_checks(checks);
     if !h.imu_errors_declared {
@@ -592,6 +663,7 @@ mod tests {
             k: 1.002,
             alpha_x_rad: 0.005,
             alpha_z_rad: -0.003,
+            pitch_roll_rad: (0.03, -0.02),
             gyro_bias_radps: [1e-7; 3],
             gyro_bias_prior_sigma_radps: 2.4e-7,
             accel_bias_mps2: [1e-4; 3],
@@ -601,6 +673,8 @@ mod tests {
             calibration_without_type1: false,
             imu_errors_declared: true,
             level_sigma_rad: Some(2.4e-6),
+            gnss: None,
+            gnss_timing_residual_s: None,
         }
     }
 
@@ -644,6 +718,11 @@ mod tests {
                 Status::Failed,
             ),
             (
+                "level_attitude_plausible",
+                Box::new(|h| h.pitch_roll_rad = (-0.02, -3.132)),
+                Status::Failed,
+            ),
+            (
                 "gyro_bias_vs_prior",
                 Box::new(|h| h.gyro_bias_radps[2] = 2e-6),
                 Status::Degraded,
@@ -667,6 +746,23 @@ mod tests {
                 "standstill_gravity_ratio",
                 Box::new(|h| h.standstill_gravity = Some((1.0, 9.806, true))),
                 Status::Failed,
+            ),
+            (
+                "gnss_rejected_fraction",
+                Box::new(|h| {
+                    h.gnss = Some(odoins_filter::GnssStats {
+                        used: 633,
+                        accepted: 518,
+                        rejected: 115,
+                        ..Default::default()
+                    })
+                }),
+                Status::Degraded,
+            ),
+            (
+                "gnss_timing",
+                Box::new(|h| h.gnss_timing_residual_s = Some(-1.0)),
+                Status::Degraded,
             ),
         ];
         for (name, spoil, severity) in cases {

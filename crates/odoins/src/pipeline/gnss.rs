@@ -25,6 +25,12 @@ pub struct GnssInput {
     pub first_course: Option<(f64, f64, f64)>,
     /// Position of the first fix (the location).
     pub location: odoins_strapdown::Geodetic,
+    /// Time over which the fixes' errors are correlated (s, `[gnss]
+    /// correlation_time_s`), for the timing estimate's σ.
+    pub correlation_time_s: f64,
+    /// Runs of fixes left out as a frozen output
+    /// ([`crate::io::gnss::stale_runs`]), times on the drive's axis.
+    pub stale: Vec<crate::io::gnss::StaleRun>,
 }
 
 /// The GNSS rows of a file as the filter's input: times moved onto the drive's
@@ -45,11 +51,24 @@ pub fn gnss_input(
         .to_radians();
     // A late timestamp moves back by the declared latency.
     let t0_s = t0_s + toml.delay_s.unwrap_or(0.0);
-    let inside: Vec<_> = rows
+    let inside: Vec<crate::io::gnss::GnssRow> = rows
         .iter()
         .filter(|r| (0.0..=duration_s).contains(&(r.t_s - t0_s)))
+        .copied()
         .collect();
-    let first = inside.first()?;
+    // A frozen output is left out before anything else sees it.
+    let mut stale = crate::io::gnss::stale_runs(&inside);
+    let mut keep = vec![true; inside.len()];
+    for run in &mut stale {
+        keep[run.first..run.end].fill(false);
+        run.t_s = (run.t_s.0 - t0_s, run.t_s.1 - t0_s);
+    }
+    let inside: Vec<&crate::io::gnss::GnssRow> = inside
+        .iter()
+        .zip(&keep)
+        .filter_map(|(r, k)| k.then_some(r))
+        .collect();
+    let first = *inside.first()?;
     // Fixes closer than the errors' correlation time are not independent: each
     // one's σ grows by √(τ / interval), so τ's worth of them weighs as one fix
     // (`[gnss] correlation_time_s`). The interval is the median of the rows'.
@@ -124,6 +143,8 @@ pub fn gnss_input(
             lon_rad: first.lon_rad,
             height_m: first.height_m,
         },
+        correlation_time_s: tau,
+        stale,
     })
 }
 

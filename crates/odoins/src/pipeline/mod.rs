@@ -230,6 +230,13 @@ pub fn process_aided(
         Some(a) => a.residual,
         None => measured.odo_offset,
     };
+    // The fixes' timing against the odometer the filter will see
+    // (`crate::gnss_timing`): a significant offset is removed.
+    let gnss_timed = match gnss {
+        Some(g) => Some(crate::gnss_timing::judge(drive, &resolved.noise, g)?),
+        None => None,
+    };
+    let gnss = gnss_timed.as_ref().map(|t| &t.input);
     let duration_s = info.samples as f64 * dt_s;
     let cannot_gyrocompass = crate::measured::gyrocompass_refusal(
         &resolved.noise,
@@ -315,6 +322,8 @@ pub fn process_aided(
         noise_estimated: Some(noise_report.clone()),
         odo_offset_estimated: measured.odo_offset,
         odo_offset_applied,
+        gnss_offset_estimated: gnss_timed.as_ref().and_then(|t| t.estimated),
+        gnss_offset_applied_s: gnss_timed.as_ref().and_then(|t| t.applied_s),
         start_mode: match start {
             Start::SelfContained => "self_contained".to_owned(),
             Start::Given { .. } => "given_attitude".to_owned(),
@@ -343,6 +352,10 @@ pub fn process_aided(
         k: align.estimate.odometer.k,
         alpha_x_rad: align.estimate.odometer.mounting.alpha_x_rad,
         alpha_z_rad: align.estimate.odometer.mounting.alpha_z_rad,
+        pitch_roll_rad: (
+            align.estimate.attitude.pitch_rad,
+            align.estimate.attitude.roll_rad,
+        ),
         gyro_bias_radps: align.estimate.gyro_bias_b.to_array(),
         gyro_bias_prior_sigma_radps: settings.noise.gyro_bias_sigma_radps,
         accel_bias_mps2: align.estimate.accel_bias_b.to_array(),
@@ -365,6 +378,10 @@ pub fn process_aided(
             );
             Some(e.max(n))
         },
+        gnss: align.gnss,
+        gnss_timing_residual_s: gnss_timed
+            .as_ref()
+            .map(crate::gnss_timing::TimedGnss::residual_s),
     });
     let mut report = Report::assemble(
         command,
@@ -379,6 +396,21 @@ pub fn process_aided(
     report
         .events
         .extend(align.recoveries.iter().map(recovery_event));
+    if let Some(g) = gnss {
+        report.events.extend(g.stale.iter().map(|run| {
+            Event {
+                kind: "gnss_stale".to_owned(),
+                start_s: run.t_s.0,
+                end_s: run.t_s.1,
+                magnitude: Some(run.distance_m),
+                threshold: Some(crate::io::gnss::STALE_MIN_DISTANCE_M),
+                samples: Some((run.end - run.first) as u64),
+                action: "fixes left out: one position repeated while the fixes' speeds add up to \
+                     that many metres (a receiver repeating its last solution)"
+                    .to_owned(),
+            }
+        }));
+    }
     report.events_dropped = screened.events_dropped;
     report.gnss = align.gnss;
     if let Some(why) = &heading_unobservable {
@@ -538,7 +570,9 @@ mod tests {
         let rows: Vec<crate::io::gnss::GnssRow> = (0..50)
             .map(|i| crate::io::gnss::GnssRow {
                 t_s: 100.0 + 0.1 * f64::from(i),
-                lat_rad: 0.6,
+                // 1 m north per fix (a repeated position at 10 m/s would be
+                // left out as a frozen receiver's).
+                lat_rad: 0.6 + 1.57e-7 * f64::from(i),
                 lon_rad: 2.0,
                 height_m: 10.0,
                 // Due north: East is cross-track, North along-track.
