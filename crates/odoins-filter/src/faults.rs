@@ -120,6 +120,7 @@
 //! IMU-only reference drift, and the end test widens with it, so a very long
 //! fault may end late or early.
 
+use odoins_attitude::units::STANDARD_GRAVITY_MPS2;
 use odoins_odometer::{Sample, SensorNoise};
 use odoins_strapdown::SampleInterval;
 use serde::{Deserialize, Serialize};
@@ -135,6 +136,10 @@ mod tests;
 
 /// MAD → σ for Gaussian data.
 const MAD_TO_SIGMA: f64 = 1.4826;
+
+/// Width, in one axis's σ, of the gyro noise's share of the turn allowance
+/// that the gravity term's adaptation disregards (module doc, "Gyro bias").
+const OMEGA_DOT_NOISE_N_SIGMA: f64 = 4.0;
 
 /// Tuning of the [`FaultScreen`]; every threshold also depends on the
 /// [`SensorNoise`] and the sample interval (see the module doc).
@@ -161,6 +166,9 @@ pub struct FaultScreenConfig {
     pub lever_arm_bound_m: f64,
     /// Drift of the IMU-only speed reference inside a fault (m/s²).
     pub reference_drift_mps2: f64,
+    /// Gyro bias allowed for, in [`SensorNoise::gyro_bias_sigma_radps`]
+    /// (the x gyro's bias makes the gravity term drift; module doc).
+    pub gyro_bias_n_sigma: f64,
     /// How long the odometer must agree again before a fault ends (s).
     pub end_confirm_s: f64,
     /// Delay of the odometer stage (s): the longest detection latency that
@@ -175,7 +183,8 @@ pub struct FaultScreenConfig {
 impl Default for FaultScreenConfig {
     /// `h` = 5 (±50 ms at 100 Hz); 8σ tests; floors of 0.02 rad/s, 0.5 m/s²
     /// and 0.3 m/s; τ = 1 s, bias adaptation 10 s; lever arm ≤ 6 m; drift
-    /// 0.05 m/s²; 0.3 s to end a fault; 2 s look-ahead; 3 s warm-up.
+    /// 0.05 m/s²; gyro bias 3σ; 0.3 s to end a fault; 2 s look-ahead; 3 s
+    /// warm-up.
     fn default() -> Self {
         Self {
             spike_half_window: 5,
@@ -188,6 +197,7 @@ impl Default for FaultScreenConfig {
             bias_time_constant_s: 10.0,
             lever_arm_bound_m: 6.0,
             reference_drift_mps2: 0.05,
+            gyro_bias_n_sigma: 3.0,
             end_confirm_s: 0.3,
             look_ahead_s: 2.0,
             warmup_s: 3.0,
@@ -272,6 +282,10 @@ struct Limits {
     tau_c: f64,
     lever_m: f64,
     lever_decay: f64,
+    /// What the gyro's white noise alone puts into the turn allowance (m/s²).
+    lever_noise_mps2: f64,
+    /// Drift rate of the gravity term from an `n σ` x gyro bias (m/s³).
+    c_drift_mps3: f64,
     drift_mps2: f64,
     confirm: usize,
     delay: usize,
@@ -310,6 +324,7 @@ impl FaultScreen {
         let non_negative = [
             ("lever_arm_bound_m", cfg.lever_arm_bound_m),
             ("reference_drift_mps2", cfg.reference_drift_mps2),
+            ("gyro_bias_n_sigma", cfg.gyro_bias_n_sigma),
             ("end_confirm_s", cfg.end_confirm_s),
             ("look_ahead_s", cfg.look_ahead_s),
             ("warmup_s", cfg.warmup_s),
@@ -354,6 +369,20 @@ impl FaultScreen {
         let accel =
             (n * noise.accel_vrw_mps_per_sqrt_s * sqrt_dt).max(cfg.accel_spike_floor_mps2 * dt_s);
         let samples = |s: f64| (s / dt_s).round() as usize;
+        let omega_smooth = (dt_s / 0.1).min(1.0);
+        // σ of one axis of the smoothed ω's derivative from white gyro noise
+        // σ_ω = ARW/√dt: Δω_f = α (ω − ω_f) with var(ω − ω_f) = σ_ω² · 2/(2 − α).
+        let omega_dot_noise = omega_smooth
+            * (noise.gyro_arw_rad_per_sqrt_s / sqrt_dt)
+            * (2.0 / (2.0 - omega_smooth)).sqrt()
+            / dt_s;
+        if !(omega_dot_noise.is_finite() && noise.gyro_bias_sigma_radps.is_finite()) {
+            return Err(FaultScreenError::BadParameter {
+                name: "gyro noise (ARW, bias σ)",
+                value: omega_dot_noise + noise.gyro_bias_sigma_radps,
+                requirement: "finite",
+            });
+        }
         let lim = Limits {
             dt_s,
             spike_floor: [gyro, gyro, gyro, accel, accel, accel],
@@ -364,12 +393,16 @@ impl FaultScreen {
             tau_c: cfg.bias_time_constant_s,
             lever_m: cfg.lever_arm_bound_m,
             lever_decay: (-dt_s / 2.0).exp(),
+            lever_noise_mps2: cfg.lever_arm_bound_m * OMEGA_DOT_NOISE_N_SIGMA * omega_dot_noise,
+            c_drift_mps3: STANDARD_GRAVITY_MPS2
+                * cfg.gyro_bias_n_sigma
+                * noise.gyro_bias_sigma_radps.abs(),
             drift_mps2: cfg.reference_drift_mps2,
             confirm: samples(cfg.end_confirm_s).max(1),
             delay: samples(cfg.look_ahead_s).max(1),
             warmup: samples(cfg.warmup_s),
             // ω is smoothed over 0.1 s before it is differentiated.
-            omega_smooth: (dt_s / 0.1).min(1.0),
+            omega_smooth,
             // The residual's level is its mean over the last 2 s.
             base_smooth: (dt_s / 2.0).min(1.0),
         };

@@ -16,6 +16,9 @@ pub(super) struct Slot {
     /// Odometer minus reference (NaN without a reading).
     residual_mps: f64,
     excluded: bool,
+    /// The reference (speed, gravity term) propagated over this sample,
+    /// before its reading pulled it: where a fault found later restarts it.
+    propagated: (f64, f64),
 }
 
 impl Slot {
@@ -62,8 +65,18 @@ pub(super) struct OdoStage {
     pub(super) c_mps2: f64,
     pub(super) omega_f: [f64; 3],
     pub(super) lever_allow_mps2: f64,
+    /// Bound on the error of `c` from the gyro bias (m/s²): grows by
+    /// `g n σ_bg` per second, decays with `τ_c` while `c` is adapted.
+    pub(super) c_drift_allow_mps2: f64,
+    /// Inside a fault, the integral of `c_drift_allow_mps2` since its start
+    /// (m/s): the bias's share of the IMU-only reference's drift.
+    pub(super) v_drift_allow_mps: f64,
     /// Slow mean of the trusted residuals: the level a fault departs from.
     pub(super) e_base_mps: f64,
+    /// First sample after the last fault (its readings are trusted again).
+    trusted_from: u64,
+    /// `(v_ref, c)` after the last propagation, before the pull.
+    propagated: (f64, f64),
     fault: Option<OpenFault>,
 }
 
@@ -82,6 +95,7 @@ impl OdoStage {
             index,
             residual_mps: e.unwrap_or(f64::NAN),
             excluded: self.fault.is_some(),
+            propagated: self.propagated,
         });
         if let Some(e) = e {
             self.test(index, e, lim, events);
@@ -114,27 +128,46 @@ impl OdoStage {
             self.v_ref_mps = y;
             // Assumes no acceleration at the first reading; the warm-up covers it.
             self.c_mps2 = inc.dv_b.y() / dt;
+            self.propagated = (self.v_ref_mps, self.c_mps2);
             return Some(0.0);
         }
         self.since_init += 1;
         self.v_ref_mps += inc.dv_b.y() - self.c_mps2 * dt;
         self.c_mps2 += STANDARD_GRAVITY_MPS2 * inc.dtheta_b.x();
+        self.propagated = (self.v_ref_mps, self.c_mps2);
+        // The gyro bias makes `c` drift at `g b_x` until the adaptation
+        // removes it (module doc, "Gyro bias").
+        self.c_drift_allow_mps2 += lim.c_drift_mps3 * dt;
+        if self.fault.is_some() {
+            self.v_drift_allow_mps += self.c_drift_allow_mps2 * dt;
+        }
         let y = s.odometer()?;
         let e = y - self.v_ref_mps;
         if self.fault.is_none() {
             self.v_ref_mps += e * dt / lim.tau_v;
             // In a turn the residual is mostly lever-arm acceleration, which
-            // must not be taken for gravity or bias.
-            if lim.tau_v * self.lever_allow_mps2 <= 0.25 * lim.odo_base_mps {
+            // must not be taken for gravity or bias. The gyro's white noise
+            // alone puts `lever_noise_mps2` into the allowance (through ω̇);
+            // it is no turn, and a MEMS gyro's would otherwise keep the
+            // adaptation off for good.
+            if lim.tau_v * (self.lever_allow_mps2 - lim.lever_noise_mps2) <= 0.25 * lim.odo_base_mps
+            {
                 self.c_mps2 -= e * dt / (lim.tau_v * lim.tau_c);
+                self.c_drift_allow_mps2 -= self.c_drift_allow_mps2 * dt / lim.tau_c;
             }
             self.e_base_mps += lim.base_smooth * (e - self.e_base_mps);
         }
         Some(e)
     }
 
+    /// The start test's threshold (m/s): the base, the turn allowance and the
+    /// gyro bias's share of the reference's lag, `τ_v` times their accelerations.
+    pub(super) fn threshold_mps(&self, lim: &Limits) -> f64 {
+        lim.odo_base_mps + lim.tau_v * (self.lever_allow_mps2 + self.c_drift_allow_mps2)
+    }
+
     fn test(&mut self, index: u64, e: f64, lim: &Limits, events: &mut Vec<FaultEvent>) {
-        let thr = lim.odo_base_mps + lim.tau_v * self.lever_allow_mps2;
+        let thr = self.threshold_mps(lim);
         let Some(mut f) = self.fault else {
             if self.since_init < lim.warmup || e.abs() <= thr {
                 return;
@@ -144,6 +177,10 @@ impl OdoStage {
             let quiet = 0.25 * thr;
             let mut start = index;
             for slot in self.buf.iter().rev().skip(1) {
+                // Not back into the last fault: its residuals are its own.
+                if slot.index < self.trusted_from {
+                    break;
+                }
                 if slot.residual_mps.is_finite()
                     && (slot.residual_mps - self.e_base_mps).abs() <= quiet
                 {
@@ -158,7 +195,10 @@ impl OdoStage {
             let d = e - self.e_base_mps;
             if start < index && d.abs() > q.abs() && q * d > 0.0 {
                 let back = (index - start) as f64 * q.abs() / (d.abs() - q.abs());
-                start = start.saturating_sub(back.round() as u64).max(first);
+                start = start
+                    .saturating_sub(back.round() as u64)
+                    .max(first)
+                    .max(self.trusted_from.min(start));
             }
             let mut f = OpenFault {
                 start,
@@ -174,15 +214,38 @@ impl OdoStage {
                 slot.excluded = true;
                 f.add(slot);
             }
+            // The readings since the start were faulty but pulled the
+            // reference towards them (for a stuck odometer found after 1–2 s,
+            // by most of the threshold): restart it where the fault began
+            // and run it on the IMU alone up to here.
+            let mut it = self.buf.iter().filter(|s| s.index >= start);
+            if let Some(first_slot) = it.next() {
+                let (mut v, mut c) = first_slot.propagated;
+                for slot in it {
+                    let inc = slot.sample.imu();
+                    v += inc.dv_b.y() - c * lim.dt_s;
+                    c += STANDARD_GRAVITY_MPS2 * inc.dtheta_b.x();
+                }
+                self.v_ref_mps = v;
+                self.c_mps2 = c;
+            }
             self.fault = Some(f);
+            // From the dated start the reference has run on its own.
+            self.v_drift_allow_mps = self.c_drift_allow_mps2 * (index - start) as f64 * lim.dt_s;
             return;
         };
         let elapsed_s = (index - f.start) as f64 * lim.dt_s;
-        let thr_end = 0.5 * thr + lim.drift_mps2 * elapsed_s;
+        let thr_end = 0.5 * thr + lim.drift_mps2 * elapsed_s + self.v_drift_allow_mps;
         if e.abs() <= thr_end {
             let from = *f.agree_from.get_or_insert(index);
             if (index - from + 1) as usize >= lim.confirm {
                 self.fault = None;
+                // The odometer agrees again, up to the IMU-only stretch's
+                // drift that the end test allows: restart the reference on
+                // it, or that drift (up to the end threshold, above the start
+                // one) would fire a new fault at once.
+                self.v_ref_mps += e;
+                self.trusted_from = from;
                 self.end_fault(f, from, lim, events);
                 return;
             }

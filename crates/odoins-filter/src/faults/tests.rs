@@ -1,7 +1,7 @@
 use std::time::Instant;
 
 use odoins_attitude::Vec3;
-use odoins_attitude::units::{MPS2_PER_UG, arw_rad_per_sqrt_s};
+use odoins_attitude::units::{MPS2_PER_UG, RADPS_PER_DEG_PER_H, arw_rad_per_sqrt_s};
 use odoins_sim::{Scenario, Segment, simulate};
 use odoins_strapdown::ImuIncrement;
 
@@ -72,7 +72,7 @@ fn odometer_margin(samples: &[Sample], dt: SampleInterval, noise: &SensorNoise) 
     for s in samples {
         if let Some(e) = st.step(s, &lim) {
             if st.since_init >= lim.warmup {
-                let thr = lim.odo_base_mps + lim.tau_v * st.lever_allow_mps2;
+                let thr = st.threshold_mps(&lim);
                 worst = worst.max(e.abs() / thr);
             }
         }
@@ -288,6 +288,95 @@ fn injected_faults_on_the_default_drive_are_found_and_removed() {
                 assert_eq!(a.imu(), b.imu(), "{label}: increment {i} changed");
             }
         }
+    }
+}
+
+/// The MEMS drive (`mems_gnss.toml`, ARW 0.2 °/√h) with its gyro bias prior
+/// of 50 °/h declared to the screen, on the Monte Carlo's seed-6 draw (x gyro
+/// 96 °/h, lever arm (0.3, −9.5, 3.2) m; `odoins montecarlo` found a false
+/// wheel slip from 79 s to the end there before the gate's noise allowance and
+/// the bias allowance) and on the shipped drive with ±3σ x gyro biases.
+fn mems_drives() -> Vec<(String, Scenario, u64)> {
+    let shipped = Scenario::from_toml_str(Scenario::MEMS_GNSS_TOML).expect("shipped scenario");
+    let mut mc6 = shipped.clone();
+    mc6.imu.gyro_drift_deg_per_h = [96.440_349, -19.957_525, 16.640_579];
+    mc6.imu.accel_bias_ug = [-4_264.424_8, 3_250.056_2, -8_179.577_9];
+    mc6.odometer.lever_arm_m = [0.304_376, -9.508_125, 3.232_424];
+    let mut out = vec![("mems mc seed 6".to_owned(), mc6, 6)];
+    for bx in [150.0, -150.0] {
+        let mut sc = shipped.clone();
+        sc.imu.gyro_drift_deg_per_h[0] = bx;
+        out.push((format!("mems x gyro {bx} deg/h"), sc, 2));
+    }
+    out
+}
+
+fn mems_noise(noise: SensorNoise) -> SensorNoise {
+    SensorNoise {
+        gyro_bias_sigma_radps: 50.0 * RADPS_PER_DEG_PER_H,
+        accel_bias_sigma_mps2: 5_000.0 * MPS2_PER_UG,
+        ..noise
+    }
+}
+
+#[test]
+fn a_mems_gyro_bias_is_no_wheel_slip() {
+    for (label, sc, seed) in mems_drives() {
+        let (samples, dt, noise) = drive(&sc, seed);
+        let noise = mems_noise(noise);
+        let (out, rest) = run(&samples, dt, &noise);
+        assert!(rest.events.is_empty(), "{label}: {:?}", rest.events);
+        assert!(out == samples, "{label}: samples changed");
+        let margin = odometer_margin(&samples, dt, &noise);
+        eprintln!("{label}: largest |e| / threshold {margin:.3}");
+        assert!(margin < 0.95, "{label}: {margin}");
+    }
+}
+
+/// The default drive's odometer faults put into the MEMS drives are still
+/// found and excluded, against the wider MEMS thresholds.
+#[test]
+fn odometer_faults_on_a_mems_drive_are_found() {
+    for (label, sc, seed) in mems_drives() {
+        let (mut samples, dt, noise) = drive(&sc, seed);
+        let noise = mems_noise(noise);
+        let set = |s: &Sample, y: f64| Sample::new(*s.imu(), y).expect("finite");
+        for s in &mut samples[9_800..10_100] {
+            *s = set(s, 0.0);
+        }
+        for s in &mut samples[13_000..13_100] {
+            *s = set(s, 1.1 * s.odo_speed_mps());
+        }
+        let stuck = samples[57_500].odo_speed_mps();
+        for s in &mut samples[57_500..58_000] {
+            *s = set(s, stuck);
+        }
+        let (out, rest) = run(&samples, dt, &noise);
+        let injected = [
+            Injected {
+                kind: FaultKind::OdometerDropout,
+                start: 9_800,
+                end: 10_100,
+            },
+            Injected {
+                kind: FaultKind::WheelSlip,
+                start: 13_000,
+                end: 13_100,
+            },
+            Injected {
+                kind: FaultKind::OdometerStuck,
+                start: 57_500,
+                end: 58_000,
+            },
+        ];
+        check(
+            &samples,
+            &out,
+            &rest.events,
+            &injected,
+            dt.seconds(),
+            &label,
+        );
     }
 }
 
