@@ -82,9 +82,48 @@
 //! consistent and never a fault; a constant reading while the vehicle cruises
 //! at constant speed cannot be told from the truth (and does no harm). The
 //! first [`FaultScreenConfig::warmup_s`] after the first reading are not
-//! tested while the reference settles. While the turn allowance is above a
-//! quarter of the floor, `c` is not adapted: in a turn the residual is
-//! lever-arm acceleration, not gravity or bias.
+//! tested while the reference settles. While the turn allowance (less the
+//! gyro noise's share of it, below) is above a quarter of the floor, `c` is
+//! not adapted: in a turn the residual is lever-arm acceleration, not gravity
+//! or bias.
+//!
+//! When a fault opens, the readings from its dated start to its detection
+//! have already pulled the reference towards them (a stuck odometer found
+//! after 1–2 s, by most of the threshold); the reference is restarted where
+//! it stood at the start, before that sample's pull, and run on the IMU alone
+//! over the delay line. When it ends, the reference is re-anchored on the
+//! reading: the end test accepted a residual up to its (wider) threshold,
+//! and a reference left that far off would fire a new fault at once.
+//!
+//! ## Gyro bias (a MEMS gyro)
+//! `c` follows the pitch with the raw gyro, so an x gyro bias `b` makes it
+//! drift at `g b` (96 °/h: 4.6·10⁻³ m/s³). While `c` is adapted, the two-state
+//! loop settles at `δc = g b τ_c`, a reference lag `g b τ_v τ_c` (0.046 m/s);
+//! while it is not (turns, faults), `δc` grows by `g b` per second. The
+//! screen bounds it from the prior `σ_bg` ([`SensorNoise::gyro_bias_sigma_radps`])
+//! with `a_b`, `ȧ_b = g n_b σ_bg − a_b / τ_c` while `c` is adapted and
+//! `ȧ_b = g n_b σ_bg` while not (`n_b` = [`FaultScreenConfig::gyro_bias_n_sigma`];
+//! `τ_c` bounds the loop's slower time constant, 8.9 s for τ_v = 1 s,
+//! τ_c = 10 s, so `a_b` settles at or above `δc`): the start test adds
+//! `τ_v a_b`, and the end test `∫ a_b dt` over the fault (`a_b(0) t + ½ g n_b σ_bg t²`,
+//! the IMU-only reference's drift from it). For 3 × 50 °/h, `a_b` settles at
+//! 0.071 m/s² and a 12 s turn adds 0.085 m/s²; for the default drive's prior
+//! (3 × 0.05 °/h) 7·10⁻⁵ m/s², nothing.
+//!
+//! The turn allowance's `ω̇` is the derivative of `ω` smoothed over 0.1 s
+//! (`Δω_f = α (ω − ω_f)`, `α = dt / 0.1 s`), so white gyro noise
+//! `σ_ω = ARW/√dt` alone gives it `σ_ω̇ = α σ_ω √(2/(2 − α)) / dt` per axis.
+//! For the MEMS ARW of 0.2 °/√h at 100 Hz, `L σ_ω̇` = 0.036 m/s²: the norm over
+//! three axes averages 0.057 m/s² and its 2 s hold 0.11 m/s², above the
+//! 0.075 m/s² (a quarter of the floor over τ_v) under which `c` is adapted,
+//! so `c` was adapted on 0.01 % of the samples (seed 6) and the bias drift was never
+//! removed: on `mems_gnss.toml`'s 20-run Monte Carlo (seeds 0–19) the screen
+//! reported a wheel slip from 72–355 s to the end of the drive in 17 runs.
+//! The gate now disregards `4 L σ_ω̇` (0.14 m/s² there; 7·10⁻⁴ m/s² for the
+//! default 0.001 °/√h): the norm of three axes' noise exceeds 4σ + 0.075 m/s²
+//! (6.1σ) on about one sample in 2·10⁷. `c` is then adapted on 93 % of the
+//! samples (seed 6), and the same Monte Carlo gives no odometer event. The
+//! threshold itself keeps the noise's share (it is what `ω̇` is known to).
 //!
 //! ## The defaults, for the default drive's sensor
 //! With ARW 0.001 °/√h, VRW 10 µg/√Hz and `σ_odo` = 0.01 m/s at 100 Hz the
@@ -112,13 +151,24 @@
 //! late; stuck for 5 s during the 3 m/s² braking, recognised after 0.72 s
 //! (the braking was just beginning) and dated 0.18–0.22 s late.
 //!
+//! On the MEMS drive (`mems_gnss.toml`, the screen told the 50 °/h prior):
+//! with the Monte Carlo's seed-6 draw (x gyro 96 °/h, lever arm
+//! (0.3, −9.5, 3.2) m) and with x gyro biases of ±150 °/h no event, largest
+//! `|e|`/threshold 0.68, 0.33 and 0.56 (before: a wheel slip from 79 s to
+//! the end on seed 6). The same dropout, slip burst and stuck odometer put
+//! into them are found against thresholds of 0.47–0.48 m/s: the dropout and
+//! the burst at their first sample, the stuck odometer recognised
+//! 1.15–1.87 s after it stuck and dated 0.15–0.38 s late.
+//!
 //! ## Limits
 //! The first and last `h` samples are not spike-tested; a fault recognised
 //! more than the look-ahead after its onset keeps its first readings; a
 //! reading that stays wrong at a constant speed (stuck while cruising) is
 //! indistinguishable and not reported; a fault that lasts long lets the
 //! IMU-only reference drift, and the end test widens with it, so a very long
-//! fault may end late or early.
+//! fault may end late or early. The gyro noise disregarded in the gate is the
+//! declared ARW's; vibration beyond it still keeps `c` from being adapted, and
+//! the bias allowance is only as good as the declared `σ_bg`.
 
 use odoins_attitude::units::STANDARD_GRAVITY_MPS2;
 use odoins_odometer::{Sample, SensorNoise};
