@@ -158,30 +158,68 @@ fn without_gnss_the_heading_is_reported_unobservable() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The fault screen reads the MEMS gyro's bias (50 °/h on x) as no odometer
+/// fault: before its gate disregarded the gyro noise, the shipped drive's
+/// bias drifted its gravity term until it reported a wheel slip to the end
+/// of the drive (seed 6: from 178.8 s; and in 17 of 20 Monte Carlo runs).
+#[test]
+fn the_fault_screen_finds_no_odometer_fault_on_the_mems_drive() {
+    let dir = scratch("screen");
+    let cfg = scenario_path().display().to_string();
+    let rep = dir.join("r.json");
+    let (_, out, err) = cli(&[
+        "run",
+        "--config",
+        &cfg,
+        "--seed",
+        "6",
+        "--quiet",
+        "--allow-degraded",
+        "--report",
+        &rep.display().to_string(),
+    ]);
+    let r: Value = serde_json::from_str(
+        &std::fs::read_to_string(&rep).unwrap_or_else(|_| panic!("{err}\n{out}")),
+    )
+    .expect("json");
+    let odometer_events: Vec<&Value> = r["events"]
+        .as_array()
+        .expect("events")
+        .iter()
+        .filter(|e| {
+            ["wheel_slip", "odometer_stuck", "odometer_dropout"]
+                .contains(&e["kind"].as_str().unwrap_or(""))
+        })
+        .collect();
+    assert!(odometer_events.is_empty(), "{odometer_events:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// Issue 13's done-when: a 20-run Monte Carlo with GNSS, mean NEES of every
 /// reported state inside its 95 % band. NOT MET YET: ignored so the suite
-/// stays green; run with `--ignored` to see where it stands (≈ 20 s).
+/// stays green; run with `--ignored` to see where it stands (≈ 5–20 s).
 ///
-/// Measured on seeds 0–19 (band [0.48, 1.71]), with the lever-arm deadband
-/// (`odoins_filter::ekf::lever_arm_regressor_rate`): k 400, αx 2.7, αz 1.9,
-/// lever 38/7.8/34, b_a 3.1/8.8/1.7, pitch 1.8, roll 1.9; gyro biases and
-/// heading in band. The k and lever-arm outliers come from the fault
-/// screen (`odoins_filter::faults`), not the EKF: in 17 of the 20 runs it
-/// reports a `wheel_slip` from 72–355 s to the end of the drive and the
-/// odometer is excluded from there on (in 4 runs before the pre-calibration,
-/// which then has no window; k ends at 1.67–2.23). Cause, isolated on seed 6
-/// (slip from 79 s on, k 2.23): its x gyro bias. With the drawn x bias
-/// (96 °/h) set to 0 the event is gone and the k error is 1.8e-5; with the
-/// accelerometer biases or the lever arm set to 0 it stays. The screen's
-/// forward gravity term follows the pitch with the raw gyro (ċ = g ω_x:
-/// 96 °/h is 4.6e-3 m/s³); a larger `reference_drift_mps2` (0.5 against
-/// 0.05 m/s²) only splits the event into 2 s pieces that fire again. With the screen's odometer test switched off (a local
-/// experiment) the same runs give k 1.18, lever 9.6/305/2.0, b_a 6.8/77/2.0,
-/// pitch 17.8, αz 8.9 — all but lever y, b_az, lever z (2.4, 1.95, 2.0) in
-/// band without seed 18, whose drawn lever arm (5.8, −14.4, −5.4 m, 2.9σ in
-/// y) has 509 rejected updates.
+/// History. With the lever-arm deadband
+/// (`odoins_filter::ekf::lever_arm_regressor_rate`) the k and lever-arm
+/// outliers came from the fault screen (`odoins_filter::faults`): in 17 of the
+/// 20 runs it reported a `wheel_slip` from 72–355 s to the end of the drive
+/// and excluded the odometer (k 400). Cause, isolated on seed 6: the x gyro
+/// bias (96 °/h) drifted the screen's forward gravity term (`ċ = g ω_x`,
+/// 4.6e-3 m/s³), whose adaptation the MEMS gyro's white noise kept off (its
+/// share of the turn allowance, 0.11 m/s², above the 0.075 m/s² gate). The
+/// screen now disregards that noise in the gate and allows for a 3σ gyro bias
+/// (module doc of `odoins_filter::faults`, "Gyro bias"): no odometer event in
+/// any of the 20 runs (only the EKF's `filter_recovery`, 8 of them on seed 18).
+///
+/// Measured now on seeds 0–19 (band [0.48, 1.71]): k 1.18, gyro biases x/y
+/// 0.78/0.85 in band; αx 2.1, αz 8.9, lever 9.6/305/2.0, gyro bias z 1.9,
+/// b_a 6.8/77/2.0, pitch 17.8, roll 1.9, heading 3.2 out — most of it seed 18,
+/// whose drawn lever arm (5.8, −14.4, −5.4 m, 2.9σ in y) the EKF does not
+/// follow (8 filter recoveries). Seeds 0–17 (band [0.46, 1.75]): all in band
+/// but lever y 2.5, lever z 2.1, b_az 1.98. What remains is the EKF's, not the
+/// screen's.
 #[test]
-#[ignore = "issue 13 MEMS done-when not met yet: the fault screen excludes the odometer (false wheel slip) in 17 of 20 runs"]
+#[ignore = "issue 13 MEMS done-when not met yet: the EKF's lever arm y/z and b_az NEES (seed 18's 2.9-sigma lever arm worst); the screen no longer excludes the odometer"]
 fn mems_gnss_montecarlo_is_consistent() {
     let dir = scratch("mc");
     let rep = dir.join("mc.json");
