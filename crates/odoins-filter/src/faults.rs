@@ -82,9 +82,48 @@
 //! consistent and never a fault; a constant reading while the vehicle cruises
 //! at constant speed cannot be told from the truth (and does no harm). The
 //! first [`FaultScreenConfig::warmup_s`] after the first reading are not
-//! tested while the reference settles. While the turn allowance is above a
-//! quarter of the floor, `c` is not adapted: in a turn the residual is
-//! lever-arm acceleration, not gravity or bias.
+//! tested while the reference settles. While the turn allowance (less the
+//! gyro noise's share of it, below) is above a quarter of the floor, `c` is
+//! not adapted: in a turn the residual is lever-arm acceleration, not gravity
+//! or bias.
+//!
+//! When a fault opens, the readings from its dated start to its detection
+//! have already pulled the reference towards them (a stuck odometer found
+//! after 1–2 s, by most of the threshold); the reference is restarted where
+//! it stood at the start, before that sample's pull, and run on the IMU alone
+//! over the delay line. When it ends, the reference is re-anchored on the
+//! reading: the end test accepted a residual up to its (wider) threshold,
+//! and a reference left that far off would fire a new fault at once.
+//!
+//! ## Gyro bias (a MEMS gyro)
+//! `c` follows the pitch with the raw gyro, so an x gyro bias `b` makes it
+//! drift at `g b` (96 °/h: 4.6·10⁻³ m/s³). While `c` is adapted, the two-state
+//! loop settles at `δc = g b τ_c`, a reference lag `g b τ_v τ_c` (0.046 m/s);
+//! while it is not (turns, faults), `δc` grows by `g b` per second. The
+//! screen bounds it from the prior `σ_bg` ([`SensorNoise::gyro_bias_sigma_radps`])
+//! with `a_b`, `ȧ_b = g n_b σ_bg − a_b / τ_c` while `c` is adapted and
+//! `ȧ_b = g n_b σ_bg` while not (`n_b` = [`FaultScreenConfig::gyro_bias_n_sigma`];
+//! `τ_c` bounds the loop's slower time constant, 8.9 s for τ_v = 1 s,
+//! τ_c = 10 s, so `a_b` settles at or above `δc`): the start test adds
+//! `τ_v a_b`, and the end test `∫ a_b dt` over the fault (`a_b(0) t + ½ g n_b σ_bg t²`,
+//! the IMU-only reference's drift from it). For 3 × 50 °/h, `a_b` settles at
+//! 0.071 m/s² and a 12 s turn adds 0.085 m/s²; for the default drive's prior
+//! (3 × 0.05 °/h) 7·10⁻⁵ m/s², nothing.
+//!
+//! The turn allowance's `ω̇` is the derivative of `ω` smoothed over 0.1 s
+//! (`Δω_f = α (ω − ω_f)`, `α = dt / 0.1 s`), so white gyro noise
+//! `σ_ω = ARW/√dt` alone gives it `σ_ω̇ = α σ_ω √(2/(2 − α)) / dt` per axis.
+//! For the MEMS ARW of 0.2 °/√h at 100 Hz, `L σ_ω̇` = 0.036 m/s²: the norm over
+//! three axes averages 0.057 m/s² and its 2 s hold 0.11 m/s², above the
+//! 0.075 m/s² (a quarter of the floor over τ_v) under which `c` is adapted,
+//! so `c` was adapted on 0.01 % of the samples (seed 6) and the bias drift was never
+//! removed: on `mems_gnss.toml`'s 20-run Monte Carlo (seeds 0–19) the screen
+//! reported a wheel slip from 72–355 s to the end of the drive in 17 runs.
+//! The gate now disregards `4 L σ_ω̇` (0.14 m/s² there; 7·10⁻⁴ m/s² for the
+//! default 0.001 °/√h): the norm of three axes' noise exceeds 4σ + 0.075 m/s²
+//! (6.1σ) on about one sample in 2·10⁷. `c` is then adapted on 93 % of the
+//! samples (seed 6), and the same Monte Carlo gives no odometer event. The
+//! threshold itself keeps the noise's share (it is what `ω̇` is known to).
 //!
 //! ## The defaults, for the default drive's sensor
 //! With ARW 0.001 °/√h, VRW 10 µg/√Hz and `σ_odo` = 0.01 m/s at 100 Hz the
@@ -112,14 +151,26 @@
 //! late; stuck for 5 s during the 3 m/s² braking, recognised after 0.72 s
 //! (the braking was just beginning) and dated 0.18–0.22 s late.
 //!
+//! On the MEMS drive (`mems_gnss.toml`, the screen told the 50 °/h prior):
+//! with the Monte Carlo's seed-6 draw (x gyro 96 °/h, lever arm
+//! (0.3, −9.5, 3.2) m) and with x gyro biases of ±150 °/h no event, largest
+//! `|e|`/threshold 0.68, 0.33 and 0.56 (before: a wheel slip from 79 s to
+//! the end on seed 6). The same dropout, slip burst and stuck odometer put
+//! into them are found against thresholds of 0.47–0.48 m/s: the dropout and
+//! the burst at their first sample, the stuck odometer recognised
+//! 1.15–1.87 s after it stuck and dated 0.15–0.38 s late.
+//!
 //! ## Limits
 //! The first and last `h` samples are not spike-tested; a fault recognised
 //! more than the look-ahead after its onset keeps its first readings; a
 //! reading that stays wrong at a constant speed (stuck while cruising) is
 //! indistinguishable and not reported; a fault that lasts long lets the
 //! IMU-only reference drift, and the end test widens with it, so a very long
-//! fault may end late or early.
+//! fault may end late or early. The gyro noise disregarded in the gate is the
+//! declared ARW's; vibration beyond it still keeps `c` from being adapted, and
+//! the bias allowance is only as good as the declared `σ_bg`.
 
+use odoins_attitude::units::STANDARD_GRAVITY_MPS2;
 use odoins_odometer::{Sample, SensorNoise};
 use odoins_strapdown::SampleInterval;
 use serde::{Deserialize, Serialize};
@@ -135,6 +186,10 @@ mod tests;
 
 /// MAD → σ for Gaussian data.
 const MAD_TO_SIGMA: f64 = 1.4826;
+
+/// Width, in one axis's σ, of the gyro noise's share of the turn allowance
+/// that the gravity term's adaptation disregards (module doc, "Gyro bias").
+const OMEGA_DOT_NOISE_N_SIGMA: f64 = 4.0;
 
 /// Tuning of the [`FaultScreen`]; every threshold also depends on the
 /// [`SensorNoise`] and the sample interval (see the module doc).
@@ -161,6 +216,9 @@ pub struct FaultScreenConfig {
     pub lever_arm_bound_m: f64,
     /// Drift of the IMU-only speed reference inside a fault (m/s²).
     pub reference_drift_mps2: f64,
+    /// Gyro bias allowed for, in [`SensorNoise::gyro_bias_sigma_radps`]
+    /// (the x gyro's bias makes the gravity term drift; module doc).
+    pub gyro_bias_n_sigma: f64,
     /// How long the odometer must agree again before a fault ends (s).
     pub end_confirm_s: f64,
     /// Delay of the odometer stage (s): the longest detection latency that
@@ -175,7 +233,8 @@ pub struct FaultScreenConfig {
 impl Default for FaultScreenConfig {
     /// `h` = 5 (±50 ms at 100 Hz); 8σ tests; floors of 0.02 rad/s, 0.5 m/s²
     /// and 0.3 m/s; τ = 1 s, bias adaptation 10 s; lever arm ≤ 6 m; drift
-    /// 0.05 m/s²; 0.3 s to end a fault; 2 s look-ahead; 3 s warm-up.
+    /// 0.05 m/s²; gyro bias 3σ; 0.3 s to end a fault; 2 s look-ahead; 3 s
+    /// warm-up.
     fn default() -> Self {
         Self {
             spike_half_window: 5,
@@ -188,6 +247,7 @@ impl Default for FaultScreenConfig {
             bias_time_constant_s: 10.0,
             lever_arm_bound_m: 6.0,
             reference_drift_mps2: 0.05,
+            gyro_bias_n_sigma: 3.0,
             end_confirm_s: 0.3,
             look_ahead_s: 2.0,
             warmup_s: 3.0,
@@ -272,6 +332,10 @@ struct Limits {
     tau_c: f64,
     lever_m: f64,
     lever_decay: f64,
+    /// What the gyro's white noise alone puts into the turn allowance (m/s²).
+    lever_noise_mps2: f64,
+    /// Drift rate of the gravity term from an `n σ` x gyro bias (m/s³).
+    c_drift_mps3: f64,
     drift_mps2: f64,
     confirm: usize,
     delay: usize,
@@ -310,6 +374,7 @@ impl FaultScreen {
         let non_negative = [
             ("lever_arm_bound_m", cfg.lever_arm_bound_m),
             ("reference_drift_mps2", cfg.reference_drift_mps2),
+            ("gyro_bias_n_sigma", cfg.gyro_bias_n_sigma),
             ("end_confirm_s", cfg.end_confirm_s),
             ("look_ahead_s", cfg.look_ahead_s),
             ("warmup_s", cfg.warmup_s),
@@ -354,6 +419,20 @@ impl FaultScreen {
         let accel =
             (n * noise.accel_vrw_mps_per_sqrt_s * sqrt_dt).max(cfg.accel_spike_floor_mps2 * dt_s);
         let samples = |s: f64| (s / dt_s).round() as usize;
+        let omega_smooth = (dt_s / 0.1).min(1.0);
+        // σ of one axis of the smoothed ω's derivative from white gyro noise
+        // σ_ω = ARW/√dt: Δω_f = α (ω − ω_f) with var(ω − ω_f) = σ_ω² · 2/(2 − α).
+        let omega_dot_noise = omega_smooth
+            * (noise.gyro_arw_rad_per_sqrt_s / sqrt_dt)
+            * (2.0 / (2.0 - omega_smooth)).sqrt()
+            / dt_s;
+        if !(omega_dot_noise.is_finite() && noise.gyro_bias_sigma_radps.is_finite()) {
+            return Err(FaultScreenError::BadParameter {
+                name: "gyro noise (ARW, bias σ)",
+                value: omega_dot_noise + noise.gyro_bias_sigma_radps,
+                requirement: "finite",
+            });
+        }
         let lim = Limits {
             dt_s,
             spike_floor: [gyro, gyro, gyro, accel, accel, accel],
@@ -364,12 +443,16 @@ impl FaultScreen {
             tau_c: cfg.bias_time_constant_s,
             lever_m: cfg.lever_arm_bound_m,
             lever_decay: (-dt_s / 2.0).exp(),
+            lever_noise_mps2: cfg.lever_arm_bound_m * OMEGA_DOT_NOISE_N_SIGMA * omega_dot_noise,
+            c_drift_mps3: STANDARD_GRAVITY_MPS2
+                * cfg.gyro_bias_n_sigma
+                * noise.gyro_bias_sigma_radps.abs(),
             drift_mps2: cfg.reference_drift_mps2,
             confirm: samples(cfg.end_confirm_s).max(1),
             delay: samples(cfg.look_ahead_s).max(1),
             warmup: samples(cfg.warmup_s),
             // ω is smoothed over 0.1 s before it is differentiated.
-            omega_smooth: (dt_s / 0.1).min(1.0),
+            omega_smooth,
             // The residual's level is its mean over the last 2 s.
             base_smooth: (dt_s / 2.0).min(1.0),
         };
