@@ -211,15 +211,23 @@ fn the_fault_screen_finds_no_odometer_fault_on_the_mems_drive() {
 /// (module doc of `odoins_filter::faults`, "Gyro bias"): no odometer event in
 /// any of the 20 runs (only the EKF's `filter_recovery`, 8 of them on seed 18).
 ///
-/// Measured now on seeds 0–19 (band [0.48, 1.71]): k 1.18, gyro biases x/y
-/// 0.78/0.85 in band; αx 2.1, αz 8.9, lever 9.6/305/2.0, gyro bias z 1.9,
-/// b_a 6.8/77/2.0, pitch 17.8, roll 1.9, heading 3.2 out — most of it seed 18,
-/// whose drawn lever arm (5.8, −14.4, −5.4 m, 2.9σ in y) the EKF does not
-/// follow (8 filter recoveries). Seeds 0–17 (band [0.46, 1.75]): all in band
-/// but lever y 2.5, lever z 2.1, b_az 1.98. What remains is the EKF's, not the
-/// screen's.
+/// Then (session 8) seed 18, whose drawn lever arm (5.8, −14.4, −5.4 m) is
+/// 2.9σ in y: the deadband's shift by `d` understated the rate where the
+/// first turn set in, the gate rejected those updates and the first accepted
+/// one put the lever arm 7σ past the truth (8 filter recoveries). The
+/// regressor is now `ω (1 − d²/ω²)` and the rate-noise variance counts the
+/// lever arm's own uncertainty (`lever_arm_rate_noise_variances`): seed 18
+/// has no recovery and its lever arm is 1.2σ off.
+///
+/// Measured now on seeds 0–19 (band [0.48, 1.71]): k 1.37, αx 1.29, αz 1.12,
+/// lever x 1.43, gyro biases 0.81/0.82/1.59, accelerometer biases x/y
+/// 0.73/1.38, pitch 1.43, roll 0.81, heading 1.11 in band; lever y 1.99,
+/// lever z 2.45 and b_az 1.94 out (σ about 1.4× too small, no single run:
+/// the largest |err/σ| are 4.2 (lever z, seed 2) and 3.5 (lever y, seed 17)).
+/// The lever z error has the opposite sign of its drawn truth in 18 of 20
+/// runs: the estimate keeps more of the prior mean than its σ says.
 #[test]
-#[ignore = "issue 13 MEMS done-when not met yet: the EKF's lever arm y/z and b_az NEES (seed 18's 2.9-sigma lever arm worst); the screen no longer excludes the odometer"]
+#[ignore = "issue 13 MEMS done-when not met yet: lever arm y/z and b_az mean NEES 1.99/2.45/1.94 above the band's 1.71; every other state in band"]
 fn mems_gnss_montecarlo_is_consistent() {
     let dir = scratch("mc");
     let rep = dir.join("mc.json");

@@ -588,8 +588,27 @@ pub fn mean_rate_noise_radps(n: &SensorNoise, samples: usize, dt_s: f64) -> f64 
 /// The variances the gyro's white noise adds to the odometer/NHC rows through
 /// the lever-arm term of the prediction, for an update whose mean rate has
 /// noise `sigma_radps` ([`mean_rate_noise_radps`]): `ŷ` contains
-/// `(1/k) C_b^m (ω̄̃ × l̂)`, so the rows get the diagonal of
-/// `(σ_ω²/k²) C_b^m (|l̂|² I − l̂ l̂ᵀ) C_m^b`, the covariance of `δω × l̂`.
+/// `(1/k) C_b^m (ω̄̃ × l̂)` and the truth `(1/k) C_b^m (ω̄ × l)`, so the rows get
+/// the diagonal of `(σ_ω²/k²) C_b^m (tr(M) I − M) C_m^b` with
+/// `M = E[l lᵀ] = l̂ l̂ᵀ + P_l` (`p_lever_m2`, the lever-arm block of `P`): the
+/// noise multiplies the *true* lever arm, which the filter knows only to `P_l`.
+///
+/// Why `P_l` and not `l̂` alone (issue 13): far from its prior the lever arm
+/// is unknown by metres, and with `l̂ l̂ᵀ` alone the straight-road updates
+/// (true rate zero, innovation `δω × l`) claimed information that the lever
+/// arm is `l̂`. On the 20-run MEMS Monte Carlo (`scenarios/mems_gnss.toml`,
+/// truths from the 5 m prior; with the regressor of
+/// [`lever_arm_regressor_rate`]) adding `P_l` took the mean NEES of the
+/// horizontal accelerometer biases from 765/56 to 0.73/1.39, roll from 193 to
+/// 0.80, `αz` from 11.0 to 1.12 and the x lever arm from 11.7 to 1.42.
+///
+/// `P_l` enters scaled so that its largest variance is at most
+/// [`LEVER_ARM_NOISE_VARIANCE_CAP_M2`] (1 m²). A tuning, measured: with the
+/// whole 5 m prior the term de-weighted comma2k19's NHC rows (phone gyro,
+/// `σ_ω` 4.7 mrad/s over an update) until its roll ended 2.56° off the
+/// reference (σ 0.86°; 0.47° with the cap), while the MEMS Monte Carlo reads
+/// the same with the cap as without it (mean NEES within 0.2 of each other,
+/// every state on the same side of the band).
 ///
 /// Off-diagonal terms are left out, as `R` is diagonal: on the MEMS scenario
 /// (`l` = [2, 5, −0.5] m) their correlation coefficients are 0.08
@@ -604,24 +623,43 @@ pub fn mean_rate_noise_radps(n: &SensorNoise, samples: usize, dt_s: f64) -> f64 
 /// lever arm's prior covariance it made the EKF pessimistic enough on
 /// comma2k19's phone gyro (deadband 0.8 °/s) to move its roll by 2°, see
 /// that function.
-pub fn lever_arm_rate_noise_variances(odo: &OdometerModel, sigma_radps: f64) -> Vector3<f64> {
+pub fn lever_arm_rate_noise_variances(
+    odo: &OdometerModel,
+    sigma_radps: f64,
+    p_lever_m2: &Matrix3<f64>,
+) -> Vector3<f64> {
     let s2 = sigma_radps * sigma_radps;
     let l = *odo.lever_arm_b.as_vector();
-    let cov_b = (Matrix3::identity() * l.norm_squared() - l * l.transpose()) * s2;
+    // E[l lᵀ] = l̂ l̂ᵀ + P_l, with P_l scaled down to LEVER_ARM_NOISE_VARIANCE_CAP_M2
+    // (scaling keeps it positive semi-definite).
+    let largest = (0..3).map(|i| p_lever_m2[(i, i)]).fold(0.0, f64::max);
+    let scale = if largest > LEVER_ARM_NOISE_VARIANCE_CAP_M2 {
+        LEVER_ARM_NOISE_VARIANCE_CAP_M2 / largest
+    } else {
+        1.0
+    };
+    let m2 = l * l.transpose() + p_lever_m2 * scale;
+    let cov_b = (Matrix3::identity() * m2.trace() - m2) * s2;
     let c = *odo.mounting.c_b_m().as_matrix();
     let cov_m = c * cov_b * c.transpose() / (odo.k * odo.k);
     Vector3::new(cov_m[(0, 0)], cov_m[(1, 1)], cov_m[(2, 2)])
 }
 
+/// The largest lever-arm variance (m²) [`lever_arm_rate_noise_variances`]
+/// counts (see there).
+pub const LEVER_ARM_NOISE_VARIANCE_CAP_M2: f64 = 1.0;
+
 /// The rate `H`'s lever-arm columns are formed with, per axis: the measured
-/// interval-mean rate `ω̄̃` through a soft deadband of 3σ,
-/// `sign(ω̄̃) max(|ω̄̃| − 3σ, 0)`, with `σ² = σ_ω² + P_bg` the variance of the
-/// rate's error (white noise over the interval, [`mean_rate_noise_radps`],
-/// and the gyro-bias estimate's variance, the diagonal `p_bg_radps2`).
+/// interval-mean rate `ω̄̃` through a deadband of `d = 3σ`, 0 for
+/// `|ω̄̃| ≤ d` and `ω̄̃ (1 − d²/ω̄̃²)` beyond, with `σ² = σ_ω² + P_bg` the
+/// variance of the rate's error (white noise over the interval,
+/// [`mean_rate_noise_radps`], and the gyro-bias estimate's variance, the
+/// diagonal `p_bg_radps2`). Continuous at `d`, and within `d²/|ω̄̃|` of the
+/// measured rate beyond it.
 ///
-/// Why (errors in variables, issue 13): with the measured rate as the
-/// regressor, the rate's error is in `H` (`∂ŷ/∂l = (1/k) C_b^m [ω̄̃×]`) and in
-/// the innovation (`δω × l`) alike. Where the true rate is zero (a
+/// Why a deadband (errors in variables, issue 13): with the measured rate as
+/// the regressor, the rate's error is in `H` (`∂ŷ/∂l = (1/k) C_b^m [ω̄̃×]`) and
+/// in the innovation (`δω × l`) alike. Where the true rate is zero (a
 /// standstill, a straight road) the innovation is `δω × l̂` and a regression
 /// on `[δω×]` reads it as "no lever-arm effect seen", i.e. as information
 /// that the lever arm is its estimate: on `scenarios/mems_gnss.toml`
@@ -633,14 +671,17 @@ pub fn lever_arm_rate_noise_variances(odo: &OdometerModel, sigma_radps: f64) -> 
 /// removed real moderate rates on comma2k19's phone gyro, where 3σ_ω is
 /// 0.8 °/s, and moved its roll by 0.6°).
 ///
-/// Measured (20-run Monte Carlo of `mems_gnss.toml`, truths from the priors,
-/// seeds 0–19; mean NEES, 95 % band [0.48, 1.71]): the lever arm from
-/// 4e4/2.4e5/3.4e3 to 38/7.8/34, roll from 1947 to 1.9, the accelerometer
-/// biases from 1.1e4/2.4e3/29 to 3.1/8.8/1.7, `k` from 3666 to 400; the
-/// deadband at 3σ_ω alone (no `P_bg`) left the z gyro bias at 2.2, at 2σ_ω
-/// or less most states hundreds of times out. A hard threshold (the measured
-/// rate above 3σ, 0 below) left the lever arm 1e5 out: above the threshold
-/// the regressor still carries the full error.
+/// Why `d²/ω̄̃` and not a shift by `d` (`sign(ω̄̃) max(|ω̄̃| − d, 0)`, before):
+/// a shift understates a real rate by `d` where a turn sets in, while the
+/// innovation carries the whole `ω̄ × δl`. On the MEMS Monte Carlo's seed 18
+/// (lever arm drawn at 2.9σ, y = −14.4 m; `d` = 0.9 mrad/s) the first turn's
+/// first updates saw `H` at 0–75 % of the rate: the gate rejected them, the
+/// first accepted one put the lever arm 3.5 m (7σ) beyond the truth, and 509
+/// rejections and 8 filter recoveries followed (lever arm y 0.81 m = 78σ
+/// off at the end). With `d²/ω̄̃`: 6 rejections, no recovery, 7 mm (1.2σ) off.
+/// A hard threshold (the measured rate above 3σ, 0 below) left the lever arm
+/// 1e5 out: just beyond the threshold the regressor is mostly error, which
+/// `d²/ω̄̃` takes to zero continuously.
 pub fn lever_arm_regressor_rate(
     measured_radps: &Vector3<f64>,
     sigma_noise_radps: f64,
@@ -650,7 +691,11 @@ pub fn lever_arm_regressor_rate(
         let w = measured_radps[a];
         let dead = LEVER_ARM_DEADBAND_SIGMAS
             * (sigma_noise_radps * sigma_noise_radps + p_bg_radps2[a].max(0.0)).sqrt();
-        w.signum() * (w.abs() - dead).max(0.0)
+        if w.abs() > dead {
+            w * (1.0 - (dead / w).powi(2))
+        } else {
+            0.0
+        }
     })
 }
 
@@ -872,18 +917,57 @@ mod tests {
         assert_eq!(kf.p, p);
     }
 
+    /// The rate noise multiplies the true lever arm: with `l̂ = 0` and
+    /// `P_l = 0.5 I` m² each row gets `σ² (P_jj + P_kk)` (identity mounting,
+    /// `k = 1`), and with `P_l = 0` the `l̂`-only variance of before.
+    #[test]
+    fn lever_arm_rate_noise_counts_the_lever_arm_uncertainty() {
+        let odo = |l: [f64; 3]| OdometerModel {
+            k: 1.0,
+            mounting: MountingAngles {
+                alpha_x_rad: 0.0,
+                alpha_y_rad: 0.0,
+                alpha_z_rad: 0.0,
+            },
+            lever_arm_b: Vec3::new(l[0], l[1], l[2]),
+        };
+        let s = 2e-4;
+        let v = lever_arm_rate_noise_variances(&odo([0.0; 3]), s, &(Matrix3::identity() * 0.5));
+        for a in 0..3 {
+            assert!((v[a] - 1.0 * s * s).abs() < 1e-18, "{v}");
+        }
+        // Beyond the cap P_l counts as scaled to it (25 m² → 1 m²).
+        let v = lever_arm_rate_noise_variances(&odo([0.0; 3]), s, &(Matrix3::identity() * 25.0));
+        for a in 0..3 {
+            assert!((v[a] - 2.0 * s * s).abs() < 1e-18, "{v}");
+        }
+        let v = lever_arm_rate_noise_variances(&odo([0.0, 5.0, 0.0]), s, &Matrix3::zeros());
+        assert!(
+            (v[0] - 25.0 * s * s).abs() < 1e-18 && v[1].abs() < 1e-18,
+            "{v}"
+        );
+        assert!((v[2] - 25.0 * s * s).abs() < 1e-18, "{v}");
+    }
+
     /// The lever-arm regressor: zero within 3σ (noise and bias variance
-    /// combined per axis), shifted towards zero by 3σ outside, sign kept.
+    /// combined per axis), `ω (1 − d²/ω²)` outside: sign kept, continuous at
+    /// the threshold, within `d²/|ω|` of a real rate.
     #[test]
     fn lever_arm_regressor_rate_is_a_soft_deadband_of_the_rate_error() {
         let (s_n, p_bg) = (3e-4, Vector3::new(0.0, 16e-8, 0.0)); // σ_y = 5e-4
         let w = Vector3::new(-1.0e-3, 1.0e-3, 8.9e-4);
         let r = lever_arm_regressor_rate(&w, s_n, &p_bg);
-        assert!((r[0] + 1.0e-4).abs() < 1e-15, "{r}");
+        let d = 9e-4;
+        assert!((r[0] - (-1.0e-3 + d * d / 1.0e-3)).abs() < 1e-15, "{r}");
         assert_eq!(r[1], 0.0, "|ω| 1e-3 < 3 × 5e-4");
         assert_eq!(r[2], 0.0, "|ω| 8.9e-4 < 3 × 3e-4");
+        let near = lever_arm_regressor_rate(&Vector3::new(9.0001e-4, 0.0, 0.0), s_n, &p_bg);
+        assert!(near[0] > 0.0 && near[0] < 1e-6, "continuous at d: {near}");
         let big = lever_arm_regressor_rate(&Vector3::new(0.3, -0.2, 0.0), s_n, &p_bg);
-        assert!((big[0] - (0.3 - 9e-4)).abs() < 1e-15);
-        assert!((big[1] + (0.2 - 1.5e-3)).abs() < 1e-15);
+        assert!((big[0] - (0.3 - d * d / 0.3)).abs() < 1e-15);
+        assert!((big[1] + (0.2 - 1.5e-3f64.powi(2) / 0.2)).abs() < 1e-15);
+        // A turn setting in at 4d reads 94 % of its rate (a shift by d: 75 %).
+        let onset = lever_arm_regressor_rate(&Vector3::new(0.0, 0.0, 4.0 * d), s_n, &p_bg);
+        assert!((onset[2] / (4.0 * d) - 15.0 / 16.0).abs() < 1e-12);
     }
 }

@@ -513,7 +513,13 @@ impl FineAligner {
             ) + acc.lag.correction(&odo);
             let mut z = y_hat.as_vector() - Vector3::new(0.0, acc.y * inv_n, 0.0);
             let mut r = measurement_variances(&cfg.noise, acc.n)
-                + lever_arm_rate_noise_variances(&odo, sigma_w);
+                + lever_arm_rate_noise_variances(
+                    &odo,
+                    sigma_w,
+                    &kf.p
+                        .fixed_view::<3, 3>(idx::LEVER.start, idx::LEVER.start)
+                        .into_owned(),
+                );
             // An interval with an excluded reading keeps only the two
             // non-holonomic pseudo-measurements: the odometer row carries no
             // information (a variance of 1e12 m²/s² is none for any vehicle).
