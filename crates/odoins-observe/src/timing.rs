@@ -29,6 +29,18 @@
 //!   and the "correlation" is the multiple one: with them the same drives read
 //!   the lever-free offset.
 //!
+//! **σ of the lever term.** The rate change in those regressors is that of
+//! the rates averaged over the first and the last fifth of the span
+//! ([`RATE_END_SAMPLES_PER_SMOOTHING`]), not of two single samples: a MEMS
+//! gyro's white noise (0.2 °/√h at 100 Hz: 0.6 mrad/s per sample) is as
+//! large as the rate changes the limit lets through, and a regressor that
+//! is mostly noise fits a fraction of the lever term only (errors in
+//! variables), which leaves the rest to the lag. On the 20-run MEMS Monte
+//! Carlo (`scenarios/mems_gnss.toml`, lever arms from the 5 m prior, no
+//! latency) single samples read 1–29 ms, growing with `|l_z|` (27–29 ms at
+//! 7.6–9.9 m); 4 runs had a false latency applied and 4 failed the timing
+//! check.
+//!
 //! Both signals then average over the same interval `[t_{k−N}, t_k]` when `v_k`
 //! is the speed at its stamp `t_k` (a CAN or simulated speed reading). A speed
 //! formed as distance over `(t_{k−1}, t_k]` is centred half a sample earlier
@@ -69,6 +81,9 @@ pub const MAX_OFFSET_S: f64 = 0.5;
 /// Mean rotation rate over the smoothing time (rad/s, 0.3 °/s) above which a
 /// sample is left out: the attitude is not constant.
 pub const MAX_RATE_RADPS: f64 = 0.005;
+/// The lever-arm regressors take the rate at each end of the smoothing span
+/// as the mean over this fraction of it (1/5: 0.1 s), not one sample's.
+pub const RATE_END_SAMPLES_PER_SMOOTHING: usize = 5;
 /// Odometer speed (m/s) above which the vehicle counts as moving.
 pub const MOVING_SPEED_MPS: f64 = 1.0;
 /// Fewest seconds of moving data, and the smallest correlation, for an estimate.
@@ -334,9 +349,23 @@ impl OffsetEstimator {
         // Reverse driving flips both signs alike; use the speed's magnitude.
         let a_o = (last.abs() - first.abs()) / span;
         let a_i = self.dv_sum / span * v.signum();
-        let (Some(r_old), Some(r_new)) = (self.rates.front(), self.rates.back()) else {
+        // The rates at both ends of the span, each the mean of
+        // `RATE_END_SAMPLES_PER_SMOOTHING`-th of it (errors in variables: see
+        // the module doc, "σ of the lever term").
+        let ends = (self.smooth / RATE_END_SAMPLES_PER_SMOOTHING).max(1);
+        if self.rates.len() < 2 * ends {
             return;
+        }
+        let mean_of = |it: &mut dyn Iterator<Item = &[f64; 2]>| {
+            let (mut z, mut x) = (0.0, 0.0);
+            for r in it {
+                z += r[0];
+                x += r[1];
+            }
+            [z / ends as f64, x / ends as f64]
         };
+        let r_old = mean_of(&mut self.rates.iter().take(ends));
+        let r_new = mean_of(&mut self.rates.iter().rev().take(ends));
         // In the speed's magnitude the lever term flips sign with the
         // direction of travel, as the IMU's acceleration does.
         let w = [
