@@ -451,9 +451,15 @@ fn perfect_modelling_recovers_truth_and_covariance_shrinks() {
     // Round-off is not reachable end to end (the mechanization's two-sample
     // algorithms and the interval means have O(T²) truncation errors of
     // ~1e-7 relative); these bounds are 2–3 orders below the paper's figures.
+    // αx gets 5e-3′: the mechanization puts back the tilt's second-order
+    // vertical term in the mean over the filter's tilt σ
+    // (`odoins_filter::ekf::tilt_second_order_vertical_mps`), and here the
+    // actual tilt error is far below that σ, so the term itself is an error
+    // of ~1e-7 m/s² while the tilt prior lasts (measured: αx 0.0039′, b_az
+    // 0.006 µg; below 1e-3′ without the term, the bound this test had).
     assert!((e[idx::K] / 1.002).abs() < 1e-6, "{rep}");
     assert!(
-        e[idx::AX].abs() < 1e-3 * RAD_PER_ARCMIN && e[idx::AZ].abs() < 1e-3 * RAD_PER_ARCMIN,
+        e[idx::AX].abs() < 5e-3 * RAD_PER_ARCMIN && e[idx::AZ].abs() < 1e-3 * RAD_PER_ARCMIN,
         "{rep}"
     );
     for i in idx::LEVER {

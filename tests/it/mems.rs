@@ -219,15 +219,21 @@ fn the_fault_screen_finds_no_odometer_fault_on_the_mems_drive() {
 /// lever arm's own uncertainty (`lever_arm_rate_noise_variances`): seed 18
 /// has no recovery and its lever arm is 1.2σ off.
 ///
-/// Measured now on seeds 0–19 (band [0.48, 1.71]): k 1.37, αx 1.29, αz 1.12,
-/// lever x 1.43, gyro biases 0.81/0.82/1.59, accelerometer biases x/y
-/// 0.73/1.38, pitch 1.43, roll 0.81, heading 1.11 in band; lever y 1.99,
-/// lever z 2.45 and b_az 1.94 out (σ about 1.4× too small, no single run:
-/// the largest |err/σ| are 4.2 (lever z, seed 2) and 3.5 (lever y, seed 17)).
+/// Also since: the tilt's second-order vertical term
+/// (`the_vertical_accelerometer_bias_is_not_taken_by_the_tilt`) and weak
+/// rates confirmed before they count for the lever arm
+/// (`a_long_lever_arm_is_followed_through_the_first_turn`).
+///
+/// Measured now on seeds 0–19 (band [0.48, 1.71]): k 1.33, αx 0.83, αz 1.14,
+/// lever x 1.41, gyro biases 0.84/0.83/1.58, accelerometer biases x/y
+/// 0.74/1.29, pitch 1.37, roll 0.78, heading 1.11 in band; lever y 1.99,
+/// lever z 2.61 and b_az 1.84 out (σ about 1.4× too small, no single run:
+/// the largest |err/σ| are 4.8 (lever z, seed 2) and 3.5 (lever y, seed 17)).
 /// The lever z error has the opposite sign of its drawn truth in 18 of 20
-/// runs: the estimate keeps more of the prior mean than its σ says.
+/// runs: the estimate keeps more of the prior mean than its σ says (with
+/// the scenario's own truths and l_z = ±5 m: mean err/σ +1.32 / −0.74).
 #[test]
-#[ignore = "issue 13 MEMS done-when not met yet: lever arm y/z and b_az mean NEES 1.99/2.45/1.94 above the band's 1.71; every other state in band"]
+#[ignore = "issue 13 MEMS done-when not met yet: lever arm y/z and b_az mean NEES 1.99/2.61/1.84 above the band's 1.71; every other state in band"]
 fn mems_gnss_montecarlo_is_consistent() {
     let dir = scratch("mc");
     let rep = dir.join("mc.json");
@@ -261,5 +267,96 @@ fn mems_gnss_montecarlo_is_consistent() {
         out_of_band.is_empty(),
         "outside [{lo:.2}, {hi:.2}]: {out_of_band:?}"
     );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The vertical accelerometer bias under 5 mg horizontal biases (the
+/// scenario's own truths in every run, `--truths fixed`): the first
+/// levelling tilts by ~5 mrad, and before the mechanization's second-order
+/// tilt loss was put back in the mean
+/// (`odoins_filter::ekf::tilt_second_order_vertical_mps`) b_az read 6 µg
+/// low in every run (mean err/σ −1.47 over 20 runs, mean NEES 3.28). Now
+/// −0.43 and 1.36: its NEES is in the 95 % band and its common error within
+/// ±1σ.
+#[test]
+fn the_vertical_accelerometer_bias_is_not_taken_by_the_tilt() {
+    let dir = scratch("tilt");
+    let rep = dir.join("mc.json");
+    let cfg = scenario_path().display().to_string();
+    let (code, out, err) = cli(&[
+        "montecarlo",
+        "--config",
+        &cfg,
+        "--runs",
+        "20",
+        "--first-seed",
+        "0",
+        "--truths",
+        "fixed",
+        "--quiet",
+        "--report",
+        &rep.display().to_string(),
+    ]);
+    assert_eq!(code, 0, "{err}\n{out}");
+    let v: Value =
+        serde_json::from_str(&std::fs::read_to_string(&rep).expect("summary")).expect("json");
+    let s = v["states"]
+        .as_array()
+        .expect("states")
+        .iter()
+        .find(|s| s["state"] == "accel_bias_z (µg)")
+        .expect("a b_az row")
+        .clone();
+    assert_eq!(s["consistent_95"], true, "{s}");
+    let mean_err = s["mean_normalised_error"].as_f64().expect("mean err/σ");
+    assert!(mean_err.abs() < 1.0, "{s}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A lever arm 2σ out in its prior (y = −10 m, the scenario's truths
+/// otherwise): before the lever-arm regressor asked a weak rate to confirm
+/// itself (`odoins_filter::ekf::LEVER_ARM_CONFIRMING_DEADBANDS`), single
+/// gyro-noise excursions past the deadband took the lever-arm σ from 5 m to
+/// 1.6 m on the straight road before the first turn, and 3 of 20 runs then
+/// lost the turn (seed 13: 25 filter recoveries, lever arm y 5.8 m off; mean
+/// NEES 14213). Now no run is off by more than 0.03 m and none recovers.
+#[test]
+fn a_long_lever_arm_is_followed_through_the_first_turn() {
+    let dir = scratch("longarm");
+    let mut sc =
+        Scenario::from_toml_str(Scenario::MEMS_GNSS_TOML).expect("the shipped file is valid");
+    sc.odometer.lever_arm_m = [2.0, -10.0, -0.5];
+    let cfg = dir.join("long_arm.toml");
+    std::fs::write(&cfg, sc.to_toml_string()).expect("write");
+    let cfg = cfg.display().to_string();
+    for seed in ["5", "7", "13"] {
+        let rep = dir.join(format!("r{seed}.json"));
+        let (_, out, err) = cli(&[
+            "run",
+            "--config",
+            &cfg,
+            "--seed",
+            seed,
+            "--quiet",
+            "--allow-degraded",
+            "--report",
+            &rep.display().to_string(),
+        ]);
+        let r: Value = serde_json::from_str(
+            &std::fs::read_to_string(&rep).unwrap_or_else(|_| panic!("{err}\n{out}")),
+        )
+        .expect("json");
+        let y = r["estimates"]["lever_arm_m"]["y"]
+            .as_f64()
+            .expect("lever y");
+        assert!((y + 10.0).abs() < 0.03, "seed {seed}: lever arm y {y}");
+        let recoveries = r["events"]
+            .as_array()
+            .expect("events")
+            .iter()
+            .filter(|e| e["kind"] == "filter_recovery")
+            .count();
+        assert_eq!(recoveries, 0, "seed {seed}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

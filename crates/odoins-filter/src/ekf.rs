@@ -645,6 +645,31 @@ pub fn lever_arm_rate_noise_variances(
     Vector3::new(cov_m[(0, 0)], cov_m[(1, 1)], cov_m[(2, 2)])
 }
 
+/// The mean vertical velocity (m/s, up) the mechanization loses over `t_s`
+/// to the tilt error's second-order term, `f_up (P_φE + P_φN) t / 2`, added
+/// to the velocity before each interval's prediction (`f_up_mps2` the
+/// interval-mean vertical specific force, ≈ g).
+///
+/// Why: the mechanization rotates the specific force with
+/// `C̃_b^n = exp(−[φ×]) C_b^n`, which keeps its length, so a tilt error
+/// `φ_h` turns `f_up` into `f_up cos|φ_h| ≈ f_up (1 − |φ_h|²/2)`: the
+/// computed vertical acceleration is short by `f_up |φ_h|²/2`, a term the
+/// linear error model (`δv̇ = f^n × φ`) does not have. Its mean over the
+/// filter's belief is `f_up tr(P_h)/2` (a second-order EKF's mean term).
+/// Negligible for a navigation-grade IMU (tilt σ 0.1′: 4e-9 m/s²); for a
+/// MEMS one whose 5 mg horizontal biases tilt the first levelling by
+/// 5 mrad it is 2.5e-4 m/s² (25 µg) per axis at the start, and the vertical
+/// accelerometer bias took it: on the 20-run MEMS Monte Carlo with the
+/// scenario's own truths (`mems_gnss.toml`, `--truths fixed`) b_az read
+/// 6 µg low on average (mean err/σ −1.47, mean NEES 3.28 against the band's
+/// 1.71); with the horizontal biases at 0 it read right (+0.14, 1.04). With
+/// this term: mean err/σ −0.43, mean NEES 1.36. The term's spread about its mean
+/// (`f_up √(tr(P_h²)/2)`) is not added as noise.
+pub fn tilt_second_order_vertical_mps(p: &Covariance, f_up_mps2: f64, t_s: f64) -> f64 {
+    let a = idx::ATT.start;
+    0.5 * (p[(a, a)] + p[(a + 1, a + 1)]) * f_up_mps2 * t_s
+}
+
 /// The largest lever-arm variance (m²) [`lever_arm_rate_noise_variances`]
 /// counts (see there).
 pub const LEVER_ARM_NOISE_VARIANCE_CAP_M2: f64 = 1.0;
@@ -687,10 +712,9 @@ pub fn lever_arm_regressor_rate(
     sigma_noise_radps: f64,
     p_bg_radps2: &Vector3<f64>,
 ) -> Vector3<f64> {
+    let dead = lever_arm_deadband_radps(sigma_noise_radps, p_bg_radps2);
     Vector3::from_fn(|a, _| {
-        let w = measured_radps[a];
-        let dead = LEVER_ARM_DEADBAND_SIGMAS
-            * (sigma_noise_radps * sigma_noise_radps + p_bg_radps2[a].max(0.0)).sqrt();
+        let (w, dead) = (measured_radps[a], dead[a]);
         if w.abs() > dead {
             w * (1.0 - (dead / w).powi(2))
         } else {
@@ -702,6 +726,38 @@ pub fn lever_arm_regressor_rate(
 /// Half-width of [`lever_arm_regressor_rate`]'s deadband in σ of the rate's
 /// error: 3σ leaves a non-rotating axis out 99.7 % of the time.
 pub const LEVER_ARM_DEADBAND_SIGMAS: f64 = 3.0;
+
+/// The deadband `d = 3σ` of [`lever_arm_regressor_rate`] per axis (rad/s),
+/// `σ² = σ_ω² + P_bg`.
+pub fn lever_arm_deadband_radps(
+    sigma_noise_radps: f64,
+    p_bg_radps2: &Vector3<f64>,
+) -> Vector3<f64> {
+    p_bg_radps2.map(|p| {
+        LEVER_ARM_DEADBAND_SIGMAS * (sigma_noise_radps * sigma_noise_radps + p.max(0.0)).sqrt()
+    })
+}
+
+/// A rate that leaves the deadband by less than this many `d` (below
+/// `2d = 6σ`) gives the lever arm nothing in its first interval: the fine
+/// alignment ([`crate::FineAligner`]) takes it from the next interval beyond
+/// the deadband on the same side.
+///
+/// Why (issue 13): 3σ is passed by the rate error alone in 0.27 % of the
+/// updates per axis, every 12 s on three axes at 10 Hz, and with the NHC's
+/// 1 mm/s such an update claims a lever-arm σ of `1 mm/s / |ω̄̃|`, metres:
+/// on the MEMS drive with the lever arm at (2, −10, −0.5) m (2σ of its 5 m
+/// prior in y) the lever-arm σ fell from 5 m to 1.6 m on the straight road
+/// before the first turn, around an estimate near 0, and in 3 of 20 runs
+/// the turn's updates then failed the gate (seed 13: 25 filter recoveries;
+/// lever arm y 0.9, 0.9 and 5.8 m off; mean NEES 14213 over the 20 runs).
+/// With the confirmation: mean NEES 2.58, no run off by more than 0.022 m. Two such excursions in a
+/// row on the same side have odds of 2e-6; a real turn lasts seconds and loses
+/// one 0.1 s interval. A rate beyond `2d` counts at once: the rate error
+/// reaches 6σ with odds of 2e-9, and on comma2k19 (phone gyro, `d` = 0.8 °/s,
+/// highway rates of 1–3 °/s) confirming those as well moved the roll of the
+/// run without GNSS by 2.2° (to 3.0° off the reference, σ 0.85°).
+pub const LEVER_ARM_CONFIRMING_DEADBANDS: f64 = 2.0;
 
 /// Measurement variances of one update averaging `samples` odometer samples:
 /// `[σ_nhc², σ_y²/samples, σ_nhc²]`.
@@ -915,6 +971,37 @@ mod tests {
         assert!(!out.accepted && out.nis > 16.27);
         assert_eq!(dx, StateVector::zeros());
         assert_eq!(kf.p, p);
+    }
+
+    /// The tilt's second-order term against the exact rotation: the
+    /// mechanization's `exp(−[φ×])` shortens the vertical of `(0, 0, g)` by
+    /// `g |φ_h|²/2` (within `|φ|²/12` relative), whatever the heading error, and the
+    /// mean over `φ_h ~ N(0, P_h)` is what the function adds per second.
+    #[test]
+    fn tilt_second_order_term_is_the_rotations_vertical_loss() {
+        let g: f64 = 9.8;
+        for phi in [
+            Vector3::new(5e-3, -3e-3, 0.2),
+            Vector3::new(-2e-3, 4e-3, -0.1),
+            Vector3::new(1e-2, 0.0, 0.0),
+        ] {
+            let angle = phi.norm();
+            let rot =
+                nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(-phi), angle);
+            let up = (rot * Vector3::new(0.0, 0.0, g)).z;
+            let loss = g * (phi.x * phi.x + phi.y * phi.y) / 2.0;
+            assert!(
+                ((g - up) - loss).abs() < 1e-2 * loss,
+                "{phi}: {} vs {loss}",
+                g - up
+            );
+        }
+        let mut p = Covariance::zeros();
+        p[(idx::ATT.start, idx::ATT.start)] = 25e-6;
+        p[(idx::ATT.start + 1, idx::ATT.start + 1)] = 9e-6;
+        p[(idx::ATT.start + 2, idx::ATT.start + 2)] = 1.0; // heading: no part
+        let dv = tilt_second_order_vertical_mps(&p, g, 0.1);
+        assert!((dv - g * 34e-6 / 2.0 * 0.1).abs() < 1e-15, "{dv}");
     }
 
     /// The rate noise multiplies the true lever arm: with `l̂ = 0` and

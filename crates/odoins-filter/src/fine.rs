@@ -42,9 +42,10 @@ use crate::bridge::BridgeNoise;
 use crate::config::{AlignConfig, validate};
 use crate::consider::ConsiderStates;
 use crate::ekf::{
-    Covariance, ErrorStateKf, LinearisationPoint, NX, Params, apply_feedback, idx,
-    initial_covariance, lever_arm_rate_noise_variances, lever_arm_regressor_rate,
-    mean_rate_noise_radps, measurement_matrix, measurement_variances, process_noise,
+    Covariance, ErrorStateKf, LEVER_ARM_CONFIRMING_DEADBANDS, LinearisationPoint, NX, Params,
+    apply_feedback, idx, initial_covariance, lever_arm_deadband_radps,
+    lever_arm_rate_noise_variances, lever_arm_regressor_rate, mean_rate_noise_radps,
+    measurement_matrix, measurement_variances, process_noise, tilt_second_order_vertical_mps,
 };
 use crate::error::FilterError;
 use crate::monitor::{InnovationMonitor, MonitorSummary};
@@ -311,6 +312,9 @@ pub struct FineAligner {
     nis_sum: f64,
     monitor: InnovationMonitor,
     consecutive_rejections: usize,
+    /// Per body axis, the sign of the previous update's rate beyond the
+    /// lever-arm deadband (0: within it; see `lever_arm_regressor_rate`).
+    rate_beyond_deadband: [i8; 3],
     heading_hold_samples: usize,
     samples: usize,
     history: Vec<HistoryRow>,
@@ -368,6 +372,7 @@ impl FineAligner {
             nis_sum: 0.0,
             monitor: InnovationMonitor::new(MONITOR_WINDOW_S),
             consecutive_rejections: 0,
+            rate_beyond_deadband: [0; 3],
             heading_hold_samples: (start.heading_hold_s / h).round().max(0.0) as usize,
             samples: 0,
             history,
@@ -466,6 +471,15 @@ impl FineAligner {
         }
         self.prev = cur;
 
+        // The tilt's second-order loss of vertical specific force, in the mean
+        // (see `tilt_second_order_vertical_mps`), before the interval's prediction.
+        if acc.n == cfg.update_every_samples {
+            let t_int = acc.n as f64 * h;
+            let dv_up = tilt_second_order_vertical_mps(&kf.p, acc.f_n.z / acc.n as f64, t_int);
+            let st = nav.state_mut();
+            st.v_n = Vec3::from_vector(st.v_n.as_vector() + Vector3::new(0.0, 0.0, dv_up));
+            self.prev = epoch_terms(nav.state());
+        }
         // An interval with a bridged IMU gap: the prediction, no update (its
         // mechanized state is off by a transient the update would make lasting).
         if acc.n == cfg.update_every_samples && self.bridge.interval_bridged() {
@@ -502,9 +516,23 @@ impl FineAligner {
             // of H take it through a deadband (errors in variables: see
             // `lever_arm_regressor_rate`).
             let p_bg = Vector3::from_fn(|a, _| kf.p[(idx::BG.start + a, idx::BG.start + a)]);
-            jac.d_lever_arm_b = odo.mounting.c_b_m().as_matrix()
-                * skew(&lever_arm_regressor_rate(&measured, sigma_w, &p_bg))
-                / odo.k;
+            let dead = lever_arm_deadband_radps(sigma_w, &p_bg);
+            let mut reg = lever_arm_regressor_rate(&measured, sigma_w, &p_bg);
+            // A rate that leaves the deadband weakly counts from its second
+            // interval on (`LEVER_ARM_CONFIRMING_DEADBANDS`).
+            for a in 0..3 {
+                let side = if reg[a] == 0.0 {
+                    0
+                } else {
+                    reg[a].signum() as i8
+                };
+                let weak = measured[a].abs() < LEVER_ARM_CONFIRMING_DEADBANDS * dead[a];
+                if side != self.rate_beyond_deadband[a] && weak {
+                    reg[a] = 0.0;
+                }
+                self.rate_beyond_deadband[a] = side;
+            }
+            jac.d_lever_arm_b = odo.mounting.c_b_m().as_matrix() * skew(&reg) / odo.k;
             let hm = measurement_matrix(
                 &odo,
                 &jac,
