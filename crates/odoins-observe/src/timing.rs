@@ -39,7 +39,53 @@
 //! Carlo (`scenarios/mems_gnss.toml`, lever arms from the 5 m prior, no
 //! latency) single samples read 1–29 ms, growing with `|l_z|` (27–29 ms at
 //! 7.6–9.9 m); 4 runs had a false latency applied and 4 failed the timing
-//! check.
+//! check. The 0.1 s means did not cure it (next paragraph).
+//!
+//! **Rotation guard.** The rotation limit is on the mean rate over the
+//! *trailing* smoothing span, so a stretch is cut only once a manoeuvre is
+//! well under way (by the sin² rate profiles, 0.8 s into a 90° turn in
+//! 12 s, 1.2 s into a 4° grade change in 6 s) and reopens while its tail
+//! still turns: the pairs at both ends of every stretch carry rates up to
+//! [`MAX_RATE_RADPS`], and with them the wheel's lever term. The regressors
+//! remove it only with a clean gyro: with a MEMS gyro's white noise in them
+//! (errors in variables, as above) it stays and reads as latency. Measured on the 20 drives of the shipped
+//! `mems_gnss.toml` with `odoins montecarlo`'s draws (speeds as interval
+//! means, so `dt/2` = 5 ms is the right reading): 9.5 ± 6.6 ms (σ 2.9 ms);
+//! without odometer noise and VRW, 10.6 ± 5.8 ms, but 5.0 ms with either the
+//! gyro's ARW or the lever arm switched off, and 11.5 ms without the
+//! lever-arm regressors, so at that noise they hardly act; the biases do not
+//! matter (9.8 ms without them). The estimator therefore holds every sample
+//! back [`ROTATION_GUARD_S`] (1 s), drops the held samples when the rotation
+//! limit cuts the stretch, and skips as much after it reopens: then that
+//! noise-free-odometer case reads 5.04 ms on all 20 drives, with or without
+//! the regressors (still fitted, for drives whose rates wander below the
+//! limit all the time). Stops cut stretches too but are no rotation: the
+//! held samples are used.
+//!
+//! **Peak.** The IMU's white noise (VRW, in `a_i`) and the odometer's (in
+//! `a_o`) meet in the correlation: their cross term changes by an independent
+//! amount with every lag step (one Δv leaves the smoothing window, another
+//! enters), a random walk in the lag whose slope between neighbouring lags
+//! is as large as the signal's near the peak on a drive whose accelerations
+//! last tens of seconds. Either noise alone moved the lag little (VRW alone
+//! 5.0 ± 1.6 ms, odometer noise alone 5.0 ± 0.7 ms on the same 20 MEMS
+//! drives), both together 3.7 ± 4.1 ms. The peak is therefore the vertex of
+//! a least-squares parabola over ±[`PEAK_FIT_S`] (0.1 s, 21 lags at 100 Hz)
+//! around the best lag, not the parabola through its two neighbours: with
+//! the guard, ±0.1 s read 4.7 ± 2.0 ms, ±0.2 s 5.0 ± 1.8 ms, ±0.05 s
+//! 3.8 ± 2.3 ms, neighbours only 3.4 ± 5.0 ms (seed 4 at 14.5 ms, 3.1σ).
+//!
+//! Before/after both changes, raw `offset_s` (ms) of `odoins run` on the 20
+//! MEMS drives (seeds 0–19; `dt/2` = 5 ms is no latency): before 14.5, 7.3,
+//! 5.5, 3.3, 13.6, 8.1, 1.0, 9.4, 18.6, 7.0, 13.6, 25.4, 3.1, 17.2, 7.7,
+//! 13.5, 0.7, 3.2, 13.6, 3.3 (mean 9.5, spread 6.6, σ 2.9; false shifts in
+//! 3 drives, `odometer_timing` failed in 5); after 3.8, 5.8, 5.4, 3.8, 5.7,
+//! 2.3, 1.3, 6.1, 4.0, 3.3, 9.3, 3.5, 3.6, 2.6, 4.2, 4.8, 3.7, 8.2, 5.2, 7.4
+//! (mean 4.7, spread 2.0, σ 3.0; worst 1.4σ from `dt/2`, no shift,
+//! `odometer_timing` passed in all 20). The default drive (`paper_table1`,
+//! 20 seeds) moved from 4.9 ± 0.8 to 5.1 ± 0.9 ms, with a 50 ms latency from
+//! 55.3 ± 0.9 to 55.2 ± 0.9 ms (σ 3.5 → 3.6 ms: the guard costs samples; on the MEMS
+//! drive 386 → 357 moving seconds).
 //!
 //! Both signals then average over the same interval `[t_{k−N}, t_k]` when `v_k`
 //! is the speed at its stamp `t_k` (a CAN or simulated speed reading). A speed
@@ -48,10 +94,16 @@
 //!
 //! **σ.** Matching two signals with residual `e` (variance `σ_e²`, after the
 //! best scale `c`) in time has the Cramér–Rao variance
-//! `σ_e² / (c² Σ ȧ_i²)` for white residuals; the smoothing correlates the
-//! residual over `N` samples, so the sum counts `N` times too many independent
-//! terms and the variance is multiplied by `N`. Checked against a Monte Carlo
-//! over seeds in the tests.
+//! `σ_e² / (c² Σ ȧ_i²)` for white residuals, which is what is reported. The
+//! residual is not white, and which way that errs depends on its source
+//! (measured, 20 drives each): the odometer's noise enters `a_o` as a
+//! difference of two speeds `N` apart, nearly blind to the slow signal, and
+//! σ overstates it (default drive: spread 0.9 ms, σ 3.6 ms; MEMS drive with
+//! only odometer noise: 1.0 ms, σ 3.6 ms); the VRW enters `a_i` as a moving
+//! sum, correlated over `N` samples, and σ understates it (MEMS drive with
+//! only the VRW: spread 1.7 ms, σ 0.2 ms). With both, as on every shipped
+//! scenario, σ is conservative (MEMS: spread 2.0 ms, σ 3.0 ms); an odometer
+//! far quieter than the accelerometer would make it optimistic.
 //!
 //! A positive offset means the odometer is late: its sample stamped `t` tells
 //! the motion at `t − offset`.
@@ -84,6 +136,20 @@ pub const MAX_RATE_RADPS: f64 = 0.005;
 /// The lever-arm regressors take the rate at each end of the smoothing span
 /// as the mean over this fraction of it (1/5: 0.1 s), not one sample's.
 pub const RATE_END_SAMPLES_PER_SMOOTHING: usize = 5;
+/// Samples this long (s) before a stretch is cut by the rotation limit, and
+/// after it opens again, are left out: the limit is on the mean rate over the
+/// trailing smoothing span, so it admits the tails of every manoeuvre (rates up
+/// to [`MAX_RATE_RADPS`]) at both ends of a stretch, where the wheel's lever
+/// term is largest (module doc, "Rotation guard").
+pub const ROTATION_GUARD_S: f64 = 1.0;
+/// Half-width (s) of the lag range a least-squares parabola is fitted to
+/// around the best lag (module doc, "Peak").
+pub const PEAK_FIT_S: f64 = 0.1;
+/// RMS (rad/s²) below which a lever-arm regressor is left out of the fit: a
+/// wheel 10 m away turns it into 10 µm/s² at most, and a regressor that is
+/// nothing but rounding and transport rate (a noise-free gyro, no rotation)
+/// is a scaled copy of the acceleration, which makes the fit degenerate.
+pub const MIN_LEVER_REGRESSOR_RMS: f64 = 1e-6;
 /// Odometer speed (m/s) above which the vehicle counts as moving.
 pub const MOVING_SPEED_MPS: f64 = 1.0;
 /// Fewest seconds of moving data, and the smallest correlation, for an estimate.
@@ -190,11 +256,11 @@ impl Pooled {
         if !(self.cxx > 0.0 && sh.cyy > 0.0) {
             return (0.0, 0.0);
         }
-        let scale = [
-            self.cxx.sqrt(),
-            sh.cww[0].max(0.0).sqrt().max(f64::MIN_POSITIVE),
-            sh.cww[2].max(0.0).sqrt().max(f64::MIN_POSITIVE),
-        ];
+        // A regressor below the floor is left out (a huge scale: its
+        // normalised column is ~0 and the ridge keeps it there).
+        let floor = MIN_LEVER_REGRESSOR_RMS * MIN_LEVER_REGRESSOR_RMS * sh.n;
+        let w_scale = |cww: f64| if cww > floor { cww.sqrt() } else { f64::MAX };
+        let scale = [self.cxx.sqrt(), w_scale(sh.cww[0]), w_scale(sh.cww[2])];
         let a = Matrix3::new(
             self.cxx,
             self.cxw[0],
@@ -255,6 +321,13 @@ pub struct OffsetEstimator {
     /// |Δθ| summed over the last `smooth` samples, and those samples.
     rot: VecDeque<f64>,
     rot_sum: f64,
+    /// Samples that passed the limits, held back [`ROTATION_GUARD_S`]: dropped
+    /// when the rotation limit cuts the stretch, used otherwise.
+    pending: VecDeque<Sample>,
+    /// [`ROTATION_GUARD_S`] in samples.
+    guard: usize,
+    /// Samples since the stretch opened (the first `guard` are left out).
+    open: usize,
 }
 
 impl OffsetEstimator {
@@ -263,6 +336,7 @@ impl OffsetEstimator {
         let dt_s = dt.seconds();
         let smooth = (SMOOTHING_S / dt_s).round().max(2.0) as usize;
         let max_lag = (MAX_OFFSET_S / dt_s).round().max(1.0) as usize;
+        let guard = (ROTATION_GUARD_S / dt_s).round() as usize;
         Self {
             dt_s,
             smooth,
@@ -280,6 +354,9 @@ impl OffsetEstimator {
             pooled: vec![Pooled::default(); 2 * max_lag + 1],
             rot: VecDeque::with_capacity(smooth + 1),
             rot_sum: 0.0,
+            pending: VecDeque::with_capacity(guard + 1),
+            guard,
+            open: 0,
         }
     }
 
@@ -294,6 +371,7 @@ impl OffsetEstimator {
         self.rates.clear();
         self.rot.clear();
         self.rot_sum = 0.0;
+        self.open = 0;
         self.speeds.clear();
         self.dvs.clear();
         self.dv_sum = 0.0;
@@ -303,10 +381,15 @@ impl OffsetEstimator {
 
     /// Takes the next sample (on the IMU grid, in order).
     pub fn push(&mut self, s: &Sample) {
-        let Some(v) = s.odometer().filter(|v| v.abs() >= MOVING_SPEED_MPS) else {
+        if s.odometer()
+            .filter(|v| v.abs() >= MOVING_SPEED_MPS)
+            .is_none()
+        {
+            // Stopping is no rotation: the samples held back are good.
+            self.flush();
             self.reset_stretch();
             return;
-        };
+        }
         // Only constant attitude: a rotation changes gravity's share of the
         // forward specific force, which the odometer does not see.
         let rot = s.imu().dtheta_b.norm();
@@ -318,9 +401,36 @@ impl OffsetEstimator {
             }
         }
         if self.rot_sum / (self.rot.len() as f64 * self.dt_s) > MAX_RATE_RADPS {
+            // The rotation began in the samples held back: they go too.
+            self.pending.clear();
             self.reset_stretch();
             return;
         }
+        self.open += 1;
+        if self.open <= self.guard {
+            // The tail of the rotation that closed the previous stretch.
+            return;
+        }
+        self.pending.push_back(*s);
+        if self.pending.len() > self.guard {
+            if let Some(old) = self.pending.pop_front() {
+                self.accept(&old);
+            }
+        }
+    }
+
+    /// Passes the samples held back to the stretch.
+    fn flush(&mut self) {
+        while let Some(old) = self.pending.pop_front() {
+            self.accept(&old);
+        }
+    }
+
+    /// One sample of a stretch of constant attitude, after the guard.
+    fn accept(&mut self, s: &Sample) {
+        let Some(v) = s.odometer() else {
+            return;
+        };
         let dv = s.imu().dv_b.y();
         let dtheta = s.imu().dtheta_b;
         self.rates
@@ -422,6 +532,7 @@ impl OffsetEstimator {
     /// to match (fewer than [`MIN_MOVING_S`], a correlation below
     /// [`MIN_CORRELATION`], or a best lag at the edge of the window).
     pub fn finish(mut self) -> Option<TimeOffset> {
+        self.flush();
         self.reset_stretch();
         let sh = self.pooled_shared;
         let n = sh.n;
@@ -434,13 +545,8 @@ impl OffsetEstimator {
         if r_best < MIN_CORRELATION || best == 0 || best + 1 == r.len() {
             return None;
         }
-        let (rm, rp) = (r[best - 1], r[best + 1]);
-        let curv = rm - 2.0 * r_best + rp;
-        let frac = if curv < 0.0 {
-            (0.5 * (rm - rp) / curv).clamp(-0.5, 0.5)
-        } else {
-            0.0
-        };
+        let half = ((PEAK_FIT_S / self.dt_s).round() as usize).max(1);
+        let frac = peak_offset(&r, best, half);
         let lag_samples = best as f64 - self.max_lag as f64 + frac;
         let offset_s = lag_samples * self.dt_s;
         let s = &self.pooled[best];
@@ -454,6 +560,27 @@ impl OffsetEstimator {
             moving_s: n * self.dt_s,
             accel_rms_mps2: (sh.cyy / n).max(0.0).sqrt(),
         })
+    }
+}
+
+/// The vertex (in samples, relative to `best`) of the least-squares parabola
+/// through `r` over `best ± half` (clipped to `r`), within that range; 0 when
+/// the fit does not open downwards. With `half = 1` and both neighbours this
+/// is the parabola through three points.
+fn peak_offset(r: &[f64], best: usize, half: usize) -> f64 {
+    let lo = best.saturating_sub(half);
+    let hi = (best + half).min(r.len() - 1);
+    let mut m = Matrix3::<f64>::zeros();
+    let mut rhs = Vector3::<f64>::zeros();
+    for (i, &ri) in r.iter().enumerate().take(hi + 1).skip(lo) {
+        let u = i as f64 - best as f64;
+        let phi = Vector3::new(1.0, u, u * u);
+        m += phi * phi.transpose();
+        rhs += phi * ri;
+    }
+    match m.lu().solve(&rhs) {
+        Some(p) if p[2] < 0.0 => (-p[1] / (2.0 * p[2])).clamp(-(half as f64), half as f64),
+        _ => 0.0,
     }
 }
 
@@ -512,6 +639,71 @@ mod tests {
                 "delay {delay}: {o:?}, error {err}"
             );
         }
+    }
+
+    /// The shipped MEMS scenario (ARW 0.2 °/√h) with the lever arms `odoins
+    /// montecarlo` drew for seeds 8, 11 and 13 of its 20-seed run, no
+    /// latency, speeds as the pipeline makes them (interval means, read
+    /// `dt/2` late). Without the rotation guard and the wide peak fit these
+    /// read 16.1, 14.8 and 17.3 ms at σ 2.8 ms (3.5–4.4σ beyond `dt/2`:
+    /// false latencies of 10–12 ms); with them 3.9, 3.4 and 2.6 ms at σ 3.0.
+    #[test]
+    fn a_mems_gyro_and_a_long_lever_arm_do_not_read_as_latency() {
+        let base =
+            Scenario::from_toml_str(include_str!("../../odoins-sim/scenarios/mems_gnss.toml"))
+                .expect("shipped scenario");
+        for (seed, lever_arm_m) in [
+            (8, [10.05, -6.11, 7.61]),
+            (11, [-0.02, -0.99, -9.08]),
+            (13, [-2.75, 7.99, 9.88]),
+        ] {
+            let mut sc = base.clone();
+            sc.odometer.lever_arm_m = lever_arm_m;
+            let out = odoins_sim::simulate(&sc, seed).expect("valid scenario");
+            let dt = SampleInterval::from_hz(out.rate_hz).expect("rate");
+            let mut est = OffsetEstimator::new(dt);
+            let mut prev: Option<f64> = None;
+            for (imu, odo) in out.imu.iter().zip(&out.odo) {
+                let inc = odoins_strapdown::ImuIncrement {
+                    dtheta_b: imu.dtheta_b,
+                    dv_b: imu.dv_b,
+                };
+                // The interval mean, as `odoins::pipeline::drive_from_sim`.
+                let v = prev.map_or(odo.speed_mps, |p| 0.5 * (p + odo.speed_mps));
+                prev = Some(odo.speed_mps);
+                est.push(&Sample::new(inc, v).expect("finite"));
+            }
+            let o = est.finish().expect("the drive accelerates");
+            let err = o.offset_s - 0.5 * dt.seconds();
+            // 10 ms: the pipeline's smallest compensated latency.
+            assert!(
+                err.abs() < 3.0 * o.sigma_s && err.abs() < 0.01,
+                "seed {seed}: {o:?}, error {err}"
+            );
+        }
+    }
+
+    /// Error-free sensors and no lever arm: the lever-arm regressors are then
+    /// rounding and transport rate only (a scaled copy of the acceleration),
+    /// which made every lag fit alike: without [`MIN_LEVER_REGRESSOR_RMS`]
+    /// this drive read −100 ms (the edge of the peak fit) at σ 1 µs, and the
+    /// MEMS drives with the gyro's noise and the lever arm off up to ±480 ms.
+    #[test]
+    fn error_free_sensors_read_no_latency() {
+        let mut sc = Scenario::paper_table1().noise_free();
+        sc.odometer.lever_arm_m = [0.0; 3];
+        let out = odoins_sim::simulate(&sc, 1).expect("valid scenario");
+        let dt = SampleInterval::from_hz(out.rate_hz).expect("rate");
+        let mut est = OffsetEstimator::new(dt);
+        for (imu, odo) in out.imu.iter().zip(&out.odo) {
+            let inc = odoins_strapdown::ImuIncrement {
+                dtheta_b: imu.dtheta_b,
+                dv_b: imu.dv_b,
+            };
+            est.push(&Sample::new(inc, odo.speed_mps).expect("finite"));
+        }
+        let o = est.finish().expect("the default drive accelerates");
+        assert!(o.offset_s.abs() < 1e-3 && o.sigma_s < 1e-3, "{o:?}");
     }
 
     #[test]
