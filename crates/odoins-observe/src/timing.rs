@@ -48,9 +48,10 @@
 //! still turns: the pairs at both ends of every stretch carry rates up to
 //! [`MAX_RATE_RADPS`], and with them the wheel's lever term. The regressors
 //! remove it only with a clean gyro: with a MEMS gyro's white noise in them
-//! (errors in variables, as above) it stays and reads as latency. Measured on the 20 drives of the shipped
-//! `mems_gnss.toml` with `odoins montecarlo`'s draws (speeds as interval
-//! means, so `dt/2` = 5 ms is the right reading): 9.5 ± 6.6 ms (σ 2.9 ms);
+//! (errors in variables, as above) it stays and reads as latency. Measured
+//! on the 20 drives of the shipped `mems_gnss.toml` with `odoins
+//! montecarlo`'s draws (speeds as interval means, so `dt/2` = 5 ms is the
+//! right reading): 9.5 ± 6.6 ms (σ 2.9 ms);
 //! without odometer noise and VRW, 10.6 ± 5.8 ms, but 5.0 ms with either the
 //! gyro's ARW or the lever arm switched off, and 11.5 ms without the
 //! lever-arm regressors, so at that noise they hardly act; the biases do not
@@ -84,8 +85,13 @@
 //! (mean 4.7, spread 2.0, σ 3.0; worst 1.4σ from `dt/2`, no shift,
 //! `odometer_timing` passed in all 20). The default drive (`paper_table1`,
 //! 20 seeds) moved from 4.9 ± 0.8 to 5.1 ± 0.9 ms, with a 50 ms latency from
-//! 55.3 ± 0.9 to 55.2 ± 0.9 ms (σ 3.5 → 3.6 ms: the guard costs samples; on the MEMS
-//! drive 386 → 357 moving seconds).
+//! 55.3 ± 0.9 to 55.2 ± 0.9 ms (σ 3.5 → 3.6 ms: the guard costs samples; on
+//! the MEMS drive 386 → 357 moving seconds). On 50 MEMS drives (seeds 0–49,
+//! the same draws) the offset less `dt/2` reads −0.04 ± 2.76 ms at σ
+//! 3.02 ms; the worst, seed 48 at 9.7 ms (3.2σ; raw 14.7 ms, 5.0 with
+//! neither white noise, 8.5 with the VRW alone, 6.5 with the odometer's
+//! alone), is the noises' cross term, and below the 10 ms that would shift
+//! it.
 //!
 //! Both signals then average over the same interval `[t_{k−N}, t_k]` when `v_k`
 //! is the speed at its stamp `t_k` (a CAN or simulated speed reading). A speed

@@ -88,7 +88,10 @@ pub struct OdoOffsetApplied {
 /// lever-arm regressors (`odoins_observe::timing`) the same 50 drives read at
 /// most 4.4 ms (1.33σ), and 15, 20, 25 and 50 ms latencies on 12 drives (6
 /// drawn, 6 fixed truths) are all shifted, every run `ok`, worst error 3.0σ
-/// (the same seed's roll is 2.99σ without latency).
+/// (the same seed's roll is 2.99σ without latency). With the estimator's
+/// rotation guard and wide peak fit (its module doc) the 50 drives read at
+/// most 2.25 ms (0.62σ), and 50 MEMS drives (`mems_gnss.toml`, truths drawn)
+/// −0.04 ± 2.76 ms at σ 3.02 ms, worst 9.7 ms (3.2σ), none shifted.
 pub const MIN_COMPENSATED_OFFSET_S: f64 = 0.01;
 
 /// The latency (s) of the interval means to remove, or `None` when the measured
