@@ -183,7 +183,8 @@ pub struct HealthInputs<'a> {
     /// Declared / measured IMU white noise, the larger of gyro and accelerometer
     /// (≥ 1), when a declaration and a measurement exist.
     pub noise_ratio: Option<f64>,
-    /// The odometer's measured latency against the IMU and its 1σ (s), where measured.
+    /// The odometer's measured latency against the IMU, less the half sample an
+    /// interval-mean speed reads late, and its 1σ (s), where measured.
     pub odo_offset: Option<(f64, f64)>,
     /// The EKF's innovation statistics.
     pub monitor: &'a MonitorSummary,
@@ -321,7 +322,8 @@ pub fn assess(h: &HealthInputs<'_>) -> Health {
         Status::Degraded,
         "|odometer latency against the IMU| (s) measured by matching their accelerations \
          (input.odo_offset_estimated; after an automatic shift, of the shifted stream: \
-         input.odo_offset_applied.residual), against the larger of 3σ and 10 ms: a late \
+         input.odo_offset_applied.residual), less the half sample an interval-mean speed \
+         reads late, against the larger of 3σ and 10 ms: a late \
          odometer biases k and the mounting angles; declare a known latency with \
          --odo-delay-s, or leave it to the automatic shift (off with \
          --no-odo-offset-compensation)",

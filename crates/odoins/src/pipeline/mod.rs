@@ -338,7 +338,9 @@ pub fn process_aided(
     let health = crate::health::assess(&crate::health::HealthInputs {
         sensors_file_given: settings.sensors_file_given,
         noise_ratio: noise_report.declared_ratio.map(|[g, a]| g.max(a)),
-        odo_offset: odo_offset_judged.map(|o| (o.offset_s, o.sigma_s)),
+        // Less the half sample every interval-mean speed reads late, as the
+        // automatic shift judges it (`latency::significant`).
+        odo_offset: odo_offset_judged.map(|o| (o.offset_s - 0.5 * dt_s, o.sigma_s)),
         monitor: &align.monitor,
         update_interval_s: cfg.update_every_samples as f64 * dt_s,
         recoveries: (
