@@ -220,20 +220,18 @@ fn the_fault_screen_finds_no_odometer_fault_on_the_mems_drive() {
 /// has no recovery and its lever arm is 1.2σ off.
 ///
 /// Also since: the tilt's second-order vertical term
-/// (`the_vertical_accelerometer_bias_is_not_taken_by_the_tilt`) and weak
+/// (`the_vertical_accelerometer_bias_is_not_taken_by_the_tilt`), weak
 /// rates confirmed before they count for the lever arm
-/// (`a_long_lever_arm_is_followed_through_the_first_turn`).
+/// (`a_long_lever_arm_is_followed_through_the_first_turn`), and the deadband
+/// in the odometer frame (`the_mounting_does_not_hide_a_vertical_lever_arm`).
 ///
-/// Measured now on seeds 0–19 (band [0.48, 1.71]): k 1.33, αx 0.83, αz 1.14,
-/// lever x 1.41, gyro biases 0.84/0.83/1.58, accelerometer biases x/y
-/// 0.74/1.29, pitch 1.37, roll 0.78, heading 1.11 in band; lever y 1.99,
-/// lever z 2.61 and b_az 1.84 out (σ about 1.4× too small, no single run:
-/// the largest |err/σ| are 4.8 (lever z, seed 2) and 3.5 (lever y, seed 17)).
-/// The lever z error has the opposite sign of its drawn truth in 18 of 20
-/// runs: the estimate keeps more of the prior mean than its σ says (with
-/// the scenario's own truths and l_z = ±5 m: mean err/σ +1.32 / −0.74).
+/// Measured now on seeds 0–19 (band [0.48, 1.71]): k 1.32, αx 0.71, αz 1.18,
+/// lever x 1.39, lever z 1.47, gyro biases 0.82/0.82/1.59, accelerometer
+/// biases x/y 0.72/1.31, pitch 1.40, roll 0.78, heading 1.11 in band; lever y
+/// 1.92 and b_az 1.85 out (σ about 1.4× too small; mean err/σ +0.41 and
+/// +0.54, inside the ±0.44 a consistent filter allows for y only just).
 #[test]
-#[ignore = "issue 13 MEMS done-when not met yet: lever arm y/z and b_az mean NEES 1.99/2.61/1.84 above the band's 1.71; every other state in band"]
+#[ignore = "issue 13 MEMS done-when not met yet: lever arm y and b_az mean NEES 1.92/1.85 above the band's 1.71; every other state in band"]
 fn mems_gnss_montecarlo_is_consistent() {
     let dir = scratch("mc");
     let rep = dir.join("mc.json");
@@ -358,5 +356,62 @@ fn a_long_lever_arm_is_followed_through_the_first_turn() {
             .count();
         assert_eq!(recoveries, 0, "seed {seed}");
     }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Monte Carlo seed 13 (lever arm drawn at (3.7, −1.4, 9.6) m): with the
+/// lever-arm deadband per body axis, the mounting's αx put part of the first
+/// turn's yaw rate on body y below the deadband, the lever arm z σ fell from
+/// 5 m to 2.9 m around a wrong estimate, and the first grade change ended in
+/// a filter recovery (z 0.054 m = 1.9σ off at the end). The deadband now acts
+/// in the odometer frame (`odoins_filter::ekf::LEVER_ARM_DEADBAND_FRAME`).
+#[test]
+fn the_mounting_does_not_hide_a_vertical_lever_arm() {
+    use odoins::montecarlo::{TruthDraw, scenario_for_run};
+    let dir = scratch("vertical_arm");
+    let base =
+        Scenario::from_toml_str(Scenario::MEMS_GNSS_TOML).expect("the shipped file is valid");
+    let sc = scenario_for_run(&base, 13, TruthDraw::FromPriors);
+    assert!(
+        sc.odometer.lever_arm_m[2] > 9.0,
+        "{:?}",
+        sc.odometer.lever_arm_m
+    );
+    let cfg = dir.join("seed13.toml");
+    std::fs::write(&cfg, sc.to_toml_string()).expect("write");
+    let rep = dir.join("r.json");
+    let (_, out, err) = cli(&[
+        "run",
+        "--config",
+        &cfg.display().to_string(),
+        "--seed",
+        "13",
+        "--quiet",
+        "--allow-degraded",
+        "--report",
+        &rep.display().to_string(),
+    ]);
+    let r: Value = serde_json::from_str(
+        &std::fs::read_to_string(&rep).unwrap_or_else(|_| panic!("{err}\n{out}")),
+    )
+    .expect("json");
+    let recoveries = r["events"]
+        .as_array()
+        .expect("events")
+        .iter()
+        .filter(|e| e["kind"] == "filter_recovery")
+        .count();
+    assert_eq!(recoveries, 0, "{}", r["events"]);
+    let l = &r["estimates"]["lever_arm_m"];
+    let (z, sz) = (
+        l["z"].as_f64().expect("z"),
+        l["sigma_z"].as_f64().expect("σ"),
+    );
+    let truth = sc.odometer.lever_arm_m[2];
+    assert!(
+        (z - truth).abs() < 3.0 * sz,
+        "lever arm z {z} ± {sz}, truth {truth}"
+    );
+    assert_eq!(r["health"]["status"], "ok", "{}", r["health"]);
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -738,6 +738,27 @@ pub fn lever_arm_deadband_radps(
     })
 }
 
+/// The frame [`lever_arm_regressor_rate`]'s deadband acts in, as the fine
+/// alignment ([`crate::FineAligner`]) applies it: the odometer (vehicle)
+/// frame m, the body rate rotated by `C_b^m` (and `P_bg` with it), the
+/// regressor rotated back. Documentation only: the constant names the choice.
+///
+/// Why (issue 13): a land vehicle turns about its own axes, so in m a flat
+/// turn has one rate and two zeros; in the body frame the mounting angles
+/// spread it, and `αx` = 20′ puts 0.6–0.8 mrad/s of a 0.13 rad/s yaw rate on
+/// the body y axis, about the deadband `d` there. A per-body-axis deadband
+/// then cut or removed that share while the prediction and the truth carry
+/// it: the regressor's direction was wrong, and the lever arm's y and z,
+/// which a flat turn sees only as one combination, looked separable (MEMS
+/// seed 13, lever arm z 9.6 m: its σ fell from 5 m to 2.9 m in one update at
+/// 148 s around an estimate of −0.2 m; a filter recovery followed at the first
+/// grade change). Measured on the 20-run MEMS Monte Carlo, truths from the
+/// priors: lever arm z mean NEES 2.62 → 1.47 (in the band); with the
+/// scenario's own truths and `l_z` = −5 m 3.25 → 1.69, as with the mounting
+/// angles at zero (1.69). A deadband on the whole rate vector instead (one χ²
+/// test) was worse: lever arm z 4.2, comma2k19's roll without GNSS 2.2° off.
+pub const LEVER_ARM_DEADBAND_FRAME: &str = "odometer frame m";
+
 /// A rate that leaves the deadband by less than this many `d` (below
 /// `2d = 6σ`) gives the lever arm nothing in its first interval: the fine
 /// alignment ([`crate::FineAligner`]) takes it from the next interval beyond

@@ -515,7 +515,17 @@ impl FineAligner {
             // The prediction keeps the measured rate; the lever-arm columns
             // of H take it through a deadband (errors in variables: see
             // `lever_arm_regressor_rate`).
-            let p_bg = Vector3::from_fn(|a, _| kf.p[(idx::BG.start + a, idx::BG.start + a)]);
+            // In the odometer (vehicle) frame m, not the body frame: a land
+            // vehicle turns about its own axes, and the mounting angles spread
+            // one such rotation over the body axes, below the deadband on two
+            // of them (see `LEVER_ARM_DEADBAND_FRAME`).
+            let c_bm = *odo.mounting.c_b_m().as_matrix();
+            let p_bg_b =
+                kf.p.fixed_view::<3, 3>(idx::BG.start, idx::BG.start)
+                    .into_owned();
+            let measured = c_bm * measured;
+            let p_bg_m = c_bm * p_bg_b * c_bm.transpose();
+            let p_bg = Vector3::from_fn(|a, _| p_bg_m[(a, a)]);
             let dead = lever_arm_deadband_radps(sigma_w, &p_bg);
             let mut reg = lever_arm_regressor_rate(&measured, sigma_w, &p_bg);
             // A rate that leaves the deadband weakly counts from its second
@@ -532,7 +542,8 @@ impl FineAligner {
                 }
                 self.rate_beyond_deadband[a] = side;
             }
-            jac.d_lever_arm_b = odo.mounting.c_b_m().as_matrix() * skew(&reg) / odo.k;
+            let reg_b = c_bm.transpose() * reg;
+            jac.d_lever_arm_b = c_bm * skew(&reg_b) / odo.k;
             let hm = measurement_matrix(
                 &odo,
                 &jac,
