@@ -415,3 +415,47 @@ fn the_mounting_does_not_hide_a_vertical_lever_arm() {
     assert_eq!(r["health"]["status"], "ok", "{}", r["health"]);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A z gyro bias at 3σ of its prior (150 °/h against 50 °/h): at the
+/// standstill start it passed the lever-arm deadband as a rotation, and in 2
+/// of 20 runs the lever arm ended 0.7–0.8 m off (health `degraded`). A car
+/// does not turn at a standstill, so there the lever arm now gets no
+/// regressor (`odoins_filter::ekf::LEVER_ARM_STANDSTILL_SPEED_MPS`).
+#[test]
+fn a_gyro_bias_at_a_standstill_is_not_a_turn() {
+    let dir = scratch("still");
+    let mut sc =
+        Scenario::from_toml_str(Scenario::MEMS_GNSS_TOML).expect("the shipped file is valid");
+    sc.imu.gyro_drift_deg_per_h[2] = 150.0;
+    let cfg = dir.join("bias_z_150.toml");
+    std::fs::write(&cfg, sc.to_toml_string()).expect("write");
+    let cfg = cfg.display().to_string();
+    for seed in ["15", "17"] {
+        let rep = dir.join(format!("r{seed}.json"));
+        let (_, out, err) = cli(&[
+            "run",
+            "--config",
+            &cfg,
+            "--seed",
+            seed,
+            "--quiet",
+            "--allow-degraded",
+            "--report",
+            &rep.display().to_string(),
+        ]);
+        let r: Value = serde_json::from_str(
+            &std::fs::read_to_string(&rep).unwrap_or_else(|_| panic!("{err}\n{out}")),
+        )
+        .expect("json");
+        let y = r["estimates"]["lever_arm_m"]["y"]
+            .as_f64()
+            .expect("lever y");
+        let truth = sc.odometer.lever_arm_m[1];
+        assert!(
+            (y - truth).abs() < 0.05,
+            "seed {seed}: lever arm y {y}, truth {truth}"
+        );
+        assert_eq!(r["health"]["status"], "ok", "seed {seed}: {}", r["health"]);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -738,6 +738,22 @@ pub fn lever_arm_deadband_radps(
     })
 }
 
+/// Odometer speed (m/s, the update interval's mean) below which the fine
+/// alignment ([`crate::FineAligner`]) gives the lever arm no regressor at
+/// all: a car cannot yaw without rolling, so at a standstill any rate the
+/// gyro reports beyond the deadband is bias the filter has not yet learnt.
+///
+/// Why (issue 13): the deadband's `d` is 3σ of the bias estimate, so a gyro
+/// bias beyond 3σ of its prior passes it throughout a standstill, where the z
+/// bias is not yet observable (no heading reference before the drive moves).
+/// MEMS drive with the z gyro bias at 150 °/h (3σ of the 50 °/h prior), 20
+/// runs with the scenario's truths: the lever arm y mean NEES was 574 and z
+/// gyro bias 33 (seeds 15 and 17: lever arm y 0.80 m and 0.70 m off, health
+/// `degraded`); with this, 2.1 and 1.8, and no run off by more than 0.021 m.
+/// The shipped MEMS Monte Carlo, the default drive's and comma2k19 (no
+/// standstill) read the same as without it.
+pub const LEVER_ARM_STANDSTILL_SPEED_MPS: f64 = 0.1;
+
 /// The frame [`lever_arm_regressor_rate`]'s deadband acts in, as the fine
 /// alignment ([`crate::FineAligner`]) applies it: the odometer (vehicle)
 /// frame m, the body rate rotated by `C_b^m` (and `P_bg` with it), the

@@ -42,10 +42,11 @@ use crate::bridge::BridgeNoise;
 use crate::config::{AlignConfig, validate};
 use crate::consider::ConsiderStates;
 use crate::ekf::{
-    Covariance, ErrorStateKf, LEVER_ARM_CONFIRMING_DEADBANDS, LinearisationPoint, NX, Params,
-    apply_feedback, idx, initial_covariance, lever_arm_deadband_radps,
-    lever_arm_rate_noise_variances, lever_arm_regressor_rate, mean_rate_noise_radps,
-    measurement_matrix, measurement_variances, process_noise, tilt_second_order_vertical_mps,
+    Covariance, ErrorStateKf, LEVER_ARM_CONFIRMING_DEADBANDS, LEVER_ARM_STANDSTILL_SPEED_MPS,
+    LinearisationPoint, NX, Params, apply_feedback, idx, initial_covariance,
+    lever_arm_deadband_radps, lever_arm_rate_noise_variances, lever_arm_regressor_rate,
+    mean_rate_noise_radps, measurement_matrix, measurement_variances, process_noise,
+    tilt_second_order_vertical_mps,
 };
 use crate::error::FilterError;
 use crate::monitor::{InnovationMonitor, MonitorSummary};
@@ -528,6 +529,12 @@ impl FineAligner {
             let p_bg = Vector3::from_fn(|a, _| p_bg_m[(a, a)]);
             let dead = lever_arm_deadband_radps(sigma_w, &p_bg);
             let mut reg = lever_arm_regressor_rate(&measured, sigma_w, &p_bg);
+            // At a standstill a car does not turn: a measured rate there is
+            // gyro bias, no evidence for the lever arm
+            // (`LEVER_ARM_STANDSTILL_SPEED_MPS`).
+            if acc.odo_missing == 0 && (acc.y * inv_n).abs() < LEVER_ARM_STANDSTILL_SPEED_MPS {
+                reg = Vector3::zeros();
+            }
             // A rate that leaves the deadband weakly counts from its second
             // interval on (`LEVER_ARM_CONFIRMING_DEADBANDS`).
             for a in 0..3 {
