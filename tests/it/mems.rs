@@ -31,6 +31,67 @@ fn cli(args: &[&str]) -> (u8, String, String) {
     )
 }
 
+/// `sc` written as `name` in `dir`, for `--config`.
+fn write_scenario(dir: &Path, name: &str, sc: &Scenario) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, sc.to_toml_string()).expect("write");
+    p
+}
+
+/// The JSON report of `odoins run --config cfg --seed seed` (quiet, any health).
+fn run_report(dir: &Path, cfg: &Path, seed: &str) -> Value {
+    let rep = dir.join(format!("r{seed}.json"));
+    let (_, out, err) = cli(&[
+        "run",
+        "--config",
+        &cfg.display().to_string(),
+        "--seed",
+        seed,
+        "--quiet",
+        "--allow-degraded",
+        "--report",
+        &rep.display().to_string(),
+    ]);
+    serde_json::from_str(&std::fs::read_to_string(&rep).unwrap_or_else(|_| panic!("{err}\n{out}")))
+        .expect("json")
+}
+
+/// The report's events of the given kinds.
+fn events_of<'a>(r: &'a Value, kinds: &[&str]) -> Vec<&'a Value> {
+    r["events"]
+        .as_array()
+        .expect("events")
+        .iter()
+        .filter(|e| kinds.contains(&e["kind"].as_str().unwrap_or("")))
+        .collect()
+}
+
+/// The JSON summary of `odoins montecarlo` on the shipped scenario, seeds
+/// 0–19, with `extra` arguments; its table goes to stderr.
+fn montecarlo_summary(dir: &Path, extra: &[&str]) -> Value {
+    let rep = dir.join("mc.json");
+    let (cfg, rep_s) = (
+        scenario_path().display().to_string(),
+        rep.display().to_string(),
+    );
+    let mut args = vec![
+        "montecarlo",
+        "--config",
+        &cfg,
+        "--runs",
+        "20",
+        "--first-seed",
+        "0",
+        "--report",
+        &rep_s,
+    ];
+    args.extend_from_slice(extra);
+    let (code, out, err) = cli(&args);
+    eprintln!("{out}");
+    assert_eq!(code, 0, "{err}");
+    serde_json::from_str(&std::fs::read_to_string(&rep).expect("summary")).expect("json")
+}
+
 /// The shipped scenario without its `[gnss]` section.
 fn without_gnss(dir: &Path) -> PathBuf {
     let mut sc =
@@ -165,32 +226,8 @@ fn without_gnss_the_heading_is_reported_unobservable() {
 #[test]
 fn the_fault_screen_finds_no_odometer_fault_on_the_mems_drive() {
     let dir = scratch("screen");
-    let cfg = scenario_path().display().to_string();
-    let rep = dir.join("r.json");
-    let (_, out, err) = cli(&[
-        "run",
-        "--config",
-        &cfg,
-        "--seed",
-        "6",
-        "--quiet",
-        "--allow-degraded",
-        "--report",
-        &rep.display().to_string(),
-    ]);
-    let r: Value = serde_json::from_str(
-        &std::fs::read_to_string(&rep).unwrap_or_else(|_| panic!("{err}\n{out}")),
-    )
-    .expect("json");
-    let odometer_events: Vec<&Value> = r["events"]
-        .as_array()
-        .expect("events")
-        .iter()
-        .filter(|e| {
-            ["wheel_slip", "odometer_stuck", "odometer_dropout"]
-                .contains(&e["kind"].as_str().unwrap_or(""))
-        })
-        .collect();
+    let r = run_report(&dir, &scenario_path(), "6");
+    let odometer_events = events_of(&r, &["wheel_slip", "odometer_stuck", "odometer_dropout"]);
     assert!(odometer_events.is_empty(), "{odometer_events:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -234,25 +271,7 @@ fn the_fault_screen_finds_no_odometer_fault_on_the_mems_drive() {
 #[ignore = "issue 13 MEMS done-when not met yet: lever arm y and b_az mean NEES 1.92/1.85 above the band's 1.71; every other state in band"]
 fn mems_gnss_montecarlo_is_consistent() {
     let dir = scratch("mc");
-    let rep = dir.join("mc.json");
-    let cfg = scenario_path().display().to_string();
-    let (code, out, err) = cli(&[
-        "montecarlo",
-        "--config",
-        &cfg,
-        "--runs",
-        "20",
-        "--first-seed",
-        "0",
-        "--jobs",
-        "2",
-        "--report",
-        &rep.display().to_string(),
-    ]);
-    eprintln!("{out}");
-    assert_eq!(code, 0, "{err}");
-    let v: Value =
-        serde_json::from_str(&std::fs::read_to_string(&rep).expect("summary")).expect("json");
+    let v = montecarlo_summary(&dir, &["--jobs", "2"]);
     let [lo, hi] = [0, 1].map(|i| v["nees_interval_95"][i].as_f64().expect("band"));
     let out_of_band: Vec<String> = v["states"]
         .as_array()
@@ -279,25 +298,7 @@ fn mems_gnss_montecarlo_is_consistent() {
 #[test]
 fn the_vertical_accelerometer_bias_is_not_taken_by_the_tilt() {
     let dir = scratch("tilt");
-    let rep = dir.join("mc.json");
-    let cfg = scenario_path().display().to_string();
-    let (code, out, err) = cli(&[
-        "montecarlo",
-        "--config",
-        &cfg,
-        "--runs",
-        "20",
-        "--first-seed",
-        "0",
-        "--truths",
-        "fixed",
-        "--quiet",
-        "--report",
-        &rep.display().to_string(),
-    ]);
-    assert_eq!(code, 0, "{err}\n{out}");
-    let v: Value =
-        serde_json::from_str(&std::fs::read_to_string(&rep).expect("summary")).expect("json");
+    let v = montecarlo_summary(&dir, &["--truths", "fixed", "--quiet"]);
     let s = v["states"]
         .as_array()
         .expect("states")
@@ -324,37 +325,15 @@ fn a_long_lever_arm_is_followed_through_the_first_turn() {
     let mut sc =
         Scenario::from_toml_str(Scenario::MEMS_GNSS_TOML).expect("the shipped file is valid");
     sc.odometer.lever_arm_m = [2.0, -10.0, -0.5];
-    let cfg = dir.join("long_arm.toml");
-    std::fs::write(&cfg, sc.to_toml_string()).expect("write");
-    let cfg = cfg.display().to_string();
+    let cfg = write_scenario(&dir, "long_arm.toml", &sc);
     for seed in ["5", "7", "13"] {
-        let rep = dir.join(format!("r{seed}.json"));
-        let (_, out, err) = cli(&[
-            "run",
-            "--config",
-            &cfg,
-            "--seed",
-            seed,
-            "--quiet",
-            "--allow-degraded",
-            "--report",
-            &rep.display().to_string(),
-        ]);
-        let r: Value = serde_json::from_str(
-            &std::fs::read_to_string(&rep).unwrap_or_else(|_| panic!("{err}\n{out}")),
-        )
-        .expect("json");
+        let r = run_report(&dir, &cfg, seed);
         let y = r["estimates"]["lever_arm_m"]["y"]
             .as_f64()
             .expect("lever y");
         assert!((y + 10.0).abs() < 0.03, "seed {seed}: lever arm y {y}");
-        let recoveries = r["events"]
-            .as_array()
-            .expect("events")
-            .iter()
-            .filter(|e| e["kind"] == "filter_recovery")
-            .count();
-        assert_eq!(recoveries, 0, "seed {seed}");
+        let recoveries = events_of(&r, &["filter_recovery"]);
+        assert!(recoveries.is_empty(), "seed {seed}: {recoveries:?}");
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -377,31 +356,10 @@ fn the_mounting_does_not_hide_a_vertical_lever_arm() {
         "{:?}",
         sc.odometer.lever_arm_m
     );
-    let cfg = dir.join("seed13.toml");
-    std::fs::write(&cfg, sc.to_toml_string()).expect("write");
-    let rep = dir.join("r.json");
-    let (_, out, err) = cli(&[
-        "run",
-        "--config",
-        &cfg.display().to_string(),
-        "--seed",
-        "13",
-        "--quiet",
-        "--allow-degraded",
-        "--report",
-        &rep.display().to_string(),
-    ]);
-    let r: Value = serde_json::from_str(
-        &std::fs::read_to_string(&rep).unwrap_or_else(|_| panic!("{err}\n{out}")),
-    )
-    .expect("json");
-    let recoveries = r["events"]
-        .as_array()
-        .expect("events")
-        .iter()
-        .filter(|e| e["kind"] == "filter_recovery")
-        .count();
-    assert_eq!(recoveries, 0, "{}", r["events"]);
+    let cfg = write_scenario(&dir, "seed13.toml", &sc);
+    let r = run_report(&dir, &cfg, "13");
+    let recoveries = events_of(&r, &["filter_recovery"]);
+    assert!(recoveries.is_empty(), "{recoveries:?}");
     let l = &r["estimates"]["lever_arm_m"];
     let (z, sz) = (
         l["z"].as_f64().expect("z"),
@@ -427,26 +385,9 @@ fn a_gyro_bias_at_a_standstill_is_not_a_turn() {
     let mut sc =
         Scenario::from_toml_str(Scenario::MEMS_GNSS_TOML).expect("the shipped file is valid");
     sc.imu.gyro_drift_deg_per_h[2] = 150.0;
-    let cfg = dir.join("bias_z_150.toml");
-    std::fs::write(&cfg, sc.to_toml_string()).expect("write");
-    let cfg = cfg.display().to_string();
+    let cfg = write_scenario(&dir, "bias_z_150.toml", &sc);
     for seed in ["15", "17"] {
-        let rep = dir.join(format!("r{seed}.json"));
-        let (_, out, err) = cli(&[
-            "run",
-            "--config",
-            &cfg,
-            "--seed",
-            seed,
-            "--quiet",
-            "--allow-degraded",
-            "--report",
-            &rep.display().to_string(),
-        ]);
-        let r: Value = serde_json::from_str(
-            &std::fs::read_to_string(&rep).unwrap_or_else(|_| panic!("{err}\n{out}")),
-        )
-        .expect("json");
+        let r = run_report(&dir, &cfg, seed);
         let y = r["estimates"]["lever_arm_m"]["y"]
             .as_f64()
             .expect("lever y");

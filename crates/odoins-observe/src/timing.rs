@@ -604,17 +604,33 @@ mod tests {
         let mut sc = Scenario::paper_table1();
         sc.odometer.delay_s = delay_s;
         sc.odometer.lever_arm_m = lever_arm_m;
-        let out = odoins_sim::simulate(&sc, seed).expect("valid scenario");
+        estimate(&sc, seed, false)
+            .0
+            .expect("the default drive accelerates")
+    }
+
+    /// The estimate on the simulated drive of `sc` and `seed`, and the sample
+    /// interval (s). `interval_means`: speeds as the pipeline makes them
+    /// (`odoins::pipeline::drive_from_sim`: the mean of two readings, `dt/2`
+    /// late), else the readings as they are.
+    fn estimate(sc: &Scenario, seed: u64, interval_means: bool) -> (Option<TimeOffset>, f64) {
+        let out = odoins_sim::simulate(sc, seed).expect("valid scenario");
         let dt = SampleInterval::from_hz(out.rate_hz).expect("rate");
         let mut est = OffsetEstimator::new(dt);
+        let mut prev: Option<f64> = None;
         for (imu, odo) in out.imu.iter().zip(&out.odo) {
             let inc = odoins_strapdown::ImuIncrement {
                 dtheta_b: imu.dtheta_b,
                 dv_b: imu.dv_b,
             };
-            est.push(&Sample::new(inc, odo.speed_mps).expect("finite"));
+            let v = match prev {
+                Some(p) if interval_means => 0.5 * (p + odo.speed_mps),
+                _ => odo.speed_mps,
+            };
+            prev = Some(odo.speed_mps);
+            est.push(&Sample::new(inc, v).expect("finite"));
         }
-        est.finish().expect("the default drive accelerates")
+        (est.finish(), dt.seconds())
     }
 
     #[test]
@@ -647,8 +663,9 @@ mod tests {
         }
     }
 
-    /// The shipped MEMS scenario (ARW 0.2 °/√h) with the lever arms `odoins
-    /// montecarlo` drew for seeds 8, 11 and 13 of its 20-seed run, no
+    /// The shipped MEMS scenario (ARW 0.2 °/√h) on noise seeds 8, 11 and 13,
+    /// each with a long lever arm that `odoins montecarlo` drew in its 20-seed
+    /// run (those of seeds 0, 8 and 11; 7.6–9.9 m vertical), no
     /// latency, speeds as the pipeline makes them (interval means, read
     /// `dt/2` late). Without the rotation guard and the wide peak fit these
     /// read 16.1, 14.8 and 17.3 ms at σ 2.8 ms (3.5–4.4σ beyond `dt/2`:
@@ -665,22 +682,9 @@ mod tests {
         ] {
             let mut sc = base.clone();
             sc.odometer.lever_arm_m = lever_arm_m;
-            let out = odoins_sim::simulate(&sc, seed).expect("valid scenario");
-            let dt = SampleInterval::from_hz(out.rate_hz).expect("rate");
-            let mut est = OffsetEstimator::new(dt);
-            let mut prev: Option<f64> = None;
-            for (imu, odo) in out.imu.iter().zip(&out.odo) {
-                let inc = odoins_strapdown::ImuIncrement {
-                    dtheta_b: imu.dtheta_b,
-                    dv_b: imu.dv_b,
-                };
-                // The interval mean, as `odoins::pipeline::drive_from_sim`.
-                let v = prev.map_or(odo.speed_mps, |p| 0.5 * (p + odo.speed_mps));
-                prev = Some(odo.speed_mps);
-                est.push(&Sample::new(inc, v).expect("finite"));
-            }
-            let o = est.finish().expect("the drive accelerates");
-            let err = o.offset_s - 0.5 * dt.seconds();
+            let (o, dt_s) = estimate(&sc, seed, true);
+            let o = o.expect("the drive accelerates");
+            let err = o.offset_s - 0.5 * dt_s;
             // 10 ms: the pipeline's smallest compensated latency.
             assert!(
                 err.abs() < 3.0 * o.sigma_s && err.abs() < 0.01,
@@ -698,17 +702,9 @@ mod tests {
     fn error_free_sensors_read_no_latency() {
         let mut sc = Scenario::paper_table1().noise_free();
         sc.odometer.lever_arm_m = [0.0; 3];
-        let out = odoins_sim::simulate(&sc, 1).expect("valid scenario");
-        let dt = SampleInterval::from_hz(out.rate_hz).expect("rate");
-        let mut est = OffsetEstimator::new(dt);
-        for (imu, odo) in out.imu.iter().zip(&out.odo) {
-            let inc = odoins_strapdown::ImuIncrement {
-                dtheta_b: imu.dtheta_b,
-                dv_b: imu.dv_b,
-            };
-            est.push(&Sample::new(inc, odo.speed_mps).expect("finite"));
-        }
-        let o = est.finish().expect("the default drive accelerates");
+        let o = estimate(&sc, 1, false)
+            .0
+            .expect("the default drive accelerates");
         assert!(o.offset_s.abs() < 1e-3 && o.sigma_s < 1e-3, "{o:?}");
     }
 
