@@ -287,14 +287,41 @@ fn mems_gnss_montecarlo_is_consistent() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The vertical accelerometer bias when the horizontal ones are drawn from
+/// their 5 mg priors (the Monte Carlo's own truths): the tilt's second-order
+/// vertical term is then `f_up |φ_h|²/2` with a tilt that differs per run,
+/// not its mean, and b_az read that difference until its spread was handed
+/// to the bias as the tilt was learnt
+/// (`odoins_filter::ekf::tilt_second_order_spread_mps2`): mean NEES 1.85
+/// (band [0.48, 1.71]), mean err/σ +0.54, the error growing with the drawn
+/// horizontal biases. Now 1.02 and +0.09 (σ 4.6 µg), and the common error is
+/// within the ±0.44 a consistent filter keeps to over 20 runs.
+#[test]
+fn the_vertical_accelerometer_bias_sigma_covers_the_drawn_tilts() {
+    let dir = scratch("tiltdraw");
+    let v = montecarlo_summary(&dir, &["--quiet"]);
+    let s = v["states"]
+        .as_array()
+        .expect("states")
+        .iter()
+        .find(|s| s["state"] == "accel_bias_z (µg)")
+        .expect("a b_az row")
+        .clone();
+    assert_eq!(s["consistent_95"], true, "{s}");
+    let mean_err = s["mean_normalised_error"].as_f64().expect("mean err/σ");
+    assert!(mean_err.abs() < 0.44, "{s}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// The vertical accelerometer bias under 5 mg horizontal biases (the
 /// scenario's own truths in every run, `--truths fixed`): the first
 /// levelling tilts by ~5 mrad, and before the mechanization's second-order
 /// tilt loss was put back in the mean
 /// (`odoins_filter::ekf::tilt_second_order_vertical_mps`) b_az read 6 µg
-/// low in every run (mean err/σ −1.47 over 20 runs, mean NEES 3.28). Now
-/// −0.43 and 1.36: its NEES is in the 95 % band and its common error within
-/// ±1σ.
+/// low in every run (mean err/σ −1.47 over 20 runs, mean NEES 3.28). Then
+/// −0.43 and 1.36; with the term's spread handed to the bias as well
+/// (`the_vertical_accelerometer_bias_sigma_covers_the_drawn_tilts`) −0.37 and
+/// 1.22: its NEES is in the 95 % band and its common error within ±1σ.
 #[test]
 fn the_vertical_accelerometer_bias_is_not_taken_by_the_tilt() {
     let dir = scratch("tilt");

@@ -670,6 +670,35 @@ pub fn tilt_second_order_vertical_mps(p: &Covariance, f_up_mps2: f64, t_s: f64) 
     0.5 * (p[(a, a)] + p[(a + 1, a + 1)]) * f_up_mps2 * t_s
 }
 
+/// The spread (1σ, m/s²) of the tilt's second-order vertical term about its
+/// mean ([`tilt_second_order_vertical_mps`]): `f_up √(tr(P_h²)/2)`, with
+/// `P_h` the 2×2 tilt covariance (for Gaussian `φ_h`,
+/// `Var(|φ_h|²) = 2 tr(P_h²)`).
+///
+/// Why: the mean term is right only on average over the tilts the filter
+/// believes possible. The real term, `f_up |φ_h|²/2` with the real tilt
+/// error, is a vertical acceleration error that lasts as long as the tilt is
+/// unlearnt (a MEMS drive: the 5 mg horizontal biases tilt the first
+/// levelling by 5 mrad until the first turn separates them), so it reads
+/// like a vertical accelerometer bias of `b_az + (term − mean)`, and when the
+/// tilt is learnt that apparent bias moves back to `b_az`. The fine aligner
+/// models this as a random walk of the accelerometer bias along the vertical
+/// (body axis `C_n^b e_up`): at each update, the decrease of this spread's
+/// variance since the previous update is added to the bias covariance. On
+/// `scenarios/mems_gnss.toml` (20-run Monte Carlo, truths drawn from the
+/// priors, seeds 0–19) b_az's error grew with the drawn horizontal biases
+/// (correlation of err/σ with `b_ax²`, `b_az²` about −0.5; mean err/σ +0.54,
+/// mean NEES 1.85 against the band's 1.71, σ 4.2 µg); with the walk mean
+/// err/σ +0.09, mean NEES 1.02, σ 4.6 µg (200 runs: −0.16, 1.18). The early,
+/// tilt-polluted vertical data weigh less, so the error shrinks as well as
+/// the σ growing. A navigation-grade IMU is untouched (tilt σ 0.1′: a spread
+/// of 4e-9 m/s²).
+pub fn tilt_second_order_spread_mps2(p: &Covariance, f_up_mps2: f64) -> f64 {
+    let a = idx::ATT.start;
+    let h = p.fixed_view::<2, 2>(a, a);
+    f_up_mps2.abs() * ((h * h).trace() / 2.0).sqrt()
+}
+
 /// The largest lever-arm variance (m²) [`lever_arm_rate_noise_variances`]
 /// counts (see there).
 pub const LEVER_ARM_NOISE_VARIANCE_CAP_M2: f64 = 1.0;
@@ -1039,6 +1068,46 @@ mod tests {
         p[(idx::ATT.start + 2, idx::ATT.start + 2)] = 1.0; // heading: no part
         let dv = tilt_second_order_vertical_mps(&p, g, 0.1);
         assert!((dv - g * 34e-6 / 2.0 * 0.1).abs() < 1e-15, "{dv}");
+    }
+
+    /// The spread is the standard deviation of `f_up |φ_h|²/2` for
+    /// `φ_h ~ N(0, P_h)`, here with a correlated `P_h`: the moments taken by
+    /// a 3-point Gauss–Hermite rule per axis (exact up to degree 5, and
+    /// `|φ_h|⁴` is of degree 4), not from the closed form.
+    #[test]
+    fn tilt_second_order_spread_is_the_terms_standard_deviation() {
+        let g = 9.8;
+        let mut p = Covariance::zeros();
+        let a = idx::ATT.start;
+        p[(a, a)] = 25e-6;
+        p[(a + 1, a + 1)] = 9e-6;
+        p[(a, a + 1)] = -6e-6;
+        p[(a + 1, a)] = -6e-6;
+        p[(a + 2, a + 2)] = 1.0; // heading: no part
+        let ph = p.fixed_view::<2, 2>(a, a).into_owned();
+        let l = ph.cholesky().expect("positive definite").l();
+        let nodes = [
+            (-3f64.sqrt(), 1.0 / 6.0),
+            (0.0, 2.0 / 3.0),
+            (3f64.sqrt(), 1.0 / 6.0),
+        ];
+        let (mut m1, mut m2) = (0.0, 0.0);
+        for &(z1, w1) in &nodes {
+            for &(z2, w2) in &nodes {
+                let phi = l * nalgebra::Vector2::new(z1, z2);
+                let term = g * phi.norm_squared() / 2.0;
+                m1 += w1 * w2 * term;
+                m2 += w1 * w2 * term * term;
+            }
+        }
+        let sd = (m2 - m1 * m1).sqrt();
+        let spread = tilt_second_order_spread_mps2(&p, g);
+        assert!(
+            (spread - sd).abs() < 1e-12 * sd.max(1e-30) + 1e-15,
+            "{spread} vs {sd}"
+        );
+        // And the mean is the mean term's rate.
+        assert!((tilt_second_order_vertical_mps(&p, g, 1.0) - m1).abs() < 1e-15);
     }
 
     /// The rate noise multiplies the true lever arm: with `l̂ = 0` and

@@ -46,7 +46,7 @@ use crate::ekf::{
     LinearisationPoint, NX, Params, apply_feedback, idx, initial_covariance,
     lever_arm_deadband_radps, lever_arm_rate_noise_variances, lever_arm_regressor_rate,
     mean_rate_noise_radps, measurement_matrix, measurement_variances, process_noise,
-    tilt_second_order_vertical_mps,
+    tilt_second_order_spread_mps2, tilt_second_order_vertical_mps,
 };
 use crate::error::FilterError;
 use crate::monitor::{InnovationMonitor, MonitorSummary};
@@ -316,6 +316,10 @@ pub struct FineAligner {
     /// Per body axis, the sign of the previous update's rate beyond the
     /// lever-arm deadband (0: within it; see `lever_arm_regressor_rate`).
     rate_beyond_deadband: [i8; 3],
+    /// The variance (m²/s⁴) of the tilt's second-order vertical term about
+    /// its mean at the previous update (NaN before the first; see
+    /// `tilt_second_order_spread_mps2`).
+    tilt_spread_var: f64,
     heading_hold_samples: usize,
     samples: usize,
     history: Vec<HistoryRow>,
@@ -374,6 +378,7 @@ impl FineAligner {
             monitor: InnovationMonitor::new(MONITOR_WINDOW_S),
             consecutive_rejections: 0,
             rate_beyond_deadband: [0; 3],
+            tilt_spread_var: f64::NAN,
             heading_hold_samples: (start.heading_hold_s / h).round().max(0.0) as usize,
             samples: 0,
             history,
@@ -480,6 +485,17 @@ impl FineAligner {
             let st = nav.state_mut();
             st.v_n = Vec3::from_vector(st.v_n.as_vector() + Vector3::new(0.0, 0.0, dv_up));
             self.prev = epoch_terms(nav.state());
+            // Its spread about that mean, as the tilt σ shrinks, is handed to
+            // the accelerometer bias along the vertical (see
+            // `tilt_second_order_spread_mps2`).
+            let var = tilt_second_order_spread_mps2(&kf.p, acc.f_n.z / acc.n as f64).powi(2);
+            if var < self.tilt_spread_var {
+                let up_b = nav.state().c_b_n.transpose().as_matrix() * Vector3::z();
+                let b = idx::BA.start;
+                let mut blk = kf.p.fixed_view_mut::<3, 3>(b, b);
+                blk += (up_b * up_b.transpose()) * (self.tilt_spread_var - var);
+            }
+            self.tilt_spread_var = var;
         }
         // An interval with a bridged IMU gap: the prediction, no update (its
         // mechanized state is off by a transient the update would make lasting).
