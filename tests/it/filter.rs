@@ -1163,3 +1163,52 @@ fn level_states_are_consistent_after_the_self_contained_start() {
     // Not pessimistic either: the same states' σ must not be inflated to pass.
     assert!(pooled > 0.7, "pooled level NEES {pooled:.3}");
 }
+
+/// The Monte Carlo summary's health tally: runs counted per verdict, the
+/// seeds that were not `ok` named, and each state's mean NEES over the `ok`
+/// runs alone (what the health checks did not catch) — here with one of
+/// three real reports marked `degraded` and its heading error made 100σ, so
+/// the all-runs NEES is large and the ok-runs one is not.
+#[test]
+fn the_monte_carlo_summary_tallies_health_and_judges_the_ok_runs_apart() {
+    use odoins::health::Status;
+    use odoins::montecarlo::{TruthDraw, scenario_for_run, summarise_draw};
+    let base = Scenario::paper_table1();
+    let seeds = [4u64, 5, 6];
+    let mut reports: Vec<_> = seeds
+        .iter()
+        .map(|&seed| {
+            let s = scenario_for_run(&base, seed, TruthDraw::FromPriors);
+            odoins::pipeline::run_scenario(&s, seed)
+                .expect("the default drive runs")
+                .0
+                .report
+        })
+        .collect();
+    assert!(reports.iter().all(|r| r.health.status == Status::Ok));
+    let bad = &mut reports[1];
+    bad.health.status = Status::Degraded;
+    let sigma = bad
+        .estimates
+        .attitude_deg
+        .sigma_heading
+        .expect("a heading σ");
+    let errors = bad.errors.as_mut().expect("simulated: errors");
+    errors.attitude_deg.heading = 100.0 * sigma;
+    let s = summarise_draw(&reports, &seeds, 0.0, TruthDraw::FromPriors);
+    assert_eq!((s.health.ok, s.health.degraded, s.health.failed), (2, 1, 0));
+    assert_eq!(s.health.not_ok_seeds, vec![5]);
+    let h = s
+        .states
+        .iter()
+        .find(|st| st.state == "heading (′)")
+        .expect("a heading row");
+    assert!(h.mean_nees > 3000.0, "{h:?}");
+    let ok = h.mean_nees_ok_runs.expect("some runs ok, some not");
+    assert!(ok < 20.0, "{h:?}");
+    let text = odoins::montecarlo::render(&s);
+    assert!(
+        text.contains("health: 2 ok, 1 degraded, 0 failed (not ok: seeds 5)"),
+        "{text}"
+    );
+}

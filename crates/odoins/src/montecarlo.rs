@@ -44,6 +44,13 @@ pub struct StateStats {
     pub mean_normalised_error: f64,
     /// Whether the mean NEES is inside the 95 % interval.
     pub consistent_95: bool,
+    /// Mean NEES over the runs whose health was `ok` only (absent when every
+    /// run was `ok`, or none was). The pipeline's promise is "σ honest, or
+    /// the run flagged": this is the number that promise is judged by, and
+    /// beside [`StateStats::mean_nees`] it says how much of an inconsistency
+    /// the health checks caught.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mean_nees_ok_runs: Option<f64>,
     /// Why the state has no NEES: no run reported a σ for it (e.g. a heading
     /// that the gyro cannot observe, reported without σ), with the reports'
     /// own observability verdict where they give one. Such a state is neither
@@ -66,6 +73,22 @@ pub struct Summary {
     pub truths: String,
     /// Per state.
     pub states: Vec<StateStats>,
+    /// The runs' health verdicts (absent in summaries written before it existed).
+    #[serde(default)]
+    pub health: HealthTally,
+}
+
+/// How many runs each health verdict had, and which seeds were not `ok`.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct HealthTally {
+    /// Runs with health `ok`.
+    pub ok: usize,
+    /// Runs with health `degraded`.
+    pub degraded: usize,
+    /// Runs with health `failed`.
+    pub failed: usize,
+    /// Seeds of the runs that were not `ok`, in run order.
+    pub not_ok_seeds: Vec<u64>,
 }
 
 /// What each Monte Carlo run takes as the truth (see the module doc).
@@ -235,18 +258,37 @@ fn chi2_mean_quantile(n: f64, z: f64) -> f64 {
 /// Summarises `run` reports (each must carry `errors`) of runs whose truths
 /// were drawn as [`TruthDraw::FromPriors`], the `odoins montecarlo` default.
 pub fn summarise(reports: &[Report], wall_s: f64) -> Summary {
-    summarise_draw(reports, wall_s, TruthDraw::FromPriors)
+    let seeds: Vec<u64> = (0..reports.len() as u64).collect();
+    summarise_draw(reports, &seeds, wall_s, TruthDraw::FromPriors)
 }
 
-/// [`summarise`] of runs whose truths were drawn as `draw`.
-pub fn summarise_draw(reports: &[Report], wall_s: f64, draw: TruthDraw) -> Summary {
+/// [`summarise`] of runs whose truths were drawn as `draw`; `seeds[i]` is
+/// the seed of `reports[i]` (for [`HealthTally::not_ok_seeds`]).
+pub fn summarise_draw(reports: &[Report], seeds: &[u64], wall_s: f64, draw: TruthDraw) -> Summary {
+    use crate::health::Status;
     let n = reports.len().max(1) as f64;
     let lo = chi2_mean_quantile(n, -1.959_964);
     let hi = chi2_mean_quantile(n, 1.959_964);
+    let is_ok = |r: &Report| r.health.status == Status::Ok;
+    let n_ok = reports.iter().filter(|r| is_ok(r)).count();
+    let mut health = HealthTally {
+        ok: n_ok,
+        ..HealthTally::default()
+    };
+    for (i, r) in reports.iter().enumerate() {
+        match r.health.status {
+            Status::Ok => continue,
+            Status::Degraded => health.degraded += 1,
+            Status::Failed => health.failed += 1,
+        }
+        health
+            .not_ok_seeds
+            .push(seeds.get(i).copied().unwrap_or(i as u64));
+    }
     let states = picks()
         .into_iter()
         .map(|(name, value, sigma)| {
-            let (mut se, mut ss, mut nees, mut z) = (0.0, 0.0, 0.0, 0.0);
+            let (mut se, mut ss, mut nees, mut z, mut nees_ok) = (0.0, 0.0, 0.0, 0.0, 0.0);
             for r in reports {
                 let e = r.errors.as_ref().and_then(value).unwrap_or(f64::NAN);
                 let s = sigma(&r.estimates).unwrap_or(f64::NAN);
@@ -254,8 +296,13 @@ pub fn summarise_draw(reports: &[Report], wall_s: f64, draw: TruthDraw) -> Summa
                 ss += s * s;
                 nees += (e / s).powi(2);
                 z += e / s;
+                if is_ok(r) {
+                    nees_ok += (e / s).powi(2);
+                }
             }
             let mean_nees = nees / n;
+            let mean_nees_ok_runs =
+                (n_ok > 0 && n_ok < reports.len()).then(|| nees_ok / n_ok as f64);
             let excluded = reports
                 .iter()
                 .all(|r| sigma(&r.estimates).is_none())
@@ -267,6 +314,7 @@ pub fn summarise_draw(reports: &[Report], wall_s: f64, draw: TruthDraw) -> Summa
                 mean_nees,
                 mean_normalised_error: z / n,
                 consistent_95: mean_nees >= lo && mean_nees <= hi,
+                mean_nees_ok_runs,
                 excluded,
             }
         })
@@ -284,6 +332,7 @@ pub fn summarise_draw(reports: &[Report], wall_s: f64, draw: TruthDraw) -> Summa
         }
         .to_owned(),
         states,
+        health,
     }
 }
 
@@ -314,6 +363,48 @@ pub fn render(s: &Summary) -> String {
         if let Some(why) = &st.excluded {
             out.push_str(&format!("excluded (no NEES): {}: {why}\n", st.state));
         }
+    }
+    out.push_str(&render_health(s));
+    out
+}
+
+/// The health line: the verdicts, and where some runs were not `ok`, the
+/// states whose mean NEES over the `ok` runs alone is still outside the band
+/// (χ² band of that many runs), i.e. what the health checks did not catch.
+fn render_health(s: &Summary) -> String {
+    let h = &s.health;
+    let mut out = format!(
+        "health: {} ok, {} degraded, {} failed",
+        h.ok, h.degraded, h.failed
+    );
+    if !h.not_ok_seeds.is_empty() {
+        let seeds: Vec<String> = h.not_ok_seeds.iter().map(u64::to_string).collect();
+        out.push_str(&format!(" (not ok: seeds {})", seeds.join(", ")));
+    }
+    out.push('\n');
+    if h.ok > 0 && h.ok < s.runs {
+        let n = h.ok as f64;
+        let (lo, hi) = (
+            chi2_mean_quantile(n, -1.959_964),
+            chi2_mean_quantile(n, 1.959_964),
+        );
+        let outside: Vec<String> = s
+            .states
+            .iter()
+            .filter_map(|st| {
+                let v = st.mean_nees_ok_runs?;
+                (!(lo..=hi).contains(&v)).then(|| format!("{} {v:.3}", st.state))
+            })
+            .collect();
+        out.push_str(&format!(
+            "over the {} ok runs (band [{lo:.3}, {hi:.3}]): {}\n",
+            h.ok,
+            if outside.is_empty() {
+                "every state's mean NEES in band".to_owned()
+            } else {
+                format!("outside: {}", outside.join(", "))
+            }
+        ));
     }
     out
 }

@@ -208,7 +208,7 @@ pub(super) fn cmd_montecarlo(a: MonteCarloArgs, out: &mut dyn Write) -> Result<(
     for r in results {
         reports.push(r?);
     }
-    let summary = montecarlo::summarise_draw(&reports, t0.elapsed().as_secs_f64(), draw);
+    let summary = montecarlo::summarise_draw(&reports, &seeds, t0.elapsed().as_secs_f64(), draw);
     if let Some(p) = &a.report {
         let json = serde_json::to_string_pretty(&summary).expect("plain data serialises");
         io::write_atomic(p, json.as_bytes())?;
