@@ -262,13 +262,25 @@ fn the_fault_screen_finds_no_odometer_fault_on_the_mems_drive() {
 /// (`a_long_lever_arm_is_followed_through_the_first_turn`), and the deadband
 /// in the odometer frame (`the_mounting_does_not_hide_a_vertical_lever_arm`).
 ///
-/// Measured now on seeds 0–19 (band [0.48, 1.71]): k 1.32, αx 0.71, αz 1.18,
-/// lever x 1.39, lever z 1.47, gyro biases 0.82/0.82/1.59, accelerometer
-/// biases x/y 0.72/1.31, pitch 1.40, roll 0.78, heading 1.11 in band; lever y
-/// 1.92 and b_az 1.85 out (σ about 1.4× too small; mean err/σ +0.41 and
-/// +0.54, inside the ±0.44 a consistent filter allows for y only just).
+/// And (session 9) the tilt's second-order spread handed to b_az
+/// (`the_vertical_accelerometer_bias_sigma_covers_the_drawn_tilts`).
+///
+/// Measured now on seeds 0–19 (band [0.48, 1.71]), every run `ok`: k 1.36,
+/// αx 0.77, αz 1.14, lever x 1.35, lever z 1.47, gyro biases 0.92/1.02/1.59,
+/// accelerometer biases 0.61/1.37/1.01, pitch 1.41, roll 0.76, heading 1.11
+/// in band; lever y 1.94 out (mean err/σ +0.43). Over 100 runs lever y reads
+/// 2.05 with mean err/σ +0.08: its σ is about 1.4× too small, with no common
+/// error and no correlation with the drawn truths (|r| ≤ 0.25). What is known:
+/// with the scenario's own truths it reads 1.68, and 0.89 with the gyro's
+/// white noise at 0.002 °/√h instead of 0.2 (VRW, odometer noise, bias
+/// priors: no change), so it is the gyro noise; scaling the rate-noise term
+/// of `R` (`lever_arm_rate_noise_variances`) by 0 / 1 / 2 gives 2.33 / 1.68
+/// / 1.44, while the lateral NHC's NIS in the turns is 0.42 (its `R` is
+/// already pessimistic there). Not modelled, and a candidate: the same gyro
+/// noise drives the attitude's random walk (process noise) and the lever-arm
+/// term of the measurement, a cross-correlation the filter takes as zero.
 #[test]
-#[ignore = "issue 13 MEMS done-when not met yet: lever arm y and b_az mean NEES 1.92/1.85 above the band's 1.71; every other state in band"]
+#[ignore = "issue 13 MEMS done-when not met yet: lever arm y mean NEES 1.94 above the band's 1.71 (seeds 0-19); every other state in band"]
 fn mems_gnss_montecarlo_is_consistent() {
     let dir = scratch("mc");
     let v = montecarlo_summary(&dir, &["--jobs", "2"]);
@@ -424,6 +436,88 @@ fn a_gyro_bias_at_a_standstill_is_not_a_turn() {
             "seed {seed}: lever arm y {y}, truth {truth}"
         );
         assert_eq!(r["health"]["status"], "ok", "seed {seed}: {}", r["health"]);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A gyro far better than the accelerometers: the shipped MEMS drive with a
+/// tactical-grade gyro (ARW 0.002 °/√h, bias prior 0.5 °/h) and the same
+/// 5 mg accelerometers, truths drawn from the priors. The level and the
+/// horizontal accelerometer biases must keep an honest σ on the runs the
+/// health calls `ok`.
+///
+/// Not met (session 9). Seeds 0–19: pitch / roll mean NEES 995 / 372,
+/// b_ax / b_ay 913 / 2456; 2 runs `degraded`, and over the 18 `ok` ones
+/// still 4.2 / 3.1 and 4.6 / 5.8 (100 runs: pitch 16 897, b_ax 44 646). On
+/// one run with the scenario's truths and 10 µg/√Hz VRW, b_ay ended 5.7 mg
+/// off with σ 2 µg and pitch 20′ off with σ 0.0′, health `ok`. What was
+/// found: the standstill separates tilt from horizontal bias (σ_b 5000 →
+/// 176 µg in 50 s) through second-order effects the linear filter reads as
+/// exact — the Earth's rotation turning the tilt, and `½ φ × (φ × f)`, a
+/// 1° tilt error under a 3° heading error rotating the tilt-induced error by
+/// ψ/2 (450 µg). A 18′ initial tilt error separates them right; the
+/// coarse alignment's 1° does not. Tried: treating b_ax, b_ay as consider
+/// states at a standstill (fixes this: 1.2 / 1.3, pitch 0.9; but the
+/// default drive's heading RMS in `filter::monte_carlo_rms_meets_targets_*`
+/// rises to 1.11′, past its target, the truth-linearised bound no longer
+/// matches the filter, and the smoother's σ may exceed the filter's); first-estimate
+/// Jacobians for the bias columns (this case 2.3, the default drive's
+/// accelerometer biases 1.7–1.9); handing the spread of the horizontal
+/// second-order term to the biases (unstable on a tactical IMU without
+/// GNSS: heading NEES 564).
+#[test]
+#[ignore = "issue 13 beyond its done-when: a 0.5 °/h gyro with 5 mg accelerometers reads the standstill's tilt/bias split as known (pitch NEES 995 over 20 runs)"]
+fn a_good_gyro_with_mems_accelerometers_keeps_an_honest_level() {
+    let dir = scratch("goodgyro");
+    let mut sc =
+        Scenario::from_toml_str(Scenario::MEMS_GNSS_TOML).expect("the shipped file is valid");
+    sc.imu.gyro_arw_deg_per_sqrt_h = 0.002;
+    sc.alignment.gyro_bias_prior_deg_per_h = Some(0.5);
+    let cfg = write_scenario(&dir, "good_gyro.toml", &sc);
+    let rep = dir.join("mc.json");
+    let (code, out, err) = cli(&[
+        "montecarlo",
+        "--config",
+        &cfg.display().to_string(),
+        "--runs",
+        "20",
+        "--first-seed",
+        "0",
+        "--report",
+        &rep.display().to_string(),
+    ]);
+    eprintln!("{out}");
+    assert_eq!(code, 0, "{err}");
+    let v: Value =
+        serde_json::from_str(&std::fs::read_to_string(&rep).expect("summary")).expect("json");
+    let ok_runs = v["health"]["ok"].as_f64().expect("tally");
+    assert!(ok_runs >= 10.0, "{}", v["health"]);
+    // The band of that many runs (Wilson–Hilferty, as the summary's own).
+    let band = |n: f64, z: f64| {
+        let a = 2.0 / (9.0 * n);
+        (1.0 - a + z * a.sqrt()).powi(3)
+    };
+    let (lo, hi) = (band(ok_runs, -1.959_964), band(ok_runs, 1.959_964));
+    for name in [
+        "pitch (′)",
+        "roll (′)",
+        "accel_bias_x (µg)",
+        "accel_bias_y (µg)",
+    ] {
+        let s = v["states"]
+            .as_array()
+            .expect("states")
+            .iter()
+            .find(|s| s["state"] == name)
+            .expect("a row");
+        let nees = s["mean_nees_ok_runs"]
+            .as_f64()
+            .or_else(|| s["mean_nees"].as_f64())
+            .expect("a NEES");
+        assert!(
+            (lo..=hi).contains(&nees),
+            "{name}: {nees} outside [{lo}, {hi}]"
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
