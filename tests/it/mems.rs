@@ -265,22 +265,23 @@ fn the_fault_screen_finds_no_odometer_fault_on_the_mems_drive() {
 /// And (session 9) the tilt's second-order spread handed to b_az
 /// (`the_vertical_accelerometer_bias_sigma_covers_the_drawn_tilts`).
 ///
-/// Measured now on seeds 0–19 (band [0.48, 1.71]), every run `ok`: k 1.36,
-/// αx 0.77, αz 1.14, lever x 1.35, lever z 1.47, gyro biases 0.92/1.02/1.59,
-/// accelerometer biases 0.61/1.37/1.01, pitch 1.41, roll 0.76, heading 1.11
-/// in band; lever y 1.94 out (mean err/σ +0.43). Over 100 runs lever y reads
-/// 2.05 with mean err/σ +0.08: its σ is about 1.4× too small, with no common
-/// error and no correlation with the drawn truths (|r| ≤ 0.25). What is known:
-/// with the scenario's own truths it reads 1.68, and 0.89 with the gyro's
-/// white noise at 0.002 °/√h instead of 0.2 (VRW, odometer noise, bias
-/// priors: no change), so it is the gyro noise; scaling the rate-noise term
-/// of `R` (`lever_arm_rate_noise_variances`) by 0 / 1 / 2 gives 2.33 / 1.68
-/// / 1.44, while the lateral NHC's NIS in the turns is 0.42 (its `R` is
-/// already pessimistic there). Not modelled, and a candidate: the same gyro
-/// noise drives the attitude's random walk (process noise) and the lever-arm
-/// term of the measurement, a cross-correlation the filter takes as zero.
+/// Measured now on seeds 0–19 (band [0.48, 1.71]), every run `ok`: k 1.35,
+/// αx 0.78, αz 1.15, lever x 1.38, lever z 1.47, gyro biases 0.82/0.82/1.59,
+/// accelerometer biases 0.67/1.33/1.02, pitch 1.41, roll 0.76, heading 1.11
+/// in band; lever y 1.91 out (mean err/σ +0.42). Over 100 runs lever y reads
+/// 2.07 with mean err/σ +0.07: its σ is about 1.4× too small, with no common
+/// error and no strong correlation with the drawn truths (|r| ≤ 0.25). What
+/// is known: the excess arises in the first turn (30 runs with the
+/// scenario's truths: mean NEES 1.0 before it, 1.7 at its end, about the same
+/// to the end of the drive); with the scenario's own truths it reads 1.71,
+/// and removing one noise source at a time does not bring it into the band
+/// (gyro white noise at 0.002 °/√h: 2.35; VRW 10 µg/√Hz: 1.59; odometer
+/// noise 0.001 m/s: 1.63; bias priors 0.5 °/h or 50 µg: 1.70 / 1.80). Tried
+/// and without effect: the cross-correlation of the gyro noise that drives
+/// the attitude's random walk with the same noise in the lever-arm term of
+/// the measurement (1.71 → 1.67).
 #[test]
-#[ignore = "issue 13 MEMS done-when not met yet: lever arm y mean NEES 1.94 above the band's 1.71 (seeds 0-19); every other state in band"]
+#[ignore = "issue 13 MEMS done-when not met yet: lever arm y mean NEES 1.91 above the band's 1.71 (seeds 0-19); every other state in band"]
 fn mems_gnss_montecarlo_is_consistent() {
     let dir = scratch("mc");
     let v = montecarlo_summary(&dir, &["--jobs", "2"]);
@@ -461,10 +462,11 @@ fn a_gyro_bias_at_a_standstill_is_not_a_turn() {
 /// default drive's heading RMS in `filter::monte_carlo_rms_meets_targets_*`
 /// rises to 1.11′, past its target, the truth-linearised bound no longer
 /// matches the filter, and the smoother's σ may exceed the filter's); first-estimate
-/// Jacobians for the bias columns (this case 2.3, the default drive's
-/// accelerometer biases 1.7–1.9); handing the spread of the horizontal
-/// second-order term to the biases (unstable on a tactical IMU without
-/// GNSS: heading NEES 564).
+/// Jacobians for the bias columns (this case: b_ax / b_ay 2.3 / 4.2, pitch
+/// 2.6; the default drive's accelerometer biases then 1.7 / 1.9); handing
+/// the spread of the horizontal second-order term to the biases as well as
+/// the standstill consider (a tactical IMU without GNSS then read heading
+/// NEES 564). All over 100 runs.
 #[test]
 #[ignore = "issue 13 beyond its done-when: a 0.5 °/h gyro with 5 mg accelerometers reads the standstill's tilt/bias split as known (pitch NEES 995 over 20 runs)"]
 fn a_good_gyro_with_mems_accelerometers_keeps_an_honest_level() {

@@ -691,8 +691,13 @@ pub fn tilt_second_order_vertical_mps(p: &Covariance, f_up_mps2: f64, t_s: f64) 
 /// mean NEES 1.85 against the band's 1.71, σ 4.2 µg); with the walk mean
 /// err/σ +0.09, mean NEES 1.02, σ 4.6 µg (200 runs: −0.16, 1.18). The early,
 /// tilt-polluted vertical data weigh less, so the error shrinks as well as
-/// the σ growing. A navigation-grade IMU is untouched (tilt σ 0.1′: a spread
-/// of 4e-9 m/s²).
+/// the σ growing. Without GNSS (the same drive with `[gnss]` removed, where
+/// the vertical channel has only the odometer's vertical row) the
+/// mispriced vertical bias had spread into the level and the lever arm:
+/// mean NEES lever y 532 → 0.90, b_ax 632 → 2.3, pitch 95 → 2.3, roll
+/// 372 → 2.2, k 9.8 → 6.7 (20 runs, every one still `degraded` as its
+/// heading is unobservable). A navigation-grade IMU is untouched (tilt σ
+/// 0.1′: a spread of 4e-9 m/s²).
 pub fn tilt_second_order_spread_mps2(p: &Covariance, f_up_mps2: f64) -> f64 {
     let a = idx::ATT.start;
     let h = p.fixed_view::<2, 2>(a, a);
