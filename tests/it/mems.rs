@@ -280,6 +280,16 @@ fn the_fault_screen_finds_no_odometer_fault_on_the_mems_drive() {
 /// and without effect: the cross-correlation of the gyro noise that drives
 /// the attitude's random walk with the same noise in the lever-arm term of
 /// the measurement (1.71 → 1.67).
+///
+/// A lead (measured last): the excess goes with the heading's uncertainty in
+/// the first turn, where a heading error (`ψ v`) and the lever arm
+/// (`ω_z l_y`) give nearly the same lateral velocity and the z gyro bias
+/// (still at its 50 °/h prior there) drifts the one into the other. With the
+/// GNSS course σ at 0.05° instead of 0.5°, lever y reads 1.22 with the
+/// scenario's truths (in the band of 100 runs) and 1.68 with drawn ones (1.42
+/// over the `ok` runs); at 5° it reads 1.82 and the heading 2.35, the
+/// heading's NEES rising from 1.1 before the first turn to 2.8 after it
+/// (20 runs). So the heading's σ is itself too small after that turn.
 #[test]
 #[ignore = "issue 13 MEMS done-when not met yet: lever arm y mean NEES 1.91 above the band's 1.71 (seeds 0-19); every other state in band"]
 fn mems_gnss_montecarlo_is_consistent() {
