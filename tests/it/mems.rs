@@ -69,11 +69,13 @@ fn events_of<'a>(r: &'a Value, kinds: &[&str]) -> Vec<&'a Value> {
 /// The JSON summary of `odoins montecarlo` on the shipped scenario, seeds
 /// 0–19, with `extra` arguments; its table goes to stderr.
 fn montecarlo_summary(dir: &Path, extra: &[&str]) -> Value {
+    montecarlo_summary_of(dir, &scenario_path(), extra)
+}
+
+/// [`montecarlo_summary`] on the scenario file `cfg`.
+fn montecarlo_summary_of(dir: &Path, cfg: &Path, extra: &[&str]) -> Value {
     let rep = dir.join("mc.json");
-    let (cfg, rep_s) = (
-        scenario_path().display().to_string(),
-        rep.display().to_string(),
-    );
+    let (cfg, rep_s) = (cfg.display().to_string(), rep.display().to_string());
     let mut args = vec![
         "montecarlo",
         "--config",
@@ -90,6 +92,16 @@ fn montecarlo_summary(dir: &Path, extra: &[&str]) -> Value {
     eprintln!("{out}");
     assert_eq!(code, 0, "{err}");
     serde_json::from_str(&std::fs::read_to_string(&rep).expect("summary")).expect("json")
+}
+
+/// The summary's row for `state` (its name with unit, as the table prints it).
+fn state_row<'a>(v: &'a Value, state: &str) -> &'a Value {
+    v["states"]
+        .as_array()
+        .expect("states")
+        .iter()
+        .find(|s| s["state"] == state)
+        .unwrap_or_else(|| panic!("a {state} row"))
 }
 
 /// The shipped scenario without its `[gnss]` section.
@@ -323,13 +335,7 @@ fn mems_gnss_montecarlo_is_consistent() {
 fn the_vertical_accelerometer_bias_sigma_covers_the_drawn_tilts() {
     let dir = scratch("tiltdraw");
     let v = montecarlo_summary(&dir, &["--quiet"]);
-    let s = v["states"]
-        .as_array()
-        .expect("states")
-        .iter()
-        .find(|s| s["state"] == "accel_bias_z (µg)")
-        .expect("a b_az row")
-        .clone();
+    let s = state_row(&v, "accel_bias_z (µg)");
     assert_eq!(s["consistent_95"], true, "{s}");
     let mean_err = s["mean_normalised_error"].as_f64().expect("mean err/σ");
     assert!(mean_err.abs() < 0.44, "{s}");
@@ -349,13 +355,7 @@ fn the_vertical_accelerometer_bias_sigma_covers_the_drawn_tilts() {
 fn the_vertical_accelerometer_bias_is_not_taken_by_the_tilt() {
     let dir = scratch("tilt");
     let v = montecarlo_summary(&dir, &["--truths", "fixed", "--quiet"]);
-    let s = v["states"]
-        .as_array()
-        .expect("states")
-        .iter()
-        .find(|s| s["state"] == "accel_bias_z (µg)")
-        .expect("a b_az row")
-        .clone();
+    let s = state_row(&v, "accel_bias_z (µg)");
     assert_eq!(s["consistent_95"], true, "{s}");
     let mean_err = s["mean_normalised_error"].as_f64().expect("mean err/σ");
     assert!(mean_err.abs() < 1.0, "{s}");
@@ -486,42 +486,17 @@ fn a_good_gyro_with_mems_accelerometers_keeps_an_honest_level() {
     sc.imu.gyro_arw_deg_per_sqrt_h = 0.002;
     sc.alignment.gyro_bias_prior_deg_per_h = Some(0.5);
     let cfg = write_scenario(&dir, "good_gyro.toml", &sc);
-    let rep = dir.join("mc.json");
-    let (code, out, err) = cli(&[
-        "montecarlo",
-        "--config",
-        &cfg.display().to_string(),
-        "--runs",
-        "20",
-        "--first-seed",
-        "0",
-        "--report",
-        &rep.display().to_string(),
-    ]);
-    eprintln!("{out}");
-    assert_eq!(code, 0, "{err}");
-    let v: Value =
-        serde_json::from_str(&std::fs::read_to_string(&rep).expect("summary")).expect("json");
-    let ok_runs = v["health"]["ok"].as_f64().expect("tally");
-    assert!(ok_runs >= 10.0, "{}", v["health"]);
-    // The band of that many runs (Wilson–Hilferty, as the summary's own).
-    let band = |n: f64, z: f64| {
-        let a = 2.0 / (9.0 * n);
-        (1.0 - a + z * a.sqrt()).powi(3)
-    };
-    let (lo, hi) = (band(ok_runs, -1.959_964), band(ok_runs, 1.959_964));
+    let v = montecarlo_summary_of(&dir, &cfg, &[]);
+    let ok_runs = v["health"]["ok"].as_u64().expect("tally") as usize;
+    assert!(ok_runs >= 10, "{}", v["health"]);
+    let [lo, hi] = odoins::montecarlo::nees_band_95(ok_runs);
     for name in [
         "pitch (′)",
         "roll (′)",
         "accel_bias_x (µg)",
         "accel_bias_y (µg)",
     ] {
-        let s = v["states"]
-            .as_array()
-            .expect("states")
-            .iter()
-            .find(|s| s["state"] == name)
-            .expect("a row");
+        let s = state_row(&v, name);
         let nees = s["mean_nees_ok_runs"]
             .as_f64()
             .or_else(|| s["mean_nees"].as_f64())

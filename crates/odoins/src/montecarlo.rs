@@ -255,8 +255,19 @@ fn chi2_mean_quantile(n: f64, z: f64) -> f64 {
     (1.0 - a + z * a.sqrt()).powi(3)
 }
 
+/// The two-sided 95 % interval of a consistent filter's mean NEES over
+/// `runs` runs of a scalar state (χ²(runs)/runs; `runs` taken as at least 1).
+pub fn nees_band_95(runs: usize) -> [f64; 2] {
+    let n = runs.max(1) as f64;
+    [
+        chi2_mean_quantile(n, -1.959_964),
+        chi2_mean_quantile(n, 1.959_964),
+    ]
+}
+
 /// Summarises `run` reports (each must carry `errors`) of runs whose truths
-/// were drawn as [`TruthDraw::FromPriors`], the `odoins montecarlo` default.
+/// were drawn as [`TruthDraw::FromPriors`], the `odoins montecarlo` default;
+/// the runs' seeds are taken to be their indices (`HealthTally::not_ok_seeds`).
 pub fn summarise(reports: &[Report], wall_s: f64) -> Summary {
     let seeds: Vec<u64> = (0..reports.len() as u64).collect();
     summarise_draw(reports, &seeds, wall_s, TruthDraw::FromPriors)
@@ -266,25 +277,22 @@ pub fn summarise(reports: &[Report], wall_s: f64) -> Summary {
 /// the seed of `reports[i]` (for [`HealthTally::not_ok_seeds`]).
 pub fn summarise_draw(reports: &[Report], seeds: &[u64], wall_s: f64, draw: TruthDraw) -> Summary {
     use crate::health::Status;
+    debug_assert_eq!(seeds.len(), reports.len(), "one seed per report");
     let n = reports.len().max(1) as f64;
-    let lo = chi2_mean_quantile(n, -1.959_964);
-    let hi = chi2_mean_quantile(n, 1.959_964);
+    let [lo, hi] = nees_band_95(reports.len());
     let is_ok = |r: &Report| r.health.status == Status::Ok;
-    let n_ok = reports.iter().filter(|r| is_ok(r)).count();
-    let mut health = HealthTally {
-        ok: n_ok,
-        ..HealthTally::default()
-    };
-    for (i, r) in reports.iter().enumerate() {
+    let mut health = HealthTally::default();
+    for (r, &seed) in reports.iter().zip(seeds) {
         match r.health.status {
-            Status::Ok => continue,
+            Status::Ok => health.ok += 1,
             Status::Degraded => health.degraded += 1,
             Status::Failed => health.failed += 1,
         }
-        health
-            .not_ok_seeds
-            .push(seeds.get(i).copied().unwrap_or(i as u64));
+        if !is_ok(r) {
+            health.not_ok_seeds.push(seed);
+        }
     }
+    let n_ok = health.ok;
     let states = picks()
         .into_iter()
         .map(|(name, value, sigma)| {
@@ -383,11 +391,7 @@ fn render_health(s: &Summary) -> String {
     }
     out.push('\n');
     if h.ok > 0 && h.ok < s.runs {
-        let n = h.ok as f64;
-        let (lo, hi) = (
-            chi2_mean_quantile(n, -1.959_964),
-            chi2_mean_quantile(n, 1.959_964),
-        );
+        let [lo, hi] = nees_band_95(h.ok);
         let outside: Vec<String> = s
             .states
             .iter()
