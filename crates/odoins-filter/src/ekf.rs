@@ -746,9 +746,20 @@ pub fn lever_arm_regressor_rate(
     sigma_noise_radps: f64,
     p_bg_radps2: &Vector3<f64>,
 ) -> Vector3<f64> {
-    let dead = lever_arm_deadband_radps(sigma_noise_radps, p_bg_radps2);
+    lever_arm_regressor_rate_within(
+        measured_radps,
+        &lever_arm_deadband_radps(sigma_noise_radps, p_bg_radps2),
+    )
+}
+
+/// [`lever_arm_regressor_rate`] with its deadband already computed
+/// ([`lever_arm_deadband_radps`]), for a caller that needs `d` as well.
+pub fn lever_arm_regressor_rate_within(
+    measured_radps: &Vector3<f64>,
+    dead_radps: &Vector3<f64>,
+) -> Vector3<f64> {
     Vector3::from_fn(|a, _| {
-        let (w, dead) = (measured_radps[a], dead[a]);
+        let (w, dead) = (measured_radps[a], dead_radps[a]);
         if w.abs() > dead {
             w * (1.0 - (dead / w).powi(2))
         } else {

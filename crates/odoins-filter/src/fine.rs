@@ -44,7 +44,7 @@ use crate::consider::ConsiderStates;
 use crate::ekf::{
     Covariance, ErrorStateKf, LEVER_ARM_CONFIRMING_DEADBANDS, LEVER_ARM_STANDSTILL_SPEED_MPS,
     LinearisationPoint, NX, Params, apply_feedback, idx, initial_covariance,
-    lever_arm_deadband_radps, lever_arm_rate_noise_variances, lever_arm_regressor_rate,
+    lever_arm_deadband_radps, lever_arm_rate_noise_variances, lever_arm_regressor_rate_within,
     mean_rate_noise_radps, measurement_matrix, measurement_variances, process_noise,
     tilt_second_order_spread_mps2, tilt_second_order_vertical_mps,
 };
@@ -481,14 +481,15 @@ impl FineAligner {
         // (see `tilt_second_order_vertical_mps`), before the interval's prediction.
         if acc.n == cfg.update_every_samples {
             let t_int = acc.n as f64 * h;
-            let dv_up = tilt_second_order_vertical_mps(&kf.p, acc.f_n.z / acc.n as f64, t_int);
+            let f_up = acc.f_n.z / acc.n as f64;
+            let dv_up = tilt_second_order_vertical_mps(&kf.p, f_up, t_int);
             let st = nav.state_mut();
             st.v_n = Vec3::from_vector(st.v_n.as_vector() + Vector3::new(0.0, 0.0, dv_up));
             self.prev = epoch_terms(nav.state());
             // Its spread about that mean, as the tilt σ shrinks, is handed to
             // the accelerometer bias along the vertical (see
             // `tilt_second_order_spread_mps2`).
-            let var = tilt_second_order_spread_mps2(&kf.p, acc.f_n.z / acc.n as f64).powi(2);
+            let var = tilt_second_order_spread_mps2(&kf.p, f_up).powi(2);
             if var < self.tilt_spread_var {
                 let up_b = nav.state().c_b_n.transpose().as_matrix() * Vector3::z();
                 let b = idx::BA.start;
@@ -544,7 +545,7 @@ impl FineAligner {
             let p_bg_m = c_bm * p_bg_b * c_bm.transpose();
             let p_bg = Vector3::from_fn(|a, _| p_bg_m[(a, a)]);
             let dead = lever_arm_deadband_radps(sigma_w, &p_bg);
-            let mut reg = lever_arm_regressor_rate(&measured, sigma_w, &p_bg);
+            let mut reg = lever_arm_regressor_rate_within(&measured, &dead);
             // At a standstill a car does not turn: a measured rate there is
             // gyro bias, no evidence for the lever arm
             // (`LEVER_ARM_STANDSTILL_SPEED_MPS`).
