@@ -90,9 +90,10 @@ fn scale_factors_and_misalignments_within_3_sigma_as_consider_states() {
 /// Issue 13's combined case: the scale factors and misalignments above and a
 /// 50 ms late odometer. The latency is measured and removed from the data
 /// (`odoins::latency`), the IMU errors carried as consider parameters: every
-/// estimate within 3σ (measured: worst 1.71σ, 1.22σ, 1.31σ on seeds 0–2;
-/// health `ok` on 1 and 2; seed 0, shifted by 58 ms, is `degraded` by the
-/// `odometer_timing` check of the re-measured offset: flagged, not hidden).
+/// estimate within 3σ (measured 2026-12-24: latency 49.6, 49.6, 50.8 ms
+/// removed; worst roll 1.64σ, roll 1.19σ, gyro bias x 1.37σ on seeds 0–2;
+/// health `ok` on all three. Before session 8's timing changes seed 0 was
+/// shifted by 58 ms and `degraded` by `odometer_timing`).
 #[test]
 fn scale_factors_misalignments_and_a_late_odometer_together_within_3_sigma() {
     let mut sc = with_imu_errors();
