@@ -451,6 +451,44 @@ fn a_gyro_bias_at_a_standstill_is_not_a_turn() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Monte Carlo seeds 1026 and 1038 draw gyro biases of 159 and 152 °/h
+/// (norm; 2.5–2.7σ of the 50 °/h prior on one axis). The rotation test used
+/// the prior's 1σ as the bias bound, so the whole drive read as rotating:
+/// TYPE1 windows of 0.6–0.8 s, a pre-calibrated k of 0.27 and 0.67, and the
+/// run (and with it the whole Monte Carlo) ended with an error. The bound is
+/// now the 99.9 % norm (`odoins_observe::detect::GYRO_BIAS_NORM_BOUND_SIGMAS`).
+#[test]
+fn a_gyro_bias_beyond_its_prior_still_finds_the_acceleration() {
+    use odoins::montecarlo::{TruthDraw, scenario_for_run};
+    let dir = scratch("bias_beyond");
+    let base =
+        Scenario::from_toml_str(Scenario::MEMS_GNSS_TOML).expect("the shipped file is valid");
+    for seed in [1026u64, 1038] {
+        let sc = scenario_for_run(&base, seed, TruthDraw::FromPriors);
+        let b = sc.imu.gyro_drift_deg_per_h;
+        let norm = (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt();
+        assert!(norm > 150.0, "seed {seed}: bias {b:?}");
+        let cfg = write_scenario(&dir, &format!("seed{seed}.toml"), &sc);
+        let r = run_report(&dir, &cfg, &seed.to_string());
+        let pc = &r["pre_calibration"];
+        let k = pc["odometer_scale_k"].as_f64().expect("k");
+        assert!(
+            (k - sc.odometer.scale_factor_k).abs() < 0.01,
+            "seed {seed}: pre-calibrated k {k}: {pc}"
+        );
+        let type1_s: f64 = r["segments"]
+            .as_array()
+            .expect("segments")
+            .iter()
+            .filter(|s| s["type"] == "TYPE1")
+            .map(|s| s["end_s"].as_f64().unwrap_or(0.0) - s["start_s"].as_f64().unwrap_or(0.0))
+            .sum();
+        assert!(type1_s > 20.0, "seed {seed}: TYPE1 {type1_s} s");
+        assert_eq!(r["health"]["status"], "ok", "seed {seed}: {}", r["health"]);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// A gyro far better than the accelerometers: the shipped MEMS drive with a
 /// tactical-grade gyro (ARW 0.002 °/√h, bias prior 0.5 °/h) and the same
 /// 5 mg accelerometers, truths drawn from the priors. The level and the

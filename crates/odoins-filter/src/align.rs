@@ -410,7 +410,12 @@ pub fn align_in_passes_aided<E: From<FilterError>>(
     // A scale factor this far from 1 is a unit or axis error, not a tyre: the
     // EKF, linearised about it, would only diverge (to NaN with km/h speeds).
     if !(PLAUSIBLE_K.0..=PLAUSIBLE_K.1).contains(&precal.k) {
-        return Err(FilterError::ImplausibleScaleFactor { k: precal.k }.into());
+        return Err(FilterError::ImplausibleScaleFactor {
+            k: precal.k,
+            windows: precal.windows_used,
+            window_s: precal.samples_used as f64 * dt.seconds(),
+        }
+        .into());
     }
     let mut a = match cfg.start {
         StartMode::SelfContained { .. } => {

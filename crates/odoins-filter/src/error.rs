@@ -28,14 +28,20 @@ pub enum FilterError {
     },
     /// The pre-calibration's scale factor is outside [`crate::align::PLAUSIBLE_K`].
     #[error(
-        "the pre-calibration gives an odometer scale factor k = {k:.4} (y = v/k), outside \
-         0.7–1.3: is the speed in km/h (k ≈ 0.28) or in other units, the accelerometer in g \
-         (k ≈ 0.1), an IMU axis mis-declared, or the odometer sampled too coarsely (about 1 Hz) \
-         for the speed changes it must follow?"
+        "the pre-calibration gives an odometer scale factor k = {k:.4} (y = v/k) from \
+         {windows} TYPE1 window(s), {window_s:.1} s in all, outside 0.7–1.3: is the speed in \
+         km/h (k ≈ 0.28) or in other units, the accelerometer in g (k ≈ 0.1), an IMU axis \
+         mis-declared, the odometer sampled too coarsely (about 1 Hz) for the speed changes it \
+         must follow, or (windows of a few seconds) too little constant-attitude acceleration \
+         found, e.g. with a gyro bias beyond its declared prior?"
     )]
     ImplausibleScaleFactor {
         /// The pre-calibrated k.
         k: f64,
+        /// TYPE1 windows the pre-calibration used.
+        windows: usize,
+        /// Their total length (s).
+        window_s: f64,
     },
     /// No usable constant-attitude (TYPE1) window was supplied.
     #[error("no usable TYPE1 window (need ≥ {min_len} samples with varying acceleration)")]

@@ -4,7 +4,8 @@
 //! With `x̄` a centred moving average over `W` = [`crate::ObserveConfig::smoothing_window_s`]
 //! and `σ(·)` the standard deviation that white sensor noise alone gives it:
 //!
-//! - **rotating** (`ω_nb^b ≠ 0`): `‖ω̄_ib^b‖ > ω_ie + |ȳ|·1.05/(R cos L) + b_g,max + n·σ(ω̄)`.
+//! - **rotating** (`ω_nb^b ≠ 0`): `‖ω̄_ib^b‖ > ω_ie + |ȳ|·1.05/(R cos L) + b_g,max + n·σ(ω̄)`,
+//!   with `b_g,max` = [`GYRO_BIAS_NORM_BOUND_SIGMAS`] σ of the per-axis bias prior.
 //!   The gyro senses `ω_ie^b + ω_en^b + ω_nb^b + b_g` with `‖ω_en‖ ≤ v/(R cos L)` (the
 //!   transport rate; 1.05 covers the scale factor and the ellipsoid), so a rate
 //!   above that floor can only be an attitude change; `σ(ω̄) = ARW/√W`.
@@ -31,6 +32,34 @@
 //! pairs need).
 
 use serde::{Deserialize, Serialize};
+
+/// The gyro-bias norm bound of the rotation test, in σ of the per-axis bias
+/// prior: `√χ²₃(0.999) = 4.03`, the norm a bias drawn from that prior stays
+/// below in 99.9 % of drives.
+///
+/// Why not 1σ (before, issue 13): a MEMS bias prior of 50 °/h per axis puts
+/// the norm above 50 °/h in 80 % of drives, and above the whole floor with
+/// the noise term (≈ 110 °/h on `scenarios/mems_gnss.toml`) in about 2 %:
+/// every sample then read as rotating, the TYPE1 windows of the drive's
+/// acceleration shrank to 0.6–0.8 s, and the pre-calibration failed with
+/// k = 0.27 and 0.67 (Monte Carlo seeds 1026 and 1038, biases of 159 and
+/// 152 °/h). For a navigation-grade gyro (0.01 °/h) the bound is 0.04 °/h
+/// against Earth rate's 15 °/h: the same detections.
+pub const GYRO_BIAS_NORM_BOUND_SIGMAS: f64 = 4.03;
+
+/// The rotation threshold at standstill (rad/s) before the transport-rate
+/// term: Earth rate, the gyro-bias norm bound
+/// ([`GYRO_BIAS_NORM_BOUND_SIGMAS`]) and `n_sigma` σ of the averaged white
+/// noise (`sigma_mean_radps`).
+pub fn rotation_floor_radps(
+    gyro_bias_sigma_radps: f64,
+    n_sigma: f64,
+    sigma_mean_radps: f64,
+) -> f64 {
+    odoins_strapdown::earth::WGS84_OMEGA_IE_RADPS
+        + GYRO_BIAS_NORM_BOUND_SIGMAS * gyro_bias_sigma_radps
+        + n_sigma * sigma_mean_radps
+}
 
 /// Jerk below this is float round-off of `Δv/dt` differences, not motion
 /// (m/s³): far below a vehicle's jerk (≳ 1e-2) and below the noise term of any

@@ -161,9 +161,11 @@ fn bridge(runs: Vec<(usize, usize)>, max_gap: usize) -> Vec<(usize, usize)> {
 pub(crate) fn thresholds(sig: &Signals, cfg: &ObserveConfig) -> Thresholds {
     let n = &cfg.noise;
     Thresholds {
-        rotation_radps: odoins_strapdown::earth::WGS84_OMEGA_IE_RADPS
-            + n.gyro_bias_sigma_radps
-            + cfg.n_sigma * sig.sigma_mean(n.gyro_arw_rad_per_sqrt_s),
+        rotation_radps: crate::detect::rotation_floor_radps(
+            n.gyro_bias_sigma_radps,
+            cfg.n_sigma,
+            sig.sigma_mean(n.gyro_arw_rad_per_sqrt_s),
+        ),
         jerk_mps3: cfg.n_sigma * sig.sigma_rate(n.accel_vrw_mps_per_sqrt_s),
         window_s: sig.window_s(),
     }

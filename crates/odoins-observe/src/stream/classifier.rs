@@ -162,9 +162,11 @@ impl Classifier {
         let gap = (cfg.merge_gap_s / dts).round() as usize;
         Self {
             th: Thresholds {
-                rotation_radps: WGS84_OMEGA_IE_RADPS
-                    + n.gyro_bias_sigma_radps
-                    + cfg.n_sigma * win.sigma_mean(n.gyro_arw_rad_per_sqrt_s),
+                rotation_radps: crate::detect::rotation_floor_radps(
+                    n.gyro_bias_sigma_radps,
+                    cfg.n_sigma,
+                    win.sigma_mean(n.gyro_arw_rad_per_sqrt_s),
+                ),
                 jerk_mps3: cfg.n_sigma * win.sigma_rate(n.accel_vrw_mps_per_sqrt_s),
                 window_s: win.window_s(),
             },
