@@ -89,6 +89,20 @@ pub struct HealthTally {
     pub failed: usize,
     /// Seeds of the runs that were not `ok`, in run order.
     pub not_ok_seeds: Vec<u64>,
+    /// Runs that ended with an error instead of a report (no statistics
+    /// include them), in seed order.
+    #[serde(default)]
+    pub aborted: Vec<AbortedRun>,
+}
+
+/// A Monte Carlo run that ended with an error: on simulated data that is a
+/// failure of the pipeline, so the summary names it instead of stopping at it.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct AbortedRun {
+    /// The run's seed.
+    pub seed: u64,
+    /// The error, as the CLI prints it.
+    pub error: String,
 }
 
 /// What each Monte Carlo run takes as the truth (see the module doc).
@@ -390,6 +404,12 @@ fn render_health(s: &Summary) -> String {
         out.push_str(&format!(" (not ok: seeds {})", seeds.join(", ")));
     }
     out.push('\n');
+    for a in &h.aborted {
+        out.push_str(&format!(
+            "aborted: seed {} (not in the statistics): {}\n",
+            a.seed, a.error
+        ));
+    }
     if h.ok > 0 && h.ok < s.runs {
         let [lo, hi] = nees_band_95(h.ok);
         let outside: Vec<String> = s
@@ -438,6 +458,25 @@ mod tests {
             scenario_for_run(&base, 1, TruthDraw::FromPriors),
             scenario_for_run(&base, 2, TruthDraw::FromPriors)
         );
+    }
+
+    /// A run that ended with an error is named, with its seed and message, and
+    /// kept out of the statistics (the CLI then exits non-zero).
+    #[test]
+    fn an_aborted_run_is_named_in_the_summary() {
+        let mut s = summarise_draw(&[], &[], 0.0, TruthDraw::FromPriors);
+        s.health.aborted.push(AbortedRun {
+            seed: 1026,
+            error: "alignment: k = 0.27".to_owned(),
+        });
+        let text = render(&s);
+        assert!(
+            text.contains("aborted: seed 1026 (not in the statistics): alignment: k = 0.27"),
+            "{text}"
+        );
+        let json = serde_json::to_string(&s).expect("serialises");
+        let back: Summary = serde_json::from_str(&json).expect("parses");
+        assert_eq!(back.health.aborted, s.health.aborted);
     }
 
     #[test]

@@ -92,6 +92,21 @@ pub enum CliError {
     /// A figure could not be drawn or written.
     #[error(transparent)]
     Plot(#[from] PlotError),
+    /// Monte Carlo runs that ended with an error (the summary of the others
+    /// was still printed and written).
+    #[error(
+        "{aborted} of {runs} Monte Carlo runs ended with an error (first: seed {first_seed}: {first_error})"
+    )]
+    RunsAborted {
+        /// Runs that errored.
+        aborted: usize,
+        /// Runs asked for.
+        runs: usize,
+        /// The first errored run's seed.
+        first_seed: u64,
+        /// Its error.
+        first_error: String,
+    },
 }
 
 impl CliError {
@@ -107,7 +122,9 @@ impl CliError {
             Self::Pipeline(
                 PipelineError::Sim(_) | PipelineError::NeedsTruth | PipelineError::Input(_),
             ) => EXIT_BAD_INPUT,
-            Self::Pipeline(_) | Self::ThreadPool(_) | Self::Plot(_) => EXIT_FAILED,
+            Self::Pipeline(_) | Self::ThreadPool(_) | Self::Plot(_) | Self::RunsAborted { .. } => {
+                EXIT_FAILED
+            }
         }
     }
 }

@@ -204,11 +204,36 @@ pub(super) fn cmd_montecarlo(a: MonteCarloArgs, out: &mut dyn Write) -> Result<(
             .collect()
     });
     bar.finish_and_clear();
+    // A run that errors is named with its seed, and the others still counted:
+    // one pre-calibration failure in 100 MEMS runs used to abort the whole
+    // Monte Carlo without saying which seed.
     let mut reports = Vec::with_capacity(results.len());
-    for r in results {
-        reports.push(r?);
+    let mut done_seeds = Vec::with_capacity(results.len());
+    let mut aborted = Vec::new();
+    let mut first_error = None;
+    for (r, &seed) in results.into_iter().zip(&seeds) {
+        match r {
+            Ok(rep) => {
+                reports.push(rep);
+                done_seeds.push(seed);
+            }
+            Err(e) => {
+                aborted.push(montecarlo::AbortedRun {
+                    seed,
+                    error: e.to_string(),
+                });
+                first_error.get_or_insert(e);
+            }
+        }
     }
-    let summary = montecarlo::summarise_draw(&reports, &seeds, t0.elapsed().as_secs_f64(), draw);
+    if reports.is_empty()
+        && let Some(e) = first_error
+    {
+        return Err(e.into());
+    }
+    let mut summary =
+        montecarlo::summarise_draw(&reports, &done_seeds, t0.elapsed().as_secs_f64(), draw);
+    summary.health.aborted = aborted;
     if let Some(p) = &a.report {
         let json = serde_json::to_string_pretty(&summary).expect("plain data serialises");
         io::write_atomic(p, json.as_bytes())?;
@@ -216,5 +241,13 @@ pub(super) fn cmd_montecarlo(a: MonteCarloArgs, out: &mut dyn Write) -> Result<(
     if !a.quiet {
         let _ = write!(out, "{}", montecarlo::render(&summary));
     }
-    Ok(())
+    match summary.health.aborted.first() {
+        Some(first) => Err(CliError::RunsAborted {
+            aborted: summary.health.aborted.len(),
+            runs: seeds.len(),
+            first_seed: first.seed,
+            first_error: first.error.clone(),
+        }),
+        None => Ok(()),
+    }
 }
