@@ -254,7 +254,8 @@ fn gnss_timing_finds_a_late_receiver_on_comma2k19() {
             .unwrap_or(odoins::io::DEFAULT_GNSS_CORRELATION_TIME_S);
         let mut est = GnssTimingEstimator::new(&input.fixes, dt, tau);
         odoins::pipeline::screened_pass(&drive, &settings.noise, usize::MAX, &mut |x| {
-            est.push(x.odometer());
+            let r = x.imu().dtheta_b * drive.info.rate_hz;
+            est.push(x.odometer(), [r.x(), r.y(), r.z()]);
             Ok(())
         })
         .expect("a pass");

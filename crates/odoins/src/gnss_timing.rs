@@ -10,19 +10,42 @@
 //!
 //! The model, for each trial lag `δ` on a grid: `g_i = s · o(t_i − δ) + e_i`,
 //! with `g_i` the fix's horizontal speed at its (declared-delay-corrected)
-//! time `t_i`, `o` the odometer speed interpolated between the interval means
-//! of the samples (each dated at its interval's middle), `s` the best
-//! scale (≈ the odometer's `k`, fitted per lag). The lag with the least
-//! residual sum `RSS(δ) = Σg² − (Σgo)²/Σo²` is the estimate; its σ is the
-//! least-squares one, `σ_δ² = σ_e² / Σ (s o′)²` with `σ_e² = RSS_min / (n − 1)`,
-//! inflated by `√(τ / Δ)` for fixes `Δ` apart whose errors are correlated
-//! over `τ` (as the filter's fixes are, `[gnss] correlation_time_s`).
-//! A drive at constant speed has `o′ = 0`: the σ is then large and nothing
-//! is claimed.
+//! time `t_i`, `o` the odometer speed from the straight line fitted to its
+//! readings within ±[`SMOOTH_HALF_WIDTH_S`] of `t_i − δ` (each reading dated
+//! at its interval's middle), `s` the best scale (≈ the odometer's `k`,
+//! fitted per lag). The lag with the least residual sum
+//! `RSS(δ) = Σg² − (Σgo)²/Σo²` is the estimate. Its σ is the sandwich
+//! (heteroscedastic-robust) one of the joint fit of scale and lag,
+//! `A⁻¹ B A⁻¹` with `A = Σ J Jᵀ`, `B = Σ (J r)(J r)ᵀ`, `J = (o, −s o′)`,
+//! `r` the residuals at the least one: the information of the lag is where
+//! the odometer's (smoothed) slope `o′` is, and its noise is the residuals
+//! found there. It is inflated by `√(τ / Δ)` for fixes `Δ` apart whose errors
+//! are correlated over `τ` (as the filter's fixes are,
+//! `[gnss] correlation_time_s`). A drive at constant speed has `o′ = 0`: the
+//! σ is then large and nothing is claimed. Fixes in turns
+//! ([`MAX_TURN_RATE_RADPS`]: the antenna's speed differs from the odometer
+//! point's by the unknown lever arm's `ω × l`) and at low speed
+//! ([`MIN_SPEED_MPS`]: slow fixes are cut by their own noisy speed) are left
+//! out, as the model has no term for them.
+//!
+//! Measured on the simulated MEMS drive (`mems_gnss.toml`, true offset 0,
+//! 40 seeds): with the scenario's truths the offsets' RMS in units of their
+//! σ is 1.10 (σ about 10 ms), with truths drawn as `odoins montecarlo` draws
+//! them (odometer lever arm from its 5 m prior) 1.10; no offset is applied.
+//! Before (the slope between neighbouring raw readings, whose 1.4 m/s² noise
+//! dominated `Σ o′²`, a white least-squares σ, no turns left out): 7.0 and
+//! 7.1, offsets up to 45 ms with σ 3 ms, and seed 31's drawn truths had a
+//! false 67 ms applied, which put the heading 9σ and the lever arm 6σ off
+//! with health `ok`; seed 0's drawn 10 m lever arm made 163 turning fixes
+//! outliers and pulled the scale to 1.0070 (true k 1.002; now 1.0020).
+//! comma2k19 (0.18 s declared): −9 ± 14 ms over 542
+//! fixes (14 in turns left out), was −17 ± 5 ms: the CAN speed's
+//! reading-to-reading noise had overstated the information there too.
 //!
 //! Streaming: the sums are per lag, and each fix is taken once the drive has
-//! passed its time plus the largest lag, from a buffer of the last
-//! [`MAX_LAG_S`]·2 of odometer means; memory does not grow with the drive.
+//! passed its time plus the largest lag and the smoothing window, from a
+//! buffer of the last `2·(MAX_LAG_S + SMOOTH_HALF_WIDTH_S)` of samples;
+//! memory does not grow with the drive.
 
 use std::collections::VecDeque;
 
@@ -42,6 +65,30 @@ pub const MIN_FIXES: usize = 20;
 pub const OUTLIER_MPS: f64 = 1.0;
 /// See [`OUTLIER_MPS`]: room for the scale factor (a tyre 10 % off).
 pub const OUTLIER_FRACTION: f64 = 0.1;
+/// Half-width (s) of the local straight line fitted to the odometer around
+/// each trial time, whose value and slope the fit uses. Why: a single 100 Hz
+/// reading's noise (mems_gnss: 0.01 m/s) gives a slope between neighbours of
+/// 1.4 m/s² noise, above the drive's true accelerations (≤ 1 m/s²), and
+/// the interpolated readings' noise, new at every lag, scatters the residual
+/// sum's minimum (the estimator before, mems_gnss, 40 seeds, no true offset:
+/// offsets of 20 ms RMS with a claimed σ of 3 ms; now 11 ms with 10 ms).
+/// Over ±0.25 s (50 readings) the slope's noise is 0.01 m/s², the value's
+/// 1.4 mm/s, and the line's bias from the speed's curvature (`o'' h²/6`) is
+/// 1.6 mm/s at mems_gnss's 0.16 m/s³, all far below a receiver's 0.1 m/s.
+pub const SMOOTH_HALF_WIDTH_S: f64 = 0.25;
+/// Fixes where the IMU turns faster than this (rad/s, the magnitude of the
+/// mean rotation rate over the smoothing window) are left out: there the antenna moves
+/// at `ω × l` against the odometer's point, `l` the unknown lever arm between
+/// them (mems_gnss: 2 m across, 0.5 m/s at its 15 °/s turns), an error the
+/// speed model has no term for and that stays correlated over the turn. At
+/// 2 °/s a 2 m lever arm gives 0.07 m/s.
+pub const MAX_TURN_RATE_RADPS: f64 = 0.035;
+/// Fixes where the smoothed odometer is below this at some lag (m/s) are left
+/// out: fixes slower than `odoins_filter::gnss::MIN_COURSE_SPEED_MPS` (2 m/s)
+/// never reach the estimator, so near that speed only the fixes whose noise
+/// is positive remain, and a simulated receiver's speed is clipped at 0. At
+/// 3 m/s a 0.3 m/s receiver noise is 3σ above the cut.
+pub const MIN_SPEED_MPS: f64 = 3.0;
 
 /// The estimate.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -59,9 +106,79 @@ pub struct GnssTiming {
     /// Fixes left out as outliers ([`OUTLIER_MPS`]).
     #[serde(default)]
     pub outliers: usize,
+    /// Fixes left out because the vehicle turned ([`MAX_TURN_RATE_RADPS`]) or
+    /// was slow ([`MIN_SPEED_MPS`]) there.
+    #[serde(default)]
+    pub turning_or_slow: usize,
     /// Whether the least residual lay on the grid's edge (then the true lag
     /// may be beyond ±[`MAX_LAG_S`]).
     pub at_grid_edge: bool,
+}
+
+/// Per lag, the sums over the fixes of `g` (fix speed), `x` (smoothed
+/// odometer at `t − δ`) and `d` (its slope): the first five give the fit and
+/// the sandwich's bread, the rest its meat `Σ (J r)(J r)ᵀ` with `r = g − s x`,
+/// `J = (x, −s d)`, expanded in powers of the scale `s` (fitted at the end).
+#[derive(Debug, Clone, Copy, Default)]
+struct LagSums {
+    gg: f64,
+    gx: f64,
+    xx: f64,
+    xd: f64,
+    dd: f64,
+    xxgg: f64,
+    xxxg: f64,
+    xxxx: f64,
+    xdgg: f64,
+    xxdg: f64,
+    xxxd: f64,
+    ddgg: f64,
+    ddxg: f64,
+    ddxx: f64,
+}
+
+impl LagSums {
+    fn add(&mut self, g: f64, x: f64, d: f64) {
+        let (gg, xx, dd) = (g * g, x * x, d * d);
+        self.gg += gg;
+        self.gx += g * x;
+        self.xx += xx;
+        self.xd += x * d;
+        self.dd += dd;
+        self.xxgg += xx * gg;
+        self.xxxg += xx * x * g;
+        self.xxxx += xx * xx;
+        self.xdgg += x * d * gg;
+        self.xxdg += xx * d * g;
+        self.xxxd += xx * x * d;
+        self.ddgg += dd * gg;
+        self.ddxg += dd * x * g;
+        self.ddxx += dd * xx;
+    }
+
+    /// Residual sum at the best scale.
+    fn rss(&self) -> f64 {
+        self.gg - self.gx * self.gx / self.xx
+    }
+
+    /// The lag's variance (s²) from the sandwich `A⁻¹ B A⁻¹` of the fit of
+    /// (scale, lag), `A = Σ J Jᵀ`, `B = Σ (J r)(J r)ᵀ` (heteroscedastic-
+    /// robust, HC1: × n/(n − 2)), for `n` fixes; infinite without information.
+    fn lag_variance(&self, n: usize) -> f64 {
+        let s = self.gx / self.xx;
+        let (a11, a12, a22) = (self.xx, -s * self.xd, s * s * self.dd);
+        let det = a11 * a22 - a12 * a12;
+        let b11 = self.xxgg - 2.0 * s * self.xxxg + s * s * self.xxxx;
+        let b12 = -s * (self.xdgg - 2.0 * s * self.xxdg + s * s * self.xxxd);
+        let b22 = s * s * (self.ddgg - 2.0 * s * self.ddxg + s * s * self.ddxx);
+        let v = (a12 * a12 * b11 - 2.0 * a12 * a11 * b12 + a11 * a11 * b22) / (det * det);
+        let hc1 = n as f64 / (n as f64 - 2.0).max(1.0);
+        if det > 0.0 && v.is_finite() && v > 0.0 {
+            v * hc1
+        } else {
+            f64::INFINITY
+        }
+    }
 }
 
 /// Accumulates the per-lag sums while the drive's samples pass.
@@ -69,16 +186,18 @@ pub struct GnssTiming {
 pub struct GnssTimingEstimator {
     /// (time, horizontal speed) of the fixes not yet taken, in time order.
     pending: VecDeque<(f64, f64)>,
-    /// Odometer interval means (time of the interval's middle, speed), the
-    /// last `2·MAX_LAG_S + 2·dt` of them.
-    odo: VecDeque<(f64, f64)>,
+    /// The last samples (odometer reading or `None`, rotation rate), one per
+    /// sample from sample number `first`, each dated at its interval's middle:
+    /// enough for every lag's smoothing window of the next fix.
+    odo: VecDeque<(Option<f64>, [f64; 3])>,
+    first: usize,
     dt_s: f64,
     samples: usize,
     lags: Vec<f64>,
-    /// Per lag: Σ g², Σ g o, Σ o², Σ o′² (the last for the σ).
-    sums: Vec<[f64; 4]>,
+    sums: Vec<LagSums>,
     taken: usize,
     outliers: usize,
+    turning_or_slow: usize,
     inflation: f64,
 }
 
@@ -107,30 +226,36 @@ impl GnssTimingEstimator {
         Self {
             pending: pending.into(),
             odo: VecDeque::new(),
+            first: 0,
             dt_s,
             samples: 0,
-            sums: vec![[0.0; 4]; lags.len()],
+            sums: vec![LagSums::default(); lags.len()],
             lags,
             taken: 0,
             outliers: 0,
+            turning_or_slow: 0,
             inflation,
         }
     }
 
-    /// The next sample's odometer reading (`None`: excluded or missing).
-    pub fn push(&mut self, odometer_mps: Option<f64>) {
+    /// The next sample's odometer reading (`None`: excluded or missing) and
+    /// its rotation rate (rad/s, `Δθ / dt`, any frame fixed to the IMU). The
+    /// rate is averaged over the window before its magnitude is taken: a
+    /// phone gyro's white noise (comma2k19: up to 7.7 °/√h, 0.02 rad/s per
+    /// 100 Hz sample) would otherwise read as a turn.
+    pub fn push(&mut self, odometer_mps: Option<f64>, rotation_rate_radps: [f64; 3]) {
         let t_mid = (self.samples as f64 + 0.5) * self.dt_s;
         self.samples += 1;
-        if let Some(y) = odometer_mps {
-            self.odo.push_back((t_mid, y));
-        }
-        let keep = 2.0 * MAX_LAG_S + 4.0 * self.dt_s;
-        while self.odo.front().is_some_and(|o| o.0 < t_mid - keep) {
+        self.odo.push_back((odometer_mps, rotation_rate_radps));
+        let keep = 2.0 * (MAX_LAG_S + SMOOTH_HALF_WIDTH_S) + 4.0 * self.dt_s;
+        let keep_n = (keep / self.dt_s).ceil() as usize + 2;
+        while self.odo.len() > keep_n {
             self.odo.pop_front();
+            self.first += 1;
         }
-        // A fix is taken once the odometer covers t − δ for every lag.
+        // A fix is taken once the odometer covers every lag's window.
         while let Some(&(t, g)) = self.pending.front() {
-            if t + MAX_LAG_S + self.dt_s > t_mid {
+            if t + MAX_LAG_S + SMOOTH_HALF_WIDTH_S + self.dt_s > t_mid {
                 break;
             }
             self.pending.pop_front();
@@ -138,22 +263,49 @@ impl GnssTimingEstimator {
         }
     }
 
-    /// Adds fix `(t, g)` to every lag's sums, where the odometer covers it and
-    /// some lag brings the odometer near it.
+    /// The buffered samples whose middles lie within the smoothing window
+    /// about `t`, as buffer indices; `None` where the window leaves the buffer.
+    fn window(&self, t: f64) -> Option<core::ops::RangeInclusive<usize>> {
+        let h = SMOOTH_HALF_WIDTH_S;
+        let lo = ((t - h) / self.dt_s - 0.5).ceil();
+        let hi = ((t + h) / self.dt_s - 0.5).floor();
+        if lo < self.first as f64 || hi < lo {
+            return None;
+        }
+        let (lo, hi) = (lo as usize - self.first, hi as usize - self.first);
+        (hi < self.odo.len()).then_some(lo..=hi)
+    }
+
+    /// Adds fix `(t, g)` to every lag's sums, where the odometer covers it,
+    /// the vehicle neither turns nor crawls, and some lag brings the
+    /// odometer near it.
     fn take(&mut self, t: f64, g: f64) {
-        let mut all = true;
+        let Some(w) = self.window(t) else {
+            return;
+        };
+        let n = (w.end() - w.start() + 1) as f64;
+        let mut mean = [0.0; 3];
+        for s in self.odo.range(w) {
+            for (m, r) in mean.iter_mut().zip(s.1) {
+                *m += r / n;
+            }
+        }
+        let rate = mean.iter().map(|m| m * m).sum::<f64>().sqrt();
+        if rate > MAX_TURN_RATE_RADPS {
+            self.turning_or_slow += 1;
+            return;
+        }
         let mut row = Vec::with_capacity(self.lags.len());
         for &lag in &self.lags {
             match self.odometer_at(t - lag) {
                 Some(v) => row.push(v),
-                None => {
-                    all = false;
-                    break;
-                }
+                // Only fixes every lag sees: the lags' sums must be over the
+                // same fixes.
+                None => return,
             }
         }
-        // Only fixes every lag sees: the lags' sums must be over the same fixes.
-        if !all {
+        if row.iter().any(|&(x, _)| x < MIN_SPEED_MPS) {
+            self.turning_or_slow += 1;
             return;
         }
         // An outlier (a position jump's velocity, a fix of another vehicle)
@@ -166,30 +318,37 @@ impl GnssTimingEstimator {
             self.outliers += 1;
             return;
         }
-        for (s, (o, d)) in self.sums.iter_mut().zip(row) {
-            s[0] += g * g;
-            s[1] += g * o;
-            s[2] += o * o;
-            s[3] += d * d;
+        for (s, (x, d)) in self.sums.iter_mut().zip(row) {
+            s.add(g, x, d);
         }
         self.taken += 1;
     }
 
-    /// Odometer speed and its rate of change at `t` (linear between the
-    /// interval means either side); `None` outside the buffer or across a
-    /// missing reading.
+    /// Odometer speed and its rate of change at `t`: the least-squares line
+    /// through the readings within ±[`SMOOTH_HALF_WIDTH_S`] (each dated at
+    /// its interval's middle), evaluated at `t`; `None` outside the buffer or
+    /// where a reading in the window is missing.
     fn odometer_at(&self, t: f64) -> Option<(f64, f64)> {
-        let j = self.odo.partition_point(|o| o.0 <= t);
-        if j == 0 || j >= self.odo.len() {
+        let w = self.window(t)?;
+        let t0 = (self.first + w.start()) as f64 + 0.5;
+        let (mut n, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for (i, s) in self.odo.range(w).enumerate() {
+            let y = s.0?;
+            let x = i as f64;
+            n += 1.0;
+            sx += x;
+            sy += y;
+            sxx += x * x;
+            sxy += x * y;
+        }
+        let var = sxx - sx * sx / n;
+        if n < 3.0 || var <= 0.0 {
             return None;
         }
-        let (a, b) = (self.odo[j - 1], self.odo[j]);
-        let span = b.0 - a.0;
-        if span > 1.5 * self.dt_s {
-            return None;
-        }
-        let slope = (b.1 - a.1) / span;
-        Some((a.1 + slope * (t - a.0), slope))
+        // In sample steps from the window's first middle.
+        let slope = (sxy - sx * sy / n) / var;
+        let at = t / self.dt_s - t0;
+        Some((sy / n + slope * (at - sx / n), slope / self.dt_s))
     }
 
     /// The estimate, or `None` with fewer than [`MIN_FIXES`] fixes or no
@@ -198,27 +357,23 @@ impl GnssTimingEstimator {
         if self.taken < MIN_FIXES {
             return None;
         }
-        let rss = |s: &[f64; 4]| s[0] - s[1] * s[1] / s[2];
         let (best, s) = self
             .sums
             .iter()
             .enumerate()
-            .filter(|(_, s)| s[2] > 0.0)
-            .min_by(|a, b| rss(a.1).total_cmp(&rss(b.1)))?;
-        let scale = s[1] / s[2];
-        let sigma_e2 = rss(s).max(0.0) / (self.taken - 1) as f64;
-        // Σ (s o′)²: the information of the lag.
-        let info = scale * scale * s[3];
-        let sigma_s = if info > 0.0 {
-            (sigma_e2 / info).sqrt() * self.inflation
-        } else {
-            f64::INFINITY
-        };
+            .filter(|(_, s)| s.xx > 0.0)
+            .min_by(|a, b| a.1.rss().total_cmp(&b.1.rss()))?;
+        let scale = s.gx / s.xx;
+        let sigma_s = s.lag_variance(self.taken).sqrt() * self.inflation;
         // Between grid points: the vertex of the parabola through the least
         // residual and its neighbours.
         let mut offset_s = self.lags[best];
         if best > 0 && best + 1 < self.lags.len() {
-            let (m, z, p) = (rss(&self.sums[best - 1]), rss(s), rss(&self.sums[best + 1]));
+            let (m, z, p) = (
+                self.sums[best - 1].rss(),
+                s.rss(),
+                self.sums[best + 1].rss(),
+            );
             let curv = m - 2.0 * z + p;
             if curv > 0.0 {
                 offset_s -= 0.5 * LAG_STEP_S * (p - m) / curv;
@@ -230,6 +385,7 @@ impl GnssTimingEstimator {
             scale,
             fixes: self.taken,
             outliers: self.outliers,
+            turning_or_slow: self.turning_or_slow,
             at_grid_edge: best == 0 || best + 1 == self.lags.len(),
         })
     }
@@ -237,9 +393,9 @@ impl GnssTimingEstimator {
 
 /// Least GNSS timing error (s) the pipeline removes, and the most the
 /// `gnss_timing` health check lets pass: comma2k19's fixes, with its
-/// measured 0.18 s declared, read 17 ± 5 ms early against the CAN speed (the
-/// declared figure's rounding); a 0.3 s error left k unmoved (−0.02σ), 0.6 s
-/// put it 2.4σ off.
+/// measured 0.18 s declared, read 9 ± 14 ms early against the CAN speed
+/// (within 1σ of the declared figure; the least-squares σ before read
+/// 17 ± 5 ms); a 0.3 s error left k unmoved (−0.02σ), 0.6 s put it 2.4σ off.
 pub const MIN_COMPENSATED_OFFSET_S: f64 = 0.05;
 
 /// The GNSS input of a run after its timing was judged.
@@ -277,7 +433,8 @@ pub fn judge(
     let dt_s = drive.info().interval.seconds();
     let mut est = GnssTimingEstimator::new(&input.fixes, dt_s, input.correlation_time_s);
     crate::pipeline::screened_pass(drive, noise, usize::MAX, &mut |s| {
-        est.push(s.odometer());
+        let d = s.imu().dtheta_b;
+        est.push(s.odometer(), [d.x(), d.y(), d.z()].map(|a| a / dt_s));
         Ok(())
     })?;
     let estimated = est.finish();
@@ -332,7 +489,7 @@ mod tests {
                 .collect();
             let mut est = GnssTimingEstimator::new(&fixes, dt, 0.1);
             for k in 0..6300 {
-                est.push(Some(speed((k as f64 + 0.5) * dt)));
+                est.push(Some(speed((k as f64 + 0.5) * dt)), [0.0; 3]);
             }
             let g = est.finish().expect("an estimate");
             eprintln!("late {late_s}: {g:?}");
@@ -343,6 +500,104 @@ mod tests {
         }
     }
 
+    /// Gaussian noise from a seeded splitmix64 (Box–Muller), for the tests.
+    struct Noise(u64);
+    impl Noise {
+        fn uniform(&mut self) -> f64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        }
+        fn normal(&mut self) -> f64 {
+            let u = self.uniform().max(1e-300);
+            (-2.0 * u.ln()).sqrt() * (core::f64::consts::TAU * self.uniform()).cos()
+        }
+    }
+
+    /// The case the estimator before failed (mems_gnss: RMS offset/σ 7.0
+    /// over 40 seeds): a 100 Hz odometer with 0.01 m/s noise per reading,
+    /// 10 Hz fixes with 0.1 m/s, no offset, speed changes in two 10 s spells
+    /// of a 150 s drive at otherwise constant speed. Over 40 seeds the
+    /// offsets' RMS in units of their σ is near 1 (measured 1.15).
+    #[test]
+    fn a_noisy_odometer_without_offset_is_covered_by_the_sigma() {
+        let dt = 0.01;
+        let speed =
+            |t: f64| 8.0 + 3.0 * ((t - 40.0) / 5.0).tanh() - 3.0 * ((t - 110.0) / 5.0).tanh();
+        let mut z2 = 0.0;
+        let seeds = 40;
+        for seed in 0..seeds {
+            let mut noise = Noise(seed);
+            let fixes: Vec<GnssVelocityFix> = (0..1480)
+                .map(|i| {
+                    let t = 1.0 + i as f64 * 0.1;
+                    let g = speed(t) + 0.1 * noise.normal();
+                    GnssVelocityFix::from_speed_course(t, g, 0.3, 0.1, 0.01)
+                })
+                .collect();
+            let mut est = GnssTimingEstimator::new(&fixes, dt, 0.0);
+            for k in 0..15_000 {
+                let o = speed((k as f64 + 0.5) * dt) + 0.01 * noise.normal();
+                est.push(Some(o), [0.0; 3]);
+            }
+            let g = est.finish().expect("an estimate");
+            let z = g.offset_s / g.sigma_s;
+            assert!(z.abs() < 4.0, "seed {seed}: {g:?}");
+            z2 += z * z;
+        }
+        let rms = (z2 / seeds as f64).sqrt();
+        eprintln!("RMS offset/sigma over {seeds} seeds: {rms:.3}");
+        assert!((0.7..=1.4).contains(&rms), "{rms}");
+    }
+
+    /// Speed changes while the vehicle turns, with the antenna 2 m to the
+    /// side of the odometer's point: the fixes read `ω · 2 m` more than the
+    /// odometer (0.6 m/s at 0.3 rad/s), which correlates with the
+    /// deceleration during the turns. Told the rotation rate, the estimator
+    /// leaves the turns out and finds no offset within 3σ (measured
+    /// 0.5 ± 4.1 ms, 231 fixes left out); told none, the turns pull the lag
+    /// far beyond 3σ (measured 205 ± 12 ms).
+    #[test]
+    fn turns_with_the_antenna_off_the_odometer_are_left_out() {
+        let dt = 0.01;
+        let speed = |t: f64| 10.0 + 2.0 * (core::f64::consts::TAU * t / 20.0).sin();
+        // Turns over [25, 35] and [65, 75] s, where the speed falls.
+        let rate = |t: f64| {
+            let x = (t % 40.0 - 25.0) / 10.0;
+            if (0.0..1.0).contains(&x) {
+                0.3 * (core::f64::consts::PI * x).sin().powi(2)
+            } else {
+                0.0
+            }
+        };
+        let mut noise = Noise(7);
+        let fixes: Vec<GnssVelocityFix> = (0..1180)
+            .map(|i| {
+                let t = 1.0 + i as f64 * 0.1;
+                let g = speed(t) + 2.0 * rate(t) + 0.05 * noise.normal();
+                GnssVelocityFix::from_speed_course(t, g, 0.3, 0.1, 0.01)
+            })
+            .collect();
+        let run = |told: bool| {
+            let mut est = GnssTimingEstimator::new(&fixes, dt, 0.0);
+            for k in 0..12_000 {
+                let t = (k as f64 + 0.5) * dt;
+                est.push(Some(speed(t)), [0.0, 0.0, if told { rate(t) } else { 0.0 }]);
+            }
+            est.finish().expect("an estimate")
+        };
+        let (screened, blind) = (run(true), run(false));
+        eprintln!("told the rate: {screened:?}\nblind: {blind:?}");
+        assert!(screened.turning_or_slow > 100, "{screened:?}");
+        assert!(
+            screened.offset_s.abs() <= 3.0 * screened.sigma_s,
+            "{screened:?}"
+        );
+        assert!(blind.offset_s.abs() > 3.0 * blind.sigma_s, "{blind:?}");
+    }
+
     /// At constant speed the lag has no information: the σ says so.
     #[test]
     fn a_constant_speed_gives_no_timing() {
@@ -351,7 +606,7 @@ mod tests {
             .collect();
         let mut est = GnssTimingEstimator::new(&fixes, 0.01, 1.0);
         for _ in 0..3300 {
-            est.push(Some(10.0));
+            est.push(Some(10.0), [0.0; 3]);
         }
         let g = est.finish().expect("enough fixes");
         assert!(g.sigma_s.is_infinite() || g.sigma_s > 1.0, "{g:?}");
