@@ -293,7 +293,40 @@ fn the_fault_screen_finds_no_odometer_fault_on_the_mems_drive() {
 /// the attitude's random walk with the same noise in the lever-arm term of
 /// the measurement (1.71 → 1.67).
 ///
-/// A lead (measured last): the excess goes with the heading's uncertainty in
+/// Session 10, measured with the GNSS-timing and rotation-test fixes:
+/// - **Sampling.** Four 100-run blocks (first seeds 0, 1000, 2000, 3000):
+///   lever y 1.64, 1.10, 1.32, 1.08 (band of 100 [0.74, 1.30]); mean over
+///   the 400: k 1.29, αx 1.23, αz 1.29, lever x/y/z 1.28/1.29/1.24, b_az
+///   1.24, every other state 0.91–1.10. So seeds 0–19 read high (lever y
+///   1.91), and the odometer states' σ are about 12 % too small on this
+///   drive. With the lever arm at 0 (prior σ 5 cm; measured before the
+///   GNSS-timing fix), 800 runs read lever y 1.09 (200-run blocks 1.34,
+///   1.10, 0.97, 0.95).
+/// - **An outlier, fixed.** Seed 31's GNSS-timing estimate (67 ms, σ 3 ms
+///   for a true 0) was applied and put its heading 9σ and lever arm 6σ off
+///   with health `ok`; the estimator's σ was 5–10× too small
+///   (`odoins::gnss_timing`). Seeds 0–99: lever y 2.05 → 1.64.
+/// - **What remains: a bias with the lever arm's length.** Lever arm
+///   (0, 5, 0) m, the scenario's other truths, three 100-run blocks
+///   (`--truths fixed`; seeds 1000–1099 re-run with the GNSS-timing fix read
+///   the same): mean
+///   err/σ αz +0.35…+0.42, lever y −0.47…−0.65, k +0.26…+0.41. It arises in
+///   the first turn, needs the gyro's white noise (gone at 0.02 °/√h) and
+///   a long lever arm (none at (2, 0, 0) or (0, 0, −0.5) m), and is not the
+///   lever arm's initial error (prior centred at the truth: the same).
+///   Checked and not the cause: `F` and `H` (finite differences through a
+///   turn agree within 1 %), the free-inertial error growth against `Q`
+///   (300 runs through a turn), the EKF against the truth-linearised bound
+///   (σ 5.848 mm vs 5.849 mm for lever y), a full instead of diagonal `R`,
+///   the process/measurement cross-correlation of the gyro noise, the
+///   update's numerics (Joseph form: identical), the mounting angles, the
+///   GNSS (R ×4 or ×¼, none in turns, antenna at the IMU).
+/// - **The criterion.** With 15 states each judged against its own 95 %
+///   band, a consistent filter passes all of them in about 46 % of 20-run
+///   Monte Carlos (0.95¹⁵): one state out is what chance gives half the
+///   time. A family-wise 95 % check would use each state's 99.7 % band.
+///
+/// Earlier lead (session 9): the excess goes with the heading's uncertainty in
 /// the first turn, where a heading error (`ψ v`) and the lever arm
 /// (`ω_z l_y`) give nearly the same lateral velocity and the z gyro bias
 /// (still at its 50 °/h prior there) drifts the one into the other. With the
