@@ -355,6 +355,39 @@ fn mems_gnss_montecarlo_is_consistent() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The same 20 runs judged as a family: every state inside its 99.67 %
+/// interval (Bonferroni over the 15 states, `nees_band_family_95`), the check
+/// a consistent filter passes in 95 % of Monte Carlos. It holds (seeds 0–19:
+/// the widest, lever y 1.91, against the family band's upper 2.19) and
+/// guards against a gross loss of consistency; it is not the done-when's
+/// per-state check above, which lever y still fails.
+#[test]
+fn mems_gnss_montecarlo_is_consistent_as_a_family() {
+    let dir = scratch("mc_family");
+    let v = montecarlo_summary(&dir, &["--jobs", "2"]);
+    let [lo, hi] = [0, 1].map(|i| v["nees_interval_family_95"][i].as_f64().expect("band"));
+    let judged: Vec<&Value> = v["states"]
+        .as_array()
+        .expect("states")
+        .iter()
+        .filter(|s| s["excluded"].is_null())
+        .collect();
+    assert_eq!(judged.len(), 15, "{judged:?}");
+    let expected = odoins::montecarlo::nees_band_family_95(20, judged.len());
+    assert!((lo - expected[0]).abs() < 1e-12 && (hi - expected[1]).abs() < 1e-12);
+    let out: Vec<String> = judged
+        .iter()
+        .filter(|s| {
+            let n = s["mean_nees"].as_f64().unwrap_or(f64::NAN);
+            !(lo..=hi).contains(&n)
+        })
+        .map(|s| format!("{} {}", s["state"], s["mean_nees"]))
+        .collect();
+    assert!(out.is_empty(), "outside [{lo:.2}, {hi:.2}]: {out:?}");
+    assert_eq!(v["health"]["ok"], 20, "{}", v["health"]);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// The vertical accelerometer bias when the horizontal ones are drawn from
 /// their 5 mg priors (the Monte Carlo's own truths): the tilt's second-order
 /// vertical term is then `f_up |φ_h|²/2` with a tilt that differs per run,

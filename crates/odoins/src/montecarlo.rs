@@ -68,6 +68,12 @@ pub struct Summary {
     pub wall_s: f64,
     /// 95 % interval of a consistent filter's mean NEES.
     pub nees_interval_95: [f64; 2],
+    /// The family-wise 95 % interval ([`nees_band_family_95`]) over the states
+    /// with a NEES: a consistent filter has all of them inside it in 95 % of
+    /// Monte Carlos, where it has all inside [`Summary::nees_interval_95`]
+    /// only `0.95^states` of the time (46 % for 15 states).
+    #[serde(default)]
+    pub nees_interval_family_95: [f64; 2],
     /// What the runs took as the truth ([`TruthDraw`]).
     #[serde(default)]
     pub truths: String,
@@ -279,6 +285,19 @@ pub fn nees_band_95(runs: usize) -> [f64; 2] {
     ]
 }
 
+/// The family-wise two-sided 95 % interval of the mean NEES of `states`
+/// scalar states over `runs` runs: each state's interval at coverage
+/// `1 − 0.05/states` (Bonferroni; [`odoins_filter::monitor::chi2_mean_band`]), so that a consistent filter has all
+/// `states` inside in at least 95 % of Monte Carlos. Why: judged one by one
+/// against [`nees_band_95`], 15 consistent states all pass only
+/// 0.95¹⁵ = 46 % of the time, so one state outside is what chance gives about
+/// half the time (issue 13's 20-run MEMS check).
+pub fn nees_band_family_95(runs: usize, states: usize) -> [f64; 2] {
+    let coverage = 1.0 - 0.05 / states.max(1) as f64;
+    let (lo, hi) = odoins_filter::monitor::chi2_mean_band(1.0, runs.max(1) as u64, coverage);
+    [lo, hi]
+}
+
 /// Summarises `run` reports (each must carry `errors`) of runs whose truths
 /// were drawn as [`TruthDraw::FromPriors`], the `odoins montecarlo` default;
 /// the runs' seeds are taken to be their indices (`HealthTally::not_ok_seeds`).
@@ -307,7 +326,7 @@ pub fn summarise_draw(reports: &[Report], seeds: &[u64], wall_s: f64, draw: Trut
         }
     }
     let n_ok = health.ok;
-    let states = picks()
+    let states: Vec<StateStats> = picks()
         .into_iter()
         .map(|(name, value, sigma)| {
             let (mut se, mut ss, mut nees, mut z, mut nees_ok) = (0.0, 0.0, 0.0, 0.0, 0.0);
@@ -341,10 +360,12 @@ pub fn summarise_draw(reports: &[Report], seeds: &[u64], wall_s: f64, draw: Trut
             }
         })
         .collect();
+    let judged = states.iter().filter(|s| s.excluded.is_none()).count();
     Summary {
         runs: reports.len(),
         wall_s,
         nees_interval_95: [lo, hi],
+        nees_interval_family_95: nees_band_family_95(reports.len(), judged),
         truths: match draw {
             TruthDraw::FromPriors => {
                 "biases and lever arm drawn from the priors per run; k, mounting and attitude \
@@ -386,6 +407,22 @@ pub fn render(s: &Summary) -> String {
             out.push_str(&format!("excluded (no NEES): {}: {why}\n", st.state));
         }
     }
+    let judged: Vec<&StateStats> = s.states.iter().filter(|st| st.excluded.is_none()).collect();
+    let [flo, fhi] = s.nees_interval_family_95;
+    let outside: Vec<String> = judged
+        .iter()
+        .filter(|st| !(flo..=fhi).contains(&st.mean_nees))
+        .map(|st| format!("{} {:.3}", st.state, st.mean_nees))
+        .collect();
+    out.push_str(&format!(
+        "family-wise 95 % (all {} states at once, each in [{flo:.3}, {fhi:.3}]): {}\n",
+        judged.len(),
+        if outside.is_empty() {
+            "every state in band".to_owned()
+        } else {
+            format!("outside: {}", outside.join(", "))
+        }
+    ));
     out.push_str(&render_health(s));
     out
 }
@@ -477,6 +514,23 @@ mod tests {
         let json = serde_json::to_string(&s).expect("serialises");
         let back: Summary = serde_json::from_str(&json).expect("parses");
         assert_eq!(back.health.aborted, s.health.aborted);
+    }
+
+    /// The family-wise band: with one state it is the per-state band, with 15
+    /// it is wider (each at 99.67 %).
+    #[test]
+    fn the_family_wise_band_widens_each_state_s_interval() {
+        let one = nees_band_family_95(20, 1);
+        let per_state = nees_band_95(20);
+        assert!((one[0] - per_state[0]).abs() < 1e-4 && (one[1] - per_state[1]).abs() < 1e-4);
+        let [lo, hi] = nees_band_family_95(20, 15);
+        assert!(lo < per_state[0] && hi > per_state[1], "{lo} {hi}");
+        // χ²(20) quantiles at 0.1667 % and 99.8333 %: 6.351 and 43.668 (by
+        // integrating the χ² density; Wilson–Hilferty is good to 1 % here).
+        assert!(
+            (lo * 20.0 - 6.351).abs() < 0.1 && (hi * 20.0 - 43.668).abs() < 0.4,
+            "{lo} {hi}"
+        );
     }
 
     #[test]
