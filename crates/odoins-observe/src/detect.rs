@@ -38,9 +38,10 @@ use serde::{Deserialize, Serialize};
 /// below in 99.9 % of drives.
 ///
 /// Why not 1σ (before, issue 13): a MEMS bias prior of 50 °/h per axis puts
-/// the norm above 50 °/h in 80 % of drives, and above the whole floor with
-/// the noise term (≈ 110 °/h on `scenarios/mems_gnss.toml`) in about 2 %:
-/// every sample then read as rotating, the TYPE1 windows of the drive's
+/// the norm above 50 °/h in 80 % of drives, and (with Earth rate) above the
+/// whole floor — ≈ 170 °/h on `scenarios/mems_gnss.toml`: Earth rate 15, the
+/// 1σ 50 and 6σ of the 0.5 s mean's white noise 100 — in a few per cent
+/// (2 of the 100 Monte Carlo runs from seed 1000): every sample then read as rotating, the TYPE1 windows of the drive's
 /// acceleration shrank to 0.6–0.8 s, and the pre-calibration failed with
 /// k = 0.27 and 0.67 (Monte Carlo seeds 1026 and 1038, biases of 159 and
 /// 152 °/h). For a navigation-grade gyro (0.01 °/h) the bound is 0.04 °/h
