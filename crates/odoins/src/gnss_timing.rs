@@ -500,27 +500,11 @@ mod tests {
         }
     }
 
-    /// Gaussian noise from a seeded splitmix64 (Box–Muller), for the tests.
-    struct Noise(u64);
-    impl Noise {
-        fn uniform(&mut self) -> f64 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-        }
-        fn normal(&mut self) -> f64 {
-            let u = self.uniform().max(1e-300);
-            (-2.0 * u.ln()).sqrt() * (core::f64::consts::TAU * self.uniform()).cos()
-        }
-    }
-
     /// The case the estimator before failed (mems_gnss: RMS offset/σ 7.0
     /// over 40 seeds): a 100 Hz odometer with 0.01 m/s noise per reading,
     /// 10 Hz fixes with 0.1 m/s, no offset, speed changes in two 10 s spells
     /// of a 150 s drive at otherwise constant speed. Over 40 seeds the
-    /// offsets' RMS in units of their σ is near 1 (measured 1.15).
+    /// offsets' RMS in units of their σ is near 1 (measured 1.05).
     #[test]
     fn a_noisy_odometer_without_offset_is_covered_by_the_sigma() {
         let dt = 0.01;
@@ -529,17 +513,17 @@ mod tests {
         let mut z2 = 0.0;
         let seeds = 40;
         for seed in 0..seeds {
-            let mut noise = Noise(seed);
+            let mut noise = crate::montecarlo::Normals::new(seed);
             let fixes: Vec<GnssVelocityFix> = (0..1480)
                 .map(|i| {
                     let t = 1.0 + i as f64 * 0.1;
-                    let g = speed(t) + 0.1 * noise.normal();
+                    let g = speed(t) + 0.1 * noise.draw();
                     GnssVelocityFix::from_speed_course(t, g, 0.3, 0.1, 0.01)
                 })
                 .collect();
             let mut est = GnssTimingEstimator::new(&fixes, dt, 0.0);
             for k in 0..15_000 {
-                let o = speed((k as f64 + 0.5) * dt) + 0.01 * noise.normal();
+                let o = speed((k as f64 + 0.5) * dt) + 0.01 * noise.draw();
                 est.push(Some(o), [0.0; 3]);
             }
             let g = est.finish().expect("an estimate");
@@ -557,7 +541,7 @@ mod tests {
     /// odometer (0.6 m/s at 0.3 rad/s), which correlates with the
     /// deceleration during the turns. Told the rotation rate, the estimator
     /// leaves the turns out and finds no offset within 3σ (measured
-    /// 0.5 ± 4.1 ms, 231 fixes left out); told none, the turns pull the lag
+    /// 6.2 ± 3.9 ms, 231 fixes left out); told none, the turns pull the lag
     /// far beyond 3σ (measured 205 ± 12 ms).
     #[test]
     fn turns_with_the_antenna_off_the_odometer_are_left_out() {
@@ -572,11 +556,11 @@ mod tests {
                 0.0
             }
         };
-        let mut noise = Noise(7);
+        let mut noise = crate::montecarlo::Normals::new(7);
         let fixes: Vec<GnssVelocityFix> = (0..1180)
             .map(|i| {
                 let t = 1.0 + i as f64 * 0.1;
-                let g = speed(t) + 2.0 * rate(t) + 0.05 * noise.normal();
+                let g = speed(t) + 2.0 * rate(t) + 0.05 * noise.draw();
                 GnssVelocityFix::from_speed_course(t, g, 0.3, 0.1, 0.01)
             })
             .collect();

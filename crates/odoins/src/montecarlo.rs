@@ -143,14 +143,14 @@ pub fn scenario_for_run(base: &Scenario, seed: u64, draw: TruthDraw) -> Scenario
 
 /// Standard normal draws: SplitMix64 (Steele, Lea & Flood 2014) into
 /// Box–Muller. Statistical quality far beyond what nine draws a run need;
-/// no dependency for it.
-struct Normals {
+/// no dependency for it. Also the crate's tests' seeded noise.
+pub(crate) struct Normals {
     state: u64,
     spare: Option<f64>,
 }
 
 impl Normals {
-    fn new(seed: u64) -> Self {
+    pub(crate) fn new(seed: u64) -> Self {
         // A fixed offset keeps these draws apart from anything else seeded by `seed`.
         Self {
             state: seed ^ 0x6f64_6f69_6e73_7472,
@@ -166,7 +166,7 @@ impl Normals {
         // 53 random bits in (0, 1].
         ((z >> 11) as f64 + 1.0) / (1u64 << 53) as f64
     }
-    fn draw(&mut self) -> f64 {
+    pub(crate) fn draw(&mut self) -> f64 {
         if let Some(x) = self.spare.take() {
             return x;
         }
