@@ -205,16 +205,35 @@ fn precalibration_meets_targets_on_every_seed() {
 /// 10× the formal σ on clean data) covers the pre-calibration's errors on
 /// every seed with room to spare, while the formal σ alone does not (it
 /// treats a random-walk residual as white): measured on seeds 1–8, mean
-/// (error / formal σ)² of k 6.6, αx 0.69, αz 2.8.
+/// (error / formal σ)² of k 6.6, αx 0.69, αz 2.8. The σ the data support
+/// ([`odoins_filter::PreCalibration::sigma_k`], given the accelerometer's
+/// VRW) has each mean (error/σ)² in the 99 % band of a mean of 8 χ²(1).
 #[test]
 fn precalibration_formal_sigma_covers_its_errors() {
     let noise = Settings::from_sensors(&sensors_for_scenario(&Scenario::paper_table1())).noise;
     let mut sum_sq = [0.0; 3];
+    let mut honest_sq = [0.0; 3];
     let seeds = 1..=8;
     let n = seeds.clone().count() as f64;
     for seed in seeds {
         let d = drive(&Scenario::paper_table1(), seed);
-        let pc = precalibrate(&d.samples(), d.dt, &type1_windows(&d)).expect("precal");
+        let fit = |vrw: f64| {
+            let mut pre = PreCalibrator::for_alignment(d.dt, &type1_windows(&d), &noise)
+                .expect("windows")
+                .with_accel_vrw(vrw);
+            for s in &d.samples() {
+                pre.push(s).expect("push");
+            }
+            pre.finish().expect("precal")
+        };
+        let pc = fit(noise.accel_vrw_mps_per_sqrt_s);
+        let plain = fit(0.0);
+        // The VRW changes the σ, never the estimate.
+        assert_eq!((pc.k, pc.formal_sigma_k), (plain.k, plain.formal_sigma_k));
+        // Without it the angles' σ are the formal ones (the odometer's noise
+        // lies along w and informs k's alone).
+        assert_eq!(plain.sigma_alpha_x_rad, plain.formal_sigma_alpha_x_rad);
+        assert!(pc.sigma_k >= plain.sigma_k && plain.sigma_k >= plain.formal_sigma_k);
         let tp = &d.sim.truth_params;
         let err = [
             pc.k - tp.odometer_k,
@@ -227,8 +246,10 @@ fn precalibration_formal_sigma_covers_its_errors() {
             pc.formal_sigma_alpha_z_rad,
         ];
         let prior = pc.prior_sigmas(noise.odo_speed_sigma_mps);
+        let honest = [pc.sigma_k, pc.sigma_alpha_x_rad, pc.sigma_alpha_z_rad];
         for i in 0..3 {
             sum_sq[i] += (err[i] / formal[i]).powi(2) / n;
+            honest_sq[i] += (err[i] / honest[i]).powi(2) / n;
             assert!(
                 err[i].abs() <= prior[i],
                 "seed {seed}: state {i} error {:e} beyond the prior σ {:e} (formal {:e})",
@@ -239,6 +260,14 @@ fn precalibration_formal_sigma_covers_its_errors() {
         }
     }
     eprintln!("mean (error / formal σ)² of k, αx, αz over 8 seeds: {sum_sq:?}");
+    eprintln!("mean (error / σ)² with the VRW: {honest_sq:?}");
+    let (lo, hi) = odoins_filter::monitor::chi2_mean_band(1.0, n as u64, 0.99);
+    for (i, m) in honest_sq.iter().enumerate() {
+        assert!(
+            (lo..=hi).contains(m),
+            "state {i}: {m:.2} outside [{lo:.2}, {hi:.2}]"
+        );
+    }
 }
 
 #[test]
@@ -900,9 +929,7 @@ fn stream(
     windows: &[(usize, usize)],
 ) -> (AlignResult, usize, usize, usize) {
     // As `align_in_passes` does: the windows judged against the configured odometer noise.
-    let mut pc = PreCalibrator::new(dt, windows)
-        .expect("pre-calibrator")
-        .with_odometer_sigma(cfg.noise.odo_speed_sigma_mps);
+    let mut pc = PreCalibrator::for_alignment(dt, windows, &cfg.noise).expect("pre-calibrator");
     let mut peak_pc = 0;
     for s in samples {
         pc.push(s).expect("push");

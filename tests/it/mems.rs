@@ -612,3 +612,42 @@ fn a_good_gyro_with_mems_accelerometers_keeps_an_honest_level() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The report's pre-calibration σ are the ones the data support
+/// (`odoins_filter::PreCalibration::sigma_k`): on the MEMS drive the fit's
+/// residual is mostly the accelerometer's random walk, which the formal σ
+/// priced as white (RMS error/σ of k, αx, αz 3.6, 4.6, 2.6 on seeds 1–16;
+/// now 0.96, 0.99, 1.13). Each state's mean (error/σ)² over 16 runs must lie
+/// in the 99 % band of a mean of 16 χ²(1).
+#[test]
+fn the_pre_calibration_sigma_covers_its_errors_on_a_mems_imu() {
+    let dir = scratch("precal-sigma");
+    let seeds = 1..=16u64;
+    let n = seeds.clone().count() as u64;
+    let mut mean_sq = [0.0; 3];
+    for seed in seeds {
+        let r = run_report(&dir, &scenario_path(), &seed.to_string());
+        let (pc, t) = (&r["pre_calibration"], &r["truth"]);
+        let f = |v: &Value| v.as_f64().expect("a number");
+        let normalised = [
+            (f(&pc["odometer_scale_k"]) - f(&t["odometer_scale_k"]))
+                / f(&pc["sigma_odometer_scale_k"]),
+            (f(&pc["alpha_x_arcmin"]) - f(&t["mounting_arcmin"]["alpha_x"]))
+                / f(&pc["sigma_alpha_x_arcmin"]),
+            (f(&pc["alpha_z_arcmin"]) - f(&t["mounting_arcmin"]["alpha_z"]))
+                / f(&pc["sigma_alpha_z_arcmin"]),
+        ];
+        for (m, e) in mean_sq.iter_mut().zip(normalised) {
+            *m += e * e / n as f64;
+        }
+    }
+    let (lo, hi) = odoins_filter::monitor::chi2_mean_band(1.0, n, 0.99);
+    eprintln!("mean (error/σ)² of k, αx, αz over {n} runs: {mean_sq:?}, band [{lo:.2}, {hi:.2}]");
+    for (name, m) in ["k", "αx", "αz"].iter().zip(mean_sq) {
+        assert!(
+            (lo..=hi).contains(&m),
+            "{name}: mean (error/σ)² {m:.2} outside [{lo:.2}, {hi:.2}]"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -402,8 +402,7 @@ pub fn align_in_passes_aided<E: From<FilterError>>(
     let precal = if nominal {
         PreCalibration::nominal(cfg.odometer.alpha_y_rad)
     } else {
-        let mut pre =
-            PreCalibrator::new(dt, windows)?.with_odometer_sigma(cfg.noise.odo_speed_sigma_mps);
+        let mut pre = PreCalibrator::for_alignment(dt, windows, &cfg.noise)?;
         pass(usize::MAX, &mut |s| pre.push(s))?;
         pre.finish()?
     };

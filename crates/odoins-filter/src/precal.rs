@@ -91,14 +91,45 @@ pub struct PreCalibration {
     pub mounting: MountingAngles,
     /// The identified vector `w = k C_m^b e₂` in the body frame.
     pub w_b: Vec3<B>,
-    /// Formal 1σ of `k` from the fit residuals, treating them as white (the
+    /// Formal 1σ of `k` from the fit residuals, treating them as white. The
     /// accelerometer part of the residual is a random walk, so this is
-    /// somewhat optimistic).
+    /// optimistic, by about 2× on the default drive and 4× on a MEMS one:
+    /// the σ to report is [`PreCalibration::sigma_k`].
     pub formal_sigma_k: f64,
     /// Formal 1σ of αx (rad), same caveat.
     pub formal_sigma_alpha_x_rad: f64,
     /// Formal 1σ of αz (rad), same caveat.
     pub formal_sigma_alpha_z_rad: f64,
+    /// 1σ of `k` the data support: the variance the fit's two noises give
+    /// the pooled score `Σ ỹ Ṽ`, over the squared excitation energy, or the
+    /// formal σ where that is larger (a residual the two noises do not
+    /// explain: an unmodelled error, which the formal σ then prices as
+    /// white).
+    ///
+    /// The noises: the accelerometer's white noise (VRW), whose random walk
+    /// in `V` meets the score through the tail sums of the regressor
+    /// (`walk_sum`), on every axis of `w`, and the odometer's white noise
+    /// (its per-sample variance estimated from the readings' second
+    /// differences), along `w` only, so on `k` alone. The VRW is given by
+    /// [`PreCalibrator::with_accel_vrw`]; without it the angles' σ are the
+    /// formal ones.
+    ///
+    /// Why (issue 13, "k and the mounting angles get the σ the data
+    /// support"): the formal σ treats the random walk as white. Measured on
+    /// `scenarios/mems_gnss.toml` (VRW 100 µg/√Hz, the scenario's truths,
+    /// seeds 1–16), RMS error/σ of k, αx, αz: formal 3.6, 4.6, 2.6; this
+    /// 0.96, 0.99, 1.13. On the default drive (laser IMU, seeds 1–16): 1.24,
+    /// 0.70, 1.09 (the formal σ's mean (error/σ)² there is 6.6 for k). With
+    /// the VRW at 1 µg/√Hz the MEMS drive's errors fall to the odometer
+    /// noise's (k 1.9e-4, the angles 0.15′) and this σ to the formal one.
+    #[serde(default)]
+    pub sigma_k: f64,
+    /// 1σ of αx (rad) the data support ([`PreCalibration::sigma_k`]).
+    #[serde(default)]
+    pub sigma_alpha_x_rad: f64,
+    /// 1σ of αz (rad) the data support ([`PreCalibration::sigma_k`]).
+    #[serde(default)]
+    pub sigma_alpha_z_rad: f64,
     /// Windows used.
     pub windows_used: usize,
     /// Samples used.
@@ -138,6 +169,9 @@ impl PreCalibration {
             formal_sigma_k: 0.0,
             formal_sigma_alpha_x_rad: 0.0,
             formal_sigma_alpha_z_rad: 0.0,
+            sigma_k: 0.0,
+            sigma_alpha_x_rad: 0.0,
+            sigma_alpha_z_rad: 0.0,
             windows_used: 0,
             samples_used: 0,
             rms_residual_mps: 0.0,
@@ -156,6 +190,13 @@ impl PreCalibration {
     /// residual (over the three axes) of `σ_y/√3`: the reading's noise lies
     /// along the forward axis only (measured: 0.0059 m/s for σ_y = 0.01 m/s
     /// on the default drive, a ratio of 1.02).
+    ///
+    /// Still the formal σ, not [`PreCalibration::sigma_k`]: 10× the formal
+    /// σ is 2.5–5× the σ the data support, a prior of a few per cent of the
+    /// fit's information, and the EKF's result does not depend on it
+    /// (measured: the 100-run MEMS Monte Carlo from seed 0 with a prior of
+    /// 10× [`PreCalibration::sigma_k`] gives every state's mean NEES within
+    /// 0.04 of this one's).
     pub fn prior_sigmas(&self, odo_speed_sigma_mps: f64) -> [f64; 3] {
         let expected = odo_speed_sigma_mps / 3f64.sqrt();
         let excess = if expected > 0.0 {
@@ -187,6 +228,13 @@ struct WindowSums {
     pe: Vector3<f64>,
     pp: f64,
     c: Matrix3<f64>,
+    /// `Σ_m T_m²`, `T_m` the tail sums of the weighted regressor
+    /// ([`walk_sum`]): times the accelerometer's white noise per increment
+    /// it is the variance its random walk gives the score `Σ ỹ Ṽ`.
+    walk: f64,
+    /// `Σ wᵢ² ỹᵢ² σ_y²`: the variance the odometer's white noise gives the
+    /// score along `w`.
+    odo_score: f64,
 }
 
 /// The pooled normal equations of `w` over the windows folded so far.
@@ -212,6 +260,8 @@ struct Normal {
     cpe: Vector3<f64>,
     g: Matrix3<f64>,
     dd: f64,
+    walk: f64,
+    odo_score: f64,
 }
 
 impl Normal {
@@ -227,6 +277,8 @@ impl Normal {
         self.cpe += f.c.transpose() * f.pe;
         self.g += f.c.transpose() * f.c * f.ee;
         self.dd += f.dd;
+        self.walk += f.walk;
+        self.odo_score += f.odo_score;
     }
 
     /// `w` with the Coriolis correction of `w_prev` (none in the first pass).
@@ -311,6 +363,8 @@ fn window_sums(
         pe: Vector3::zeros(),
         pp: 0.0,
         c,
+        walk: walk_sum(&d, wts),
+        odo_score: (0..n).map(|i| (weight(i) * d[i]).powi(2)).sum::<f64>() * noise_var,
     };
     match wts {
         // The plain fit, summed as it always was.
@@ -338,6 +392,23 @@ fn window_sums(
         }
     }
     (f, d, e, p)
+}
+
+/// `Σ_m T_m²` with `T_m = wₘ ỹₘ/2 + Σ_{i>m} wᵢ ỹᵢ` (`None`: all weights 1):
+/// the score `Σ wᵢ ỹᵢ Ṽᵢ` meets the accelerometer's white noise `εₘ` of
+/// increment `m` through every later `Vᵢ` in full and through `Vₘ`, an
+/// interval mean, by half, so its variance is `σ_Δv² Σ_m T_m²`. The
+/// projection of `V` onto the complement of `{1, t}` is immaterial here, as
+/// `ỹ` is already orthogonal to both.
+fn walk_sum(d: &[f64], wts: Option<&[f64]>) -> f64 {
+    let mut tail = 0.0;
+    let mut sum = 0.0;
+    for i in (0..d.len()).rev() {
+        let wd = wts.map_or(1.0, |w| w[i]) * d[i];
+        sum += (tail + 0.5 * wd).powi(2);
+        tail += wd;
+    }
+    sum
 }
 
 /// The fit of one padded window `[lo, hi)` (its samples in order): interval
@@ -533,6 +604,7 @@ pub struct PreCalibrator {
     /// The refused windows' sums: used only when every window is refused.
     refused: Normal,
     odo_sigma_mps: Option<f64>,
+    accel_vrw_mps_per_sqrt_s: f64,
     spent: bool,
 }
 
@@ -540,6 +612,20 @@ impl PreCalibrator {
     /// A pre-calibration over `windows`, split at [`MAX_WINDOW_S`].
     pub fn new(dt: SampleInterval, windows: &[(usize, usize)]) -> Result<Self, FilterError> {
         Self::with_max_window_s(dt, windows, MAX_WINDOW_S)
+    }
+
+    /// The pre-calibration the alignment runs: [`PreCalibrator::new`] with the
+    /// sensor specification's odometer noise
+    /// ([`PreCalibrator::with_odometer_sigma`]) and accelerometer white noise
+    /// ([`PreCalibrator::with_accel_vrw`]).
+    pub fn for_alignment(
+        dt: SampleInterval,
+        windows: &[(usize, usize)],
+        noise: &odoins_odometer::SensorNoise,
+    ) -> Result<Self, FilterError> {
+        Ok(Self::new(dt, windows)?
+            .with_odometer_sigma(noise.odo_speed_sigma_mps)
+            .with_accel_vrw(noise.accel_vrw_mps_per_sqrt_s))
     }
 
     /// As [`PreCalibrator::new`] with another split length (s; `f64::INFINITY`:
@@ -578,6 +664,7 @@ impl PreCalibrator {
             normal: Normal::default(),
             refused: Normal::default(),
             odo_sigma_mps: None,
+            accel_vrw_mps_per_sqrt_s: 0.0,
             spent: false,
         })
     }
@@ -591,6 +678,25 @@ impl PreCalibrator {
         self.odo_sigma_mps = (odo_speed_sigma_mps.is_finite() && odo_speed_sigma_mps > 0.0)
             .then_some(odo_speed_sigma_mps);
         self
+    }
+
+    /// The accelerometer's white noise (velocity random walk, m/s/√s, per
+    /// axis, from the sensor specification or the noise estimated from the
+    /// data), whose random walk in `V` is the part of the fit's residual the
+    /// formal σ misprices ([`PreCalibration::sigma_k`]); without it (or 0)
+    /// the angles' σ are the formal ones.
+    pub fn with_accel_vrw(mut self, vrw_mps_per_sqrt_s: f64) -> Self {
+        self.accel_vrw_mps_per_sqrt_s = if vrw_mps_per_sqrt_s.is_finite() {
+            vrw_mps_per_sqrt_s.max(0.0)
+        } else {
+            0.0
+        };
+        self
+    }
+
+    /// The accelerometer's white-noise variance per increment, `VRW² h` ((m/s)²).
+    fn walk_var(&self) -> f64 {
+        self.accel_vrw_mps_per_sqrt_s.powi(2) * self.h
     }
 
     /// Samples held now.
@@ -669,15 +775,15 @@ impl PreCalibrator {
             nm.refused = self.normal.refused;
             nm.excluded = self.normal.excluded;
             nm.fits_refused_only = true;
-            return solve(&nm);
+            return solve(&nm, self.walk_var());
         }
-        solve(&self.normal)
+        solve(&self.normal, self.walk_var())
     }
 }
 
 /// `w` from the pooled sums: the slope, then two passes of the Coriolis
 /// correction `(2Ω × w) D̃` with the previous `w`; then `k`, `αx`, `αz`.
-fn solve(nm: &Normal) -> Result<PreCalibration, FilterError> {
+fn solve(nm: &Normal, walk_var_m2ps2: f64) -> Result<PreCalibration, FilterError> {
     if nm.fits == 0 {
         return Err(FilterError::NoCalibrationWindows {
             min_len: MIN_WINDOW_SAMPLES,
@@ -708,6 +814,14 @@ fn solve(nm: &Normal) -> Result<PreCalibration, FilterError> {
     let dof = (3 * samples).saturating_sub(3 + 6 * nm.fits).max(1);
     let s2 = ss / dof as f64;
     let sigma_w = (s2 / energy).sqrt();
+    // The σ the data support: the score's variance from its two noises, the
+    // accelerometer's random walk (every axis of w) and the odometer's white
+    // noise (along w only, so k only), over the squared energy; the formal σ
+    // where that is larger (a residual beyond what the two noises explain).
+    let walk_var_w = walk_var_m2ps2 * nm.walk / (energy * energy);
+    let odo_var_k = k * k * nm.odo_score / (energy * energy);
+    let sigma_perp = walk_var_w.sqrt().max(sigma_w);
+    let sigma_k = (walk_var_w + odo_var_k).sqrt().max(sigma_w);
     Ok(PreCalibration {
         k,
         mounting: MountingAngles {
@@ -719,6 +833,9 @@ fn solve(nm: &Normal) -> Result<PreCalibration, FilterError> {
         formal_sigma_k: sigma_w,
         formal_sigma_alpha_x_rad: sigma_w / k,
         formal_sigma_alpha_z_rad: sigma_w / (k * alpha_x.cos()),
+        sigma_k,
+        sigma_alpha_x_rad: sigma_perp / k,
+        sigma_alpha_z_rad: sigma_perp / (k * alpha_x.cos()),
         windows_used: nm.fits,
         samples_used: samples,
         rms_residual_mps: (ss / (3 * samples) as f64).sqrt(),

@@ -173,16 +173,20 @@ impl Estimates {
 pub struct PreCal {
     /// k.
     pub odometer_scale_k: f64,
-    /// Formal 1σ of k.
-    pub sigma_odometer_scale_k: f64,
+    /// 1σ of k the data support (the accelerometer's random walk and the
+    /// odometer's noise, or the formal σ where larger:
+    /// `odoins_filter::PreCalibration::sigma_k`); `null` when no TYPE1
+    /// window was fitted (`windows_used` 0: k and the angles are then the
+    /// nominal installation the EKF starts from, not a measurement).
+    pub sigma_odometer_scale_k: Option<f64>,
     /// αx (arcmin).
     pub alpha_x_arcmin: f64,
-    /// Formal 1σ of αx (arcmin).
-    pub sigma_alpha_x_arcmin: f64,
+    /// 1σ of αx (arcmin), as k's.
+    pub sigma_alpha_x_arcmin: Option<f64>,
     /// αz (arcmin).
     pub alpha_z_arcmin: f64,
-    /// Formal 1σ of αz (arcmin).
-    pub sigma_alpha_z_arcmin: f64,
+    /// 1σ of αz (arcmin), as k's.
+    pub sigma_alpha_z_arcmin: Option<f64>,
     /// TYPE1 windows used.
     pub windows_used: usize,
     /// RMS fit residual of the velocity-form fit (m/s).
@@ -427,6 +431,7 @@ impl Report {
         health: Health,
     ) -> Self {
         let pc = &align.precal;
+        let fitted = pc.windows_used > 0;
         Self {
             schema: SCHEMA.to_owned(),
             command: command.to_owned(),
@@ -434,11 +439,11 @@ impl Report {
             estimates: estimates_of(align),
             pre_calibration: PreCal {
                 odometer_scale_k: pc.k,
-                sigma_odometer_scale_k: pc.formal_sigma_k,
+                sigma_odometer_scale_k: fitted.then_some(pc.sigma_k),
                 alpha_x_arcmin: pc.mounting.alpha_x_rad / RAD_PER_ARCMIN,
-                sigma_alpha_x_arcmin: pc.formal_sigma_alpha_x_rad / RAD_PER_ARCMIN,
+                sigma_alpha_x_arcmin: fitted.then_some(pc.sigma_alpha_x_rad / RAD_PER_ARCMIN),
                 alpha_z_arcmin: pc.mounting.alpha_z_rad / RAD_PER_ARCMIN,
-                sigma_alpha_z_arcmin: pc.formal_sigma_alpha_z_rad / RAD_PER_ARCMIN,
+                sigma_alpha_z_arcmin: fitted.then_some(pc.sigma_alpha_z_rad / RAD_PER_ARCMIN),
                 windows_used: pc.windows_used,
                 rms_residual_mps: pc.rms_residual_mps,
             },

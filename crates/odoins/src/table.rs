@@ -345,14 +345,26 @@ pub fn render(r: &Report) -> String {
         }
     );
     let p = &r.pre_calibration;
-    let _ = writeln!(
-        out,
-        "pre-calibration (eqs. 31–33, {} TYPE1 windows): k = {}, αx = {}′, αz = {}′",
-        p.windows_used,
-        g(p.odometer_scale_k),
-        g(p.alpha_x_arcmin),
-        g(p.alpha_z_arcmin)
-    );
+    let pm = |x: f64, s: Option<f64>| match s {
+        Some(s) => format!("{} ± {}", g(x), g(s)),
+        None => g(x),
+    };
+    if p.windows_used == 0 {
+        // A k of 1 and zero angles here are the start, not a measurement.
+        let _ = writeln!(
+            out,
+            "pre-calibration (eqs. 31–33): none, no TYPE1 window; the EKF starts from the nominal installation"
+        );
+    } else {
+        let _ = writeln!(
+            out,
+            "pre-calibration (eqs. 31–33, {} TYPE1 windows): k = {}, αx = {}′, αz = {}′",
+            p.windows_used,
+            pm(p.odometer_scale_k, p.sigma_odometer_scale_k),
+            pm(p.alpha_x_arcmin, p.sigma_alpha_x_arcmin),
+            pm(p.alpha_z_arcmin, p.sigma_alpha_z_arcmin)
+        );
+    }
     let _ = writeln!(out);
     let has_truth = t.is_some();
     let mut cells = vec![

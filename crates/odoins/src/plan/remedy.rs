@@ -161,10 +161,11 @@ fn installation(
         return Ok((nominal_installation(), false));
     };
     let dt = drive.info().interval;
-    let Ok(pc) = odoins_filter::precal::PreCalibrator::new(dt, windows) else {
+    let Ok(mut pc) =
+        odoins_filter::precal::PreCalibrator::for_alignment(dt, windows, &settings.noise)
+    else {
         return Ok((nominal_installation(), false));
     };
-    let mut pc = pc.with_odometer_sigma(settings.noise.odo_speed_sigma_mps);
     pipeline::screened_pass(drive, &settings.noise, last, &mut |s| Ok(pc.push(s)?))?;
     Ok(match pc.finish() {
         Ok(p) if p.k.is_finite() && p.k > 0.0 => (
