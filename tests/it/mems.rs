@@ -617,7 +617,7 @@ fn a_good_gyro_with_mems_accelerometers_keeps_an_honest_level() {
 /// (`odoins_filter::PreCalibration::sigma_k`): on the MEMS drive the fit's
 /// residual is mostly the accelerometer's random walk, which the formal σ
 /// priced as white (RMS error/σ of k, αx, αz 3.6, 4.6, 2.6 on seeds 1–16;
-/// now 0.96, 0.99, 1.13). Each state's mean (error/σ)² over 16 runs must lie
+/// now 0.87, 0.99, 1.13). Each state's mean (error/σ)² over 16 runs must lie
 /// in the 99 % band of a mean of 16 χ²(1).
 #[test]
 fn the_pre_calibration_sigma_covers_its_errors_on_a_mems_imu() {

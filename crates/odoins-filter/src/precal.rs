@@ -109,8 +109,10 @@ pub struct PreCalibration {
     /// The noises: the accelerometer's white noise (VRW), whose random walk
     /// in `V` meets the score through the tail sums of the regressor
     /// (`walk_sum`), on every axis of `w`, and the odometer's white noise
-    /// (its per-sample variance estimated from the readings' second
-    /// differences), along `w` only, so on `k` alone. The VRW is given by
+    /// (the specification's per-reading σ_y, [`PreCalibrator::with_odometer_sigma`];
+    /// estimated from the readings' second
+    /// differences only where the specification gives none), along `w`
+    /// only, so on `k` alone. The VRW is given by
     /// [`PreCalibrator::with_accel_vrw`]; without it the angles' σ are the
     /// formal ones.
     ///
@@ -118,10 +120,11 @@ pub struct PreCalibration {
     /// support"): the formal σ treats the random walk as white. Measured on
     /// `scenarios/mems_gnss.toml` (VRW 100 µg/√Hz, the scenario's truths,
     /// seeds 1–16), RMS error/σ of k, αx, αz: formal 3.6, 4.6, 2.6; this
-    /// 0.96, 0.99, 1.13. On the default drive (laser IMU, seeds 1–16): 1.24,
+    /// 0.87, 0.99, 1.13. On the default drive (laser IMU, seeds 1–16): 0.85,
     /// 0.70, 1.09 (the formal σ's mean (error/σ)² there is 6.6 for k). With
     /// the VRW at 1 µg/√Hz the MEMS drive's errors fall to the odometer
-    /// noise's (k 1.9e-4, the angles 0.15′) and this σ to the formal one.
+    /// noise's (k 1.9e-4, RMS error/σ 0.89; the angles 0.12′, where the
+    /// formal σ, 0.43′, is then the larger and pessimistic).
     #[serde(default)]
     pub sigma_k: f64,
     /// 1σ of αx (rad) the data support ([`PreCalibration::sigma_k`]).
@@ -335,6 +338,7 @@ fn window_sums(
     p_raw: &[[f64; 3]],
     wts: Option<&[f64]>,
     noise_var: f64,
+    score_var: f64,
     c: Matrix3<f64>,
 ) -> (WindowSums, Vec<f64>, Vec<f64>, Vec<[f64; 3]>) {
     let n = d_raw.len();
@@ -364,7 +368,7 @@ fn window_sums(
         pp: 0.0,
         c,
         walk: walk_sum(&d, wts),
-        odo_score: (0..n).map(|i| (weight(i) * d[i]).powi(2)).sum::<f64>() * noise_var,
+        odo_score: (0..n).map(|i| (weight(i) * d[i]).powi(2)).sum::<f64>() * score_var,
     };
     match wts {
         // The plain fit, summed as it always was.
@@ -482,7 +486,13 @@ fn fit_window<'a>(
     let span = n as f64 * h;
     let omega = Vector3::new(theta[0] / span, theta[1] / span, theta[2] / span);
     let c = skew(&omega) * 2.0;
-    let (plain, dp, ep, pp) = window_sums(&d, &e, &p, None, noise_var, c);
+    // The odometer noise's weight in the score is its long-run variance, the
+    // specification's per-reading σ_y² (white readings): the speeds here are
+    // trapezoids of two readings, whose second differences see only σ_y²/6
+    // (measured: 0.0041 m/s for σ_y = 0.01 m/s), so the data's estimate is
+    // the fallback only.
+    let score_var = odo_sigma_mps.map_or(noise_var, |s| s * s);
+    let (plain, dp, ep, pp) = window_sums(&d, &e, &p, None, noise_var, score_var, c);
     // Without the odometer's noise there is nothing to judge a window by (its
     // own second-difference estimate is 0 for a stuck wheel): the plain fit.
     let Some(odo_sigma_mps) = odo_sigma_mps else {
@@ -517,7 +527,7 @@ fn fit_window<'a>(
             .iter()
             .map(|&r| if r > cut { cut / r } else { 1.0 })
             .collect();
-        let (weighted, ..) = window_sums(&d, &e, &p, Some(&wts), noise_var, c);
+        let (weighted, ..) = window_sums(&d, &e, &p, Some(&wts), noise_var, score_var, c);
         let mut nm = Normal::default();
         nm.fold(&weighted);
         let w = nm.solve(Some(&nm.solve(Some(&nm.solve(None)))));
