@@ -61,6 +61,16 @@ pub struct GnssConfig {
     /// Speed-over-ground white noise, 1σ (m/s).
     pub speed_sigma_mps: f64,
     /// Course-over-ground white noise, 1σ (deg).
+    ///
+    /// Speed and course are perturbed independently (polar errors). A real
+    /// receiver's errors are those of its Doppler velocity, Cartesian, and
+    /// its course σ shrinks with speed (`σ_v / s`); the filter's velocity
+    /// update (`odoins_filter::gnss`) is exact for Cartesian errors. With
+    /// polar ones the velocity `s (sin χ, cos χ)` is short along the track by
+    /// `s (1 − e^{−σ_χ²/2})` and its cross-track error is not Gaussian:
+    /// negligible at 0.5° (3.8e-5 of the speed; on the MEMS Monte Carlo it
+    /// moves `k` by about −0.3σ), a banana at 15°, where the update then
+    /// rejects a quarter of the fixes (measured on `mems_gnss.toml`).
     pub course_sigma_deg: f64,
     /// Vertical velocity noise density of the height's random walk (m/s over
     /// 1 s: the 1 s height difference has this 1σ).
