@@ -741,6 +741,28 @@ pub const LEVER_ARM_NOISE_VARIANCE_CAP_M2: f64 = 1.0;
 /// A hard threshold (the measured rate above 3σ, 0 below) left the lever arm
 /// 1e5 out: just beyond the threshold the regressor is mostly error, which
 /// `d²/ω̄̃` takes to zero continuously.
+///
+/// The scale factor's column (session 11): the fine alignment forms `∂y/∂k`
+/// at this rate too. `∂y/∂k = −y/k` contains the odometer point's velocity
+/// `v_b + ω̄̃ × l̂`, so with the measured rate its NHC rows hold
+/// `(ω̄̃ × l̂)/k²` on a straight road: the rate's error times the lever arm,
+/// the same error the innovation carries as `δω × l`, and every such update
+/// read a little of that noise as k. On the MEMS drive with the lever arm
+/// at (0, 5, 0) m (the scenario's other truths, `--truths fixed`, 100 runs
+/// from seed 1000) k's mean err/σ grew steadily after the first turn, from
+/// +0.05 at 160 s to +0.38 at 600 s; with this rate it ends at −0.16 (from
+/// +0.26; mean NEES 0.93 → 0.89). On `scenarios/mems_gnss.toml` (truths
+/// drawn from the priors) k's mean NEES over seeds 0–99 went 1.46 → 1.17
+/// (seeds 0–19: 1.35 → 0.80), every other state within 0.02 (lever x
+/// 1.38 → 1.16 on seeds 0–19). comma2k19 with GNSS reads the same (pitch
+/// and roll within 0.01°); without GNSS its pitch went from 0.49° to 1.04°
+/// off the reference and its roll from 1.11° to 0.69° (the test allows 1.5°).
+/// The α columns (`C_b^m`'s derivatives times the same velocity) carry the
+/// same term, but forming them at this rate as well moved comma2k19's pitch
+/// (phone gyro, `d` = 0.8 °/s, which removes real moderate rates) by −0.3°
+/// with GNSS and −0.9° without (to 1.36° off the reference, against the
+/// test's 1.5°), for αz 1.30 → 1.19 and lever y 1.64 → 1.57 on seeds 0–99:
+/// they keep the measured rate.
 pub fn lever_arm_regressor_rate(
     measured_radps: &Vector3<f64>,
     sigma_noise_radps: f64,

@@ -13,10 +13,10 @@
 //! The measurement is the 3-vector `[0, ȳ, 0]`: the odometer (forward) and the
 //! two non-holonomic pseudo-measurements (lateral and vertical speed of Q zero).
 //! `H` comes from [`odoins_odometer::OdometerModel::jacobians`] for the
-//! calibration and lever-arm columns (the latter with the rate through
-//! [`crate::ekf::lever_arm_regressor_rate`]'s deadband, while `ŷ` keeps the
-//! measured rate: errors in variables) and from the interval means of
-//! `C_n^b` and `C_n^b [v^n×]` for the attitude and velocity columns, plus
+//! calibration and lever-arm columns (the lever-arm and k columns with the
+//! rate through [`crate::ekf::lever_arm_regressor_rate`]'s deadband, while
+//! `ŷ` keeps the measured rate: errors in variables) and from the interval
+//! means of `C_n^b` and `C_n^b [v^n×]` for the attitude and velocity columns, plus
 //! [`crate::lag`]'s term for the error state's motion within the interval
 //! (the update refers to the state at the interval's end).
 //!
@@ -566,8 +566,13 @@ impl FineAligner {
                 }
                 self.rate_beyond_deadband[a] = side;
             }
-            let reg_b = c_bm.transpose() * reg;
-            jac.d_lever_arm_b = c_bm * skew(&reg_b) / odo.k;
+            // The lever-arm columns at the regressor rate, and the k column,
+            // which holds the rate through the odometer point's velocity
+            // (`lever_arm_regressor_rate`, "The scale factor's column").
+            let reg_b = Vec3::<B>::from_vector(c_bm.transpose() * reg);
+            let jr = odo.jacobians(&s.c_b_n, &v_n_equiv, &reg_b);
+            jac.d_lever_arm_b = jr.d_lever_arm_b;
+            jac.d_k = jr.d_k;
             let hm = measurement_matrix(
                 &odo,
                 &jac,
