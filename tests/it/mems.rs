@@ -277,8 +277,9 @@ fn the_fault_screen_finds_no_odometer_fault_on_the_mems_drive() {
 /// And (session 9) the tilt's second-order spread handed to b_az
 /// (`the_vertical_accelerometer_bias_sigma_covers_the_drawn_tilts`).
 ///
-/// Measured now on seeds 0–19 (band [0.48, 1.71]), every run `ok`: k 1.35,
-/// αx 0.78, αz 1.15, lever x 1.38, lever z 1.47, gyro biases 0.82/0.82/1.59,
+/// Measured now on seeds 0–19 (band [0.48, 1.71]), every run `ok`: k 1.35
+/// (0.80 with k's column at the regressor rate, below), αx 0.78, αz 1.15,
+/// lever x 1.38 (1.16), lever z 1.47, gyro biases 0.82/0.82/1.59,
 /// accelerometer biases 0.67/1.33/1.02, pitch 1.41, roll 0.76, heading 1.11
 /// in band; lever y 1.91 out (mean err/σ +0.42). Over 100 runs lever y reads
 /// 2.07 with mean err/σ +0.07: its σ is about 1.4× too small, with no common
@@ -325,6 +326,35 @@ fn the_fault_screen_finds_no_odometer_fault_on_the_mems_drive() {
 ///   band, a consistent filter passes all of them in about 46 % of 20-run
 ///   Monte Carlos (0.95¹⁵): one state out is what chance gives half the
 ///   time. A family-wise 95 % check would use each state's 99.7 % band.
+///
+/// Then the lever-arm regressor's deadband and its confirming rule
+/// (lever arm (0, 5, 0) m with `--truths fixed`, 100 runs from seed 1000:
+/// mean err/σ αz / lever y / k; drawn truths, seeds 0–99 and 0–19: lever y
+/// mean NEES):
+/// - baseline: +0.35 / −0.47 / +0.26; 1.64; 1.91.
+/// - No confirming rule: +0.37 / −0.53 / +0.27; 2471 (3 runs `degraded`);
+///   1.97. Deadband 2σ: 3940 (8 degraded); 1σ and none (standstill only):
+///   the filter diverges (78 and 95 of 100 degraded). The deadband stays.
+/// - The mismatch `(ω̄̃ − regressor) × δl` added to `R` with the lever arm's
+///   `P_l` capped at 1 m²: no change; uncapped: +0.32 / −0.43 / +0.25; 1.62;
+///   1.91. `LEVER_ARM_NOISE_VARIANCE_CAP_M2` lifted (the whole 25 m²):
+///   +0.34 / −0.45 / +0.25; 1.63; 1.91. The NIS gate off: no change. So the
+///   turn's onset and exit, where the regressor and the rate differ, are not
+///   where the bias comes from.
+/// - Found instead: k's column held the rate's noise times the lever arm
+///   (`odoins_filter::ekf::lever_arm_regressor_rate`, "The scale factor's
+///   column"); formed at the regressor rate, k −0.16 (from +0.26), k's mean
+///   NEES 1.46 → 1.17 (seeds 0–99) and 1.35 → 0.80 (seeds 0–19); lever y
+///   unchanged (1.64, 1.91).
+/// - The bias goes with the weight of the NHC rows. Before the k fix: the
+///   lever-arm term of `R` (`lever_arm_rate_noise_variances`) ×0 gives
+///   +0.58 / −0.82 / +0.68, the NHC σ² ×¼ +0.54 / −0.75 / +0.61. With it:
+///   the term ×2 +0.26 / −0.34 / −0.19 (lever y 1.54 on seeds 0–99, 1.84 on
+///   0–19), ×4 +0.19 / −0.23 / −0.22 (1.45, 1.78), ×4 in the lateral or the
+///   vertical row alone lever y −0.38 or −0.33. Yet those rows' innovations
+///   read a mean NIS of 0.52 after the turn (pessimistic: the simulated NHC
+///   is exact), so the innovations justify no larger `R`, and even ×4 leaves
+///   seeds 0–19 out of band: the cause is open.
 ///
 /// Earlier lead (session 9): the excess goes with the heading's uncertainty in
 /// the first turn, where a heading error (`ψ v`) and the lever arm

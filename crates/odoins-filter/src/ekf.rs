@@ -742,7 +742,7 @@ pub const LEVER_ARM_NOISE_VARIANCE_CAP_M2: f64 = 1.0;
 /// 1e5 out: just beyond the threshold the regressor is mostly error, which
 /// `d²/ω̄̃` takes to zero continuously.
 ///
-/// The scale factor's column (session 11): the fine alignment forms `∂y/∂k`
+/// The scale factor's column: the fine alignment forms `∂y/∂k`
 /// at this rate too. `∂y/∂k = −y/k` contains the odometer point's velocity
 /// `v_b + ω̄̃ × l̂`, so with the measured rate its NHC rows hold
 /// `(ω̄̃ × l̂)/k²` on a straight road: the rate's error times the lever arm,
