@@ -25,17 +25,16 @@
 //! Why the Cartesian velocity and not speed and course as two rows: a
 //! receiver derives both from its Doppler velocity, whose errors are
 //! Cartesian and Gaussian, and `s (sin χ, cos χ)` gives that velocity back
-//! exactly, so the ellipse `R` is the right one; its course σ is then
-//! `σ_v / s`, wide only when slow. Polar rows (`ŝ − s`, `χ̂ − χ`, measured in
-//! for issue 13) are exact only for independent speed and course errors, as
-//! the simulator draws them: on `scenarios/mems_gnss.toml` with a course σ
-//! of 15° at every speed they took the rejected fixes from 24 % to 0.1–1.6 %
-//! and the heading from 26σ to within 3.2σ, but such a receiver is not one a
-//! car carries, and on the shipped 0.5° they moved the 100-run Monte Carlo's
-//! `k` from mean NEES 1.46 (mean error/σ +0.46) to 1.95 (+0.84): the
-//! Cartesian velocity's along-track shortfall under polar errors,
-//! `1 − e^{−σ_χ²/2}`, had been offsetting a positive `k` bias of the
-//! odometer part (see `tests/it/mems.rs`, `mems_gnss_montecarlo_is_consistent`).
+//! exactly, so the ellipse `R` is the right one (to its rotation by the
+//! measured course, which matters only when the course σ is far wider than
+//! the speed's, unlike a receiver's, whose course σ is `σ_v / s`). Polar rows
+//! (`ŝ − s`, `χ̂ − χ`, measured for issue 13) are exact only for independent
+//! speed and course errors, as the simulator drew them then: against those,
+//! with a course σ of 15° at every speed, they took the rejected fixes on
+//! `scenarios/mems_gnss.toml` from 24 % to 0.1–1.6 % and the heading from
+//! 26σ to within 3.2σ; the simulator now draws the error on the velocity
+//! (`odoins_sim`'s `GnssConfig::course_sigma_deg`), for which this update is
+//! the exact one.
 //!
 //! ## Timing
 //! A fix is taken at the IMU epoch nearest its time (at most half a sample

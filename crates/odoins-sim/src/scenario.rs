@@ -58,19 +58,24 @@ pub struct GnssConfig {
     pub rate_hz: f64,
     /// Horizontal position white noise, 1σ per axis (m).
     pub position_sigma_m: f64,
-    /// Speed-over-ground white noise, 1σ (m/s).
+    /// Speed-over-ground white noise, 1σ (m/s): the velocity error along
+    /// the track.
     pub speed_sigma_mps: f64,
-    /// Course-over-ground white noise, 1σ (deg).
+    /// Course-over-ground white noise, 1σ (deg): the velocity error across
+    /// the track is `s σ_χ`.
     ///
-    /// Speed and course are perturbed independently (polar errors). A real
-    /// receiver's errors are those of its Doppler velocity, Cartesian, and
-    /// its course σ shrinks with speed (`σ_v / s`); the filter's velocity
-    /// update (`odoins_filter::gnss`) is exact for Cartesian errors. With
-    /// polar ones the velocity `s (sin χ, cos χ)` is short along the track by
-    /// `s (1 − e^{−σ_χ²/2})` and its cross-track error is not Gaussian:
-    /// negligible at 0.5° (3.8e-5 of the speed; on the MEMS Monte Carlo it
-    /// moves `k` by about −0.3σ), a banana at 15°, where the update then
-    /// rejects a quarter of the fixes (measured on `mems_gnss.toml`).
+    /// The error is drawn on the velocity, as a receiver's Doppler solution
+    /// has it (Gaussian along and across the track), and speed and course
+    /// are that velocity's polar form; the filter's update
+    /// (`odoins_filter::gnss`) takes the same velocity back, so its `R` is
+    /// exact to the rotation by the measured course. A real receiver's two
+    /// σ are about equal (its course σ is `σ_v / s`); a course σ far wider
+    /// than the speed's makes that rotation matter (15° with 0.1 m/s: a
+    /// third of the fixes fail the gate). Until issue 13 speed and course
+    /// were perturbed independently, whose velocity is short along the
+    /// track by `s (1 − e^{−σ_χ²/2})`: 3.8e-5 of the speed at 0.5°, which
+    /// moved the MEMS Monte Carlo's `k` by about −0.3σ (mean NEES over seeds
+    /// 0–99 1.17 with polar errors, 1.20 with these).
     pub course_sigma_deg: f64,
     /// Vertical velocity noise density of the height's random walk (m/s over
     /// 1 s: the 1 s height difference has this 1σ).

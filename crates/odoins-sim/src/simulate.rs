@@ -543,8 +543,21 @@ fn gnss_fixes(g: &GnssConfig, rate_hz: f64, truth: &[TruthSample], seed: u64) ->
         let h = tr.pos.height_m;
         let lat = tr.pos.lat_rad + north / (r_m + h);
         let lon = tr.pos.lon_rad + east / ((r_n + h) * tr.pos.lat_rad.cos());
-        let speed = (v.x.hypot(v.y) + g.speed_sigma_mps * w_s).max(0.0);
-        let course = (v.x.atan2(v.y) + course_sigma * w_c).rem_euclid(core::f64::consts::TAU);
+        // The receiver's velocity error is Cartesian (a Doppler solution):
+        // Gaussian along the track with the speed's σ and across it with
+        // `s σ_χ`; speed and course are that noisy velocity's polar form, as
+        // a receiver reports them (see `GnssConfig::course_sigma_deg`).
+        let s_true = v.x.hypot(v.y);
+        let (along_e, along_n) = if s_true > 0.0 {
+            (v.x / s_true, v.y / s_true)
+        } else {
+            (0.0, 1.0)
+        };
+        let (e_a, e_c) = (g.speed_sigma_mps * w_s, s_true * course_sigma * w_c);
+        let v_e = v.x + e_a * along_e + e_c * along_n;
+        let v_n = v.y + e_a * along_n - e_c * along_e;
+        let speed = v_e.hypot(v_n);
+        let course = v_e.atan2(v_n).rem_euclid(core::f64::consts::TAU);
         out.push(GnssSample {
             t_s: tr.t_s,
             lat_deg: lat.to_degrees(),
