@@ -38,7 +38,16 @@
 //! which shrinks the slope by `(n − 2) σ_y² / Σ ỹ²` (~1e-4 here). σ_y is
 //! estimated from the data (second differences of `y`: `6 σ_y²` for white
 //! noise) and its energy removed from `Σ ỹ²`. What remains is the odometer noise
-//! along the excitation, `σ_w ≈ σ_y / √(Σ ỹ²)`. The velocity form is used
+//! along the excitation, `σ_w ≈ σ_y / √(Σ ỹ²)`. Known limit: this takes the
+//! speeds' noise as white per sample. The pipeline's speeds from a speed
+//! column are trapezoids of two readings, whose per-sample variance is
+//! `σ_y²/2` while their second differences give `σ_y²`, so the estimate
+//! (`σ_y²/6`) removes a third of the noise energy and `k` reads low by about
+//! `n σ_y² / (3 Σ ỹ²)` (a review's derivation, checked by a Monte Carlo of
+//! the noise alone; about 0.1σ of the odometer-limited σ_k on a 30 s window).
+//! Not yet corrected: the estimate cannot tell the two noise structures
+//! apart, and first differences, which could, carry the acceleration. The
+//! velocity form is used
 //! instead of the paper's double integral (eq. 31) because the double integral
 //! turns both noises into random walks that correlate with the smooth
 //! excitation.

@@ -65,8 +65,9 @@
 //! - GNSS (optional [`GnssConfig`], `[gnss]`; off by default): fixes every
 //!   `rate_hz / gnss.rate_hz` epochs from `t = 0` of the antenna at
 //!   `r_P + C_b^n l`, moving at `v_P^n + C_b^n (ω_nb^b × l)`: position `+ σ_pos w`
-//!   (East, North), speed over ground `|v_EN| + σ_s w` (clamped at 0), course
-//!   `atan2(v_E, v_N) + σ_χ w`, height a random walk with `σ_v √Δt` per step
+//!   (East, North), horizontal velocity `+ σ_s w_a` along the true track and
+//!   `+ s σ_χ w_c` across it, reported as speed and course over ground, height a
+//!   random walk with `σ_v √Δt` per step
 //!   ([`GnssSample`], `SimOutput::gnss`; stream 4).
 //!
 //! ## How it is checked

@@ -42,15 +42,17 @@ pub struct Scenario {
 /// the truth with seeded white errors (their own noise stream, so switching
 /// GNSS on changes no other sensor's noise).
 ///
-/// Per fix: horizontal position `+ σ_pos w` per axis (East, North); speed over
-/// ground `|v_EN| + σ_s w`, clamped at 0; course over ground
-/// `atan2(v_E, v_N) + σ_χ w` (so the cross-track velocity error is
-/// `s σ_χ`, the measurement model of `odoins_filter::gnss`); height a random
+/// Per fix: horizontal position `+ σ_pos w` per axis (East, North); the
+/// horizontal velocity `v_EN + σ_s w_a a + s σ_χ w_c c` (`a`, `c` the unit
+/// vectors along and across the true track, `s` the true speed: the
+/// measurement model of `odoins_filter::gnss`), reported as its speed and
+/// course over ground ([`GnssConfig::course_sigma_deg`]); height a random
 /// walk whose increments are white, `σ_v √Δt` over `Δt`, so the height
 /// difference of two fixes `T` apart divided by `T` has σ `σ_v / √T` and is
-/// independent of any other disjoint pair's. At standstill the course is
-/// noise about 0° (north): readers must ignore it at low speed, as the
-/// pipeline does below `odoins_filter::gnss::MIN_COURSE_SPEED_MPS`.
+/// independent of any other disjoint pair's. At standstill the whole error
+/// lies north-south, so the course is 0° or 180° and the speed `σ_s |w_a|`:
+/// readers must ignore the course at low speed, as the pipeline does below
+/// `odoins_filter::gnss::MIN_COURSE_SPEED_MPS`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GnssConfig {
@@ -75,7 +77,8 @@ pub struct GnssConfig {
     /// were perturbed independently, whose velocity is short along the
     /// track by `s (1 − e^{−σ_χ²/2})`: 3.8e-5 of the speed at 0.5°, which
     /// moved the MEMS Monte Carlo's `k` by about −0.3σ (mean NEES over seeds
-    /// 0–99 1.17 with polar errors, 1.20 with these).
+    /// 0–99 1.17 with the independent errors, 1.20 with the velocity-drawn
+    /// ones).
     pub course_sigma_deg: f64,
     /// Vertical velocity noise density of the height's random walk (m/s over
     /// 1 s: the 1 s height difference has this 1σ).
