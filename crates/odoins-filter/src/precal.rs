@@ -910,6 +910,31 @@ mod tests {
 
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(200))]
+        /// `walk_sum` is the variance of the score `Σ wᵢ dᵢ Vᵢ` per unit
+        /// increment variance: checked against the direct double sum
+        /// `Σᵢ Σⱼ wᵢdᵢ wⱼdⱼ Cov(Vᵢ, Vⱼ)`, with `Vᵢ = Σ_{m<i} εₘ + εᵢ/2` (the
+        /// interval mean of the running sum) and the covariance summed over
+        /// the increments, not taken from the tail-sum identity.
+        #[test]
+        fn walk_sum_is_the_score_variance_of_the_random_walk(
+            d in proptest::collection::vec(-3.0f64..3.0, 1..40),
+            weighted in proptest::bool::ANY,
+        ) {
+            let n = d.len();
+            let w: Vec<f64> = (0..n).map(|i| if weighted { 0.2 + (i % 5) as f64 * 0.3 } else { 1.0 }).collect();
+            // Coefficient of increment m in V_i: 1 for m < i, ½ for m = i, 0 beyond.
+            let coef = |i: usize, m: usize| if m < i { 1.0 } else if m == i { 0.5 } else { 0.0 };
+            let mut direct = 0.0;
+            for i in 0..n {
+                for j in 0..n {
+                    let cov: f64 = (0..n).map(|m| coef(i, m) * coef(j, m)).sum();
+                    direct += w[i] * d[i] * w[j] * d[j] * cov;
+                }
+            }
+            let fast = walk_sum(&d, weighted.then_some(&w[..]));
+            prop_assert!((fast - direct).abs() <= 1e-9 * (1.0 + direct.abs()), "{fast} vs {direct}");
+        }
+
         /// What the pre-calibrator holds stays within its bound for any windows.
         #[test]
         fn buffer_stays_within_its_bound(
