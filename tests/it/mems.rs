@@ -360,9 +360,11 @@ fn the_fault_screen_finds_no_odometer_fault_on_the_mems_drive() {
 /// Doppler solution has it (`odoins_sim`'s `GnssConfig::course_sigma_deg`):
 /// independent speed and course errors had made the velocity short along
 /// the track by `1 − e^{−σ_χ²/2}` and offset part of k's bias. Seeds 0–19
-/// now: k 0.94, αx 0.77, αz 1.15, lever x/y/z 1.24/1.92/1.47, gyro biases
-/// 0.83/0.82/1.59, accelerometer biases 0.67/1.33/1.02, pitch 1.41, roll
-/// 0.76, heading 1.11, every run `ok`: lever y alone out. Seeds 0–99: k 1.20
+/// now (also with the calibration prior floored at 3 supported σ,
+/// `odoins_filter::precal::PRIOR_FLOOR_SIGMAS`): k 0.97, αx 0.76, αz 1.13,
+/// lever x/y/z 1.24/1.91/1.47, gyro biases 0.83/0.82/1.59, accelerometer
+/// biases 0.68/1.33/1.03, pitch 1.41, roll 0.76, heading 1.11, every run
+/// `ok`: lever y alone out. Seeds 0–99: k 1.20
 /// (mean err/σ +0.17), αz 1.30, lever x/y/z 1.30/1.64/1.47, b_az 1.34 out of
 /// [0.74, 1.30]. And with lever arm (0, 0, 0), (2, 0, 0) or (0, 0, −0.5) m
 /// (`--truths fixed`, seeds 0–99, before the k fix) lever y still reads
@@ -381,7 +383,7 @@ fn the_fault_screen_finds_no_odometer_fault_on_the_mems_drive() {
 /// heading's NEES rising from 1.1 before the first turn to 2.8 after it
 /// (20 runs). So the heading's σ is itself too small after that turn.
 #[test]
-#[ignore = "issue 13 MEMS done-when not met yet: lever arm y mean NEES 1.92 above the band's 1.71 (seeds 0-19); every other state in band"]
+#[ignore = "issue 13 MEMS done-when not met yet: lever arm y mean NEES 1.91 above the band's 1.71 (seeds 0-19); every other state in band"]
 fn mems_gnss_montecarlo_is_consistent() {
     let dir = scratch("mc");
     let v = montecarlo_summary(&dir, &["--jobs", "2"]);

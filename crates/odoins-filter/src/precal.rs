@@ -208,7 +208,10 @@ impl PreCalibration {
     /// fit's information, and the EKF's result does not depend on it
     /// (measured: the 100-run MEMS Monte Carlo from seed 0 with a prior of
     /// 10× [`PreCalibration::sigma_k`] gives every state's mean NEES within
-    /// 0.04 of this one's).
+    /// 0.04 of this one's). It is floored at [`PRIOR_FLOOR_SIGMAS`] × the σ
+    /// the data support, so that a fit whose random walk the formal σ
+    /// misprices by more than 10/3 (a long window, a noisy accelerometer)
+    /// cannot hand the EKF a prior tighter than 3σ of what it knows.
     pub fn prior_sigmas(&self, odo_speed_sigma_mps: f64) -> [f64; 3] {
         let expected = odo_speed_sigma_mps / 3f64.sqrt();
         let excess = if expected > 0.0 {
@@ -218,12 +221,16 @@ impl PreCalibration {
         };
         let f = crate::config::PRECAL_SIGMA_INFLATION * excess;
         [
-            self.formal_sigma_k * f,
-            self.formal_sigma_alpha_x_rad * f,
-            self.formal_sigma_alpha_z_rad * f,
+            (self.formal_sigma_k * f).max(PRIOR_FLOOR_SIGMAS * self.sigma_k),
+            (self.formal_sigma_alpha_x_rad * f).max(PRIOR_FLOOR_SIGMAS * self.sigma_alpha_x_rad),
+            (self.formal_sigma_alpha_z_rad * f).max(PRIOR_FLOOR_SIGMAS * self.sigma_alpha_z_rad),
         ]
     }
 }
+
+/// The least EKF prior ([`PreCalibration::prior_sigmas`]) in units of the σ
+/// the data support ([`PreCalibration::sigma_k`]).
+pub const PRIOR_FLOOR_SIGMAS: f64 = 3.0;
 
 /// One window's contribution to the pooled fit: the sums over the window of
 /// products of the projected series — the regressor `ỹ` (`d`), the Coriolis
@@ -933,6 +940,26 @@ mod tests {
             }
             let fast = walk_sum(&d, weighted.then_some(&w[..]));
             prop_assert!((fast - direct).abs() <= 1e-9 * (1.0 + direct.abs()), "{fast} vs {direct}");
+        }
+
+        /// The EKF prior is never below 3σ of what the data support, however
+        /// small the formal σ.
+        #[test]
+        fn the_prior_is_floored_at_three_supported_sigmas(
+            formal in 1e-7f64..1e-3,
+            supported in 1e-7f64..1e-2,
+        ) {
+            let mut pc = PreCalibration::nominal(0.0);
+            pc.formal_sigma_k = formal;
+            pc.formal_sigma_alpha_x_rad = formal;
+            pc.formal_sigma_alpha_z_rad = formal;
+            pc.sigma_k = supported;
+            pc.sigma_alpha_x_rad = supported;
+            pc.sigma_alpha_z_rad = supported;
+            for p in pc.prior_sigmas(0.01) {
+                prop_assert!(p >= PRIOR_FLOOR_SIGMAS * supported * (1.0 - 1e-12));
+                prop_assert!(p >= crate::config::PRECAL_SIGMA_INFLATION * formal * (1.0 - 1e-12));
+            }
         }
 
         /// What the pre-calibrator holds stays within its bound for any windows.
