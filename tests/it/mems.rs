@@ -435,6 +435,58 @@ fn mems_gnss_montecarlo_is_consistent_as_a_family() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Without GNSS the start heading is arbitrary (0°) while the drive may head
+/// anywhere: the Earth rate is then resolved along the wrong horizontal axes,
+/// by up to `2 Ω cos L` (21 °/h here), a constant in the navigation frame
+/// whose body-frame image the gyro bias states absorb until the car turns,
+/// and its Coriolis term reads as a vertical accelerometer bias that moves
+/// with speed and course. The filter carried neither: from a true heading
+/// of 137°, 20 runs (truths drawn) read mean NEES up to 15 000 (lever y;
+/// accelerometer bias z 10 000, k 64). With the turn- and speed-driven noise
+/// of `odoins_filter::fine::azimuth_misprojection_noise` and the horizontal
+/// gyro biases' σ widened by the `Ω cos L` they cannot be told from: at most
+/// 3.1 (gyro bias y: at 137° the misprojection is 1.9× its RMS over all
+/// headings), k 2.5 (mean error/σ +1.2, also at 0°: open), the rest within
+/// 1.6. The same noise is what keeps the drive from a true 0° stable: a
+/// 10° heading σ with nothing to move the bias states let a run diverge
+/// (seed 67: roll error 128′ with σ 14′, after 1977 rejected updates).
+#[test]
+fn without_gnss_the_sigma_hold_at_any_start_heading() {
+    let dir = scratch("nognss_137");
+    let mut sc =
+        Scenario::from_toml_str(Scenario::MEMS_GNSS_TOML).expect("the shipped file is valid");
+    sc.gnss = None;
+    sc.initial.heading_deg = 137.0;
+    let cfg = write_scenario(&dir, "mems_no_gnss_137.toml", &sc);
+    let v = montecarlo_summary_of(&dir, &cfg, &["--jobs", "2"]);
+    let worst: Vec<(String, f64)> = v["states"]
+        .as_array()
+        .expect("states")
+        .iter()
+        .filter(|s| s["excluded"].is_null())
+        .map(|s| {
+            (
+                s["state"].as_str().unwrap_or("?").to_owned(),
+                s["mean_nees"].as_f64().unwrap_or(f64::INFINITY),
+            )
+        })
+        .collect();
+    assert_eq!(worst.len(), 14, "every state but the heading: {worst:?}");
+    let over: Vec<_> = worst.iter().filter(|(_, n)| *n > 4.0).collect();
+    assert!(over.is_empty(), "mean NEES above 4: {over:?}");
+    // The level and the accelerometer biases in the 20-run band.
+    let [lo, hi] = [0, 1].map(|i| v["nees_interval_95"][i].as_f64().expect("band"));
+    for (name, n) in &worst {
+        if name.starts_with("pitch") || name.starts_with("roll") || name.starts_with("accel_bias") {
+            assert!(
+                (lo..=hi).contains(n),
+                "{name}: {n} outside [{lo:.2}, {hi:.2}]"
+            );
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// The vertical accelerometer bias when the horizontal ones are drawn from
 /// their 5 mg priors (the Monte Carlo's own truths): the tilt's second-order
 /// vertical term is then `f_up |φ_h|²/2` with a tilt that differs per run,

@@ -88,6 +88,13 @@ pub struct AlignConfig {
     /// IMU scale factors and misalignments carried as consider parameters
     /// ([`crate::consider`]); [`ImuErrorPrior::OFF`] (the default) = none.
     pub imu_errors: ImuErrorPrior,
+    /// Bound (rad/s) on the error of the horizontal Earth rate the
+    /// mechanization uses, when the start heading is arbitrary (a gyro that
+    /// cannot gyrocompass and nothing else to tell heading by): `2 Ω cos L`
+    /// for a heading that may be anywhere. 0 (the default): the heading is
+    /// known to the small-angle σ of the start. See
+    /// [`crate::fine::azimuth_misprojection_noise`].
+    pub azimuth_misprojection_radps: f64,
 }
 
 /// Where the EKF's prior σ of the pre-calibrated `k`, `αx`, `αz` come from.
@@ -138,6 +145,7 @@ impl AlignConfig {
             max_consecutive_rejections: 50,
             calibration_prior: CalibrationPrior::FromPreCalibration,
             imu_errors: ImuErrorPrior::OFF,
+            azimuth_misprojection_radps: 0.0,
         }
     }
 }
@@ -190,6 +198,10 @@ pub(crate) fn validate(cfg: &AlignConfig) -> Result<(), FilterError> {
     for (field, v) in cfg.imu_errors.fields() {
         non_negative(field, v)?;
     }
+    non_negative(
+        "azimuth_misprojection_radps",
+        cfg.azimuth_misprojection_radps,
+    )?;
     // An infinite gate (no gating) is allowed.
     if cfg.nis_gate.is_nan() || cfg.nis_gate <= 0.0 {
         return Err(FilterError::InvalidConfig {

@@ -320,6 +320,10 @@ pub struct FineAligner {
     /// its mean at the previous update (NaN before the first; see
     /// `tilt_second_order_spread_mps2`).
     tilt_spread_var: f64,
+    /// Horizontal speed (m/s) at the previous update: the azimuth
+    /// misprojection's Coriolis term changes with it
+    /// ([`azimuth_misprojection_noise`]).
+    prev_speed_mps: f64,
     heading_hold_samples: usize,
     samples: usize,
     history: Vec<HistoryRow>,
@@ -379,6 +383,7 @@ impl FineAligner {
             consecutive_rejections: 0,
             rate_beyond_deadband: [0; 3],
             tilt_spread_var: f64::NAN,
+            prev_speed_mps: start.nav.v_n.as_vector().xy().norm(),
             heading_hold_samples: (start.heading_hold_s / h).round().max(0.0) as usize,
             samples: 0,
             history,
@@ -503,6 +508,14 @@ impl FineAligner {
         if acc.n == cfg.update_every_samples && self.bridge.interval_bridged() {
             let (s, t_int) = (*nav.state(), acc.n as f64 * h);
             let lin = predict_interval(kf, &mut self.consider, &mut self.bridge, acc, &s, t_int);
+            self.prev_speed_mps = azimuth_misprojection_noise(
+                &mut kf.p,
+                cfg.azimuth_misprojection_radps,
+                &s,
+                &(acc.omega_nb_b / acc.n as f64),
+                self.prev_speed_mps,
+                t_int,
+            );
             if let Some(e) = &mut self.epochs {
                 e.push(crate::smooth::EpochRecord {
                     state: history_row(self.dt.time_of((i + 1) as u64), &s, p, kf, None),
@@ -520,6 +533,14 @@ impl FineAligner {
             let t_int = acc.n as f64 * h;
             // Covariance propagation over the interval (and a bridged gap's noise).
             let lin = predict_interval(kf, &mut self.consider, &mut self.bridge, acc, &s, t_int);
+            self.prev_speed_mps = azimuth_misprojection_noise(
+                &mut kf.p,
+                cfg.azimuth_misprojection_radps,
+                &s,
+                &(acc.omega_nb_b * inv_n),
+                self.prev_speed_mps,
+                t_int,
+            );
 
             // Measurement: predicted mean output vs [0, ȳ, 0].
             let odo = p.odometer();
@@ -724,6 +745,62 @@ impl FineAligner {
     }
 }
 
+/// The noise an arbitrary start heading's Earth-rate error adds over one
+/// update interval (`bound_radps` = [`AlignConfig::azimuth_misprojection_radps`],
+/// 0: none); returns the horizontal speed at the interval's end for the next
+/// call.
+///
+/// With the heading unknown the mechanization resolves the horizontal Earth
+/// rate along the wrong axes: it is off by a constant `δΩ` in the navigation
+/// frame, `|δΩ| ≤ bound`, in an unknown direction. Two effects, both
+/// unmodelled by the 18 states:
+/// - the gyros see `b_g + C_n^b δΩ`: a constant the bias states absorb (their
+///   prior is widened by the bound in the pipeline), until the vehicle turns.
+///   A turn by `Δψ` moves that body-frame vector by `2 |δΩ| sin(Δψ/2)`; for a
+///   random direction of `δΩ` its per-axis variance over a 90° turn is
+///   `|δΩ|²`. Here it is a random walk in the turned angle, `2 bound² |Δψ| / π`
+///   per horizontal body axis, exact for one 90° turn and conservative for
+///   turns that undo each other (a closed loop returns to the start, the walk
+///   does not).
+/// - the Coriolis term `2 δΩ × v` is vertical for a horizontal `v`, up to
+///   `2 bound v` (208 µg at 10 m/s, 45° N): it reads as a vertical
+///   accelerometer bias that moves with speed and course, as a random walk
+///   of `(2 bound)² (2/π) (v² |Δψ| + v |Δv|)` along the body's up axis (a
+///   90° turn at speed v: `(2 bound v)²`, the variance of the change; a start
+///   from rest to `V`: 1.3× the `(2 bound V)²/2` of a random course).
+///
+/// Measured (issue 13, the MEMS drive without GNSS, 20 runs, truths drawn):
+/// `tests/it/mems.rs::without_gnss_the_sigma_hold_at_any_start_heading` (from a true
+/// heading of 137°: mean NEES up to 15 000 without this noise, at most 3.1 with it).
+pub fn azimuth_misprojection_noise(
+    p: &mut Covariance,
+    bound_radps: f64,
+    s: &NavState,
+    omega_nb_b_mean: &Vector3<f64>,
+    prev_speed_mps: f64,
+    t_int_s: f64,
+) -> f64 {
+    let speed = s.v_n.as_vector().xy().norm();
+    if bound_radps <= 0.0 {
+        return speed;
+    }
+    let c_b_n = s.c_b_n.as_matrix();
+    let dpsi = (c_b_n * omega_nb_b_mean).z.abs() * t_int_s;
+    let dv = (speed - prev_speed_mps).abs();
+    let up_b = c_b_n.transpose() * Vector3::z();
+    let horizontal = Matrix3::identity() - up_b * up_b.transpose();
+    let two_over_pi = 2.0 / core::f64::consts::PI;
+    let q_g = bound_radps.powi(2) * two_over_pi * dpsi;
+    let q_a = (2.0 * bound_radps).powi(2) * two_over_pi * (speed * speed * dpsi + speed * dv);
+    let g = idx::BG.start;
+    let mut blk = p.fixed_view_mut::<3, 3>(g, g);
+    blk += horizontal * q_g;
+    let a = idx::BA.start;
+    let mut blk = p.fixed_view_mut::<3, 3>(a, a);
+    blk += (up_b * up_b.transpose()) * q_a;
+    speed
+}
+
 /// The covariance prediction over an update interval of `t_int` ending at `s`
 /// (with the consider parameters' terms), then the noise of a bridged IMU gap
 /// that ended in it ([`crate::bridge`]).
@@ -764,4 +841,63 @@ pub fn fine_align(
         f.push(s)?;
     }
     Ok(f.finish())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use odoins_attitude::Dcm;
+
+    fn level_state(heading_rad: f64, speed_mps: f64) -> NavState {
+        // Level, heading ψ (clockwise from north): body forward = (sin ψ, cos ψ, 0).
+        let (s, c) = heading_rad.sin_cos();
+        let c_b_n = Matrix3::new(c, s, 0.0, -s, c, 0.0, 0.0, 0.0, 1.0);
+        NavState {
+            c_b_n: Dcm::from_matrix_unchecked(c_b_n),
+            v_n: Vec3::from_vector(c_b_n * Vector3::new(0.0, speed_mps, 0.0)),
+            pos: odoins_strapdown::Geodetic::from_degrees(45.0, 0.0, 0.0),
+        }
+    }
+
+    /// A 90° turn at 10 m/s adds `bound²` to each horizontal gyro-bias axis
+    /// and `(2 bound v)²` to the vertical accelerometer bias, nothing else; a
+    /// straight at constant speed adds nothing, nor does a zero bound.
+    #[test]
+    fn the_azimuth_misprojection_walks_with_the_turned_angle() {
+        let bound = 1e-4;
+        let (n, t_int) = (120, 0.1);
+        let rate = core::f64::consts::FRAC_PI_2 / (n as f64 * t_int);
+        let mut p = Covariance::zeros();
+        let mut speed = 10.0;
+        for i in 0..n {
+            let s = level_state(rate * t_int * (i + 1) as f64, 10.0);
+            speed = azimuth_misprojection_noise(
+                &mut p,
+                bound,
+                &s,
+                &Vector3::new(0.0, 0.0, -rate),
+                speed,
+                t_int,
+            );
+        }
+        let (g, a) = (idx::BG.start, idx::BA.start);
+        for axis in 0..2 {
+            let v = p[(g + axis, g + axis)];
+            assert!((v - bound * bound).abs() < 1e-9 * bound * bound, "{v}");
+        }
+        assert!(p[(g + 2, g + 2)].abs() < 1e-24);
+        let want = (2.0 * bound * 10.0).powi(2);
+        assert!((p[(a + 2, a + 2)] - want).abs() < 1e-9 * want);
+        assert!(p[(a, a)].abs() < 1e-24 && p[(a + 1, a + 1)].abs() < 1e-24);
+        let trace: f64 = (0..NX).map(|i| p[(i, i)]).sum();
+        assert!((trace - 2.0 * bound * bound - want).abs() < 1e-9 * want);
+
+        let mut straight = Covariance::zeros();
+        let s = level_state(0.3, 10.0);
+        azimuth_misprojection_noise(&mut straight, bound, &s, &Vector3::zeros(), 10.0, t_int);
+        assert_eq!(straight, Covariance::zeros());
+        let mut off = Covariance::zeros();
+        azimuth_misprojection_noise(&mut off, 0.0, &s, &Vector3::new(0.0, 0.0, 0.2), 0.0, t_int);
+        assert_eq!(off, Covariance::zeros());
+    }
 }

@@ -153,6 +153,12 @@ pub fn process(
     process_aided(drive, settings, start, history, command, source, None)
 }
 
+/// The bound `2 Ω cos L` (rad/s) on how far an arbitrary start heading
+/// resolves the horizontal Earth rate from where it is (a heading 180° off).
+fn azimuth_misprojection_radps(location: &odoins_strapdown::Geodetic) -> f64 {
+    2.0 * odoins_strapdown::earth::WGS84_OMEGA_IE_RADPS * location.lat_rad.cos().abs()
+}
+
 /// 1σ (rad) of the heading the EKF carries when it is not observable: the
 /// start heading is arbitrary (0°, north) and held as a consider state for the
 /// whole drive, so this σ only keeps the error model's small-angle
@@ -259,9 +265,7 @@ pub fn process_aided(
             // The start heading is arbitrary, so Earth rate is projected onto
             // the wrong horizontal axes by up to 2 Ω cos L: a constant error the
             // gyro bias states must be free to absorb.
-            let misprojection = 2.0
-                * odoins_strapdown::earth::WGS84_OMEGA_IE_RADPS
-                * resolved.location.lat_rad.cos().abs();
+            let misprojection = azimuth_misprojection_radps(&resolved.location);
             resolved.noise.gyro_bias_sigma_radps =
                 resolved.noise.gyro_bias_sigma_radps.hypot(misprojection);
             levelled_start(drive, 0.0, UNOBSERVABLE_HEADING_SIGMA_RAD.to_degrees())?
@@ -274,6 +278,12 @@ pub fn process_aided(
     let mut cfg = settings.align_config(start);
     cfg.odometer.k_sigma = NOMINAL_K_SIGMA;
     cfg.odometer.alpha_sigma_rad = NOMINAL_ALPHA_SIGMA_RAD;
+    if heading_unobservable.is_some() {
+        // The arbitrary start heading resolves the horizontal Earth rate along
+        // the wrong axes by up to this much: the filter's noise for it
+        // (`odoins_filter::fine::azimuth_misprojection_noise`).
+        cfg.azimuth_misprojection_radps = azimuth_misprojection_radps(&settings.location);
+    }
     if heading_unobservable.is_some()
         && let odoins_filter::StartMode::GivenAttitude { heading_hold_s, .. } = &mut cfg.start
     {
@@ -418,6 +428,18 @@ pub fn process_aided(
     if let Some(why) = &heading_unobservable {
         // The filter's heading is the arbitrary start's: no σ, and the verdict says so.
         report.estimates.attitude_deg.sigma_heading = None;
+        // The horizontal gyro bias states hold the bias plus the Earth rate
+        // the arbitrary heading resolves along the wrong axes
+        // (`odoins_filter::fine::azimuth_misprojection_noise`): the data fix
+        // the sum, not the bias. That misprojection's per-axis variance over a
+        // heading error uniform on the circle is (Ω cos L)² (its magnitude is
+        // 2 Ω cos L |sin(Δψ/2)|, mean square 2 Ω² cos² L, split over two axes).
+        let unseparated_deg_per_h =
+            (0.5 * azimuth_misprojection_radps(&settings.location)).to_degrees() * 3600.0;
+        let g = &mut report.estimates.gyro_bias_deg_per_h;
+        for s in [&mut g.sigma_x, &mut g.sigma_y] {
+            *s = s.map(|v| v.hypot(unseparated_deg_per_h));
+        }
         report.observability.insert(
             odoins_odometer::State::PhiU.name().to_owned(),
             crate::report::Verdict {
