@@ -402,7 +402,8 @@ pub fn align_in_passes_aided<E: From<FilterError>>(
     let precal = if nominal {
         PreCalibration::nominal(cfg.odometer.alpha_y_rad)
     } else {
-        let mut pre = PreCalibrator::for_alignment(dt, windows, &cfg.noise)?;
+        let mut pre = PreCalibrator::for_alignment(dt, windows, &cfg.noise)?
+            .with_speed_noise(cfg.odo_speed_noise);
         pass(usize::MAX, &mut |s| pre.push(s))?;
         pre.finish()?
     };

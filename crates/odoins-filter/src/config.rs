@@ -88,6 +88,10 @@ pub struct AlignConfig {
     /// IMU scale factors and misalignments carried as consider parameters
     /// ([`crate::consider`]); [`ImuErrorPrior::OFF`] (the default) = none.
     pub imu_errors: ImuErrorPrior,
+    /// How the samples' odometer speeds were made from the readings, for
+    /// the pre-calibration's errors-in-variables correction
+    /// ([`crate::precal::SpeedNoise`]; default white, one reading per sample).
+    pub odo_speed_noise: crate::precal::SpeedNoise,
 }
 
 /// Where the EKF's prior σ of the pre-calibrated `k`, `αx`, `αz` come from.
@@ -138,6 +142,7 @@ impl AlignConfig {
             max_consecutive_rejections: 50,
             calibration_prior: CalibrationPrior::FromPreCalibration,
             imu_errors: ImuErrorPrior::OFF,
+            odo_speed_noise: crate::precal::SpeedNoise::White,
         }
     }
 }

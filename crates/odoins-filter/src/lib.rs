@@ -216,7 +216,7 @@ pub use fine::{
 pub use gnss::{GnssAiding, GnssStats, GnssVelocityFix};
 pub use lag::IntervalLag;
 pub use odoins_odometer::{Sample, SensorNoise};
-pub use precal::{PreCalibration, PreCalibrator, precalibrate};
+pub use precal::{PreCalibration, PreCalibrator, SpeedNoise, precalibrate};
 pub use reset::carry_over_velocity_feedback;
 
 /// The README's examples, compiled and run as doctests so they cannot drift.

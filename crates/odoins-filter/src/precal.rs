@@ -34,20 +34,28 @@
 //! is not linear in time, i.e. a changing acceleration (jerk, `ḟ^b ≠ 0`),
 //! which is the paper's TYPE1 condition.
 //!
-//! **Errors in variables.** The regressor `y` is noisy (white, σ_y per sample),
-//! which shrinks the slope by `(n − 2) σ_y² / Σ ỹ²` (~1e-4 here). σ_y is
-//! estimated from the data (second differences of `y`: `6 σ_y²` for white
-//! noise) and its energy removed from `Σ ỹ²`. What remains is the odometer noise
-//! along the excitation, `σ_w ≈ σ_y / √(Σ ỹ²)`. Known limit: this takes the
-//! speeds' noise as white per sample. The pipeline's speeds from a speed
-//! column are trapezoids of two readings, whose per-sample variance is
-//! `σ_y²/2` while their second differences give `σ_y²`, so the estimate
-//! (`σ_y²/6`) removes a third of the noise energy and `k` reads low by about
-//! `n σ_y² / (3 Σ ỹ²)` (a review's derivation, checked by a Monte Carlo of
-//! the noise alone; about 0.1σ of the odometer-limited σ_k on a 30 s window).
-//! Not yet corrected: the estimate cannot tell the two noise structures
-//! apart, and first differences, which could, carry the acceleration. The
-//! velocity form is used
+//! **Errors in variables.** The regressor `y` is noisy, which shrinks the
+//! slope by the projected noise's energy over `Σ ỹ²` (~1e-4 here). That
+//! energy is estimated from the data (the mean squared second difference
+//! of `y`) and removed from `Σ ỹ²`; what remains is the odometer noise
+//! along the excitation, `σ_w ≈ σ_y / √(Σ ỹ²)`. The estimate depends on how
+//! the samples' speeds are made from the readings ([`SpeedNoise`], declared
+//! by the caller, [`PreCalibrator::with_speed_noise`]): white per sample,
+//! the second differences carry `6 σ_y²` and the energy is `(n − 2) σ_y²`;
+//! trapezoids of two white readings (what the `odoins` pipeline forms of a
+//! speed column, and of the simulator's drive), they carry `σ_y²` and the
+//! energy is `(n/2 − 2) σ_y²`, each sample holding `σ_y²/2`. The white
+//! formulas on trapezoid speeds removed a third of that energy and left `k`
+//! low by about `n σ_y² / (3 Σ ỹ²)`. Measured (`odoins run`, seeds 0–199,
+//! the same seeds before and after): on the default drive `k` moves up by
+//! 8.7e-6 (0.15 of its σ) and its mean error falls from −0.20σ (±0.07) to
+//! −0.05σ; on `scenarios/mems_gnss.toml` it moves up by 9.6e-5 (0.16σ),
+//! the mean error from −0.27σ (±0.08) to −0.11σ. The EKF, which takes `k`
+//! again from all the data, barely moves (100-run Monte Carlos from seed 0:
+//! every state's mean NEES within 0.002). The noise-alone Monte Carlo of
+//! both structures is a unit test
+//! (`the_noise_moments_are_unbiased_for_both_structures`). The velocity
+//! form is used
 //! instead of the paper's double integral (eq. 31) because the double integral
 //! turns both noises into random walks that correlate with the smooth
 //! excitation.
@@ -90,6 +98,97 @@ pub const MIN_WINDOW_SAMPLES: usize = 20;
 /// information the per-piece lines absorb at the cut; measured in
 /// `tests/it/filter.rs` (`long_window_split_costs_little`).
 pub const MAX_WINDOW_S: f64 = 120.0;
+
+/// How the noise of the per-sample speeds is made from the odometer's
+/// readings, whose errors are white (σ_y each): what the fit's
+/// errors-in-variables correction and its fallback score variance need
+/// ([`PreCalibrator::with_speed_noise`]).
+///
+/// A sample's noise is a fixed filter of the readings' errors, `nᵢ = Σⱼ cⱼ rᵢ₋ⱼ`
+/// ([`SpeedNoise::taps`]). Its variance is `σ_y² Σ cⱼ²`, its long-run
+/// variance (the sum of its autocovariances, what a sum against a smooth
+/// regressor sees) `σ_y² (Σ cⱼ)²`, and its second difference has variance
+/// `σ_y² κ` with `κ = Σ (c ∗ [1, −2, 1])ⱼ²`, which is how σ_y is estimated
+/// from the data. Both structures here pass the readings' mean with gain 1
+/// (`Σ cⱼ = 1`): a specified σ_y is the long-run σ of either.
+///
+/// | structure | taps | per sample | long run | `E[(Δ²y)²]` |
+/// |---|---|---|---|---|
+/// | [`SpeedNoise::White`] | `[1]` | `σ_y²` | `σ_y²` | `6 σ_y²` |
+/// | [`SpeedNoise::Trapezoid`] | `[½, ½]` | `σ_y²/2` | `σ_y²` | `σ_y²` |
+///
+/// The default is [`SpeedNoise::White`], the structure of what the library
+/// asks for when each reading is one sample's own (a speed per IMU
+/// interval, or Δdistance/dt of distance increments with independent
+/// errors, as the integration tests feed it). The `odoins` pipeline
+/// declares what it forms: trapezoids of a speed column's readings (and of
+/// the simulator's in-memory drive), white for distance columns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SpeedNoise {
+    /// Independent per sample: `yᵢ = vᵢ + rᵢ`.
+    #[default]
+    White,
+    /// The mean of the two readings at the interval's ends,
+    /// `yᵢ = (r̃ᵢ₋₁ + r̃ᵢ)/2` (r̃ the readings): what a speed reading taken
+    /// on the IMU's epochs gives the interval mean.
+    Trapezoid,
+}
+
+impl SpeedNoise {
+    /// The filter `cⱼ` from the readings' white errors to a sample's noise.
+    pub const fn taps(self) -> &'static [f64] {
+        match self {
+            Self::White => &[1.0],
+            Self::Trapezoid => &[0.5, 0.5],
+        }
+    }
+
+    /// The noise's per-sample and long-run variances estimated from the
+    /// mean squared second difference of the speeds `y` (at least 3).
+    fn moments(self, y: &[f64]) -> NoiseMoments {
+        let d2 = y
+            .windows(3)
+            .map(|w| (w[2] - 2.0 * w[1] + w[0]).powi(2))
+            .sum::<f64>()
+            / y.len().saturating_sub(2).max(1) as f64;
+        let c = self.taps();
+        // κ = Σ (c ∗ [1, −2, 1])²: 6 for white, 1 for the trapezoid.
+        let kappa: f64 = (0..c.len() + 2)
+            .map(|j| {
+                [1.0, -2.0, 1.0]
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(m, &s)| j.checked_sub(m).and_then(|i| c.get(i)).map(|&ci| s * ci))
+                    .sum::<f64>()
+                    .powi(2)
+            })
+            .sum();
+        let sigma2 = d2 / kappa;
+        NoiseMoments {
+            per_sample: sigma2 * c.iter().map(|x| x * x).sum::<f64>(),
+            long_run: sigma2 * c.iter().sum::<f64>().powi(2),
+        }
+    }
+}
+
+/// The speeds' noise variances ((m/s)²) a window's data give
+/// ([`SpeedNoise::moments`]).
+#[derive(Debug, Clone, Copy)]
+struct NoiseMoments {
+    per_sample: f64,
+    long_run: f64,
+}
+
+impl NoiseMoments {
+    /// The noise energy `E[Σ wᵢ ñᵢ²]` of the noise projected onto the
+    /// complement of `{1, t}` with weights summing to `sum_w`: each
+    /// sample's variance, less what the two smooth directions removed
+    /// carry, the long-run variance each (`qᵀ Σ q → λ |q|²` for a smooth
+    /// unit `q`, to O(1/n)). For white noise `(Σ w − 2) σ_y²`.
+    fn projected_energy(&self, sum_w: f64) -> f64 {
+        (sum_w * self.per_sample - 2.0 * self.long_run).max(0.0)
+    }
+}
 
 /// The pre-calibration result.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -353,7 +452,7 @@ fn window_sums(
     e_raw: &[f64],
     p_raw: &[[f64; 3]],
     wts: Option<&[f64]>,
-    noise_var: f64,
+    noise: NoiseMoments,
     score_var: f64,
     c: Matrix3<f64>,
 ) -> (WindowSums, Vec<f64>, Vec<f64>, Vec<[f64; 3]>) {
@@ -375,7 +474,7 @@ fn window_sums(
     let sum_w: f64 = (0..n).map(weight).sum();
     let mut f = WindowSums {
         samples: n,
-        noise_energy: (sum_w - 2.0).max(0.0) * noise_var,
+        noise_energy: noise.projected_energy(sum_w),
         dd: 0.0,
         dp: Vector3::zeros(),
         de: 0.0,
@@ -448,6 +547,7 @@ fn fit_window<'a>(
     n: usize,
     h: f64,
     odo_sigma_mps: Option<f64>,
+    speed_noise: SpeedNoise,
 ) -> WindowFit {
     if n < MIN_WINDOW_SAMPLES {
         return WindowFit::Short;
@@ -490,25 +590,19 @@ fn fit_window<'a>(
         p.push(v_mean);
     }
     debug_assert_eq!(d.len(), n);
-    // White odometer noise per sample, from the second differences of the
-    // readings (6σ² for white noise; the signal's own second difference,
-    // jerk × h², is ~1e-5 m/s and negligible).
-    let d2: f64 = d
-        .windows(3)
-        .map(|w| (w[2] - 2.0 * w[1] + w[0]).powi(2))
-        .sum::<f64>()
-        / (n - 2) as f64;
-    let noise_var = d2 / 6.0;
+    // The speeds' noise, from their second differences ([`SpeedNoise::moments`];
+    // the signal's own second difference, jerk × h², is ~1e-5 m/s and
+    // negligible).
+    let noise = speed_noise.moments(&d);
     let span = n as f64 * h;
     let omega = Vector3::new(theta[0] / span, theta[1] / span, theta[2] / span);
     let c = skew(&omega) * 2.0;
-    // The odometer noise's weight in the score is its long-run variance, the
-    // specification's per-reading σ_y² (white readings): the speeds here are
-    // trapezoids of two readings, whose second differences see only σ_y²/6
-    // (measured: 0.0041 m/s for σ_y = 0.01 m/s), so the data's estimate is
+    // The odometer noise's weight in the score is its long-run variance: the
+    // specification's per-reading σ_y² for either structure (both pass the
+    // readings' mean with gain 1, [`SpeedNoise`]); the data's estimate is
     // the fallback only.
-    let score_var = odo_sigma_mps.map_or(noise_var, |s| s * s);
-    let (plain, dp, ep, pp) = window_sums(&d, &e, &p, None, noise_var, score_var, c);
+    let score_var = odo_sigma_mps.map_or(noise.long_run, |s| s * s);
+    let (plain, dp, ep, pp) = window_sums(&d, &e, &p, None, noise, score_var, c);
     // Without the odometer's noise there is nothing to judge a window by (its
     // own second-difference estimate is 0 for a stuck wheel): the plain fit.
     let Some(odo_sigma_mps) = odo_sigma_mps else {
@@ -543,7 +637,7 @@ fn fit_window<'a>(
             .iter()
             .map(|&r| if r > cut { cut / r } else { 1.0 })
             .collect();
-        let (weighted, ..) = window_sums(&d, &e, &p, Some(&wts), noise_var, score_var, c);
+        let (weighted, ..) = window_sums(&d, &e, &p, Some(&wts), noise, score_var, c);
         let mut nm = Normal::default();
         nm.fold(&weighted);
         let w = nm.solve(Some(&nm.solve(Some(&nm.solve(None)))));
@@ -630,6 +724,7 @@ pub struct PreCalibrator {
     /// The refused windows' sums: used only when every window is refused.
     refused: Normal,
     odo_sigma_mps: Option<f64>,
+    speed_noise: SpeedNoise,
     accel_vrw_mps_per_sqrt_s: f64,
     spent: bool,
 }
@@ -690,6 +785,7 @@ impl PreCalibrator {
             normal: Normal::default(),
             refused: Normal::default(),
             odo_sigma_mps: None,
+            speed_noise: SpeedNoise::White,
             accel_vrw_mps_per_sqrt_s: 0.0,
             spent: false,
         })
@@ -703,6 +799,15 @@ impl PreCalibrator {
     pub fn with_odometer_sigma(mut self, odo_speed_sigma_mps: f64) -> Self {
         self.odo_sigma_mps = (odo_speed_sigma_mps.is_finite() && odo_speed_sigma_mps > 0.0)
             .then_some(odo_speed_sigma_mps);
+        self
+    }
+
+    /// How the speeds' noise is made from the odometer's readings
+    /// ([`SpeedNoise`]; default [`SpeedNoise::White`]), which the
+    /// errors-in-variables correction and the fallback score variance
+    /// depend on.
+    pub fn with_speed_noise(mut self, speed_noise: SpeedNoise) -> Self {
+        self.speed_noise = speed_noise;
         self
     }
 
@@ -770,6 +875,7 @@ impl PreCalibrator {
                 hi - lo,
                 self.h,
                 self.odo_sigma_mps,
+                self.speed_noise,
             ) {
                 WindowFit::Short => {}
                 WindowFit::Refused(f) => {
@@ -914,6 +1020,82 @@ mod tests {
 
     use super::*;
     use crate::pad::tests::imu_with_turns;
+
+    /// Standard normal draws (splitmix64, Box–Muller): a fixed stream.
+    struct Gauss(u64);
+
+    impl Gauss {
+        fn uniform(&mut self) -> f64 {
+            self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            z ^= z >> 31;
+            ((z >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        }
+        fn normal(&mut self) -> f64 {
+            let (u, v) = (self.uniform(), self.uniform());
+            (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+        }
+    }
+
+    /// A Monte Carlo of the odometer noise alone, white readings (σ = 0.01
+    /// m/s) made into per-sample speeds of either structure: the noise
+    /// energy the errors-in-variables correction removes is, on average, the
+    /// energy the projected noise has, and the long-run variance estimated
+    /// prices the score `Σ xᵢ nᵢ` of a smooth projected regressor. The white
+    /// formulas (`d2/6`, what the fit used for both before) remove a third
+    /// of the trapezoid's energy and price its score at a sixth, which this
+    /// checks too.
+    #[test]
+    fn the_noise_moments_are_unbiased_for_both_structures() {
+        let (n, trials, sigma) = (600, 2000, 0.01);
+        let basis = poly_basis(n, 2, None);
+        let mut x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.02).sin()).collect();
+        project_out(&basis, &mut x, None);
+        let xx: f64 = x.iter().map(|v| v * v).sum();
+        for structure in [SpeedNoise::White, SpeedNoise::Trapezoid] {
+            let mut g = Gauss(7);
+            let (mut actual, mut est, mut white_est) = (0.0, 0.0, 0.0);
+            let (mut score2, mut score_var, mut white_score_var) = (0.0, 0.0, 0.0);
+            for _ in 0..trials {
+                let r: Vec<f64> = (0..=n).map(|_| sigma * g.normal()).collect();
+                let y: Vec<f64> = match structure {
+                    SpeedNoise::White => r[1..].to_vec(),
+                    SpeedNoise::Trapezoid => r.windows(2).map(|w| 0.5 * (w[0] + w[1])).collect(),
+                };
+                let m = structure.moments(&y);
+                let w = SpeedNoise::White.moments(&y);
+                est += m.projected_energy(n as f64);
+                white_est += w.projected_energy(n as f64);
+                let mut yt = y.clone();
+                project_out(&basis, &mut yt, None);
+                actual += yt.iter().map(|v| v * v).sum::<f64>();
+                score2 += x.iter().zip(&y).map(|(a, b)| a * b).sum::<f64>().powi(2);
+                score_var += m.long_run * xx;
+                white_score_var += w.long_run * xx;
+            }
+            // Sampling error: 0.2 % (energy), 3 % (score variance) 1σ.
+            let energy_ratio = est / actual;
+            let score_ratio = score_var / score2;
+            assert!(
+                (energy_ratio - 1.0).abs() < 0.01,
+                "{structure:?}: energy {energy_ratio}"
+            );
+            assert!(
+                (score_ratio - 1.0).abs() < 0.12,
+                "{structure:?}: score {score_ratio}"
+            );
+            let (white_energy, white_score) = (white_est / actual, white_score_var / score2);
+            match structure {
+                SpeedNoise::White => assert_eq!(white_est, est),
+                SpeedNoise::Trapezoid => {
+                    assert!((white_energy - 1.0 / 3.0).abs() < 0.01, "{white_energy}");
+                    assert!((white_score - 1.0 / 6.0).abs() < 0.03, "{white_score}");
+                }
+            }
+        }
+    }
 
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(200))]

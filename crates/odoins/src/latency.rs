@@ -229,6 +229,7 @@ mod tests {
             odo_speed_mps: (0..n).map(|i| i as f64).collect(),
             imu_resampled: false,
             odo_resampled: false,
+            odo_speed_noise: odoins_filter::SpeedNoise::White,
         }
     }
 

@@ -230,6 +230,15 @@ pub(super) fn build(imu: Log, odo: Log, o: &ReadOptions) -> Result<StreamedDrive
             samples,
             imu_resampled: !uniform,
             odo_resampled: !same_stamps,
+            // A speed column's sample is the trapezoid of two readings (on the
+            // IMU's stamps exactly; resampled, the differenced trapezoid integral,
+            // close to it at the IMU's rate; a slower odometer's is neither). A
+            // distance column's is Δdistance/dt, white for increments with
+            // independent errors (the simulator's `dist_m`).
+            odo_speed_noise: match odo_kind {
+                OdoKind::Speed => odoins_filter::SpeedNoise::Trapezoid,
+                OdoKind::Distance | OdoKind::DistanceIncrement => odoins_filter::SpeedNoise::White,
+            },
         },
         t0_s: t0,
         events,

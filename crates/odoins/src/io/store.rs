@@ -224,6 +224,9 @@ pub struct DriveInfo {
     pub imu_resampled: bool,
     /// Whether the odometer was resampled onto the grid.
     pub odo_resampled: bool,
+    /// How the speeds' noise was made from the readings
+    /// ([`odoins_filter::SpeedNoise`]).
+    pub odo_speed_noise: odoins_filter::SpeedNoise,
 }
 
 /// A drive the estimators read in passes, each in order from the first sample: held
@@ -250,6 +253,7 @@ impl<E: From<IoError>> DriveSource<E> for Drive {
             samples: self.imu.len(),
             imu_resampled: self.imu_resampled,
             odo_resampled: self.odo_resampled,
+            odo_speed_noise: self.odo_speed_noise,
         }
     }
 
@@ -291,6 +295,7 @@ impl StreamedDrive {
             odo_speed_mps: Vec::with_capacity(self.info.samples),
             imu_resampled: self.info.imu_resampled,
             odo_resampled: self.info.odo_resampled,
+            odo_speed_noise: self.info.odo_speed_noise,
         };
         self.store.for_each(usize::MAX, |r| {
             d.imu.push(increment(r));

@@ -42,6 +42,9 @@ pub struct Drive {
     pub imu_resampled: bool,
     /// Whether the odometer had to be resampled.
     pub odo_resampled: bool,
+    /// How the speeds' noise was made from the readings (what the
+    /// pre-calibration's errors-in-variables correction needs).
+    pub odo_speed_noise: odoins_filter::SpeedNoise,
 }
 
 impl Drive {

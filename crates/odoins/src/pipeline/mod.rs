@@ -272,6 +272,7 @@ pub fn process_aided(
     let (observed, screened) = observe_screened(drive, settings, &thresholds)?;
     let t1 = Instant::now();
     let mut cfg = settings.align_config(start);
+    cfg.odo_speed_noise = info.odo_speed_noise;
     cfg.odometer.k_sigma = NOMINAL_K_SIGMA;
     cfg.odometer.alpha_sigma_rad = NOMINAL_ALPHA_SIGMA_RAD;
     if heading_unobservable.is_some()
@@ -677,6 +678,7 @@ mod tests {
             odo_speed_mps: vec![0.0; 300],
             imu_resampled: false,
             odo_resampled: false,
+            odo_speed_noise: odoins_filter::SpeedNoise::White,
         };
         let Start::Given { c_b_n, .. } = levelled_start(&drive, 57.0, 2.0).expect("levels") else {
             panic!("a given-attitude start");

@@ -30,6 +30,7 @@ pub fn drive_from_sim(out: &SimOutput) -> Drive {
             .collect(),
         imu_resampled: false,
         odo_resampled: false,
+        odo_speed_noise: odoins_filter::SpeedNoise::Trapezoid,
     }
 }
 

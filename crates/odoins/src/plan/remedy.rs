@@ -163,6 +163,7 @@ fn installation(
     let dt = drive.info().interval;
     let Ok(mut pc) =
         odoins_filter::precal::PreCalibrator::for_alignment(dt, windows, &settings.noise)
+            .map(|pc| pc.with_speed_noise(drive.info().odo_speed_noise))
     else {
         return Ok((nominal_installation(), false));
     };
