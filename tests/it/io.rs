@@ -62,6 +62,9 @@ fn default_simulation_reads_back_bit_for_bit_through_the_store() {
         "600 s of samples stay within the in-memory limit"
     );
     assert_eq!(d.to_drive().expect("store"), sim);
+    // A speed column on the IMU's stamps: trapezoids of two readings, as the
+    // simulator's in-memory drive declares them too (the equality above).
+    assert_eq!(d.info.odo_speed_noise, odoins_filter::SpeedNoise::Trapezoid);
     for _ in 0..2 {
         let mut k = 0usize;
         d.pass(usize::MAX, &mut |x| {
@@ -104,6 +107,8 @@ fn rates_imu_and_jittery_distance_odometer_are_resampled_keeping_the_totals() {
     )
     .expect("reads");
     assert!(d.info.imu_resampled && d.info.odo_resampled);
+    // A distance column: Δdistance/dt, declared white.
+    assert_eq!(d.info.odo_speed_noise, odoins_filter::SpeedNoise::White);
     let got = d.to_drive().expect("store");
     assert!(got.imu.len() > 1000);
     let total = |v: &[ImuIncrement]| -> f64 { v.iter().map(|s| s.dv_b.z()).sum() };
