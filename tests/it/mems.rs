@@ -420,6 +420,10 @@ fn mems_gnss_montecarlo_is_consistent_as_a_family() {
         .filter(|s| s["excluded"].is_null())
         .collect();
     assert_eq!(judged.len(), 15, "{judged:?}");
+    assert_eq!(
+        v["judged_states"], 15,
+        "the stored count is the states judged"
+    );
     let expected = odoins::montecarlo::nees_band_family_95(20, judged.len());
     assert!((lo - expected[0]).abs() < 1e-12 && (hi - expected[1]).abs() < 1e-12);
     let out: Vec<String> = judged

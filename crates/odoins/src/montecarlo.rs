@@ -74,6 +74,11 @@ pub struct Summary {
     /// only `0.95^states` of the time (46 % for 15 states).
     #[serde(default)]
     pub nees_interval_family_95: [f64; 2],
+    /// How many states have a NEES (those not [`StateStats::excluded`]): the
+    /// count [`Summary::nees_interval_family_95`] is taken over and the
+    /// rendered family line names (0 in summaries written before it existed).
+    #[serde(default)]
+    pub judged_states: usize,
     /// What the runs took as the truth ([`TruthDraw`]).
     #[serde(default)]
     pub truths: String,
@@ -366,6 +371,7 @@ pub fn summarise_draw(reports: &[Report], seeds: &[u64], wall_s: f64, draw: Trut
         wall_s,
         nees_interval_95: [lo, hi],
         nees_interval_family_95: nees_band_family_95(reports.len(), judged),
+        judged_states: judged,
         truths: match draw {
             TruthDraw::FromPriors => {
                 "biases and lever arm drawn from the priors per run; k, mounting and attitude \
@@ -407,16 +413,16 @@ pub fn render(s: &Summary) -> String {
             out.push_str(&format!("excluded (no NEES): {}: {why}\n", st.state));
         }
     }
-    let judged: Vec<&StateStats> = s.states.iter().filter(|st| st.excluded.is_none()).collect();
     let [flo, fhi] = s.nees_interval_family_95;
-    let outside: Vec<String> = judged
+    let outside: Vec<String> = s
+        .states
         .iter()
-        .filter(|st| !(flo..=fhi).contains(&st.mean_nees))
+        .filter(|st| st.excluded.is_none() && !(flo..=fhi).contains(&st.mean_nees))
         .map(|st| format!("{} {:.3}", st.state, st.mean_nees))
         .collect();
     out.push_str(&format!(
         "family-wise 95 % (all {} states at once, each in [{flo:.3}, {fhi:.3}]): {}\n",
-        judged.len(),
+        s.judged_states,
         if outside.is_empty() {
             "every state in band".to_owned()
         } else {
@@ -514,6 +520,30 @@ mod tests {
         let json = serde_json::to_string(&s).expect("serialises");
         let back: Summary = serde_json::from_str(&json).expect("parses");
         assert_eq!(back.health.aborted, s.health.aborted);
+    }
+
+    /// The count of judged states is stored once: it is the states with a
+    /// NEES, the family line prints it, and a summary written before the
+    /// field existed still reads (as 0).
+    #[test]
+    fn the_judged_state_count_is_stored_and_old_summaries_read() {
+        let mut s = summarise_draw(&[], &[], 0.0, TruthDraw::FromPriors);
+        // No report gives a σ: every state is excluded.
+        assert_eq!(s.judged_states, 0);
+        assert!(s.states.iter().all(|st| st.excluded.is_some()));
+        s.judged_states = 7;
+        assert!(
+            render(&s).contains("all 7 states at once"),
+            "{}",
+            render(&s)
+        );
+        let mut json: serde_json::Value = serde_json::to_value(&s).expect("serialises");
+        assert_eq!(json["judged_states"], 7);
+        json.as_object_mut()
+            .expect("an object")
+            .remove("judged_states");
+        let back: Summary = serde_json::from_value(json).expect("an old summary parses");
+        assert_eq!(back.judged_states, 0);
     }
 
     /// The family-wise band: with one state it is the per-state band, with 15
