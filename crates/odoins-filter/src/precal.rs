@@ -738,7 +738,9 @@ impl PreCalibrator {
     /// The pre-calibration the alignment runs: [`PreCalibrator::new`] with the
     /// sensor specification's odometer noise
     /// ([`PreCalibrator::with_odometer_sigma`]) and accelerometer white noise
-    /// ([`PreCalibrator::with_accel_vrw`]).
+    /// ([`PreCalibrator::with_accel_vrw`]); the alignment then declares the
+    /// speeds' noise structure of its configuration
+    /// ([`crate::AlignConfig::odo_speed_noise`], [`PreCalibrator::with_speed_noise`]).
     pub fn for_alignment(
         dt: SampleInterval,
         windows: &[(usize, usize)],
