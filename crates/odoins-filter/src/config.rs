@@ -95,6 +95,10 @@ pub struct AlignConfig {
     /// known to the small-angle σ of the start. See
     /// [`crate::fine::azimuth_misprojection_noise`].
     pub azimuth_misprojection_radps: f64,
+    /// How the samples' odometer speeds were made from the readings, for
+    /// the pre-calibration's errors-in-variables correction
+    /// ([`crate::precal::SpeedNoise`]; default white, one reading per sample).
+    pub odo_speed_noise: crate::precal::SpeedNoise,
 }
 
 /// Where the EKF's prior σ of the pre-calibrated `k`, `αx`, `αz` come from.
@@ -146,6 +150,7 @@ impl AlignConfig {
             calibration_prior: CalibrationPrior::FromPreCalibration,
             imu_errors: ImuErrorPrior::OFF,
             azimuth_misprojection_radps: 0.0,
+            odo_speed_noise: crate::precal::SpeedNoise::White,
         }
     }
 }
