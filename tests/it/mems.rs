@@ -448,10 +448,11 @@ fn mems_gnss_montecarlo_is_consistent_as_a_family() {
 /// of 137°, 20 runs (truths drawn) read mean NEES up to 15 000 (lever y;
 /// accelerometer bias z 10 000, k 64). With the turn- and speed-driven noise
 /// of `odoins_filter::fine::azimuth_misprojection_noise` and the horizontal
-/// gyro biases' σ widened by the `Ω cos L` they cannot be told from: at most
-/// 3.1 (gyro bias y: at 137° the misprojection is 1.9× its RMS over all
-/// headings), k 2.5 (mean error/σ +1.2, also at 0°: open), the rest within
-/// 1.6. The same noise is what keeps the drive from a true 0° stable: a
+/// gyro biases' σ widened by the `√(3/2) Ω cos L` they cannot be told from:
+/// at most 2.6 (k, mean error/σ +1.2, also at 0°: open; gyro bias y 2.1, at
+/// 137° the misprojection is 1.9× its RMS over all headings), the rest
+/// within 1.5. With the start heading drawn per run (`montecarlo --heading
+/// drawn`, 100 runs) the horizontal gyro biases read 0.28 and 1.08. The same noise is what keeps the drive from a true 0° stable: a
 /// 10° heading σ with nothing to move the bias states let a run diverge
 /// (seed 67: roll error 128′ with σ 14′, after 1977 rejected updates).
 #[test]
@@ -488,6 +489,26 @@ fn without_gnss_the_sigma_hold_at_any_start_heading() {
             );
         }
     }
+    // Start headings drawn per run: the same bound, and the summary says so.
+    let v = montecarlo_summary_of(&dir, &cfg, &["--jobs", "2", "--heading", "drawn"]);
+    assert!(
+        v["truths"]
+            .as_str()
+            .is_some_and(|t| t.contains("start heading drawn")),
+        "{}",
+        v["truths"]
+    );
+    let over: Vec<String> = v["states"]
+        .as_array()
+        .expect("states")
+        .iter()
+        .filter(|s| s["excluded"].is_null() && s["mean_nees"].as_f64().is_none_or(|n| n > 4.0))
+        .map(|s| format!("{} {}", s["state"], s["mean_nees"]))
+        .collect();
+    assert!(
+        over.is_empty(),
+        "drawn headings, mean NEES above 4: {over:?}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

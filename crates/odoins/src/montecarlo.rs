@@ -146,6 +146,18 @@ pub fn scenario_for_run(base: &Scenario, seed: u64, draw: TruthDraw) -> Scenario
     s
 }
 
+/// Run `seed`'s start heading (deg, clockwise from north) when the Monte
+/// Carlo draws it (`odoins montecarlo --heading drawn`): uniform on
+/// [0°, 360°), from a generator of its own (apart from the truths' and the
+/// noise's). A scenario drives one way; what depends on the direction of
+/// travel (the Earth rate's projection, above all when the heading is
+/// unobservable and the run starts from an arbitrary one) shows only when
+/// the runs start at many headings.
+pub fn drawn_start_heading_deg(seed: u64) -> f64 {
+    let mut g = Normals::new(seed ^ 0x6865_6164_696e_6721);
+    360.0 * (1.0 - g.uniform())
+}
+
 /// Standard normal draws: SplitMix64 (Steele, Lea & Flood 2014) into
 /// Box–Muller. Statistical quality far beyond what nine draws a run need;
 /// no dependency for it. Also the crate's tests' seeded noise.
@@ -505,6 +517,18 @@ mod tests {
 
     /// A run that ended with an error is named, with its seed and message, and
     /// kept out of the statistics (the CLI then exits non-zero).
+    #[test]
+    fn drawn_start_headings_cover_the_circle_and_repeat_per_seed() {
+        let h: Vec<f64> = (0..400).map(drawn_start_heading_deg).collect();
+        assert!(h.iter().all(|x| (0.0..360.0).contains(x)));
+        assert_eq!(drawn_start_heading_deg(7), drawn_start_heading_deg(7));
+        // Every 45° sector gets its share (50 expected, 3.5σ ≈ 23).
+        for k in 0..8 {
+            let n = h.iter().filter(|x| (**x / 45.0) as usize == k).count();
+            assert!((27..=73).contains(&n), "sector {k}: {n}");
+        }
+    }
+
     #[test]
     fn an_aborted_run_is_named_in_the_summary() {
         let mut s = summarise_draw(&[], &[], 0.0, TruthDraw::FromPriors);

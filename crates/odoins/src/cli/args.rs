@@ -247,6 +247,17 @@ pub(super) struct MonteCarloArgs {
     /// in every run, e.g. to isolate one error source with a scenario TOML).
     #[arg(long, value_enum, default_value_t = TruthsArg::Priors)]
     pub(super) truths: TruthsArg,
+    /// Each run's start heading: `scenario` (the scenario's own, every run)
+    /// or `drawn` (uniform on [0°, 360°) per run; the whole drive turns with
+    /// it), which tests what depends on the direction of travel.
+    #[arg(long, value_enum, default_value_t = HeadingArg::Scenario)]
+    pub(super) heading: HeadingArg,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum HeadingArg {
+    Scenario,
+    Drawn,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]

@@ -196,7 +196,10 @@ pub(super) fn cmd_montecarlo(a: MonteCarloArgs, out: &mut dyn Write) -> Result<(
         seeds
             .par_iter()
             .map(|&seed| {
-                let run = montecarlo::scenario_for_run(&sc, seed, draw);
+                let mut run = montecarlo::scenario_for_run(&sc, seed, draw);
+                if a.heading == HeadingArg::Drawn {
+                    run = run.with_initial_heading_deg(montecarlo::drawn_start_heading_deg(seed));
+                }
                 let r = pipeline::run_scenario(&run, seed).map(|(o, _)| o.report);
                 bar.inc(1);
                 r
@@ -234,6 +237,11 @@ pub(super) fn cmd_montecarlo(a: MonteCarloArgs, out: &mut dyn Write) -> Result<(
     let mut summary =
         montecarlo::summarise_draw(&reports, &done_seeds, t0.elapsed().as_secs_f64(), draw);
     summary.health.aborted = aborted;
+    if a.heading == HeadingArg::Drawn {
+        summary
+            .truths
+            .push_str("; start heading drawn uniformly on [0°, 360°) per run");
+    }
     if let Some(p) = &a.report {
         let json = serde_json::to_string_pretty(&summary).expect("plain data serialises");
         io::write_atomic(p, json.as_bytes())?;

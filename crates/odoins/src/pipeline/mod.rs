@@ -432,11 +432,17 @@ pub fn process_aided(
         // The horizontal gyro bias states hold the bias plus the Earth rate
         // the arbitrary heading resolves along the wrong axes
         // (`odoins_filter::fine::azimuth_misprojection_noise`): the data fix
-        // the sum, not the bias. That misprojection's per-axis variance over a
-        // heading error uniform on the circle is (Ω cos L)² (its magnitude is
-        // 2 Ω cos L |sin(Δψ/2)|, mean square 2 Ω² cos² L, split over two axes).
-        let unseparated_deg_per_h =
-            (0.5 * azimuth_misprojection_radps(&settings.location)).to_degrees() * 3600.0;
+        // the sum, not the bias. For a true heading ψ₀ uniform on the circle
+        // that misprojection, Ω cos L (sin ψ₀, cos ψ₀ − 1) in the start's
+        // frame, has mean square (Ω cos L)² × ½ across and × 3/2 along the
+        // start's north (its mean, −Ω cos L north, included): no horizontal
+        // axis gets more than 3/2, so that is what each σ takes on
+        // (measured: with start headings drawn, the reported y bias read
+        // mean NEES 1.60 with (Ω cos L)², the x one 0.41).
+        let unseparated_deg_per_h = (0.5 * azimuth_misprojection_radps(&settings.location))
+            .to_degrees()
+            * 3600.0
+            * 1.5f64.sqrt();
         let g = &mut report.estimates.gyro_bias_deg_per_h;
         for s in [&mut g.sigma_x, &mut g.sigma_y] {
             *s = s.map(|v| v.hypot(unseparated_deg_per_h));
