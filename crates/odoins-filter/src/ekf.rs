@@ -819,6 +819,18 @@ pub fn lever_arm_deadband_radps(
 /// `degraded`); with this, 2.1 and 1.8, and no run off by more than 0.021 m.
 /// The shipped MEMS Monte Carlo, the default drive's and comma2k19 (no
 /// standstill) read the same as without it.
+///
+/// Below the same speed the k and mounting-angle columns of `H` are zero
+/// too. `∂y/∂k = −ŷ/k` and `∂y/∂α` are the predicted odometer-point
+/// velocity, which at rest is the INS velocity's error `δv`; the innovation
+/// is `δv/k` minus the odometer's noise, so `E[H z] ∝ E[δv²] > 0` and every
+/// update moved k the same way. MEMS drive without GNSS, lever arm and
+/// biases 0 (`--truths fixed`, 40 runs): k's mean error grew by +4.6e-4
+/// (0.27σ of its prior) over the 90 s standstill, in every run alike
+/// (seeds 0–3: +4.5, +5.0, +4.7, +4.6e-4); now it stays put. Mean NEES of k
+/// over 100 drawn-truth runs 2.08 → 1.86 without GNSS (mean error +1.01σ →
+/// +0.88σ; the rest of that bias grows on the straights, open), 1.21 → 1.20
+/// with GNSS; αz 1.53 → 1.42 without.
 pub const LEVER_ARM_STANDSTILL_SPEED_MPS: f64 = 0.1;
 
 /// The frame [`lever_arm_regressor_rate`]'s deadband acts in, as the fine

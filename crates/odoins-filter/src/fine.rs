@@ -570,7 +570,9 @@ impl FineAligner {
             // At a standstill a car does not turn: a measured rate there is
             // gyro bias, no evidence for the lever arm
             // (`LEVER_ARM_STANDSTILL_SPEED_MPS`).
-            if acc.odo_missing == 0 && (acc.y * inv_n).abs() < LEVER_ARM_STANDSTILL_SPEED_MPS {
+            let standstill =
+                acc.odo_missing == 0 && (acc.y * inv_n).abs() < LEVER_ARM_STANDSTILL_SPEED_MPS;
+            if standstill {
                 reg = Vector3::zeros();
             }
             // A rate that leaves the deadband weakly counts from its second
@@ -594,6 +596,15 @@ impl FineAligner {
             let jr = odo.jacobians(&s.c_b_n, &v_n_equiv, &reg_b);
             jac.d_lever_arm_b = jr.d_lever_arm_b;
             jac.d_k = jr.d_k;
+            // Nor does a standstill say anything about k and the mounting
+            // angles, whose columns are the predicted speed: there that is
+            // the INS velocity's own error, which the innovation carries too,
+            // and every update read their product as k (`LEVER_ARM_STANDSTILL_SPEED_MPS`).
+            if standstill {
+                jac.d_k = Vector3::zeros();
+                jac.d_alpha_x = Vector3::zeros();
+                jac.d_alpha_z = Vector3::zeros();
+            }
             let hm = measurement_matrix(
                 &odo,
                 &jac,
