@@ -382,8 +382,29 @@ fn the_fault_screen_finds_no_odometer_fault_on_the_mems_drive() {
 /// over the `ok` runs); at 5° it reads 1.82 and the heading 2.35, the
 /// heading's NEES rising from 1.1 before the first turn to 2.8 after it
 /// (20 runs). So the heading's σ is itself too small after that turn.
+///
+/// Session 12 (100 runs from seed 0 unless noted; lever y mean NEES, band
+/// [0.74, 1.30]; now seeds 0–19 read 1.88, k 0.90 after k's column moved to
+/// the update's own speed):
+/// - Not GNSS-specific: without GNSS (heading at any start, the Earth-rate
+///   misprojection carried, `without_gnss_the_sigma_hold_at_any_start_heading`)
+///   lever y reads 1.49, lever z 1.51. Less GNSS does not help: fixes at 1 Hz
+///   1.73; tighter fixes (0.02 m/s, 0.1°) 1.40; the antenna at the IMU 1.64.
+/// - Per-interval innovations show nothing: the lateral row's NIS is 0.51 in
+///   the turns, 0.47 on the straights (the simulated NHC is exact).
+/// - Drawn errors build on the straights too, through the correlation with
+///   αz: seeds 12, 17, 26 (scenario truths) end lever y −3.5, +3.0, −3.8σ with
+///   αz +2.8, −1.8, +2.1σ, lever y drifting 1–2σ on the straight east leg.
+/// - What shrinks it (filter and simulator alike unless noted): the filter's
+///   VRW ×1.5 only (1.24, but αx 0.64 and b_az 0.70) or ×2 (1.01); the NHC σ
+///   in the filter ×3 (1.34) or ×10 (0.85; lever z stays 1.45); a 0.5 m lever
+///   prior (1.48); with lever arm and biases 0 (`--truths fixed`, 1.50): the
+///   gyro's white noise at 0.02 °/√h, 0.89; the VRW at 10 µg/√Hz, 1.24; the
+///   odometer noise at 0.001 m/s, 1.49. So with GNSS and a lever arm at its
+///   prior mean the excess is the gyro's white noise's. Not shipped: none of
+///   these is a model of something the simulator does.
 #[test]
-#[ignore = "issue 13 MEMS done-when not met yet: lever arm y mean NEES 1.91 above the band's 1.71 (seeds 0-19); every other state in band"]
+#[ignore = "issue 13 MEMS done-when not met yet: lever arm y mean NEES 1.88 above the band's 1.71 (seeds 0-19); every other state in band"]
 fn mems_gnss_montecarlo_is_consistent() {
     let dir = scratch("mc");
     let v = montecarlo_summary(&dir, &["--jobs", "2"]);
@@ -449,9 +470,10 @@ fn mems_gnss_montecarlo_is_consistent_as_a_family() {
 /// accelerometer bias z 10 000, k 64). With the turn- and speed-driven noise
 /// of `odoins_filter::fine::azimuth_misprojection_noise` and the horizontal
 /// gyro biases' σ widened by the `√(3/2) Ω cos L` they cannot be told from:
-/// at most 2.6 (k, mean error/σ +1.2, also at 0°: open; gyro bias y 2.1, at
-/// 137° the misprojection is 1.9× its RMS over all headings), the rest
-/// within 1.5. With the start heading drawn per run (`montecarlo --heading
+/// at most 2.1 (gyro bias y: at 137° the misprojection is 1.9× its RMS over
+/// all headings; k 1.60 since its column is formed at the update's own
+/// speed, `odoins_filter::fine::posterior_speed_correction`, 2.6 before), the
+/// rest within 1.5. With the start heading drawn per run (`montecarlo --heading
 /// drawn`, 100 runs) the horizontal gyro biases read 0.28 and 1.08. The same noise is what keeps the drive from a true 0° stable: a
 /// 10° heading σ with nothing to move the bias states let a run diverge
 /// (seed 67: roll error 128′ with σ 14′, after 1977 rejected updates).

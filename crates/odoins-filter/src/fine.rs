@@ -605,12 +605,10 @@ impl FineAligner {
                 jac.d_alpha_x = Vector3::zeros();
                 jac.d_alpha_z = Vector3::zeros();
             }
-            let hm = measurement_matrix(
-                &odo,
-                &jac,
-                &((acc.c_n_b * 0.5) * inv_n),
-                &((acc.c_n_b_vx * 0.5) * inv_n),
-            ) + acc.lag.correction(&odo);
+            let mean_c_n_b = (acc.c_n_b * 0.5) * inv_n;
+            let mean_c_n_b_vx = (acc.c_n_b_vx * 0.5) * inv_n;
+            let lag = acc.lag.correction(&odo);
+            let mut hm = measurement_matrix(&odo, &jac, &mean_c_n_b, &mean_c_n_b_vx) + lag;
             let mut z = y_hat.as_vector() - Vector3::new(0.0, acc.y * inv_n, 0.0);
             let mut r = measurement_variances(&cfg.noise, acc.n)
                 + lever_arm_rate_noise_variances(
@@ -627,6 +625,24 @@ impl FineAligner {
             if !odo_used {
                 z[1] = 0.0;
                 r[1] = 1e12;
+            }
+            // The k and mounting-angle columns at the velocity the update
+            // itself expects, not the predicted one (`posterior_speed_correction`).
+            if !standstill && let Some(corr) = posterior_speed_correction(&kf.p, &hm, &r, &z) {
+                // The velocity whose prediction is ŷ − corr: the odometer
+                // point's, moved in the body frame by k C_m^b corr.
+                // The odometer row's part only: the non-holonomic rows' is
+                // the vehicle's own sideslip on a real car (comma2k19 without
+                // GNSS: with all three rows k read 6.9σ low).
+                let corr = Vector3::new(0.0, corr[1], 0.0);
+                let dv_b = c_bm.transpose() * corr * odo.k;
+                let v_post: Vec3<N> =
+                    Vec3::from_vector(v_n_equiv.as_vector() - s.c_b_n.as_matrix() * dv_b);
+                jac.d_k = odo.jacobians(&s.c_b_n, &v_post, &reg_b).d_k;
+                let ja = odo.jacobians(&s.c_b_n, &v_post, &omega_mean);
+                jac.d_alpha_x = ja.d_alpha_x;
+                jac.d_alpha_z = ja.d_alpha_z;
+                hm = measurement_matrix(&odo, &jac, &mean_c_n_b, &mean_c_n_b_vx) + lag;
             }
             let t_s = self.dt.time_of((i + 1) as u64);
             // After a run of rejections the filter, not the wheel, is the likely
@@ -754,6 +770,38 @@ impl FineAligner {
             gnss: self.gnss.map(|g| g.stats()),
         }
     }
+}
+
+/// `E[ŷ − y_true | z]`, the part of the innovation `z` the prior says is the
+/// prediction's own error: `H P Hᵀ S⁻¹ z` (`None` if `S` is singular).
+///
+/// Why the k and mounting-angle columns of `H` are formed at `ŷ` minus this
+/// (one step of an iterated EKF, for those columns only): they are the
+/// odometer point's speed, `∂y/∂k = −ŷ/k`. The predicted speed `ŷ` carries
+/// the INS velocity's error, and so does the innovation, so a column formed
+/// at `ŷ` correlates with `z` (`E[(ŷ − y) z] = H P Hᵀ`) and each update
+/// moves k by that product, always the same way; formed at the measured
+/// speed it correlates through the odometer's noise instead (`−R`), the
+/// other way. The estimate `ŷ − H P Hᵀ S⁻¹ z` is the one whose error is
+/// uncorrelated with `z` (the orthogonality of the linear update). Only the
+/// odometer row's part moves the velocity: the non-holonomic rows' is, on a
+/// real car, its sideslip, and on comma2k19 without GNSS taking all three
+/// rows read k 6.9σ low (k 0.953 ± 0.008). Measured on
+/// `scenarios/mems_gnss.toml`, 100 runs from seed 0, truths drawn: k's mean
+/// NEES without GNSS 1.86 → 1.28 (mean error/σ +0.88 → +0.46; all three rows
+/// −0.35; at the measured speed −1.91, halfway −0.52), αz 1.42 → 1.36; with
+/// GNSS k 1.20 → 1.18 (+0.15 → +0.07), the rest within 0.01. (The
+/// standstill's zero columns, `LEVER_ARM_STANDSTILL_SPEED_MPS`, are the same
+/// error where the true speed is zero.)
+fn posterior_speed_correction(
+    p: &Covariance,
+    hm: &crate::ekf::MeasurementMatrix,
+    r: &Vector3<f64>,
+    z: &Vector3<f64>,
+) -> Option<Vector3<f64>> {
+    let hph = hm * p * hm.transpose();
+    let s = hph + Matrix3::from_diagonal(r);
+    s.try_inverse().map(|si| hph * si * z)
 }
 
 /// The noise an arbitrary start heading's Earth-rate error adds over one
