@@ -460,6 +460,45 @@ fn mems_gnss_montecarlo_is_consistent_as_a_family() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// `align --smooth` on a drive whose heading is unobservable is refused with
+/// exit 1 and a message that names the cause: the backward pass would re-form
+/// the predictions without the arbitrary heading's Earth-rate noise.
+#[test]
+fn smoothing_a_run_without_a_heading_is_refused() {
+    let dir = scratch("nognss_smooth");
+    let cfg = without_gnss(&dir).display().to_string();
+    let sim = dir.join("sim");
+    let (code, _, err) = cli(&[
+        "simulate",
+        "--config",
+        &cfg,
+        "--seed",
+        "1",
+        "--out",
+        &sim.display().to_string(),
+        "--quiet",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let p = |f: &str| sim.join(f).display().to_string();
+    let (code, _, err) = cli(&[
+        "align",
+        "--imu",
+        &p("imu.csv"),
+        "--odo",
+        &p("odo.csv"),
+        "--sensors",
+        &p("sensors.toml"),
+        "--smooth",
+        "--quiet",
+    ]);
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("--smooth") && err.contains("heading is unobservable"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// Without GNSS the start heading is arbitrary (0°) while the drive may head
 /// anywhere: the Earth rate is then resolved along the wrong horizontal axes,
 /// by up to `2 Ω cos L` (21 °/h here), a constant in the navigation frame

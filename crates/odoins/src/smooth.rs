@@ -201,6 +201,19 @@ pub fn smooth_drive(
 ) -> Result<Smoothed, PipelineError> {
     let dt = drive.info().interval;
     let cfg = &outcome.config;
+    if cfg.azimuth_misprojection_radps > 0.0 {
+        // The backward pass re-forms each prediction from the filter's own
+        // process noise, without the noise the forward pass adds for the
+        // arbitrary start heading (`odoins_filter::fine::azimuth_misprojection_noise`):
+        // its σ would lack it.
+        return Err(PipelineError::Unsupported(
+            "--smooth on a run whose heading is unobservable (no --gnss, no \
+             --initial-heading-deg, a gyro that cannot gyrocompass): the smoother does not \
+             carry the noise of the arbitrary start heading's Earth-rate error; drop --smooth \
+             or give the heading"
+                .to_owned(),
+        ));
+    }
     let precal = &outcome.align.precal;
     let aligner = match &outcome.align.coarse {
         Some(c) => Aligner::with_coarse(dt, cfg, precal, c)?,

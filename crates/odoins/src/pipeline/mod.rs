@@ -89,6 +89,9 @@ pub enum PipelineError {
     /// would fix it ([`crate::explain`]).
     #[error("not observable: {0}")]
     NotObservable(String),
+    /// A combination of options the pipeline cannot honour honestly.
+    #[error("unsupported: {0}")]
+    Unsupported(String),
 }
 
 /// The pre-calibration, coarse alignment (self-contained start) and EKF passes
