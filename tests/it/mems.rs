@@ -461,8 +461,9 @@ fn mems_gnss_montecarlo_is_consistent_as_a_family() {
 }
 
 /// `align --smooth` on a drive whose heading is unobservable is refused with
-/// exit 1 and a message that names the cause: the backward pass would re-form
-/// the predictions without the arbitrary heading's Earth-rate noise.
+/// exit 2 (a combination of options, as `--smooth` with `--gnss` is) and a
+/// message that names the cause: the backward pass would re-form the
+/// predictions without the arbitrary heading's Earth-rate noise.
 #[test]
 fn smoothing_a_run_without_a_heading_is_refused() {
     let dir = scratch("nognss_smooth");
@@ -491,7 +492,7 @@ fn smoothing_a_run_without_a_heading_is_refused() {
         "--smooth",
         "--quiet",
     ]);
-    assert_eq!(code, 1, "{err}");
+    assert_eq!(code, 2, "{err}");
     assert!(
         err.contains("--smooth") && err.contains("heading is unobservable"),
         "{err}"
@@ -510,10 +511,11 @@ fn smoothing_a_run_without_a_heading_is_refused() {
 /// of `odoins_filter::fine::azimuth_misprojection_noise` and the horizontal
 /// gyro biases' σ widened by the `√(3/2) Ω cos L` they cannot be told from:
 /// at most 2.1 (gyro bias y: at 137° the misprojection is 1.9× its RMS over
-/// all headings; k 1.60 since its column is formed at the update's own
+/// all headings; k 1.44 since its column is formed at the update's own
 /// speed, `odoins_filter::fine::posterior_speed_correction`, 2.6 before), the
-/// rest within 1.5. With the start heading drawn per run (`montecarlo --heading
-/// drawn`, 100 runs) the horizontal gyro biases read 0.28 and 1.08. The same noise is what keeps the drive from a true 0° stable: a
+/// rest within 1.5. With the start heading drawn per run (`montecarlo
+/// --heading drawn`, 100 runs) the horizontal gyro biases read 0.28 and
+/// 1.08. The same noise is what keeps the drive from a true 0° stable: a
 /// 10° heading σ with nothing to move the bias states let a run diverge
 /// (seed 67: roll error 128′ with σ 14′, after 1977 rejected updates).
 #[test]

@@ -383,7 +383,10 @@ impl FineAligner {
             consecutive_rejections: 0,
             rate_beyond_deadband: [0; 3],
             tilt_spread_var: f64::NAN,
-            prev_speed_mps: start.nav.v_n.as_vector().xy().norm(),
+            // From rest, so that a drive that starts moving gets its
+            // Coriolis misprojection at the first interval
+            // (`azimuth_misprojection_noise`).
+            prev_speed_mps: 0.0,
             heading_hold_samples: (start.heading_hold_s / h).round().max(0.0) as usize,
             samples: 0,
             history,
@@ -788,7 +791,7 @@ impl FineAligner {
 /// real car, its sideslip, and on comma2k19 without GNSS taking all three
 /// rows read k 6.9σ low (k 0.953 ± 0.008). Measured on
 /// `scenarios/mems_gnss.toml`, 100 runs from seed 0, truths drawn: k's mean
-/// NEES without GNSS 1.86 → 1.28 (mean error/σ +0.88 → +0.46; all three rows
+/// NEES without GNSS (start heading 0) 1.86 → 1.28 (mean error/σ +0.88 → +0.46; all three rows
 /// −0.35; at the measured speed −1.91, halfway −0.52), αz 1.42 → 1.36; with
 /// GNSS k 1.20 → 1.18 (+0.15 → +0.07), the rest within 0.01. (The
 /// standstill's zero columns, `LEVER_ARM_STANDSTILL_SPEED_MPS`, are the same
@@ -822,15 +825,18 @@ fn posterior_speed_correction(
 ///   turns that undo each other (a closed loop returns to the start, the walk
 ///   does not).
 /// - the Coriolis term `2 δΩ × v` is vertical for a horizontal `v`, up to
-///   `2 bound v` (208 µg at 10 m/s, 45° N): it reads as a vertical
+///   `2 bound v` (208 µg at 10 m/s and 45.75°): it reads as a vertical
 ///   accelerometer bias that moves with speed and course, as a random walk
-///   of `(2 bound)² (2/π) (v² |Δψ| + v |Δv|)` along the body's up axis (a
-///   90° turn at speed v: `(2 bound v)²`, the variance of the change; a start
-///   from rest to `V`: 1.3× the `(2 bound V)²/2` of a random course).
+///   of `(2 bound)² ((2/π) v² |Δψ| + v |Δv|)` along the body's up axis, on
+///   the same basis as the gyro's (the variance of the change for a random
+///   direction of `δΩ`): a 90° turn at speed v gives `(2 bound v)²`, a start
+///   from rest to `V` `(2 bound V)²/2`. The walk starts from rest whatever
+///   the start speed, so a drive that starts moving gets its Coriolis error
+///   at the first interval.
 ///
 /// Measured (issue 13, the MEMS drive without GNSS, 20 runs, truths drawn):
 /// `tests/it/mems.rs::without_gnss_the_sigma_hold_at_any_start_heading` (from a true
-/// heading of 137°: mean NEES up to 15 000 without this noise, at most 3.1 with it).
+/// heading of 137°: mean NEES up to 15 000 without this noise, at most 2.1 with it).
 pub fn azimuth_misprojection_noise(
     p: &mut Covariance,
     bound_radps: f64,
@@ -850,7 +856,7 @@ pub fn azimuth_misprojection_noise(
     let horizontal = Matrix3::identity() - up_b * up_b.transpose();
     let two_over_pi = 2.0 / core::f64::consts::PI;
     let q_g = bound_radps.powi(2) * two_over_pi * dpsi;
-    let q_a = (2.0 * bound_radps).powi(2) * two_over_pi * (speed * speed * dpsi + speed * dv);
+    let q_a = (2.0 * bound_radps).powi(2) * (two_over_pi * speed * speed * dpsi + speed * dv);
     let g = idx::BG.start;
     let mut blk = p.fixed_view_mut::<3, 3>(g, g);
     blk += horizontal * q_g;
@@ -919,8 +925,10 @@ mod tests {
     }
 
     /// A 90° turn at 10 m/s adds `bound²` to each horizontal gyro-bias axis
-    /// and `(2 bound v)²` to the vertical accelerometer bias, nothing else; a
-    /// straight at constant speed adds nothing, nor does a zero bound.
+    /// and `(2 bound v)²` to the vertical accelerometer bias, nothing else
+    /// (pitched, the gyro part stays normal to the body's up); a start from
+    /// rest to V adds `(2 bound V)²/2` along up; a straight at constant speed
+    /// adds nothing, nor does a zero bound.
     #[test]
     fn the_azimuth_misprojection_walks_with_the_turned_angle() {
         let bound = 1e-4;
@@ -950,6 +958,45 @@ mod tests {
         assert!(p[(a, a)].abs() < 1e-24 && p[(a + 1, a + 1)].abs() < 1e-24);
         let trace: f64 = (0..NX).map(|i| p[(i, i)]).sum();
         assert!((trace - 2.0 * bound * bound - want).abs() < 1e-9 * want);
+
+        // Pitched 10° nose-up, the same turn about the navigation vertical:
+        // the gyro part lies in the plane normal to the body's view of up.
+        let pitch = 10f64.to_radians();
+        let (sp, cp) = pitch.sin_cos();
+        let c_pitch = Matrix3::new(1.0, 0.0, 0.0, 0.0, cp, -sp, 0.0, sp, cp);
+        let mut pp = Covariance::zeros();
+        for i in 0..n {
+            let mut s = level_state(rate * t_int * (i + 1) as f64, 10.0);
+            let c_b_n = s.c_b_n.as_matrix() * c_pitch;
+            s.c_b_n = Dcm::from_matrix_unchecked(c_b_n);
+            let omega_b = c_b_n.transpose() * Vector3::new(0.0, 0.0, -rate);
+            azimuth_misprojection_noise(&mut pp, bound, &s, &omega_b, 10.0, t_int);
+        }
+        let up_b = c_pitch.transpose() * Vector3::z();
+        let blk = pp.fixed_view::<3, 3>(g, g).into_owned();
+        assert!((blk * up_b).norm() < 1e-9 * bound * bound);
+        assert!((blk.trace() - 2.0 * bound * bound).abs() < 1e-9 * bound * bound);
+
+        // From rest to 10 m/s on a straight: (2 bound V)²/2 along up, to the
+        // discretisation's V·ΔV/2.
+        let mut pv = Covariance::zeros();
+        let mut prev = 0.0;
+        let steps = 200;
+        for i in 1..=steps {
+            let v = 10.0 * i as f64 / steps as f64;
+            prev = azimuth_misprojection_noise(
+                &mut pv,
+                bound,
+                &level_state(0.0, v),
+                &Vector3::zeros(),
+                prev,
+                t_int,
+            );
+        }
+        let want = (2.0 * bound * 10.0).powi(2) / 2.0;
+        let got = pv[(a + 2, a + 2)];
+        assert!((got / want - 1.0).abs() < 0.01, "{got} vs {want}");
+        assert!(pv.fixed_view::<3, 3>(g, g).norm() == 0.0);
 
         let mut straight = Covariance::zeros();
         let s = level_state(0.3, 10.0);

@@ -434,7 +434,12 @@ pub fn render(s: &Summary) -> String {
         .collect();
     out.push_str(&format!(
         "family-wise 95 % (all {} states at once, each in [{flo:.3}, {fhi:.3}]): {}\n",
-        s.judged_states,
+        // A summary written before the count was stored reads 0: count them.
+        if s.judged_states > 0 {
+            s.judged_states
+        } else {
+            s.states.iter().filter(|st| st.excluded.is_none()).count()
+        },
         if outside.is_empty() {
             "every state in band".to_owned()
         } else {
@@ -515,8 +520,8 @@ mod tests {
         );
     }
 
-    /// A run that ended with an error is named, with its seed and message, and
-    /// kept out of the statistics (the CLI then exits non-zero).
+    /// The drawn start headings lie on [0°, 360°), repeat per seed and fill
+    /// the circle evenly.
     #[test]
     fn drawn_start_headings_cover_the_circle_and_repeat_per_seed() {
         let h: Vec<f64> = (0..400).map(drawn_start_heading_deg).collect();
@@ -529,6 +534,8 @@ mod tests {
         }
     }
 
+    /// A run that ended with an error is named, with its seed and message, and
+    /// kept out of the statistics (the CLI then exits non-zero).
     #[test]
     fn an_aborted_run_is_named_in_the_summary() {
         let mut s = summarise_draw(&[], &[], 0.0, TruthDraw::FromPriors);

@@ -120,7 +120,10 @@ impl CliError {
             | Self::History(_)
             | Self::Plot(PlotError::MissingColumn(_)) => EXIT_BAD_INPUT,
             Self::Pipeline(
-                PipelineError::Sim(_) | PipelineError::NeedsTruth | PipelineError::Input(_),
+                PipelineError::Sim(_)
+                | PipelineError::NeedsTruth
+                | PipelineError::Input(_)
+                | PipelineError::Unsupported(_),
             ) => EXIT_BAD_INPUT,
             Self::Pipeline(_) | Self::ThreadPool(_) | Self::Plot(_) | Self::RunsAborted { .. } => {
                 EXIT_FAILED
