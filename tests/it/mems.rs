@@ -104,6 +104,40 @@ fn state_row<'a>(v: &'a Value, state: &str) -> &'a Value {
         .unwrap_or_else(|| panic!("a {state} row"))
 }
 
+/// The judged states of a summary (those with a NEES, the heading excluded
+/// when it is unobservable) as (name, mean NEES); a missing NEES reads ∞.
+fn judged_mean_nees(v: &Value) -> Vec<(String, f64)> {
+    v["states"]
+        .as_array()
+        .expect("states")
+        .iter()
+        .filter(|s| s["excluded"].is_null())
+        .map(|s| {
+            (
+                s["state"].as_str().unwrap_or("?").to_owned(),
+                s["mean_nees"].as_f64().unwrap_or(f64::INFINITY),
+            )
+        })
+        .collect()
+}
+
+/// `odoins simulate --config cfg --seed seed --out dir/sim`: the directory.
+fn simulate_to(dir: &Path, cfg: &str, seed: &str) -> PathBuf {
+    let sim = dir.join("sim");
+    let (code, _, err) = cli(&[
+        "simulate",
+        "--config",
+        cfg,
+        "--seed",
+        seed,
+        "--out",
+        &sim.display().to_string(),
+        "--quiet",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    sim
+}
+
 /// The shipped scenario without its `[gnss]` section.
 fn without_gnss(dir: &Path) -> PathBuf {
     let mut sc =
@@ -460,6 +494,54 @@ fn mems_gnss_montecarlo_is_consistent_as_a_family() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A parked car says nothing about k: over the drive's 90 s standstill the
+/// estimate must not move. It used to, by +4.6e-4 (0.27σ of its prior) in
+/// every run alike (no GNSS, lever arm and biases 0, 40 runs), because the k
+/// column at rest is the INS velocity's own error, which the innovation also
+/// carries (`odoins_filter::ekf::LEVER_ARM_STANDSTILL_SPEED_MPS`).
+#[test]
+fn k_does_not_move_while_the_car_stands() {
+    let dir = scratch("standstill_k");
+    let cfg = without_gnss(&dir).display().to_string();
+    let hist = dir.join("h.csv");
+    let (code, out, err) = cli(&[
+        "run",
+        "--config",
+        &cfg,
+        "--seed",
+        "1",
+        "--quiet",
+        "--allow-degraded",
+        "--history",
+        &hist.display().to_string(),
+        "--history-every-s",
+        "1",
+    ]);
+    assert_eq!(code, 0, "{err}\n{out}");
+    let text = std::fs::read_to_string(&hist).expect("history");
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).expect(name);
+    let (t, k) = (col("t_s"), col("odometer_scale_k"));
+    let k_at = |want: f64| -> f64 {
+        text.lines()
+            .skip(1)
+            .map(|l| l.split(',').collect::<Vec<_>>())
+            .find(|f| (f[t].parse::<f64>().expect("t") - want).abs() < 1e-6)
+            .map(|f| f[k].parse().expect("k"))
+            .expect("a row at that time")
+    };
+    // The drive stands still for its first 90 s.
+    let (k1, k89) = (k_at(1.0), k_at(89.0));
+    assert!((k89 - k1).abs() < 1e-9, "k {k1} at 1 s, {k89} at 89 s");
+    let moved = k_at(300.0);
+    assert!(
+        (moved - k1).abs() > 1e-6,
+        "k learnt nothing while driving: {moved}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// `align --smooth` on a drive whose heading is unobservable is refused with
 /// exit 2 (a combination of options, as `--smooth` with `--gnss` is) and a
 /// message that names the cause: the backward pass would re-form the
@@ -468,18 +550,7 @@ fn mems_gnss_montecarlo_is_consistent_as_a_family() {
 fn smoothing_a_run_without_a_heading_is_refused() {
     let dir = scratch("nognss_smooth");
     let cfg = without_gnss(&dir).display().to_string();
-    let sim = dir.join("sim");
-    let (code, _, err) = cli(&[
-        "simulate",
-        "--config",
-        &cfg,
-        "--seed",
-        "1",
-        "--out",
-        &sim.display().to_string(),
-        "--quiet",
-    ]);
-    assert_eq!(code, 0, "{err}");
+    let sim = simulate_to(&dir, &cfg, "1");
     let p = |f: &str| sim.join(f).display().to_string();
     let (code, _, err) = cli(&[
         "align",
@@ -527,18 +598,7 @@ fn without_gnss_the_sigma_hold_at_any_start_heading() {
     sc.initial.heading_deg = 137.0;
     let cfg = write_scenario(&dir, "mems_no_gnss_137.toml", &sc);
     let v = montecarlo_summary_of(&dir, &cfg, &["--jobs", "2"]);
-    let worst: Vec<(String, f64)> = v["states"]
-        .as_array()
-        .expect("states")
-        .iter()
-        .filter(|s| s["excluded"].is_null())
-        .map(|s| {
-            (
-                s["state"].as_str().unwrap_or("?").to_owned(),
-                s["mean_nees"].as_f64().unwrap_or(f64::INFINITY),
-            )
-        })
-        .collect();
+    let worst = judged_mean_nees(&v);
     assert_eq!(worst.len(), 14, "every state but the heading: {worst:?}");
     let over: Vec<_> = worst.iter().filter(|(_, n)| *n > 4.0).collect();
     assert!(over.is_empty(), "mean NEES above 4: {over:?}");
@@ -561,13 +621,9 @@ fn without_gnss_the_sigma_hold_at_any_start_heading() {
         "{}",
         v["truths"]
     );
-    let over: Vec<String> = v["states"]
-        .as_array()
-        .expect("states")
-        .iter()
-        .filter(|s| s["excluded"].is_null() && s["mean_nees"].as_f64().is_none_or(|n| n > 4.0))
-        .map(|s| format!("{} {}", s["state"], s["mean_nees"]))
-        .collect();
+    let worst = judged_mean_nees(&v);
+    assert_eq!(worst.len(), 14, "every state but the heading: {worst:?}");
+    let over: Vec<_> = worst.iter().filter(|(_, n)| *n > 4.0).collect();
     assert!(
         over.is_empty(),
         "drawn headings, mean NEES above 4: {over:?}"

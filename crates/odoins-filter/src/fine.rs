@@ -924,6 +924,50 @@ mod tests {
         }
     }
 
+    /// The corrected prediction's error is uncorrelated with the innovation
+    /// (the orthogonality the k column relies on), while the plain
+    /// prediction's correlates by `H P Hᵀ`: a Monte Carlo over a fixed
+    /// linear-Gaussian update, so a misprinted gain (a transposed or missing
+    /// factor, the wrong sign) fails.
+    #[test]
+    fn the_posterior_speed_error_is_orthogonal_to_the_innovation() {
+        // A covariance with correlations, an H touching several states.
+        let a = Covariance::from_fn(|i, j| ((i * 7 + j * 3) % 5) as f64 * 0.01);
+        let p = a * a.transpose() + Covariance::identity() * 1e-3;
+        let hm =
+            crate::ekf::MeasurementMatrix::from_fn(|r, c| ((r + 2 * c) % 4) as f64 * 0.3 - 0.4);
+        let r = Vector3::<f64>::new(2e-3, 1e-3, 3e-3);
+        let l = p.cholesky().expect("positive definite").l();
+        let (mut plain, mut post) = (Matrix3::<f64>::zeros(), Matrix3::<f64>::zeros());
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut normal = || {
+            // Two uniforms by xorshift, Box–Muller's cosine branch.
+            let mut u = || {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                ((state >> 11) as f64 + 1.0) / (1u64 << 53) as f64
+            };
+            let (u1, u2) = (u(), u());
+            (-2.0 * u1.ln()).sqrt() * (core::f64::consts::TAU * u2).cos()
+        };
+        let trials = 20_000;
+        for _ in 0..trials {
+            let dx = l * crate::ekf::StateVector::from_fn(|_, _| normal());
+            let n = Vector3::<f64>::from_fn(|i, _| r[i].sqrt() * normal());
+            let pred_err = hm * dx;
+            let z = pred_err - n;
+            let corr = posterior_speed_correction(&p, &hm, &r, &z).expect("S invertible");
+            plain += pred_err * z.transpose();
+            post += (pred_err - corr) * z.transpose();
+        }
+        let (plain, post) = (plain / trials as f64, post / trials as f64);
+        let hph = hm * p * hm.transpose();
+        let scale = hph.abs().max();
+        assert!((plain - hph).abs().max() < 0.05 * scale, "{plain} vs {hph}");
+        assert!(post.abs().max() < 0.03 * scale, "{post}");
+    }
+
     /// A 90° turn at 10 m/s adds `bound²` to each horizontal gyro-bias axis
     /// and `(2 bound v)²` to the vertical accelerometer bias, nothing else
     /// (pitched, the gyro part stays normal to the body's up); a start from
