@@ -510,13 +510,14 @@ impl FineAligner {
         // mechanized state is off by a transient the update would make lasting).
         if acc.n == cfg.update_every_samples && self.bridge.interval_bridged() {
             let (s, t_int) = (*nav.state(), acc.n as f64 * h);
-            let lin = predict_interval(kf, &mut self.consider, &mut self.bridge, acc, &s, t_int);
-            self.prev_speed_mps = azimuth_misprojection_noise(
-                &mut kf.p,
-                cfg.azimuth_misprojection_radps,
+            let azimuth = (cfg.azimuth_misprojection_radps, &mut self.prev_speed_mps);
+            let lin = predict_interval(
+                kf,
+                &mut self.consider,
+                &mut self.bridge,
+                azimuth,
+                acc,
                 &s,
-                &(acc.omega_nb_b / acc.n as f64),
-                self.prev_speed_mps,
                 t_int,
             );
             if let Some(e) = &mut self.epochs {
@@ -535,13 +536,14 @@ impl FineAligner {
             let s = *nav.state();
             let t_int = acc.n as f64 * h;
             // Covariance propagation over the interval (and a bridged gap's noise).
-            let lin = predict_interval(kf, &mut self.consider, &mut self.bridge, acc, &s, t_int);
-            self.prev_speed_mps = azimuth_misprojection_noise(
-                &mut kf.p,
-                cfg.azimuth_misprojection_radps,
+            let azimuth = (cfg.azimuth_misprojection_radps, &mut self.prev_speed_mps);
+            let lin = predict_interval(
+                kf,
+                &mut self.consider,
+                &mut self.bridge,
+                azimuth,
+                acc,
                 &s,
-                &(acc.omega_nb_b * inv_n),
-                self.prev_speed_mps,
                 t_int,
             );
 
@@ -868,11 +870,14 @@ pub fn azimuth_misprojection_noise(
 
 /// The covariance prediction over an update interval of `t_int` ending at `s`
 /// (with the consider parameters' terms), then the noise of a bridged IMU gap
-/// that ended in it ([`crate::bridge`]).
+/// that ended in it ([`crate::bridge`]) and of an arbitrary start heading's
+/// Earth-rate error (`azimuth`: its bound and the previous interval's speed,
+/// [`azimuth_misprojection_noise`]).
 fn predict_interval(
     kf: &mut ErrorStateKf,
     consider: &mut Option<Box<ConsiderStates>>,
     bridge: &mut BridgeNoise,
+    (bound_radps, prev_speed_mps): (f64, &mut f64),
     acc: &IntervalMeans,
     s: &NavState,
     t_int: f64,
@@ -889,6 +894,14 @@ fn predict_interval(
     if let Some(q) = bridge.take(s.c_b_n.as_matrix()) {
         kf.add_nav_noise(&q);
     }
+    *prev_speed_mps = azimuth_misprojection_noise(
+        &mut kf.p,
+        bound_radps,
+        s,
+        &(acc.omega_nb_b * inv_n),
+        *prev_speed_mps,
+        t_int,
+    );
     lin
 }
 
