@@ -437,8 +437,32 @@ fn the_fault_screen_finds_no_odometer_fault_on_the_mems_drive() {
 ///   odometer noise at 0.001 m/s, 1.49. So with GNSS and a lever arm at its
 ///   prior mean the excess is the gyro's white noise's. Not shipped: none of
 ///   these is a model of something the simulator does.
+///
+/// Session 13: **the update's errors-in-variables bias, found and
+/// corrected.** The k, mounting-angle and lever-arm columns of `H` hold the
+/// measured interval-mean rate, whose noise the innovation carries too
+/// (through `ω̄̃ × l̂`), so the gain is correlated with the innovation and each
+/// update pulls the lever arm towards its origin by a small amount; the
+/// per-step statistics cannot show it (innovations less `H` times the true
+/// error state: white, of the modelled variance; the process noise
+/// realisations: white, of variance `Q`; the EKF linearised about the truth
+/// makes the same errors run by run). Lever arm (5, −10, 3) m, the other
+/// truths fixed, 100 runs from seed 0, mean err/σ lever y / αz and mean NEES:
+/// +0.88 / −0.67, 2.09 / 1.49; with the noise-free rate in those columns (a
+/// simulator-only check) +0.17 / −0.01; gyro noise ×0.1: +0.15 / +0.06. Now
+/// subtracted (`odoins_filter::ekf::rate_noise_update_bias`, with `R` whole,
+/// `lever_arm_rate_noise_covariance`): +0.33 / −0.14, 1.42 / 1.06. Drawn
+/// truths, three 100-run blocks (seeds 0, 100, 200): lever y 1.63 / 1.32 /
+/// 1.36 → 1.49 / 1.22 / 1.16, lever z 1.47 / 1.32 / 0.97 → 1.32 / 1.18 /
+/// 0.89, αz 1.27 / 1.01 / 1.19 → 1.19 / 0.93 / 1.09; lever x (1.34 / 1.30 /
+/// 1.09) and b_az (1.33 / 1.01 / 1.44) as before. Seeds 0–19, band [0.48,
+/// 1.71]: k 0.87, αx 0.67, αz 1.12, lever x/y/z 1.20/1.68/1.28, gyro biases
+/// 0.84/0.82/1.59, accelerometer biases 0.68/1.31/1.03, pitch 1.41, roll
+/// 0.77, heading 1.13: every state in band. Fifteen 20-run blocks (seeds
+/// 0–299) before the correction: 2 of 15 with every state in band, where a
+/// consistent filter gives about 7 (0.95¹⁵ = 46 %); lever y was the state
+/// out in 6 of them.
 #[test]
-#[ignore = "issue 13 MEMS done-when not met yet: lever arm y mean NEES 1.88 above the band's 1.71 (seeds 0-19); every other state in band"]
 fn mems_gnss_montecarlo_is_consistent() {
     let dir = scratch("mc");
     let v = montecarlo_summary(&dir, &["--jobs", "2"]);
@@ -461,8 +485,8 @@ fn mems_gnss_montecarlo_is_consistent() {
 /// interval (Bonferroni over the 15 states, `nees_band_family_95`), the check
 /// a consistent filter passes in 95 % of Monte Carlos. It holds (seeds 0–19:
 /// the widest, lever y 1.91, against the family band's upper 2.19) and
-/// guards against a gross loss of consistency; it is not the done-when's
-/// per-state check above, which lever y still fails.
+/// guards against a gross loss of consistency, beside the done-when's
+/// per-state check above.
 #[test]
 fn mems_gnss_montecarlo_is_consistent_as_a_family() {
     let dir = scratch("mc_family");

@@ -351,11 +351,23 @@ impl ErrorStateKf {
         gate: f64,
         consider: &[bool; NX],
     ) -> (StateVector, UpdateOutcome, Gain) {
+        self.update_with_covariance(z, h, &Matrix3::from_diagonal(r_diag), gate, consider)
+    }
+
+    /// As [`ErrorStateKf::update_with_gain`], with the whole measurement
+    /// noise covariance `r` (symmetric, positive definite): the rows' noises
+    /// may be correlated ([`lever_arm_rate_noise_covariance`]).
+    pub fn update_with_covariance(
+        &mut self,
+        z: &Vector3<f64>,
+        h: &MeasurementMatrix,
+        r: &Matrix3<f64>,
+        gate: f64,
+        consider: &[bool; NX],
+    ) -> (StateVector, UpdateOutcome, Gain) {
         let ph_t: SMatrix<f64, NX, NZ> = self.p * h.transpose();
         let mut s = h * ph_t;
-        for i in 0..NZ {
-            s[(i, i)] += r_diag[i];
-        }
+        s += r;
         let s = (s + s.transpose()) * 0.5;
         let s_diag = [s[(0, 0)], s[(1, 1)], s[(2, 2)]];
         let Some(chol) = s.cholesky() else {
@@ -610,12 +622,10 @@ pub fn mean_rate_noise_radps(n: &SensorNoise, samples: usize, dt_s: f64) -> f64 
 /// the same with the cap as without it (mean NEES within 0.2 of each other,
 /// every state on the same side of the band).
 ///
-/// Off-diagonal terms are left out, as `R` is diagonal: on the MEMS scenario
-/// (`l` = [2, 5, −0.5] m) their correlation coefficients are 0.08
-/// (lateral–forward) and 0.02 (lateral–vertical), since the odometer's own
-/// noise dominates the forward row. Negligible for a laser gyro (0.001 °/√h:
-/// 2e-5 m/s at 5 m); for a MEMS gyro (0.2 °/√h) 0.9 mm/s at 5 m, as large as
-/// the NHC σ.
+/// Negligible for a laser gyro (0.001 °/√h: 2e-5 m/s at 5 m); for a MEMS
+/// gyro (0.2 °/√h) 0.9 mm/s at 5 m, as large as the NHC σ. One rate error
+/// moves the three rows at once, so the fine aligner takes the whole
+/// matrix, [`lever_arm_rate_noise_covariance`].
 ///
 /// `H`'s lever-arm columns take the rate through
 /// [`lever_arm_regressor_rate`]'s deadband (errors in variables); the
@@ -628,6 +638,26 @@ pub fn lever_arm_rate_noise_variances(
     sigma_radps: f64,
     p_lever_m2: &Matrix3<f64>,
 ) -> Vector3<f64> {
+    lever_arm_rate_noise_covariance(odo, sigma_radps, p_lever_m2).diagonal()
+}
+
+/// The whole covariance whose diagonal [`lever_arm_rate_noise_variances`]
+/// gives, `(σ_ω²/k²) C_b^m (tr(M) I − M) C_m^b` (m²/s²; rows lateral,
+/// odometer, vertical).
+///
+/// Why the off-diagonal terms (issue 13): one rate error `δω̄` moves all
+/// three rows, `δω̄ × l`, so a lever arm with two large components
+/// correlates their errors (`Cov(lateral, forward) = −σ_ω² l_x l_y / k²`
+/// before the mounting rotation). With `l` = (5, −10, 3) m on
+/// `scenarios/mems_gnss.toml` the residuals of the lateral and odometer rows
+/// (innovation less `H` times the true error state, 4 runs) correlate by
+/// +0.25 (this expression: +0.26), lateral and vertical by −0.13. A diagonal
+/// `R` took them for independent evidence.
+pub fn lever_arm_rate_noise_covariance(
+    odo: &OdometerModel,
+    sigma_radps: f64,
+    p_lever_m2: &Matrix3<f64>,
+) -> Matrix3<f64> {
     let s2 = sigma_radps * sigma_radps;
     let l = *odo.lever_arm_b.as_vector();
     // E[l lᵀ] = l̂ l̂ᵀ + P_l, with P_l scaled down to LEVER_ARM_NOISE_VARIANCE_CAP_M2
@@ -642,7 +672,66 @@ pub fn lever_arm_rate_noise_variances(
     let cov_b = (Matrix3::identity() * m2.trace() - m2) * s2;
     let c = *odo.mounting.c_b_m().as_matrix();
     let cov_m = c * cov_b * c.transpose() / (odo.k * odo.k);
-    Vector3::new(cov_m[(0, 0)], cov_m[(1, 1)], cov_m[(2, 2)])
+    (cov_m + cov_m.transpose()) * 0.5
+}
+
+/// How an update's `H` and prediction move with the interval-mean rate,
+/// per odometer-frame axis, and that rate's noise: the input of
+/// [`rate_noise_update_bias`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RateSensitivity {
+    /// `G_j = ∂H/∂ω̄_j` (per rad/s).
+    pub d_h: [MeasurementMatrix; 3],
+    /// `g_j = ∂ŷ/∂ω̄_j` (m/s per rad/s).
+    pub d_y: [Vector3<f64>; 3],
+    /// 1σ of the rate's noise per axis (rad/s), [`mean_rate_noise_radps`].
+    pub sigma_radps: f64,
+}
+
+/// The mean of the update `K z` that the rate's noise alone causes, to be
+/// subtracted from it (errors in variables, issue 13): `H` is formed with the
+/// measured interval-mean rate `ω̄̃ = ω̄ + u` (the k, mounting-angle and
+/// lever-arm columns, through [`lever_arm_regressor_rate`] for the last two),
+/// and the innovation carries the same `u` through the prediction's
+/// `ω̄̃ × l̂`. With `H = H₀ + Σ_j u_j G_j`, `z = H₀ δx + Σ_j u_j g_j + …`
+/// (`G_j = ∂H/∂ω̄_j`, `g_j = ∂ŷ/∂ω̄_j`, per odometer-frame axis `j`, each
+/// `u_j` of variance `σ_ω²`) the gain `K = P Hᵀ S⁻¹` is correlated with `z`,
+/// and to first order in `σ_ω²`
+///
+/// `E[K z] − K₀ E[z] = σ_ω² Σ_j (P G_jᵀ − K₀ (G_j P H₀ᵀ + H₀ P G_jᵀ)) S⁻¹ g_j`.
+///
+/// Nonzero whenever `l̂ ≠ 0`: on the straights and the ramps of turns the
+/// estimate is pulled towards the lever arm's origin by a fraction of order
+/// `σ_ω²/ω_eff²`, `ω_eff` the part of the rate the other states cannot
+/// absorb. Measured on `scenarios/mems_gnss.toml` with the lever arm at
+/// (5, −10, 3) m and the other truths fixed (100 runs): the mean error/σ of
+/// lever y +0.88, αz −0.67 (mean NEES 2.09, 1.49); with the noise-free rate
+/// in `H` (a simulator-only check) +0.17, −0.01; with this correction
+/// +0.33, −0.14 (1.42, 1.06). Rows of `consider` states get none.
+pub fn rate_noise_update_bias(
+    p: &Covariance,
+    h0: &MeasurementMatrix,
+    s_inv: &Matrix3<f64>,
+    gain: &Gain,
+    rate: &RateSensitivity,
+    consider: &[bool; NX],
+) -> StateVector {
+    let ph0: Gain = p * h0.transpose();
+    let mut bias = StateVector::zeros();
+    let sigma_radps = rate.sigma_radps;
+    for (gj, gyj) in rate.d_h.iter().zip(&rate.d_y) {
+        let sg = s_inv * gyj;
+        let pg: Gain = p * gj.transpose();
+        let ds = gj * ph0 + ph0.transpose() * gj.transpose();
+        bias += pg * sg - gain * (ds * sg);
+    }
+    bias *= sigma_radps * sigma_radps;
+    for (b, &c) in bias.iter_mut().zip(consider) {
+        if c {
+            *b = 0.0;
+        }
+    }
+    bias
 }
 
 /// The mean vertical velocity (m/s, up) the mechanization loses over `t_s`
@@ -969,6 +1058,79 @@ mod tests {
     use super::*;
     use odoins_attitude::NavAttitude;
     use odoins_strapdown::Geodetic;
+
+    /// `rate_noise_update_bias` is the mean of `K z` that a noisy regressor
+    /// causes: with `H = H₀ + Σ u_j G_j` and `z = Σ u_j g_j` (the error state
+    /// and the other noise are zero-mean and independent of `u`, so they add
+    /// nothing to the mean), the Monte Carlo mean of `K(u) z(u)` over
+    /// antithetic draws of `u` matches the first-order expression to a few
+    /// per cent, and is far from zero.
+    #[test]
+    fn the_rate_noise_bias_is_the_mean_update_of_a_noisy_regressor() {
+        let a = Covariance::from_fn(|i, j| ((i * 5 + j * 11) % 7) as f64 * 0.02);
+        let p = a * a.transpose() + Covariance::identity() * 1e-2;
+        let h0 = MeasurementMatrix::from_fn(|r, c| ((3 * r + c) % 5) as f64 * 0.2 - 0.3);
+        let r_cov = Matrix3::new(2e-2, 5e-3, 0.0, 5e-3, 3e-2, -4e-3, 0.0, -4e-3, 1e-2);
+        let rate = RateSensitivity {
+            d_h: core::array::from_fn(|j| {
+                MeasurementMatrix::from_fn(|r, c| (((r + 2 * c + 3 * j) % 6) as f64 - 2.5) * 0.1)
+            }),
+            d_y: core::array::from_fn(|j| {
+                Vector3::from_fn(|r, _| ((r + j) % 3) as f64 * 0.2 - 0.1)
+            }),
+            sigma_radps: 0.05,
+        };
+        let consider = [false; NX];
+        let update = |h: &MeasurementMatrix, z: &Vector3<f64>| {
+            let q = ProcessNoise {
+                att: 0.0,
+                vel: 0.0,
+                gyro_bias: 0.0,
+                accel_bias: 0.0,
+            };
+            let mut kf = ErrorStateKf::new(p, q);
+            kf.update_with_covariance(z, h, &r_cov, f64::INFINITY, &consider)
+        };
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut normal = || {
+            let mut u = || {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                ((state >> 11) as f64 + 1.0) / (1u64 << 53) as f64
+            };
+            let (u1, u2) = (u(), u());
+            (-2.0 * u1.ln()).sqrt() * (core::f64::consts::TAU * u2).cos()
+        };
+        let trials = 20_000;
+        let mut mean = StateVector::zeros();
+        for _ in 0..trials {
+            let u: [f64; 3] = core::array::from_fn(|_| rate.sigma_radps * normal());
+            for sign in [1.0, -1.0] {
+                let mut h = h0;
+                let mut z = Vector3::zeros();
+                for ((dh, dy), uj) in rate.d_h.iter().zip(&rate.d_y).zip(u) {
+                    h += dh * (sign * uj);
+                    z += dy * (sign * uj);
+                }
+                mean += update(&h, &z).0;
+            }
+        }
+        mean /= (2 * trials) as f64;
+        let (_, _, gain) = update(&h0, &Vector3::zeros());
+        let s_inv = (h0 * p * h0.transpose() + r_cov)
+            .try_inverse()
+            .expect("S invertible");
+        let bias = rate_noise_update_bias(&p, &h0, &s_inv, &gain, &rate, &consider);
+        let scale = bias.abs().max();
+        assert!(scale > 1e-4, "a bias to find: {bias}");
+        assert!((mean - bias).abs().max() < 0.05 * scale, "{mean} vs {bias}");
+        // A consider state gets none.
+        let mut held = [false; NX];
+        held[idx::LEVER.start + 1] = true;
+        let b = rate_noise_update_bias(&p, &h0, &s_inv, &gain, &rate, &held);
+        assert_eq!(b[idx::LEVER.start + 1], 0.0);
+    }
 
     fn lin() -> LinearisationPoint {
         LinearisationPoint {

@@ -44,9 +44,9 @@ use crate::consider::ConsiderStates;
 use crate::ekf::{
     Covariance, ErrorStateKf, LEVER_ARM_CONFIRMING_DEADBANDS, LEVER_ARM_STANDSTILL_SPEED_MPS,
     LinearisationPoint, NX, Params, apply_feedback, idx, initial_covariance,
-    lever_arm_deadband_radps, lever_arm_rate_noise_variances, lever_arm_regressor_rate_within,
+    lever_arm_deadband_radps, lever_arm_rate_noise_covariance, lever_arm_regressor_rate_within,
     mean_rate_noise_radps, measurement_matrix, measurement_variances, process_noise,
-    tilt_second_order_spread_mps2, tilt_second_order_vertical_mps,
+    rate_noise_update_bias, tilt_second_order_spread_mps2, tilt_second_order_vertical_mps,
 };
 use crate::error::FilterError;
 use crate::monitor::{InnovationMonitor, MonitorSummary};
@@ -615,14 +615,17 @@ impl FineAligner {
             let lag = acc.lag.correction(&odo);
             let mut hm = measurement_matrix(&odo, &jac, &mean_c_n_b, &mean_c_n_b_vx) + lag;
             let mut z = y_hat.as_vector() - Vector3::new(0.0, acc.y * inv_n, 0.0);
-            let mut r = measurement_variances(&cfg.noise, acc.n)
-                + lever_arm_rate_noise_variances(
+            // The rate noise's covariance, whole: one rate error moves all
+            // three rows (`lever_arm_rate_noise_covariance`).
+            let mut r_full = Matrix3::from_diagonal(&measurement_variances(&cfg.noise, acc.n))
+                + lever_arm_rate_noise_covariance(
                     &odo,
                     sigma_w,
                     &kf.p
                         .fixed_view::<3, 3>(idx::LEVER.start, idx::LEVER.start)
                         .into_owned(),
                 );
+            let mut r = r_full.diagonal();
             // An interval with an excluded reading keeps only the two
             // non-holonomic pseudo-measurements: the odometer row carries no
             // information (a variance of 1e12 m²/s² is none for any vehicle).
@@ -630,9 +633,13 @@ impl FineAligner {
             if !odo_used {
                 z[1] = 0.0;
                 r[1] = 1e12;
+                r_full.row_mut(1).fill(0.0);
+                r_full.column_mut(1).fill(0.0);
+                r_full[(1, 1)] = 1e12;
             }
             // The k and mounting-angle columns at the velocity the update
             // itself expects, not the predicted one (`posterior_speed_correction`).
+            let mut v_k_alpha = v_n_equiv;
             if !standstill && let Some(corr) = posterior_speed_correction(&kf.p, &hm, &r, &z) {
                 // The velocity whose prediction is ŷ − corr: the odometer
                 // point's, moved in the body frame by k C_m^b corr.
@@ -648,7 +655,30 @@ impl FineAligner {
                 jac.d_alpha_x = ja.d_alpha_x;
                 jac.d_alpha_z = ja.d_alpha_z;
                 hm = measurement_matrix(&odo, &jac, &mean_c_n_b, &mean_c_n_b_vx) + lag;
+                v_k_alpha = v_post;
             }
+            // `H` and `ŷ` at another interval-mean rate (odometer frame, and
+            // the regressor it gives), as formed above: what the errors-in-
+            // variables correction needs (`rate_noise_update_bias`).
+            let h_at = |meas_m: &Vector3<f64>, reg_m: &Vector3<f64>| {
+                let om = Vec3::<B>::from_vector(c_bm.transpose() * meas_m);
+                let rb = Vec3::<B>::from_vector(c_bm.transpose() * reg_m);
+                let mut j = odo.jacobians(&s.c_b_n, &v_n_equiv, &om);
+                j.d_lever_arm_b = odo.jacobians(&s.c_b_n, &v_n_equiv, &rb).d_lever_arm_b;
+                j.d_k = odo.jacobians(&s.c_b_n, &v_k_alpha, &rb).d_k;
+                let ja = odo.jacobians(&s.c_b_n, &v_k_alpha, &om);
+                j.d_alpha_x = ja.d_alpha_x;
+                j.d_alpha_z = ja.d_alpha_z;
+                if standstill {
+                    j.d_k = Vector3::zeros();
+                    j.d_alpha_x = Vector3::zeros();
+                    j.d_alpha_z = Vector3::zeros();
+                }
+                let hj = measurement_matrix(&odo, &j, &mean_c_n_b, &mean_c_n_b_vx) + lag;
+                let yj = *odo.predict_y_m(&s.c_b_n, &v_n_equiv, &om).as_vector();
+                (hj, yj)
+            };
+            let p_prior = kf.p;
             let t_s = self.dt.time_of((i + 1) as u64);
             // After a run of rejections the filter, not the wheel, is the likely
             // culprit: say so in its covariance (see `Recovery`).
@@ -666,7 +696,16 @@ impl FineAligner {
             }
             let mut consider = [false; NX];
             consider[idx::ATT.start + 2] = i < self.heading_hold_samples;
-            let (dx, outcome, gain) = kf.update_with_gain(&z, &hm, &r, cfg.nis_gate, &consider);
+            let (mut dx, outcome, gain) =
+                kf.update_with_covariance(&z, &hm, &r_full, cfg.nis_gate, &consider);
+            // The part of the update the rate's noise makes through `H` and
+            // `z` at once (errors in variables, `rate_noise_update_bias`).
+            if outcome.accepted
+                && let Some(s_inv) = (hm * p_prior * hm.transpose() + r_full).try_inverse()
+            {
+                let rate = rate_sensitivity(&measured, &reg, &dead, sigma_w, h_at);
+                dx -= rate_noise_update_bias(&p_prior, &hm, &s_inv, &gain, &rate, &consider);
+            }
             let innovation = [z[0], if odo_used { z[1] } else { f64::NAN }, z[2]];
             self.monitor
                 .record(t_s, &innovation, &outcome.s_diag, outcome.accepted);
@@ -798,6 +837,44 @@ impl FineAligner {
 /// GNSS k 1.20 → 1.18 (+0.15 → +0.07), the rest within 0.01. (The
 /// standstill's zero columns, `LEVER_ARM_STANDSTILL_SPEED_MPS`, are the same
 /// error where the true speed is zero.)
+/// [`crate::ekf::RateSensitivity`] by central differences of `h_at` (`H`
+/// and `ŷ` at a given measured rate and regressor, odometer frame) about the
+/// update's measured rate `measured_m`: per axis the regressor moves as
+/// [`crate::ekf::lever_arm_regressor_rate`] does (`1 + d²/ω̃²` beyond the
+/// deadband `d`), not at all where the update zeroed it.
+fn rate_sensitivity(
+    measured_m: &Vector3<f64>,
+    reg_m: &Vector3<f64>,
+    dead: &Vector3<f64>,
+    sigma_radps: f64,
+    h_at: impl Fn(&Vector3<f64>, &Vector3<f64>) -> (crate::ekf::MeasurementMatrix, Vector3<f64>),
+) -> crate::ekf::RateSensitivity {
+    // Small against any deadband (3σ of a navigation-grade gyro's mean rate
+    // over 0.1 s is 3e-7 rad/s), large against rounding of rates near 1 rad/s.
+    let eps = (0.01 * sigma_radps).max(1e-9);
+    let mut out = crate::ekf::RateSensitivity {
+        d_h: [crate::ekf::MeasurementMatrix::zeros(); 3],
+        d_y: [Vector3::zeros(); 3],
+        sigma_radps,
+    };
+    for j in 0..3 {
+        let (mut mp, mut mn) = (*measured_m, *measured_m);
+        mp[j] += eps;
+        mn[j] -= eps;
+        let (mut rp, mut rn) = (*reg_m, *reg_m);
+        if reg_m[j] != 0.0 {
+            let shrunk = |w: f64| w - dead[j] * dead[j] / w;
+            rp[j] = shrunk(mp[j]);
+            rn[j] = shrunk(mn[j]);
+        }
+        let (hp, yp) = h_at(&mp, &rp);
+        let (hn, yn) = h_at(&mn, &rn);
+        out.d_h[j] = (hp - hn) / (2.0 * eps);
+        out.d_y[j] = (yp - yn) / (2.0 * eps);
+    }
+    out
+}
+
 fn posterior_speed_correction(
     p: &Covariance,
     hm: &crate::ekf::MeasurementMatrix,
