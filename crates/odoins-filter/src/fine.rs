@@ -51,6 +51,17 @@ use crate::ekf::{
 use crate::error::FilterError;
 use crate::monitor::{InnovationMonitor, MonitorSummary};
 
+/// Below this ratio of the rate noise's variance in the predicted lever-arm
+/// velocity, `σ_ω² (|l̂|² + tr P_l)`, to the smallest measurement variance,
+/// the errors-in-variables correction (`rate_noise_update_bias`) is skipped:
+/// it scales with that ratio, and there it moves no estimate by more than
+/// 1e-4 of its update. A navigation-grade gyro (0.001 °/√h, a 5 m lever arm)
+/// sits at 6e-5 from the first update on (the default drive's figures moved
+/// by 1e-9 with the correction); a MEMS gyro (0.2 °/√h) at 0.8, the phone
+/// of comma2k19 above 10. Skipping it halves the EKF stage's time on such a
+/// drive (the correction's six evaluations of `H` per update).
+pub const RATE_NOISE_NEGLIGIBLE_RATIO: f64 = 1e-4;
+
 /// Length of the windows of the innovation monitor (s): long enough that a
 /// window mean of 10 Hz updates is steady, short enough to isolate a bad stretch.
 pub const MONITOR_WINDOW_S: f64 = 60.0;
@@ -700,7 +711,12 @@ impl FineAligner {
                 kf.update_with_covariance(&z, &hm, &r_full, cfg.nis_gate, &consider);
             // The part of the update the rate's noise makes through `H` and
             // `z` at once (errors in variables, `rate_noise_update_bias`).
+            let p_lever = p_prior.fixed_view::<3, 3>(idx::LEVER.start, idx::LEVER.start);
+            let lever_m2 = odo.lever_arm_b.as_vector().norm_squared() + p_lever.trace();
+            let rate_noise_matters = sigma_w * sigma_w * lever_m2
+                >= RATE_NOISE_NEGLIGIBLE_RATIO * r_full.diagonal().min();
             if outcome.accepted
+                && rate_noise_matters
                 && let Some(s_inv) = (hm * p_prior * hm.transpose() + r_full).try_inverse()
             {
                 let rate = rate_sensitivity(&measured, &reg, &dead, sigma_w, h_at);
