@@ -1091,17 +1091,7 @@ mod tests {
             let mut kf = ErrorStateKf::new(p, q);
             kf.update_with_covariance(z, h, &r_cov, f64::INFINITY, &consider)
         };
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut normal = || {
-            let mut u = || {
-                state ^= state << 13;
-                state ^= state >> 7;
-                state ^= state << 17;
-                ((state >> 11) as f64 + 1.0) / (1u64 << 53) as f64
-            };
-            let (u1, u2) = (u(), u());
-            (-2.0 * u1.ln()).sqrt() * (core::f64::consts::TAU * u2).cos()
-        };
+        let mut normal = crate::test_normals(0x9e37_79b9_7f4a_7c15u64);
         let trials = 20_000;
         let mut mean = StateVector::zeros();
         for _ in 0..trials {

@@ -565,7 +565,6 @@ impl FineAligner {
             let omega_mean = Vec3::<B>::from_vector(measured);
             let v_n_equiv: Vec3<N> = s.c_b_n * Vec3::<B>::from_vector(v_b_mean);
             let y_hat = odo.predict_y_m(&s.c_b_n, &v_n_equiv, &omega_mean);
-            let mut jac = odo.jacobians(&s.c_b_n, &v_n_equiv, &omega_mean);
             let sigma_w = mean_rate_noise_radps(&cfg.noise, acc.n, h);
             // The prediction keeps the measured rate; the lever-arm columns
             // of H take it through a deadband (errors in variables: see
@@ -605,26 +604,42 @@ impl FineAligner {
                 }
                 self.rate_beyond_deadband[a] = side;
             }
-            // The lever-arm columns at the regressor rate, and the k column,
-            // which holds the rate through the odometer point's velocity
-            // (`lever_arm_regressor_rate`, "The scale factor's column").
             let reg_b = Vec3::<B>::from_vector(c_bm.transpose() * reg);
-            let jr = odo.jacobians(&s.c_b_n, &v_n_equiv, &reg_b);
-            jac.d_lever_arm_b = jr.d_lever_arm_b;
-            jac.d_k = jr.d_k;
-            // Nor does a standstill say anything about k and the mounting
-            // angles, whose columns are the predicted speed: there that is
-            // the INS velocity's own error, which the innovation carries too,
-            // and every update read their product as k (`LEVER_ARM_STANDSTILL_SPEED_MPS`).
-            if standstill {
-                jac.d_k = Vector3::zeros();
-                jac.d_alpha_x = Vector3::zeros();
-                jac.d_alpha_z = Vector3::zeros();
-            }
             let mean_c_n_b = (acc.c_n_b * 0.5) * inv_n;
             let mean_c_n_b_vx = (acc.c_n_b_vx * 0.5) * inv_n;
             let lag = acc.lag.correction(&odo);
-            let mut hm = measurement_matrix(&odo, &jac, &mean_c_n_b, &mean_c_n_b_vx) + lag;
+            // `H` and `ŷ` at a body rate `om`, a lever-arm regressor `rb` and
+            // the velocity `v_k` the k and mounting-angle columns are formed
+            // at: the update's own `H`, and the errors-in-variables
+            // correction's perturbed ones (`rate_noise_update_bias`).
+            let h_at = |om: &Vec3<B>, rb: &Vec3<B>, v_k: &Vec3<N>| {
+                let mut j = odo.jacobians(&s.c_b_n, &v_n_equiv, om);
+                // The lever-arm columns at the regressor rate, and the k
+                // column, which holds the rate through the odometer point's
+                // velocity (`lever_arm_regressor_rate`, "The scale factor's
+                // column").
+                j.d_lever_arm_b = odo.jacobians(&s.c_b_n, &v_n_equiv, rb).d_lever_arm_b;
+                j.d_k = odo.jacobians(&s.c_b_n, v_k, rb).d_k;
+                if *v_k != v_n_equiv {
+                    let ja = odo.jacobians(&s.c_b_n, v_k, om);
+                    j.d_alpha_x = ja.d_alpha_x;
+                    j.d_alpha_z = ja.d_alpha_z;
+                }
+                // Nor does a standstill say anything about k and the mounting
+                // angles, whose columns are the predicted speed: there that is
+                // the INS velocity's own error, which the innovation carries
+                // too, and every update read their product as k
+                // (`LEVER_ARM_STANDSTILL_SPEED_MPS`).
+                if standstill {
+                    j.d_k = Vector3::zeros();
+                    j.d_alpha_x = Vector3::zeros();
+                    j.d_alpha_z = Vector3::zeros();
+                }
+                let hj = measurement_matrix(&odo, &j, &mean_c_n_b, &mean_c_n_b_vx) + lag;
+                let yj = *odo.predict_y_m(&s.c_b_n, &v_n_equiv, om).as_vector();
+                (hj, yj)
+            };
+            let mut hm = h_at(&omega_mean, &reg_b, &v_n_equiv).0;
             let mut z = y_hat.as_vector() - Vector3::new(0.0, acc.y * inv_n, 0.0);
             // The rate noise's covariance, whole: one rate error moves all
             // three rows (`lever_arm_rate_noise_covariance`).
@@ -661,35 +676,9 @@ impl FineAligner {
                 let dv_b = c_bm.transpose() * corr * odo.k;
                 let v_post: Vec3<N> =
                     Vec3::from_vector(v_n_equiv.as_vector() - s.c_b_n.as_matrix() * dv_b);
-                jac.d_k = odo.jacobians(&s.c_b_n, &v_post, &reg_b).d_k;
-                let ja = odo.jacobians(&s.c_b_n, &v_post, &omega_mean);
-                jac.d_alpha_x = ja.d_alpha_x;
-                jac.d_alpha_z = ja.d_alpha_z;
-                hm = measurement_matrix(&odo, &jac, &mean_c_n_b, &mean_c_n_b_vx) + lag;
+                hm = h_at(&omega_mean, &reg_b, &v_post).0;
                 v_k_alpha = v_post;
             }
-            // `H` and `ŷ` at another interval-mean rate (odometer frame, and
-            // the regressor it gives), as formed above: what the errors-in-
-            // variables correction needs (`rate_noise_update_bias`).
-            let h_at = |meas_m: &Vector3<f64>, reg_m: &Vector3<f64>| {
-                let om = Vec3::<B>::from_vector(c_bm.transpose() * meas_m);
-                let rb = Vec3::<B>::from_vector(c_bm.transpose() * reg_m);
-                let mut j = odo.jacobians(&s.c_b_n, &v_n_equiv, &om);
-                j.d_lever_arm_b = odo.jacobians(&s.c_b_n, &v_n_equiv, &rb).d_lever_arm_b;
-                j.d_k = odo.jacobians(&s.c_b_n, &v_k_alpha, &rb).d_k;
-                let ja = odo.jacobians(&s.c_b_n, &v_k_alpha, &om);
-                j.d_alpha_x = ja.d_alpha_x;
-                j.d_alpha_z = ja.d_alpha_z;
-                if standstill {
-                    j.d_k = Vector3::zeros();
-                    j.d_alpha_x = Vector3::zeros();
-                    j.d_alpha_z = Vector3::zeros();
-                }
-                let hj = measurement_matrix(&odo, &j, &mean_c_n_b, &mean_c_n_b_vx) + lag;
-                let yj = *odo.predict_y_m(&s.c_b_n, &v_n_equiv, &om).as_vector();
-                (hj, yj)
-            };
-            let p_prior = kf.p;
             let t_s = self.dt.time_of((i + 1) as u64);
             // After a run of rejections the filter, not the wheel, is the likely
             // culprit: say so in its covariance (see `Recovery`).
@@ -707,6 +696,9 @@ impl FineAligner {
             }
             let mut consider = [false; NX];
             consider[idx::ATT.start + 2] = i < self.heading_hold_samples;
+            // The covariance the update uses (after any recovery), for the
+            // correction below.
+            let p_prior = kf.p;
             let (mut dx, outcome, gain) =
                 kf.update_with_covariance(&z, &hm, &r_full, cfg.nis_gate, &consider);
             // The part of the update the rate's noise makes through `H` and
@@ -719,7 +711,12 @@ impl FineAligner {
                 && rate_noise_matters
                 && let Some(s_inv) = (hm * p_prior * hm.transpose() + r_full).try_inverse()
             {
-                let rate = rate_sensitivity(&measured, &reg, &dead, sigma_w, h_at);
+                let at_m = |meas_m: &Vector3<f64>, reg_m: &Vector3<f64>| {
+                    let om = Vec3::<B>::from_vector(c_bm.transpose() * meas_m);
+                    let rb = Vec3::<B>::from_vector(c_bm.transpose() * reg_m);
+                    h_at(&om, &rb, &v_k_alpha)
+                };
+                let rate = rate_sensitivity(&measured, &reg, &dead, sigma_w, at_m);
                 dx -= rate_noise_update_bias(&p_prior, &hm, &s_inv, &gain, &rate, &consider);
             }
             let innovation = [z[0], if odo_used { z[1] } else { f64::NAN }, z[2]];
@@ -1045,18 +1042,7 @@ mod tests {
         let r = Vector3::<f64>::new(2e-3, 1e-3, 3e-3);
         let l = p.cholesky().expect("positive definite").l();
         let (mut plain, mut post) = (Matrix3::<f64>::zeros(), Matrix3::<f64>::zeros());
-        let mut state = 0x2545_f491_4f6c_dd1du64;
-        let mut normal = || {
-            // Two uniforms by xorshift, Box–Muller's cosine branch.
-            let mut u = || {
-                state ^= state << 13;
-                state ^= state >> 7;
-                state ^= state << 17;
-                ((state >> 11) as f64 + 1.0) / (1u64 << 53) as f64
-            };
-            let (u1, u2) = (u(), u());
-            (-2.0 * u1.ln()).sqrt() * (core::f64::consts::TAU * u2).cos()
-        };
+        let mut normal = crate::test_normals(0x2545_f491_4f6c_dd1du64);
         let trials = 20_000;
         for _ in 0..trials {
             let dx = l * crate::ekf::StateVector::from_fn(|_, _| normal());

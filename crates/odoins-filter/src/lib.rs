@@ -223,3 +223,19 @@ pub use reset::carry_over_velocity_feedback;
 #[cfg(doctest)]
 #[doc = include_str!("../README.md")]
 struct ReadmeDoctests;
+
+/// Seeded standard normal draws for the crate's Monte Carlo unit tests:
+/// xorshift uniforms, Box–Muller's cosine branch.
+#[cfg(test)]
+pub(crate) fn test_normals(mut state: u64) -> impl FnMut() -> f64 {
+    move || {
+        let mut u = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            ((state >> 11) as f64 + 1.0) / (1u64 << 53) as f64
+        };
+        let (u1, u2) = (u(), u());
+        (-2.0 * u1.ln()).sqrt() * (core::f64::consts::TAU * u2).cos()
+    }
+}
